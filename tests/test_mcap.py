@@ -20,8 +20,8 @@ from semtrack.io.mcap_files import (
     read_recording,
     scan_mcap,
 )
-from semtrack.localize.observation import Observation
-from semtrack.track.types import Odometry
+from semtrack.types import Observation
+from semtrack.types import Odometry
 
 NAV2 = DATA / "nav2_turtlebot_depot" / "nav2_turtlebot.mcap"
 

@@ -6,7 +6,8 @@ import pytest
 
 from builders import box_floorplan, r2v_dev_files, two_room_floorplan
 from semtrack.geometry import heading_bins
-from semtrack.rays import RayCaster, build_raybank, cast_reference, plan_grid
+from semtrack.floorplan.raster import plan_grid
+from semtrack.rays import RayCaster, build_raybank, cast_reference
 from semtrack.rays.bank import RayBank
 from semtrack.semantics import RayClass
 

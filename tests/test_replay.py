@@ -224,7 +224,7 @@ def test_sample_recording_replays(tmp_path):
 
 def test_observation_with_wrong_ray_count_is_dropped_not_fatal(tmp_path, plan):
     from semtrack.io.mcap_files import RecordingWriter
-    from semtrack.localize.observation import Observation
+    from semtrack.types import Observation
 
     stamps, poses, odometry, observations = simulate(plan, SEED, 20)
     src = tmp_path / "odd.mcap"

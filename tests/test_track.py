@@ -14,7 +14,7 @@ from semtrack.track.histogram import HistogramFilter, gaussian_taps, predict_ref
 from semtrack.track.motion import MotionConf, compose_motion, decompose, diffusion_sigmas, sample_motion
 from semtrack.track.particle import (ParticleFilter, filterpy_resample, kld_count, systematic_resample)
 from semtrack.track.smoother import IncrementalSmoother, smooth_batch
-from semtrack.track.types import Odometry
+from semtrack.types import Odometry
 
 NO_DIFFUSION = {"diffusion": dict(sigma_xy0=0, sigma_yaw0=0, k_trans=0, k_rot_xy=0, k_yaw_rot=0, k_yaw_trans=0,
                                   bin_spread=False), "mix_uniform": 0.0, "mix_uniform_lost": 0.0}

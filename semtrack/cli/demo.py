@@ -29,7 +29,7 @@ def run(args) -> int:
     from ..eval.single import sample_poses
     from ..floorplan.generator import generate_house
     from ..floorplan.io import save_floorplan
-    from ..localize.observation import ray_angles
+    from ..types import ray_angles
     from ..rays.bank import build_raybank
     from ..viz import save_plan_figure
 

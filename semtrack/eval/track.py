@@ -175,7 +175,7 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans=None, se
     from ..localize.sensor import SimulatedSensor
     from ..sim.odometry import DriftModel
     from ..track.tracker import Tracker
-    from ..track.types import Odometry
+    from ..types import Odometry
 
     methods = tuple(methods)
     unknown = [m for m in methods if m not in METHODS]

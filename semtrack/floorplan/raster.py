@@ -14,6 +14,11 @@ FREE = 255
 _SHIFT = 4  # cv2 fixed-point bits: sub-cell precision of polygon vertices
 
 
+def plan_grid(plan: Floorplan, resolution: float) -> Grid:
+    """The grid a plan's banks and volumes use: its bounds plus one cell, at ``resolution``."""
+    return Grid.covering(plan.bounds, resolution, margin=resolution)
+
+
 def _to_px(grid: Grid, xy) -> np.ndarray:
     """Fixed-point (col, row) pixel coordinates of world points for cv2 (integers = centres)."""
     ij = grid.xy_to_ij_float(np.asarray(xy, dtype=np.float64))
@@ -27,7 +32,7 @@ def _fill(mask: np.ndarray, grid: Grid, polygon, value) -> None:
 def rasterize_semantics(plan: Floorplan, grid: Grid) -> np.ndarray:
     """uint8 (H, W): RayClass id of the obstacle covering a cell (WALL, WINDOW, DOOR for closed
     doors), FREE elsewhere. Open doorways are free. Windows and doors are drawn over walls."""
-    from ..rays.segments import plan_segments
+    from .segments import plan_segments
 
     seg = plan_segments(plan)
     out = np.full(grid.shape, FREE, dtype=np.uint8)

@@ -145,7 +145,7 @@ SCHEMAS: dict[str, dict] = {
     "semtrack.RayObservation": _obj(
         "semtrack.RayObservation",
         "One image's predicted rays: ray 0 is the image's left column; ray angles follow "
-        "semtrack.localize.observation.ray_angles(num_rays, fov_deg).",
+        "semtrack.types.ray_angles(num_rays, fov_deg).",
         timestamp=_TIME, frame_id={"type": "string"}, fov_deg={"type": "number"},
         depth=dict(_NUMBERS, description="(R,) metres, Euclidean along each ray"),
         classes={"type": "array", "items": {"type": "string"}},
@@ -459,7 +459,7 @@ def parse_odometry(msg: dict) -> tuple[np.ndarray, np.ndarray | None, np.ndarray
 
 
 def ray_observation_msg(stamp_ns: int, obs, frame_id: str = "camera") -> dict:
-    """``semtrack.RayObservation`` of a ``semtrack.localize.observation.Observation``."""
+    """``semtrack.RayObservation`` of a ``semtrack.types.Observation``."""
     from ..semantics import NUM_SEMANTIC_CLASSES, ROOM_TYPES, RayClass
 
     return {
@@ -474,7 +474,7 @@ def ray_observation_msg(stamp_ns: int, obs, frame_id: str = "camera") -> dict:
 
 def parse_ray_observation(msg: dict, max_rays: int = 4096):
     """``semtrack.RayObservation`` -> Observation. Raises ValueError / ObservationError if invalid."""
-    from ..localize.observation import Observation
+    from ..types import Observation
     from ..semantics import NUM_SEMANTIC_CLASSES, ROOM_TYPES
 
     depth, sem = msg["depth"], msg["sem_probs"]

@@ -894,7 +894,7 @@ def _finite(a) -> bool:
 def _assemble(t, g, frames, last_t, last_pose, last_gt, last_gt_t, step_dt, decode_images, warnings, info):
     """(reason, None) for a rejected frame, (None, Frame) for an accepted one."""
     from ..errors import SemtrackError
-    from ..track.types import Odometry
+    from ..types import Odometry
 
     first = not frames
     odometry = odom_pose = observation = image = gt = None

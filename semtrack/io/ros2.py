@@ -1,7 +1,7 @@
 """Odometry, images and reference poses from ROS 2 recordings (rosbag2 MCAP, CDR messages).
 
 Reads ``nav_msgs/msg/Odometry`` (positions and yaw from the quaternion; consecutive poses give
-SE(2) increments in the earlier base frame, the convention of ``semtrack.track.types.Odometry``),
+SE(2) increments in the earlier base frame, the convention of ``semtrack.types.Odometry``),
 ``sensor_msgs/msg/CompressedImage`` and a reference track from
 ``geometry_msgs/msg/PoseWithCovarianceStamped`` (e.g. AMCL's ``/amcl_pose``; ``PoseStamped`` and
 ``Odometry`` work too), plus the first ``map -> odom`` transform of ``/tf``. Topic names are
@@ -139,7 +139,7 @@ def read_ros2(source, *, odom_topic: str = "/odom", reference_topic: str | None 
 
     :raises ReplayError: not MCAP, the odometry topic missing, an unexpected schema on a topic used.
     """
-    from ..track.types import Odometry
+    from ..types import Odometry
 
     where = "<bytes>" if isinstance(source, (bytes, bytearray, memoryview)) else str(source)
     scan = scan if scan is not None else scan_mcap(source, validate_crcs=validate_crcs)

@@ -23,7 +23,7 @@ from ..floorplan.model import Floorplan
 from ..floorplan.raster import room_type_masks
 from ..geometry import Grid, heading_bins
 from .extract import default_stages, refine_candidates, topk_candidates
-from .observation import DEFAULT_NUM_RAYS, Observation
+from ..types import DEFAULT_NUM_RAYS, Observation
 from .volume import (CoarseRays, CoarseSampler, Fusion, SemanticScore, VolumeBuilder, VolumeParams,
                      VolumeResult, coarse_angles, semantic_cost_table)
 

@@ -47,7 +47,7 @@ from ..config import from_dict
 from ..errors import ConfigError, ObservationError
 from ..floorplan.model import Floorplan
 from ..semantics import NUM_SEMANTIC_CLASSES, ROOM_INDEX, ROOM_TYPES, RayClass
-from .observation import DEFAULT_FOV_DEG, DEFAULT_NUM_RAYS, Observation, ray_angles
+from ..types import DEFAULT_FOV_DEG, DEFAULT_NUM_RAYS, Observation, ray_angles
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import SemtrackError
 from ..atomic import write_atomic
 from ..floorplan.model import Floorplan
-from ..floorplan.raster import inside_mask
+from ..floorplan.raster import inside_mask, plan_grid
 from ..geometry import Grid, heading_bins
 from ..semantics import RayClass
 from .cast import DEFAULT_DOOR_MIN_DIST, DEFAULT_MAX_RANGE, RayCaster
@@ -33,11 +33,6 @@ BANK_VERSION = 1
 def default_cache_dir() -> Path:
     """``$SEMTRACK_CACHE`` or ``~/.cache/semtrack``."""
     return Path(os.environ.get("SEMTRACK_CACHE", Path.home() / ".cache" / "semtrack"))
-
-
-def plan_grid(plan: Floorplan, resolution: float) -> Grid:
-    """The grid a plan's banks and volumes use: its bounds plus one cell, at ``resolution``."""
-    return Grid.covering(plan.bounds, resolution, margin=resolution)
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..floorplan.model import Floorplan
 from ..semantics import RayClass
-from .segments import Segments, plan_segments
+from ..floorplan.segments import Segments, plan_segments
 
 DEFAULT_MAX_RANGE = 15.0
 DEFAULT_DOOR_MIN_DIST = 0.6

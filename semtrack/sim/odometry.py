@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import SemtrackError
 from ..geometry import between, compose, interpolate_poses, wrap_angle
-from ..track.types import Odometry
+from ..types import Odometry
 
 
 @dataclass(frozen=True)

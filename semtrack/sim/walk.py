@@ -169,7 +169,7 @@ class WalkPlanner:
     """Free-space grid, cost map and per-room cells of a plan (reusable for many walks)."""
 
     def __init__(self, plan: Floorplan, conf: WalkConf | None = None):
-        from ..rays.bank import plan_grid
+        from ..floorplan.raster import plan_grid
 
         self.plan = plan
         self.conf = conf or WalkConf()

@@ -1,5 +1,5 @@
 """Sequential tracking: histogram and particle filters over the semantic volume, GTSAM smoothing."""
 
-from .types import Estimate, Odometry
+from ..types import Estimate, Odometry
 
 __all__ = ["Estimate", "Odometry"]

@@ -577,7 +577,7 @@ class HistogramFilter:
 
 
 def _delta_cov(odometry):
-    from .types import Odometry
+    from ..types import Odometry
 
     if isinstance(odometry, Odometry):
         return odometry.delta, odometry.cov

@@ -8,7 +8,7 @@ This is the API replay, the CLI and the evaluation use::
     loc = Localizer(plan)
     tracker = Tracker(plan, loc, {"method": "particle"}, seed=0, hooks=[print_estimate])
     for odo, obs in frames:                 # odo: Odometry | None, obs: Observation | None
-        est = tracker.step(odo, obs)        # semtrack.track.types.Estimate
+        est = tracker.step(odo, obs)        # semtrack.types.Estimate
     trajectory = tracker.smooth()           # (T, 3) GTSAM batch smoothing of the whole run
 
 ``step(odometry, observation)``
@@ -60,7 +60,7 @@ from ..geometry import angle_diff, wrap_angle
 from .histogram import HistogramConf, HistogramFilter
 from .particle import ParticleConf, ParticleFilter
 from .smoother import IncrementalSmoother, SmootherConf, smooth_batch
-from .types import Estimate, Odometry
+from ..types import Estimate, Odometry
 
 logger = logging.getLogger(__name__)
 

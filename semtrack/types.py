@@ -1,19 +1,22 @@
-"""What a ray predictor (learned networks or the simulated sensor) outputs for one image.
+"""The plain data that flows between semtrack's stages, below every package that uses it.
 
-Ray order: ray 0 is the image's left column, ray R-1 its right column. Left to right in the
-image is *decreasing* angle relative to the heading (angles are counter-clockwise). Columns are
-spaced by arctan, as the paper's pinhole cameras are: the offset of column i is
-``-arctan((i - (R-1)/2) / (R * F_W))`` with ``F_W = 1 / (2 tan(fov/2))``.
+* ``Observation``: what a ray predictor (learned networks or the simulated sensor) outputs for
+  one image. Ray order: ray 0 is the image's left column, ray R-1 its right column. Left to right
+  in the image is *decreasing* angle relative to the heading (angles are counter-clockwise).
+  Columns are spaced by arctan, as the paper's pinhole cameras are: the offset of column i is
+  ``-arctan((i - (R-1)/2) / (R * F_W))`` with ``F_W = 1 / (2 tan(fov/2))``.
+* ``Odometry``: relative SE(2) motion between two frames, into the tracker.
+* ``Estimate``: the tracker's output for one frame.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import ObservationError
-from ..semantics import NUM_SEMANTIC_CLASSES, ROOM_TYPES
+from .errors import ObservationError, TrackingError
+from .semantics import NUM_SEMANTIC_CLASSES, ROOM_TYPES
 
 DEFAULT_NUM_RAYS = 40
 DEFAULT_FOV_DEG = 80.0
@@ -96,3 +99,51 @@ def _check_distribution(p: np.ndarray, name: str, tol: float = 1e-3) -> None:
     if bad.size:
         where = f"row {int(bad[0])} " if p.shape[0] > 1 else ""
         raise ObservationError(f"{name}: {where}sums to {sums[bad[0]]:.4f}, not 1")
+
+
+
+@dataclass(frozen=True)
+class Odometry:
+    """Relative SE(2) motion between two frames, in the earlier frame's camera frame.
+
+    :param delta: (3,) = (dx forward metres, dy left metres, dyaw radians).
+    :param cov: (3, 3) covariance of delta, or None for the tracker's default noise model.
+    """
+
+    delta: np.ndarray
+    cov: np.ndarray | None = None
+
+    def __post_init__(self):
+        d = np.asarray(self.delta, dtype=np.float64)
+        object.__setattr__(self, "delta", d)
+        if d.shape != (3,):
+            raise TrackingError(f"odometry delta: expected shape (3,) = (dx, dy, dyaw), got {d.shape}")
+        if not np.all(np.isfinite(d)):
+            raise TrackingError(f"odometry delta: not finite ({d.tolist()})")
+        if self.cov is not None:
+            c = np.asarray(self.cov, dtype=np.float64)
+            object.__setattr__(self, "cov", c)
+            if c.shape != (3, 3) or not np.all(np.isfinite(c)):
+                raise TrackingError(f"odometry cov: expected a finite (3, 3) matrix, got shape {c.shape}")
+
+
+@dataclass
+class Estimate:
+    """The tracker's output for one frame.
+
+    :param pose: (3,) x, y metres, yaw radians (map frame).
+    :param cov: (3, 3) covariance of the pose (yaw in radians).
+    :param modes: (K, 4) other hypotheses: x, y, yaw, probability mass.
+    :param belief_xy: (H, W) belief over position (max over heading, normalised) on ``grid``,
+        or None (particle filter without a raster).
+    :param particles: (N, 3) particle poses, or None.
+    :param weights: (N,) normalised particle weights, or None.
+    """
+
+    frame: int
+    pose: np.ndarray
+    cov: np.ndarray
+    modes: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
+    belief_xy: np.ndarray | None = None
+    particles: np.ndarray | None = None
+    weights: np.ndarray | None = None

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..floorplan.model import Floorplan
+from .model import Floorplan
 from ..semantics import RayClass
 
 
