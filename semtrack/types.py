@@ -147,3 +147,27 @@ class Estimate:
     belief_xy: np.ndarray | None = None
     particles: np.ndarray | None = None
     weights: np.ndarray | None = None
+
+
+@dataclass
+class Frame:
+    """One step of a run, as a source yields it (a recording, a ROS 2 bag, a simulated walk).
+
+    :param index: position in the recording's accepted frames (0, 1, ...).
+    :param stamp_ns: log time of the frame, nanoseconds.
+    :param odometry: ``Odometry`` since the previous *accepted* frame; None for the first.
+    :param observation: ``Observation`` (rays) or None.
+    :param image: decoded image (H, W, 3) uint8, or None.
+    :param ground_truth: true (x, y, yaw) in the map frame, or None.
+    :param odom_pose: integrated pose in the odometry frame, or None.
+    :param sensor_stamp_ns: the producer's own stamp (ROS header stamp), or None.
+    """
+
+    index: int
+    stamp_ns: int
+    odometry: Odometry | None = None
+    observation: Observation | None = None
+    image: np.ndarray | None = None
+    ground_truth: np.ndarray | None = None
+    odom_pose: np.ndarray | None = None
+    sensor_stamp_ns: int | None = None

@@ -48,6 +48,7 @@ import numpy as np
 from ..atomic import AtomicOutput
 from ..errors import ReplayError
 from ..geometry import between, compose, inverse
+from ..types import Frame
 from . import foxglove as fx
 
 log = logging.getLogger(__name__)
@@ -702,30 +703,6 @@ def _opname(op: int) -> str:
 
 
 # =========================================================================== frames
-
-
-@dataclass
-class Frame:
-    """One replayable frame.
-
-    :param index: position in the recording's accepted frames (0, 1, ...).
-    :param stamp_ns: log time of the frame, nanoseconds.
-    :param odometry: ``Odometry`` since the previous *accepted* frame; None for the first.
-    :param observation: ``Observation`` (rays) or None.
-    :param image: decoded image (H, W, 3) uint8, or None.
-    :param ground_truth: true (x, y, yaw) in the map frame, or None.
-    :param odom_pose: integrated pose in the odometry frame, or None.
-    :param sensor_stamp_ns: the producer's own stamp (ROS header stamp), or None.
-    """
-
-    index: int
-    stamp_ns: int
-    odometry: Any = None
-    observation: Any = None
-    image: np.ndarray | None = None
-    ground_truth: np.ndarray | None = None
-    odom_pose: np.ndarray | None = None
-    sensor_stamp_ns: int | None = None
 
 
 @dataclass
