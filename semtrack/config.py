@@ -1,62 +1,358 @@
-"""Strict configuration: dataclass defaults beside each component, presets in ``configs/``,
-and one-off ``section.key=value`` overrides. Unknown keys raise ``ConfigError`` (a typo such as
-``filter.sigam_xy=0.1`` never passes silently)."""
+"""The one configuration surface: dataclass defaults beside each component, presets shipped in
+``semtrack/configs/`` (or any YAML file), and one-off ``section.key=value`` overrides.
+
+* ``SemtrackConf`` is the root schema: its sections are the components' own dataclasses
+  (``localizer: LocalizerConf``, ``tracker: TrackerConf``, ``sensor: SensorConf``, ``walk:
+  WalkConf``, ``drift: DriftConf``), imported lazily so this module stays a low layer.
+* ``load_config(name_or_file, overrides)`` returns a validated ``SemtrackConf``;
+  ``read_config`` the same settings as the (validated) nested mapping that was given, for code
+  that must know what was set explicitly.
+* ``coerce(cls, value, where)`` is the one way a component turns None / a dict of overrides / an
+  instance into its conf dataclass.
+
+Everything is strict: an unknown section or key, or a value of the wrong type, raises
+``ConfigError`` naming it (``tracker.particle.max_particles: expected an integer, got 'x'``); a
+typo such as ``tracker.histogram.temprature=0.5`` never passes silently.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import enum
+import importlib
+import typing
+from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import yaml
 
 from .errors import ConfigError
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+if TYPE_CHECKING:
+    from .localize.localizer import LocalizerConf
+    from .localize.sensor import SensorConf
+    from .sim.odometry import DriftConf
+    from .sim.walk import WalkConf
+    from .track.tracker import TrackerConf
+
+#: Package holding the shipped presets (``<name>.yaml``), found with ``importlib.resources``.
+PRESET_PACKAGE = "semtrack.configs"
 #: Version of the preset files' keys; bumped when a key is renamed or retired.
 PRESET_VERSION = 1
 
+T = TypeVar("T")
+
+# =========================================================================== errors
+
+def invalid(conf, key: str, detail: str) -> ConfigError:
+    """The ``ConfigError`` a conf dataclass raises from ``__post_init__`` for field ``key``:
+    ``LocalizerConf.w_depth: must be in [0, 1], got 1.5`` when built directly; ``coerce``
+    rewrites it to the key's full name (``localizer.w_depth: ...``)."""
+    name = conf.__name__ if isinstance(conf, type) else type(conf).__name__
+    exc = ConfigError(f"{name}.{key}: {detail}")
+    exc.key, exc.detail = key, detail  # type: ignore[attr-defined]
+    return exc
+
+
+# =========================================================================== coercion
+
+def coerce(cls: type[T], value, where: str | None = None) -> T:
+    """``value`` as a ``cls`` dataclass: None gives the defaults, an instance is returned as it
+    is, a mapping overrides the defaults (strictly: see ``from_dict``). ``where`` names the
+    section in messages (``tracker.particle``)."""
+    where = where or cls.__name__
+    if value is None:
+        return from_dict(cls, {}, where)
+    if isinstance(value, cls):
+        return value
+    if isinstance(value, dict):
+        return from_dict(cls, value, where)
+    raise ConfigError(f"{where}: expected a mapping of {cls.__name__} settings, got {value!r}")
+
+
+def from_dict(cls: type[T], data: dict | None, where: str = "") -> T:
+    """Build dataclass ``cls`` from its defaults updated by ``data``; unknown keys and values of
+    the wrong type raise ``ConfigError`` naming ``where.key``. Nested dataclass fields take
+    nested mappings; enum fields their values; tuple fields lists."""
+    data = dict(data or {})
+    where = where or cls.__name__
+    names = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(map(str, data)) - set(names))
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}")
+    hints = _hints(cls)
+    kwargs: dict[str, Any] = {}
+    for name, value in data.items():
+        f = names[name]
+        kwargs[name] = _check(value, hints.get(name), _default(f), f"{where}.{name}")
+    try:
+        return cls(**kwargs)
+    except ConfigError as exc:
+        key = getattr(exc, "key", None)
+        if key is not None:
+            raise ConfigError(f"{where}.{key}: {exc.detail}") from None  # type: ignore[attr-defined]
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def _default(f: dataclasses.Field):
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return dataclasses.MISSING
+
+
+def _hints(cls) -> dict:
+    try:
+        return typing.get_type_hints(cls)
+    except Exception:  # string annotations naming types imported for type checking only
+        return {}
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _check(value, hint, default, where: str):
+    """``value`` checked against the field's type (its annotation, else its default's type)."""
+    origin = typing.get_origin(hint)
+    args = typing.get_args(hint)
+    if hint is not None and type(None) in args:  # Optional[...]
+        if value is None:
+            return None
+        rest = [a for a in args if a is not type(None)]
+        hint = rest[0] if len(rest) == 1 else None
+        origin, args = typing.get_origin(hint), typing.get_args(hint)
+        if default is None:
+            default = dataclasses.MISSING
+    kind = hint if isinstance(hint, type) else origin if isinstance(origin, type) else None
+    if kind is None or kind is object:
+        kind = type(default) if default is not dataclasses.MISSING and default is not None else None
+    if kind is None:
+        return value
+    if dataclasses.is_dataclass(kind):
+        if isinstance(value, kind):
+            return value
+        if isinstance(value, dict):
+            return from_dict(kind, value, where)
+        raise ConfigError(f"{where}: expected a mapping of {kind.__name__} settings, got {value!r}")
+    if issubclass(kind, enum.Enum):
+        if isinstance(value, kind):
+            return value
+        values = [m.value for m in kind]
+        if value in values:
+            return kind(value)
+        raise ConfigError(f"{where}: expected one of {', '.join(map(str, values))}, got {value!r}")
+    if kind is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true/false, got {value!r}")
+        return value
+    if kind is int:
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if kind is float:
+        if not _is_number(value):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if kind is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        return value
+    if issubclass(kind, (tuple, list)):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where}: expected a list, got {value!r}")
+        item_types = [a for a in args if a is not Ellipsis]
+        if not item_types and isinstance(default, (tuple, list)) and default:
+            item_types = [type(default[0])]
+        if len(item_types) > 1 and len(value) != len(item_types):
+            raise ConfigError(f"{where}: expected a list of {len(item_types)} values, got {value!r}")
+        if item_types:
+            value = [_check(v, item_types[i if len(item_types) > 1 else 0], dataclasses.MISSING, f"{where}[{i}]")
+                     for i, v in enumerate(value)]
+        return tuple(value) if issubclass(kind, tuple) else list(value)
+    return value
+
+
+def to_dict(conf) -> dict:
+    """A conf dataclass as a plain, JSON-able nested dict (enums as their values, tuples as
+    lists)."""
+    return _plain(dataclasses.asdict(conf) if dataclasses.is_dataclass(conf) else conf)
+
+
+def _plain(v):
+    if isinstance(v, dict):
+        return {str(k): _plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if isinstance(v, enum.Enum):
+        return _plain(v.value)
+    if isinstance(v, Path):
+        return str(v)
+    if isinstance(v, (bool, int, float, str)) or v is None:
+        return v
+    if hasattr(v, "item"):  # numpy scalars
+        return v.item()
+    return str(v)
+
+
+# =========================================================================== root schema
+
+#: section name -> (module, class) of the component's conf dataclass.
+SECTIONS: dict[str, tuple[str, str]] = {
+    "localizer": ("semtrack.localize.localizer", "LocalizerConf"),
+    "tracker": ("semtrack.track.tracker", "TrackerConf"),
+    "sensor": ("semtrack.localize.sensor", "SensorConf"),
+    "walk": ("semtrack.sim.walk", "WalkConf"),
+    "drift": ("semtrack.sim.odometry", "DriftConf"),
+}
+
+
+def section_class(name: str) -> type:
+    """The conf dataclass of section ``name`` (imported on first use)."""
+    if name not in SECTIONS:
+        raise ConfigError(f"unknown config section {name!r}; known: {', '.join(SECTIONS)}")
+    module, cls = SECTIONS[name]
+    return getattr(importlib.import_module(module), cls)
+
+
+def _section_factory(name: str):
+    def make():
+        return section_class(name)()
+
+    make.__name__ = f"default_{name}"
+    return make
+
+
+@dataclass(frozen=True)
+class SemtrackConf:
+    """Every setting of semtrack, by section (see ``SECTIONS``).
+
+    :param localizer: the single-frame localizer and its ray bank (grid resolution, heading
+        step, ray range, door distance: the ``raybank`` and ``cast`` commands read these too).
+    :param tracker: the tracker (method, histogram, particle, smoother).
+    :param sensor: the simulated ray sensor (defaults: the ``noisy`` preset; ``exact: true`` is
+        the ``oracle`` preset).
+    :param walk: simulated walks (``record``, ``eval track``, ``demo``).
+    :param drift: simulated odometry drift.
+    """
+
+    localizer: LocalizerConf = field(default_factory=_section_factory("localizer"))
+    tracker: TrackerConf = field(default_factory=_section_factory("tracker"))
+    sensor: SensorConf = field(default_factory=_section_factory("sensor"))
+    walk: WalkConf = field(default_factory=_section_factory("walk"))
+    drift: DriftConf = field(default_factory=_section_factory("drift"))
+
+    def __post_init__(self):
+        for name in SECTIONS:
+            value = getattr(self, name)
+            cls = section_class(name)
+            if not isinstance(value, cls):
+                object.__setattr__(self, name, coerce(cls, value, name))
+
+    def to_dict(self) -> dict:
+        return to_dict(self)
+
+
+def resolve(config) -> SemtrackConf:
+    """``config`` (a ``SemtrackConf``, a nested mapping of overrides, or None) as a validated
+    ``SemtrackConf``; unknown sections raise."""
+    if isinstance(config, SemtrackConf):
+        return config
+    if config is None:
+        return SemtrackConf()
+    if not isinstance(config, dict):
+        raise ConfigError(f"config: expected a mapping of sections, got {config!r}")
+    unknown = sorted(set(map(str, config)) - set(SECTIONS))
+    if unknown:
+        raise ConfigError(f"unknown config section(s) {', '.join(unknown)}; known: {', '.join(SECTIONS)}")
+    return SemtrackConf(**{k: coerce(section_class(k), v, k) for k, v in config.items()})
+
+
+def default(key: str):
+    """The default value of ``section.key[.subkey]`` (``default("localizer.resolution")`` ->
+    0.1), from the dataclasses."""
+    section, *rest = key.split(".")
+    node: Any = section_class(section)()
+    for part in rest:
+        if not dataclasses.is_dataclass(node) or part not in {f.name for f in dataclasses.fields(node)}:
+            raise ConfigError(f"{key}: no such setting")
+        node = getattr(node, part)
+    return node.value if isinstance(node, enum.Enum) else node
+
+
+# =========================================================================== presets and files
 
 def preset_names() -> list[str]:
-    """Names of the presets in ``configs/`` (file stems)."""
-    return sorted(p.stem for p in CONFIG_DIR.glob("*.yaml")) if CONFIG_DIR.exists() else []
-
-
-def load_config(name_or_path: str | Path | None) -> dict:
-    """A preset name from ``configs/`` or a YAML file path; None gives {}."""
-    if name_or_path is None:
-        return {}
-    path = Path(name_or_path)
-    if not path.exists():
-        path = CONFIG_DIR / f"{name_or_path}.yaml"
-    if not path.exists():
-        raise ConfigError(f"no config file or preset {name_or_path!r}; presets: {', '.join(preset_names()) or 'none'}")
+    """Names of the presets shipped in ``semtrack/configs/`` (file stems)."""
     try:
-        data = yaml.safe_load(path.read_text()) or {}
+        root = resources.files(PRESET_PACKAGE)
+    except ModuleNotFoundError:
+        return []
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".yaml"))
+
+
+def preset_text(name: str) -> str:
+    """The YAML text of the shipped preset ``name``."""
+    if name not in preset_names():
+        raise ConfigError(f"no preset {name!r}; presets: {', '.join(preset_names()) or 'none'}")
+    return resources.files(PRESET_PACKAGE).joinpath(f"{name}.yaml").read_text(encoding="utf-8")
+
+
+def read_preset(name_or_file: str | Path | None) -> dict:
+    """The mapping of a YAML file or shipped preset (its ``version`` checked and removed), not yet
+    validated against the schema; None gives {}."""
+    if name_or_file is None:
+        return {}
+    path = Path(name_or_file)
+    if path.is_file():
+        where = str(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read ({exc.strerror})") from None
+    elif str(name_or_file) in preset_names():
+        where, text = f"preset {name_or_file}", preset_text(str(name_or_file))
+    else:
+        raise ConfigError(f"no config file or preset {str(name_or_file)!r}; presets: "
+                          f"{', '.join(preset_names()) or 'none'}")
+    try:
+        data = yaml.safe_load(text) or {}
     except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({exc})") from None
+        raise ConfigError(f"{where}: not valid YAML ({exc})") from None
     if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping at the top level")
+        raise ConfigError(f"{where}: expected a mapping at the top level")
     version = data.pop("version", PRESET_VERSION)
     if version != PRESET_VERSION:
-        raise ConfigError(f"{path}: preset version {version!r}; this semtrack reads version {PRESET_VERSION}")
+        raise ConfigError(f"{where}: preset version {version!r}; this semtrack reads version {PRESET_VERSION}")
     return data
 
 
-def apply_dotlist(conf: dict, overrides: list[str]) -> dict:
-    """Apply ``a.b=value`` overrides (values parsed as YAML) to a nested dict copy."""
+def apply_dotlist(conf: dict, overrides: list[str] | tuple[str, ...] | None) -> dict:
+    """Apply ``section.key=value`` overrides (values parsed as YAML) to a nested dict copy."""
     out = _deepcopy(conf)
     for item in overrides or []:
         if "=" not in item:
             raise ConfigError(f"override {item!r} is not of the form section.key=value")
         key, raw = item.split("=", 1)
-        node = out
         parts = key.strip().split(".")
+        if not all(parts):
+            raise ConfigError(f"override {item!r}: empty key")
+        node = out
         for p in parts[:-1]:
             node = node.setdefault(p, {})
             if not isinstance(node, dict):
                 raise ConfigError(f"override {item!r}: {p!r} is not a section")
-        node[parts[-1]] = yaml.safe_load(raw)
+        try:
+            node[parts[-1]] = yaml.safe_load(raw)
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"override {item!r}: value is not valid YAML ({exc})") from None
     return out
 
 
@@ -64,34 +360,15 @@ def _deepcopy(d):
     return {k: _deepcopy(v) if isinstance(v, dict) else v for k, v in d.items()}
 
 
-def from_dict(cls, data: dict | None, where: str = ""):
-    """Build dataclass ``cls`` from its defaults updated by ``data``; unknown keys raise.
-    Nested dataclass fields take nested dicts. The result is frozen if ``cls`` is."""
-    data = dict(data or {})
-    where = where or cls.__name__
-    names = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - set(names))
-    if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}")
-    kwargs: dict[str, Any] = {}
-    for name, value in data.items():
-        f = names[name]
-        default = f.default if f.default is not dataclasses.MISSING else (
-            f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
-        if dataclasses.is_dataclass(default) and isinstance(value, dict):
-            value = from_dict(type(default), value, f"{where}.{name}")
-        elif isinstance(default, bool) and not isinstance(value, bool):
-            raise ConfigError(f"{where}.{name}: expected true/false, got {value!r}")
-        elif isinstance(default, (int, float)) and not isinstance(default, bool):
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ConfigError(f"{where}.{name}: expected a number, got {value!r}")
-            value = type(default)(value) if isinstance(default, float) else value
-        kwargs[name] = value
-    try:
-        return cls(**kwargs)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(f"{where}: {exc}") from None
+def read_config(name_or_file: str | Path | None = None, overrides=()) -> dict:
+    """The settings given by a preset / YAML file and ``section.key=value`` overrides, as the
+    nested mapping given (only what was set), validated against the schema."""
+    data = apply_dotlist(read_preset(name_or_file), list(overrides or ()))
+    resolve(data)
+    return data
 
 
-def to_dict(conf) -> dict:
-    return dataclasses.asdict(conf)
+def load_config(name_or_file: str | Path | None = None, overrides=()) -> SemtrackConf:
+    """The validated ``SemtrackConf`` of a preset name or YAML file (None: the defaults) with
+    ``section.key=value`` overrides applied."""
+    return resolve(apply_dotlist(read_preset(name_or_file), list(overrides or ())))

@@ -3,7 +3,7 @@
 import pytest
 
 from builders import two_room_floorplan
-from semtrack.config import apply_dotlist, from_dict, load_config, preset_names
+from semtrack.config import apply_dotlist, from_dict, load_config, preset_names, read_config
 from semtrack.errors import ConfigError
 from semtrack.io.replay import make_tracker
 from semtrack.localize import LocalizerConf, SimulatedSensor
@@ -12,7 +12,7 @@ from semtrack.localize import LocalizerConf, SimulatedSensor
 @pytest.mark.parametrize("name", preset_names())
 def test_every_preset_builds_a_tracker_and_localises(name, tmp_path):
     plan = two_room_floorplan()
-    tracker = make_tracker(plan, conf=load_config(name), cache_dir=tmp_path)
+    tracker = make_tracker(plan, conf=read_config(name), cache_dir=tmp_path)
     obs = SimulatedSensor(plan, "oracle", seed=0).observe((3.0, 2.0, 0.4))
     est = tracker.step(None, obs)
     assert est.pose.shape == (3,)
@@ -23,7 +23,7 @@ def test_presets_exist():
 
 
 def test_paper_preset_refines_heading_only():
-    conf = from_dict(LocalizerConf, load_config("paper")["localizer"])
+    conf = load_config("paper").localizer
     assert conf.fusion == "linear" and conf.refine_xy_steps_m == (0.0,)
 
 

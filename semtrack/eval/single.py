@@ -265,12 +265,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _localizer_conf(args):
-    from ..config import apply_dotlist, from_dict, load_config
-    from ..localize.localizer import LocalizerConf
+    from ..config import load_config
 
-    data = load_config(args.config).get("localizer", {}) if args.config else {}
-    data = apply_dotlist({"localizer": data}, [f"localizer.{o}" for o in args.overrides])["localizer"]
-    return from_dict(LocalizerConf, data, "localizer")
+    return load_config(args.config, [f"localizer.{o}" for o in args.overrides]).localizer
 
 
 def _plans(args):
