@@ -38,7 +38,7 @@ def main() -> int:
 
     from semtrack.floorplan.generator import generate_house
     from semtrack.io.mcap_files import read_recording
-    from semtrack.io.replay import record, replay
+    from semtrack.runs import record, replay
 
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(args.recording) if args.recording else Path(tmp) / "walk.mcap"
@@ -61,7 +61,7 @@ def main() -> int:
                 e2e_fps.append(m["frames"] / total)
                 out_bytes = out.stat().st_size
         # the tracker alone on the same frames (no output): what the MCAP writing costs
-        from semtrack.io.replay import make_tracker
+        from semtrack.runs import make_tracker
 
         track_s = []
         for _ in range(args.repeats):

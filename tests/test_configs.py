@@ -5,7 +5,7 @@ import pytest
 from builders import two_room_floorplan
 from semtrack.config import apply_dotlist, from_dict, load_config, preset_names, read_config
 from semtrack.errors import ConfigError
-from semtrack.io.replay import make_tracker
+from semtrack.runs import make_tracker
 from semtrack.localize import LocalizerConf, SimulatedSensor
 
 

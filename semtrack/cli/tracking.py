@@ -77,7 +77,7 @@ def register(sub) -> None:
 
 def _record(args) -> int:
     from ..floorplan.io import load_floorplan
-    from ..io.replay import record
+    from ..runs import record
 
     out = Path(args.output)
     check_output(out, args.force, [args.plan])
@@ -90,7 +90,7 @@ def _record(args) -> int:
 def _replay(args) -> int:
     from ..config import read_config
     from ..floorplan.io import load_floorplan
-    from ..io.replay import replay
+    from ..runs import replay
 
     out = Path(args.output)
     check_output(out, args.force, [args.input, args.plan, args.json])
@@ -99,12 +99,15 @@ def _replay(args) -> int:
 
         raise ReplayError("--json would overwrite the input file")
     conf = read_config(args.config, args.set)
+    # the flags are sugar for the ``input`` and ``output`` sections
+    inp = {"odometry_topic": args.odom_topic, "reference_topic": args.reference_topic,
+           "image_topic": args.image_topic, "frame_interval_s": args.frame_interval}
+    conf["input"] = {**inp, **(conf.get("input") or {})}
+    conf["output"] = {"belief_every": args.belief_every, "max_particles": args.max_particles,
+                      **(conf.get("output") or {})}
     plan = load_floorplan(args.plan) if args.plan else None
-    topics = {"odometry": args.odom_topic} if args.odom_topic else None
     metrics = replay(args.input, out, plan=plan, method=args.method, conf=conf, seed=args.seed,
-                     progress=not args.no_progress, topics=topics, reference_topic=args.reference_topic,
-                     image_topic=args.image_topic, belief_every=args.belief_every,
-                     max_particles=args.max_particles, tum_prefix=args.tum, frame_interval_s=args.frame_interval)
+                     progress=not args.no_progress, tum_prefix=args.tum)
     text = json.dumps(metrics, indent=1, sort_keys=True)
     if args.json:
         from ..atomic import write_atomic

@@ -35,12 +35,18 @@ import argparse
 import json
 import logging
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import SemtrackError
 from .metrics import reconverge_frames, summarize, walk_metrics, position_errors
+
+if TYPE_CHECKING:
+    from ..floorplan.model import Floorplan
 
 logger = logging.getLogger(__name__)
 
@@ -153,30 +159,38 @@ def make_walk(plan, num_frames: int, seed: int, kidnap: bool = False, walk_conf=
     return gt, motion, k, w
 
 
-def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans=None, sensor: str = "noisy", seed: int = 0,
-                      kidnap: bool = False, symmetric: bool | str = False, methods=METHODS, tracker_conf: dict | None = None,
-                      localizer_conf: dict | None = None, drift_conf=None, walk_conf=None, cache_dir=None,
-                      progress: bool = True, keep_runs: int = 0) -> tuple[dict, list[WalkRun]]:
+def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequence[Floorplan] | None = None,
+                      sensor: str = "noisy", seed: int = 0, *, kidnap: bool = False, symmetric: bool | str = False,
+                      methods: Sequence[str] = METHODS, conf: Mapping[str, Mapping[str, object]] | None = None,
+                      cache_dir: str | Path | None = None, progress: bool = True,
+                      keep_runs: int = 0) -> tuple[dict[str, dict[str, float]], list[WalkRun]]:
     """Run the evaluation; returns ({method: summary}, the first ``keep_runs`` WalkRuns).
+
+    Each walk's frames (ground truth, drifting odometry, the simulated sensor's observations)
+    run through ``semtrack.pipeline.run`` once per tracker method, sharing the frames'
+    log-likelihood volumes.
 
     :param plans: Floorplans to walk in turn (default: ``generate_house(seed * 1000 + w,
         symmetric=...)``).
     :param symmetric: False; ``"mirror"`` (or True): mirror-symmetric generated homes;
         ``"rotational"``: point-symmetric twins (``twin_house``). Either way the trackers also
         run with a depth-only likelihood.
-    :param tracker_conf: overrides applied to every tracker (``TrackerConf`` dict); the method is
-        set per run.
-    :param localizer_conf: overrides of the localizer (fused likelihood).
+    :param conf: configuration sections: ``tracker`` (overrides applied to every tracker; the
+        method is set per run), ``localizer`` (the fused likelihood), ``drift``, ``walk``.
     """
     from tqdm import tqdm
 
     from ..floorplan.generator import generate_house
     from ..localize.localizer import Localizer
     from ..localize.sensor import SimulatedSensor
+    from ..pipeline import RunContext, observation_of, run
     from ..sim.odometry import DriftModel
     from ..track.tracker import Tracker
-    from ..types import Odometry
+    from ..types import Frame, Odometry
 
+    conf = dict(conf or {})
+    tracker_conf, localizer_conf = conf.get("tracker"), conf.get("localizer")
+    drift_conf, walk_conf = conf.get("drift"), conf.get("walk")
     methods = tuple(methods)
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
@@ -206,7 +220,10 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans=None, se
         drift = DriftModel(drift_conf, seed=wseed)
         odo = [None] + [Odometry(drift.corrupt(m, 0.5), drift.step_cov(m, 0.5)) for m in motion]
         sen = SimulatedSensor(plan, sensor, seed=wseed)
-        obs = [sen.observe(p) for p in gt]
+        frames = [Frame(t, int(t * 500_000_000), odo[t], ground_truth=gt[t]) for t in range(num_frames)]
+        for f in frames:
+            f.observation = observation_of(f, sen)
+        obs = [f.observation for f in frames]
         run_est: dict[str, np.ndarray] = {}
         beliefs = None
         grid = None
@@ -226,8 +243,7 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans=None, se
                 if method not in methods and not (method == "particle" and "particle+smoothing" in methods):
                     continue
                 tr = Tracker(plan, loc, {**tconf, "method": method}, seed=wseed)
-                for t in range(num_frames):
-                    tr.step(odo[t], obs[t], log_volume=vols[t])
+                run(frames, tr, RunContext(plan, name=f"walk {w}", total=num_frames), volumes=vols)
                 name = method + suffix
                 if method in methods:
                     run_est[name] = tr.trajectory()
@@ -363,9 +379,9 @@ def run(args) -> int:
 
         plans = [load_floorplan(p) for p in args.plans]
     t0 = time.perf_counter()
-    table, runs = evaluate_tracking(args.walks, args.frames, plans, args.sensor, args.seed, args.kidnap,
-                                    args.symmetric or False, args.methods, conf.get("tracker"), conf.get("localizer"),
-                                    conf.get("drift"), conf.get("walk"), args.cache_dir, not args.no_progress,
+    table, runs = evaluate_tracking(args.walks, args.frames, plans, args.sensor, args.seed, kidnap=args.kidnap,
+                                    symmetric=args.symmetric or False, methods=args.methods, conf=conf,
+                                    cache_dir=args.cache_dir, progress=not args.no_progress,
                                     keep_runs=1 if args.plot else 0)
     print(f"semtrack eval track: {args.walks} walks x {args.frames} frames, sensor {args.sensor}, seed {args.seed}"
           f"{', kidnap' if args.kidnap else ''}{f', {args.symmetric}-symmetric homes' if args.symmetric else ''}"

@@ -1,4 +1,4 @@
-"""record -> replay through the tracker: every frame back, same metrics as the tracker run directly,
+"""semtrack.runs: record -> replay through the pipeline: every frame back, same metrics as the tracker run directly,
 deterministic output, damaged inputs, the ROS 2 nav2 run end to end, the CLI."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import pytest
 from builders import DATA
 from semtrack.errors import ReplayError
 from semtrack.io.mcap_files import JsonMcapWriter, read_recording
-from semtrack.io.replay import make_tracker, record, replay, sequential_metrics, simulate
+from semtrack.runs import make_tracker, record, replay
 
 NAV2_DIR = DATA / "nav2_turtlebot_depot"
 SEED = 3
@@ -25,6 +25,19 @@ def plan():
     from semtrack.floorplan.generator import generate_house
 
     return generate_house(SEED)
+
+
+def simulate(plan, seed, frames):
+    """The frames ``record`` writes, observations included (simulated walk + noisy sensor)."""
+    from semtrack.localize.sensor import SimulatedSensor
+    from semtrack.pipeline import observation_of
+    from semtrack.sim.source import walk_frames
+
+    out = walk_frames(plan, seed, frames)
+    sensor = SimulatedSensor(plan, "noisy", seed)
+    for f in out:
+        f.observation = observation_of(f, sensor)
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -53,11 +66,14 @@ def test_replay_equals_direct_tracking(tmp_path, plan, walk_file, method):
     assert m["frames"] == FRAMES and m["skipped"] == {} and m["frames_skipped"] == 0
     assert m["method"] == method
     # the tracker run directly on the same simulated walk
-    stamps, poses, odometry, observations = simulate(plan, SEED, FRAMES)
+    from semtrack.eval.metrics import walk_metrics
+    from semtrack.runs import _jsonable
+
+    frames = simulate(plan, SEED, FRAMES)
     tracker = make_tracker(plan, method, None, 0)
-    for k in range(FRAMES):
-        tracker.step(odometry[k] if k else None, observations[k])
-    direct = sequential_metrics(tracker.trajectory(), poses)
+    for f in frames:
+        tracker.step(f.odometry, f.observation)
+    direct = _jsonable(walk_metrics(tracker.trajectory(), np.array([f.ground_truth for f in frames])))
     assert m["sequential"] == json.loads(json.dumps(direct))
     assert _valid_mcap(out) > 3 * FRAMES
 
@@ -87,7 +103,7 @@ def test_output_topics_schemas_and_determinism(tmp_path, walk_file):
                 seen.add(ch.topic)
         assert [x.name for x in r.iter_attachments()] == ["floorplan.json"]
     h = tmp_path / "h.mcap"
-    replay(walk_file, h, method="histogram", seed=0, progress=False, belief_every=10)
+    replay(walk_file, h, method="histogram", conf={"output": {"belief_every": 10}}, seed=0, progress=False)
     with open(h, "rb") as f:
         r = make_reader(f)
         grids = [json.loads(m.data) for _, _, m in r.iter_messages(topics=["/belief"])]
@@ -195,7 +211,8 @@ def test_nav2_rosmap_odometry_replay_end_to_end(tmp_path):
 
     plan = import_rosmap(NAV2_DIR / "depot.yaml")
     out = tmp_path / "nav2.replay.mcap"
-    m = replay(NAV2_DIR / "nav2_turtlebot.mcap", out, plan=plan, progress=False, frame_interval_s=0.5)
+    m = replay(NAV2_DIR / "nav2_turtlebot.mcap", out, plan=plan, conf={"input": {"frame_interval_s": 0.5}},
+               progress=False)
     assert m["kind"] == "ros2" and m["method"] == "particle"
     assert m["odometry"]["messages"] == 2639
     assert abs(m["odometry"]["distance_m"] - 34.3) < 0.1 and abs(m["odometry"]["duration_s"] - 97.4) < 0.1
@@ -226,13 +243,12 @@ def test_observation_with_wrong_ray_count_is_dropped_not_fatal(tmp_path, plan):
     from semtrack.io.mcap_files import RecordingWriter
     from semtrack.types import Observation
 
-    stamps, poses, odometry, observations = simulate(plan, SEED, 20)
     src = tmp_path / "odd.mcap"
     with RecordingWriter(src, plan) as w:
-        for k in range(20):
-            obs = observations[k]
+        for k, f in enumerate(simulate(plan, SEED, 20)):
+            obs = f.observation
             if k == 7:
                 obs = Observation(obs.depth[:30], obs.sem_probs[:30], obs.room_probs)
-            w.write_frame(int(stamps[k]), odometry=odometry[k], observation=obs, ground_truth=poses[k])
+            w.write_frame(f.stamp_ns, odometry=f.odometry, observation=obs, ground_truth=f.ground_truth)
     m = replay(src, tmp_path / "out.mcap", method="particle", progress=False)
     assert m["frames"] == 20 and m["observations_dropped"] == {"observation_30_rays_not_40": 1}

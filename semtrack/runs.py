@@ -1,0 +1,322 @@
+"""The runs the commands start, each wiring a source, a predictor, a tracker and sinks through
+``semtrack.pipeline``:
+
+* ``record``: a simulated walk (``sim.source.walk_frames``) and the simulated ray sensor's
+  observations (``pipeline.observation_of``), written as a recording (``RecordingWriter``);
+* ``replay``: a semtrack recording or a ROS 2 bag, read tolerantly (``read_input``), tracked
+  (``pipeline.run``), written as a Foxglove-ready MCAP (``io.sinks.McapSink``) and optionally
+  TUM files (``io.sinks.TumSink``), with metrics against the ground truth or the reference track.
+
+A replay is a pure function of (recording, configuration, seed): the same input and seed give the
+same output bytes; the output holds no wall-clock time, and its metadata records what produced it
+(``semtrack.provenance``). The input is never overwritten; outputs are written atomically.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .config import from_dict
+from .errors import ConfigError, ReplayError, TrackingError
+from .geometry import angle_diff, between, compose, interpolate_poses
+from .io.mcap_files import Recording, RecordingWriter, read_recording, scan_mcap
+from .io.sinks import McapSink, OutputConf, Track, TumSink
+from .pipeline import ProgressSink, RunContext, Sink, observation_of, run
+from .provenance import provenance, provenance_metadata
+
+if TYPE_CHECKING:
+    from .floorplan.model import Floorplan
+    from .track.tracker import Tracker
+
+#: Configuration sections a run reads (``tracker``, ``localizer``: the tracker; ``drift``,
+#: ``walk``: ``record``; ``input``: how recordings are read; ``output``: what replay writes).
+CONFIG_SECTIONS = ("tracker", "localizer", "drift", "walk", "input", "output")
+
+Config = Mapping[str, Mapping[str, object]]
+
+
+@dataclass(frozen=True)
+class InputConf:
+    """How ``replay`` reads its input.
+
+    :param odometry_topic: odometry topic (default: ``/odom``).
+    :param reference_topic: ROS 2: reference pose topic the track starts from and is compared with.
+    :param image_topic: ROS 2: ``sensor_msgs/msg/CompressedImage`` topic, if any.
+    :param frame_interval_s: ROS 2 odometry-only inputs: one frame per this many seconds (the
+        odometry in between composed); 0 = a frame per odometry message.
+    """
+
+    odometry_topic: str | None = None
+    reference_topic: str | None = "/amcl_pose"
+    image_topic: str | None = None
+    frame_interval_s: float = 0.0
+
+
+def _sections(conf: Config | None) -> dict[str, dict[str, object]]:
+    conf = dict(conf or {})
+    unknown = sorted(set(conf) - set(CONFIG_SECTIONS))
+    if unknown:
+        raise ConfigError(f"unknown config section(s) {', '.join(unknown)}; known: {', '.join(CONFIG_SECTIONS)}")
+    return {k: dict(v or {}) for k, v in conf.items()}
+
+
+# =========================================================================== record
+
+def record(out_path: str | Path, plan: Floorplan | None = None, seed: int = 0, num_frames: int = 200,
+           sensor: str = "noisy", fps: float | None = None, conf: Config | None = None,
+           frames_per_chunk: int = 10) -> dict[str, object]:
+    """Simulate a walk and write it as a recording. Returns {frames, bytes, plan, path}."""
+    from .localize.sensor import SimulatedSensor
+    from .sim.source import walk_frames
+
+    sections = _sections(conf)
+    if plan is None:
+        from .floorplan.generator import generate_house
+
+        plan = generate_house(seed)
+    frames = walk_frames(plan, seed, num_frames, sections.get("walk"), sections.get("drift"), fps)
+    predictor = SimulatedSensor(plan, sensor, seed)
+    meta: dict[str, object] = {"frames": len(frames), "seed": seed, "sensor": sensor, "plan": plan.name,
+                               "generator": "semtrack record"}
+    meta.update(provenance_metadata(provenance(sections, seed=seed, plan=plan, command="record")))
+    with RecordingWriter(out_path, plan, frames_per_chunk=frames_per_chunk, metadata=meta) as w:
+        for f in frames:
+            w.write_frame(f.stamp_ns, odometry=f.odometry, observation=observation_of(f, predictor),
+                          ground_truth=f.ground_truth)
+    return {"frames": len(frames), "bytes": Path(out_path).stat().st_size, "plan": plan.name, "path": str(out_path)}
+
+
+# =========================================================================== tracker glue
+
+def make_tracker(plan: Floorplan, method: str | None = None, conf: Config | None = None, seed: int = 0,
+                 cache_dir: str | Path | None = None) -> Tracker:
+    """The Tracker of the configuration ``conf`` (sections ``tracker``, ``localizer``), with
+    ``method`` overriding ``tracker.method``."""
+    from .localize.localizer import Localizer
+    from .track.tracker import Tracker
+
+    sections = _sections(conf)
+    tconf = dict(sections.get("tracker") or {})
+    if method:
+        tconf["method"] = method
+    localizer = Localizer(plan, sections.get("localizer") or None, cache_dir=cache_dir)
+    return Tracker(plan, localizer, tconf, seed=seed)
+
+
+def start_at(tracker: Tracker, pose: np.ndarray, sigma_xy: float = 0.2, sigma_yaw: float = 0.1) -> None:
+    """Start ``tracker`` at a known pose with a Gaussian spread (odometry-only replays, where no
+    observation ever initialises the filters)."""
+    cov = np.diag([sigma_xy ** 2, sigma_xy ** 2, sigma_yaw ** 2])
+    try:
+        tracker.start_at(np.asarray(pose, dtype=np.float64), cov)
+    except TrackingError as exc:
+        raise ReplayError(f"cannot start the replay at the recording's first pose: {exc}") from None
+
+
+# =========================================================================== replay
+
+def read_input(in_path: str | Path, plan: Floorplan | None = None, conf: InputConf = InputConf()) -> Recording:
+    """Read a semtrack recording or a ROS 2 bag (told apart by their schemas)."""
+    from .io.ros2 import is_ros2, read_ros2
+
+    scan = scan_mcap(in_path)
+    if is_ros2(scan):
+        return read_ros2(in_path, odom_topic=conf.odometry_topic or "/odom", reference_topic=conf.reference_topic,
+                         image_topic=conf.image_topic, plan=plan, scan=scan, frame_interval_s=conf.frame_interval_s)
+    topics = {"odometry": conf.odometry_topic} if conf.odometry_topic else None
+    return read_recording(in_path, topics=topics, plan=plan, scan=scan)
+
+
+def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = None, method: str | None = None,
+           conf: Config | None = None, seed: int = 0, progress: bool = True, *,
+           recording: Recording | None = None, tum_prefix: str | Path | None = None) -> dict[str, object]:
+    """Replay a recording through the tracker and write the output MCAP; returns the metrics dict.
+
+    :param plan: Floorplan replacing the recording's attachment (required for ROS 2 bags).
+    :param method: ``histogram``, ``particle`` or ``hybrid`` (default: the config's; ``particle``
+        for ROS 2 odometry-only inputs).
+    :param conf: configuration sections (``CONFIG_SECTIONS``): ``tracker``, ``localizer``,
+        ``input`` (``InputConf``), ``output`` (``io.sinks.OutputConf``).
+    :param recording: an already read input (benchmarks), instead of reading ``in_path``.
+    :param tum_prefix: also write TUM trajectories ``<prefix>estimate.tum`` (and
+        ``groundtruth.tum`` / ``reference.tum`` when present) for evo and other tools.
+    :returns: ``frames`` (replayed), ``skipped`` (by reason), ``frames_skipped``, ``damage`` (what the
+        reader lost), ``sequential`` (metrics vs ground truth, when present), ``reference`` (ROS 2:
+        distances to the reference track), ``seconds`` and ``fps`` (replay alone), ``provenance``.
+    :raises ReplayError: unreadable input, no plan, no frames, output path == input path.
+    """
+    in_path, out_path = Path(in_path), Path(out_path)
+    if out_path.exists() and in_path.exists() and out_path.resolve() == in_path.resolve():
+        raise ReplayError(f"output {out_path} is the input file; refusing to overwrite it")
+    sections = _sections(conf)
+    in_conf = from_dict(InputConf, sections.pop("input", None), "input")
+    out_conf = from_dict(OutputConf, sections.pop("output", None), "output")
+    rec = recording if recording is not None else read_input(in_path, plan, in_conf)
+    plan = _check_replayable(rec, in_path, in_conf)
+    ros = rec.kind == "ros2"
+    if ros and method is None and not (sections.get("tracker") or {}).get("method"):
+        method = "particle"  # odometry only: no volume to update a histogram with; particles are cheap
+    tracker = make_tracker(plan, method, sections, seed)
+    start_pose = None
+    if ros:
+        start_pose = _ros_start_pose(rec)
+        if start_pose is None:
+            raise ReplayError(f"{in_path}: odometry-only replay needs a start pose: no {in_conf.reference_topic!r} "
+                              "pose and no map -> odom transform in the file")
+        start_at(tracker, start_pose)
+    reference = Track(np.asarray(rec.reference["stamps_ns"]), np.asarray(rec.reference["poses"])) \
+        if ros and rec.reference is not None else None
+
+    method_name = str(getattr(tracker.conf.method, "value", tracker.conf.method))
+    prov = provenance(sections, seed=seed, plan=plan, command="replay")
+    prov["config"] = {**prov["config"], "input": vars(in_conf), "output": vars(out_conf)}  # type: ignore[dict-item]
+    input_hash = hashlib.sha256(in_path.read_bytes()).hexdigest() if in_path.exists() else ""
+    record_meta = {"input_sha256": input_hash, "method": str(method or "config"), "seed": str(seed),
+                   "frames": str(len(rec.frames))}
+    sinks: list[Sink] = [McapSink(out_path, out_conf, child_frame="base_link" if ros else "camera",
+                                  records={"semtrack.replay": record_meta}, reference=reference)]
+    if tum_prefix is not None:
+        sinks.append(TumSink(tum_prefix, reference))
+    sinks.append(ProgressSink("replay", enabled=progress))
+    context = RunContext(plan, name=str(in_path), total=len(rec.frames), metadata=provenance_metadata(prov))
+    result = run(rec.frames, tracker, context, sinks=sinks)
+
+    metrics: dict[str, object] = {
+        "frames": result.frames,
+        "skipped": dict(rec.report.get("skipped", {})),
+        "frames_skipped": int(rec.report.get("frames_skipped", 0)),
+        "damage": _damage(rec.report),
+        "input": str(in_path), "output": str(out_path), "kind": rec.kind,
+        "method": method_name, "seed": seed,
+        "seconds": round(result.seconds, 3), "fps": result.fps,
+        "warnings": list(rec.report.get("warnings", []))[:50],
+    }
+    if result.observations_dropped:
+        metrics["observations_dropped"] = result.observations_dropped
+    for key in ("frames_expected", "frames_lost", "odometry_bridged", "odometry_gap_unbridged", "out_of_order_messages",
+                "undecodable_messages"):
+        if rec.report.get(key):
+            metrics[key] = rec.report[key]
+    if not ros and result.ground_truth is not None:
+        from .eval.metrics import walk_metrics
+
+        metrics["sequential"] = _jsonable(walk_metrics(result.estimates, result.ground_truth))
+    if "tum" in result.summary:
+        metrics["tum"] = result.summary["tum"]
+    if ros:
+        metrics["odometry"] = rec.report.get("odometry")
+        metrics["start_pose"] = [round(float(v), 4) for v in start_pose]
+        if rec.reference is not None and len(rec.reference["poses"]):
+            metrics["reference"] = reference_distances(rec, result.estimates, start_pose)
+    metrics["provenance"] = prov
+    return metrics
+
+
+def _check_replayable(rec: Recording, in_path: Path, in_conf: InputConf) -> Floorplan:
+    """The recording's plan, or a ReplayError saying why the recording cannot be replayed."""
+    if rec.plan is None:
+        why = rec.report.get("floorplan_error")
+        raise ReplayError(f"{in_path}: no floorplan: " + (f"its floorplan.json attachment is unusable ({why}); "
+                          if why else "the recording has no floorplan.json attachment; ") + "pass --plan")
+    if not rec.frames:
+        raise ReplayError(f"{in_path}: no replayable frames (skipped: {rec.report.get('skipped') or 'none'}; "
+                          f"damage: {_damage(rec.report)})")
+    if rec.kind != "ros2" and not any(f.observation is not None for f in rec.frames):
+        raise ReplayError(f"{in_path}: no observations: topic '/rays' (semtrack.RayObservation) is missing or "
+                          "empty, and semtrack has no image-based ray predictor yet")
+    return rec.plan
+
+
+def _damage(report: Mapping[str, object]) -> dict[str, object]:
+    s = report.get("scan", {})
+    assert isinstance(s, Mapping)
+    out: dict[str, object] = {k: s[k] for k in ("truncated", "chunks_damaged", "bytes_unreadable", "messages_lost",
+                                                "messages_lost_estimate", "complete") if k in s}
+    out["damaged_records"] = [{k: d[k] for k in ("offset", "bytes", "reason")} for d in s.get("damaged", [])][:20]
+    return out
+
+
+# =========================================================================== ROS 2 reference track
+
+def _ros_start_pose(rec: Recording) -> np.ndarray | None:
+    """Map pose of the first frame: first reference pose moved along the odometry to the first
+    frame (reference = ``/amcl_pose``), else the first map -> odom transform composed with the first
+    odometry pose."""
+    ref = rec.reference
+    f0 = rec.frames[0]
+    if ref is None:
+        return None
+    odom_t, ref_t = _track_times(rec)
+    odom_p = np.array([f.odom_pose for f in rec.frames])
+    if len(ref["poses"]):
+        rt = int(ref_t[0])
+        # the reference pose at its own time, carried by the odometry from then to frame 0
+        odo_at_ref = interpolate_poses(odom_t, odom_p, rt)[0]
+        return compose(ref["poses"][0], between(odo_at_ref, f0.odom_pose))
+    if ref.get("map_to_odom") is not None:
+        return compose(ref["map_to_odom"], f0.odom_pose)
+    return None
+
+
+def _track_times(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
+    """(frame times, reference times): the producers' header stamps when every frame and reference
+    pose has one (they share the robot's clock), else MCAP log times."""
+    ref = rec.reference
+    assert ref is not None
+    hdr = [f.sensor_stamp_ns for f in rec.frames]
+    if all(h is not None for h in hdr) and len(ref.get("header_ns", [])) == len(ref["poses"]):
+        return np.array(hdr, dtype=np.int64), np.asarray(ref["header_ns"], dtype=np.int64)
+    return np.array([f.stamp_ns for f in rec.frames], dtype=np.int64), np.asarray(ref["stamps_ns"], dtype=np.int64)
+
+
+def reference_distances(rec: Recording, estimates: np.ndarray, start_pose: np.ndarray | None = None
+                        ) -> dict[str, object]:
+    """Distances between the tracker's track and the reference track at the reference's times
+    (the track interpolated in log time; reference poses outside the replayed span are left out),
+    and the same for plain odometry carried from the start pose (dead reckoning)."""
+    from .io.ros2 import interp_track
+
+    clock = "header" if all(f.sensor_stamp_ns is not None for f in rec.frames) else "log"
+    ref = rec.reference
+    assert ref is not None
+    stamps, ref_t = _track_times(rec)
+    ok, est = interp_track(stamps, estimates, ref_t)
+    d = np.hypot(*(est[ok, :2] - ref["poses"][ok, :2]).T)
+    yaw = np.abs(angle_diff(est[ok, 2], ref["poses"][ok, 2]))
+    odom = np.array([f.odom_pose for f in rec.frames])
+    dead = compose(estimates[0] if start_pose is None else np.asarray(start_pose), between(odom[0], odom))
+    _, dr = interp_track(stamps, dead, ref_t)
+    dd = np.hypot(*(dr[ok, :2] - ref["poses"][ok, :2]).T)
+
+    def r(v: float) -> float:
+        return round(float(v), 4)
+
+    out: dict[str, object] = {"topic": ref["topic"], "note": "reference estimate (e.g. AMCL), not ground truth",
+                              "clock": clock, "compared": int(ok.sum()), "reference_poses": int(len(ref["poses"]))}
+    if ok.any():
+        out.update(mean_distance_m=r(d.mean()), median_distance_m=r(np.median(d)), max_distance_m=r(d.max()),
+                   final_distance_m=r(d[-1]), mean_yaw_diff_deg=r(np.degrees(yaw.mean())),
+                   dead_reckoning_mean_distance_m=r(dd.mean()), dead_reckoning_final_distance_m=r(dd[-1]))
+    return out
+
+
+def _jsonable(v: object) -> object:
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        f = float(v)
+        return f if math.isfinite(f) else None
+    return v
