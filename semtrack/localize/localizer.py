@@ -17,11 +17,13 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from ..config import from_dict
-from ..errors import ConfigError, ObservationError
+from ..config import coerce, invalid
+from ..errors import ObservationError
 from ..floorplan.model import Floorplan
 from ..floorplan.raster import room_type_masks
 from ..geometry import Grid, heading_bins
+from ..rays.bank import DEFAULT_HEADING_STEP_DEG, DEFAULT_RESOLUTION
+from ..rays.cast import DEFAULT_DOOR_MIN_DIST, DEFAULT_MAX_RANGE
 from .extract import default_stages, refine_candidates, topk_candidates
 from ..types import DEFAULT_NUM_RAYS, Observation
 from .volume import (CoarseRays, CoarseSampler, Fusion, SemanticScore, VolumeBuilder, VolumeParams,
@@ -88,10 +90,10 @@ class LocalizerConf:
     :param fine_heading_step_deg: heading step of the ``score_poses`` bank (1 degree).
     """
 
-    resolution: float = 0.1
-    heading_step_deg: float = 10.0
-    max_range: float = 15.0
-    door_min_dist: float = 0.6
+    resolution: float = DEFAULT_RESOLUTION
+    heading_step_deg: float = DEFAULT_HEADING_STEP_DEG
+    max_range: float = DEFAULT_MAX_RANGE
+    door_min_dist: float = DEFAULT_DOOR_MIN_DIST
     num_rays: int = DEFAULT_NUM_RAYS
     num_coarse_rays: int = 9
     coarse_step_deg: float = 10.0
@@ -117,19 +119,20 @@ class LocalizerConf:
     fine_heading_step_deg: float = 1.0
 
     def __post_init__(self):
-        try:
-            SemanticScore(self.semantic_score)
-            Fusion(self.fusion)
-        except ValueError as exc:
-            raise ConfigError(f"LocalizerConf: {exc}") from None
+        for name, kind in (("semantic_score", SemanticScore), ("fusion", Fusion)):
+            try:
+                kind(getattr(self, name))
+            except ValueError:
+                raise invalid(self, name, f"expected one of {', '.join(m.value for m in kind)}, "
+                                          f"got {getattr(self, name)!r}") from None
         for name in ("resolution", "heading_step_deg", "temp_depth", "temp_semantic", "temp_loglinear",
                      "fine_heading_step_deg", "max_range"):
             if not getattr(self, name) > 0:
-                raise ConfigError(f"LocalizerConf.{name}: must be > 0, got {getattr(self, name)}")
+                raise invalid(self, name, f"must be > 0, got {getattr(self, name)}")
         if not 0.0 <= self.w_depth <= 1.0:
-            raise ConfigError(f"LocalizerConf.w_depth: must be in [0, 1], got {self.w_depth}")
+            raise invalid(self, "w_depth", f"must be in [0, 1], got {self.w_depth}")
         if self.top_k < 1:
-            raise ConfigError(f"LocalizerConf.top_k: must be >= 1, got {self.top_k}")
+            raise invalid(self, "top_k", f"must be >= 1, got {self.top_k}")
         object.__setattr__(self, "refine_xy_steps_m", tuple(float(v) for v in self.refine_xy_steps_m))
         object.__setattr__(self, "refine_fine_yaw_deg", tuple(float(v) for v in self.refine_fine_yaw_deg))
         object.__setattr__(self, "refine_keep", tuple(int(v) for v in self.refine_keep))
@@ -239,10 +242,7 @@ class Localizer:
     def __init__(self, plan: Floorplan, conf: LocalizerConf | dict | None = None, cache_dir=None):
         from ..rays import RayCaster, build_raybank
 
-        if conf is None:
-            conf = LocalizerConf()
-        elif isinstance(conf, dict):
-            conf = from_dict(LocalizerConf, conf, "localizer")
+        conf = coerce(LocalizerConf, conf, "localizer")
         self.conf = conf
         self.plan = plan
         self.cache_dir = cache_dir

@@ -43,9 +43,10 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ..config import from_dict
+from ..config import coerce
 from ..errors import ConfigError, ObservationError
 from ..floorplan.model import Floorplan
+from ..rays.cast import DEFAULT_MAX_RANGE
 from ..semantics import NUM_SEMANTIC_CLASSES, ROOM_INDEX, ROOM_TYPES, RayClass
 from ..types import DEFAULT_FOV_DEG, DEFAULT_NUM_RAYS, Observation, ray_angles
 
@@ -76,7 +77,7 @@ class SensorConf:
 
     num_rays: int = DEFAULT_NUM_RAYS
     fov_deg: float = DEFAULT_FOV_DEG
-    max_range: float = 15.0
+    max_range: float = DEFAULT_MAX_RANGE
     #: per-image log-scale error (std), and per-ray log depth error (std) and its correlation
     #: length in rays (Gaussian smoothing sigma; 0 = independent rays)
     depth_scale_std: float = 0.05
@@ -122,10 +123,8 @@ PRESETS = {
 
 def sensor_conf(preset: str | SensorConf | dict) -> SensorConf:
     """A preset name (``noisy``, ``oracle``), a SensorConf, or a dict of overrides of ``noisy``."""
-    if isinstance(preset, SensorConf):
-        return preset
-    if isinstance(preset, dict):
-        return from_dict(SensorConf, preset, "sensor")
+    if preset is None or isinstance(preset, (SensorConf, dict)):
+        return coerce(SensorConf, preset, "sensor")
     if preset not in PRESETS:
         raise ConfigError(f"unknown sensor preset {preset!r}; known: {', '.join(PRESETS)}")
     return PRESETS[preset]

@@ -28,6 +28,9 @@ from .cast import DEFAULT_DOOR_MIN_DIST, DEFAULT_MAX_RANGE, RayCaster
 logger = logging.getLogger(__name__)
 
 BANK_VERSION = 1
+#: Default cell size of a bank, metres, and degrees between its headings (``LocalizerConf``).
+DEFAULT_RESOLUTION = 0.1
+DEFAULT_HEADING_STEP_DEG = 10.0
 
 
 def default_cache_dir() -> Path:
@@ -88,7 +91,7 @@ def bank_filename(plan: Floorplan, resolution: float, num_headings: int, max_ran
     return f"raybank-{plan.content_hash()}-g{resolution * 100:g}cm-h{num_headings}-r{max_range:g}m.npz"
 
 
-def build_raybank(plan: Floorplan, resolution: float = 0.1, heading_step_deg: float = 10.0,
+def build_raybank(plan: Floorplan, resolution: float = DEFAULT_RESOLUTION, heading_step_deg: float = DEFAULT_HEADING_STEP_DEG,
                   max_range: float = DEFAULT_MAX_RANGE, door_min_dist: float = DEFAULT_DOOR_MIN_DIST,
                   cache_dir=None, overwrite: bool = False, progress: bool = False,
                   caster: RayCaster | None = None) -> RayBank:

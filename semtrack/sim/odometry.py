@@ -67,9 +67,9 @@ class DriftModel:
     """
 
     def __init__(self, conf: DriftConf | dict | None = None, seed: int = 0):
-        from ..config import from_dict
+        from ..config import coerce
 
-        self.conf = conf if isinstance(conf, DriftConf) else from_dict(DriftConf, conf, "drift")
+        self.conf = coerce(DriftConf, conf, "drift")
         self.rng = np.random.default_rng(seed)
         self.scale = 1.0 + self.rng.standard_normal() * self.conf.scale_std
         self.bias = self.rng.standard_normal() * self.conf.yaw_bias_std
@@ -247,7 +247,9 @@ def drift_stats(conf: DriftConf | None = None, distances_m=(10.0, 20.0, 50.0), t
                 step_m: float = 0.6, turn_std_rad: float = 0.15, dt_s: float = 0.5, seed: int = 0) -> dict:
     """Median end-point error (% of distance) of ``DriftModel(conf)`` on random walks of
     ``step_m`` steps (walking at ~1.2 m/s, frames every 0.5 s)."""
-    conf = conf or DriftConf()
+    from ..config import coerce
+
+    conf = coerce(DriftConf, conf, "drift")
     rng = np.random.default_rng(seed)
     out = {}
     for D in distances_m:

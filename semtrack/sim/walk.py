@@ -168,11 +168,12 @@ def _astar(cost, start, goal):
 class WalkPlanner:
     """Free-space grid, cost map and per-room cells of a plan (reusable for many walks)."""
 
-    def __init__(self, plan: Floorplan, conf: WalkConf | None = None):
+    def __init__(self, plan: Floorplan, conf: WalkConf | dict | None = None):
+        from ..config import coerce
         from ..floorplan.raster import plan_grid
 
         self.plan = plan
-        self.conf = conf or WalkConf()
+        self.conf = coerce(WalkConf, conf, "walk")
         c = self.conf
         self.grid: Grid = plan_grid(plan, c.resolution)
         free0 = free_space_mask(plan, self.grid, 0.0)
@@ -277,9 +278,9 @@ def simulate_walk(plan: Floorplan, num_frames: int, seed: int = 0, conf: WalkCon
 
     :param planner: a ``WalkPlanner`` of the same plan and conf, to reuse between walks.
     """
-    from ..config import from_dict
+    from ..config import coerce
 
-    c = conf if isinstance(conf, WalkConf) else from_dict(WalkConf, conf, "walk")
+    c = coerce(WalkConf, conf, "walk")
     if num_frames < 1:
         raise SemtrackError(f"simulate_walk: num_frames must be >= 1, got {num_frames}")
     rng = np.random.default_rng(seed)

@@ -319,9 +319,9 @@ class HistogramFilter:
     default_conf = HistogramConf()
 
     def __init__(self, grid: Grid, num_headings: int, support: np.ndarray, conf: HistogramConf | dict | None = None):
-        from ..config import from_dict
+        from ..config import coerce
 
-        self.conf = conf if isinstance(conf, HistogramConf) else from_dict(HistogramConf, conf, "histogram")
+        self.conf = coerce(HistogramConf, conf, "histogram")
         self.grid = grid
         self.num_headings = int(num_headings)
         support = np.asarray(support, dtype=bool)

@@ -125,7 +125,10 @@ class ParticleConf:
         object.__setattr__(self, "resampling", Resampling(self.resampling))
         object.__setattr__(self, "injection", Injection(self.injection))
         if not 1 <= self.min_particles <= self.max_particles:
-            raise ValueError(f"need 1 <= min_particles ({self.min_particles}) <= max_particles ({self.max_particles})")
+            from ..config import invalid
+
+            raise invalid(self, "min_particles", f"need 1 <= min_particles ({self.min_particles}) <= "
+                                                 f"max_particles ({self.max_particles})")
 
 
 # ----------------------------------------------------------------------------- resampling
@@ -190,9 +193,9 @@ class ParticleFilter:
     def __init__(self, grid: Grid, support: np.ndarray, num_headings: int = 36,
                  loglik_fn: Callable[[np.ndarray], np.ndarray] | None = None,
                  conf: ParticleConf | dict | None = None, seed: int = 0):
-        from ..config import from_dict
+        from ..config import coerce
 
-        self.conf = conf if isinstance(conf, ParticleConf) else from_dict(ParticleConf, conf, "particle")
+        self.conf = coerce(ParticleConf, conf, "particle")
         self.grid = grid
         self.support = np.asarray(support, dtype=bool)
         if self.support.shape != tuple(grid.shape):

@@ -73,13 +73,15 @@ class SmootherConf:
     def __post_init__(self):
         for name in ("robust", "robust_odometry"):
             if getattr(self, name) not in ("cauchy", "huber", "none"):
-                raise ValueError(f"{name}: expected cauchy, huber or none, got {getattr(self, name)!r}")
+                from ..config import invalid
+
+                raise invalid(self, name, f"expected cauchy, huber or none, got {getattr(self, name)!r}")
 
 
 def _conf(conf) -> SmootherConf:
-    from ..config import from_dict
+    from ..config import coerce
 
-    return conf if isinstance(conf, SmootherConf) else from_dict(SmootherConf, conf, "smoother")
+    return coerce(SmootherConf, conf, "smoother")
 
 
 # ----------------------------------------------------------------------------- noise models

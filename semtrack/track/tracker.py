@@ -54,7 +54,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from ..config import from_dict
+from ..config import coerce
 from ..errors import TrackingError
 from ..geometry import angle_diff, wrap_angle
 from .histogram import HistogramConf, HistogramFilter
@@ -73,7 +73,7 @@ class Method(str, Enum):
 
 @dataclass(frozen=True)
 class TrackerConf:
-    """Settings of ``Tracker`` (nested sections take dicts in ``from_dict`` / config files).
+    """Settings of ``Tracker`` (nested sections take dicts in ``coerce`` / config files).
 
     :param method: ``histogram``, ``particle`` or ``hybrid``.
     :param histogram: ``HistogramConf`` of the histogram filter.
@@ -136,7 +136,7 @@ class Tracker:
                  hooks: Sequence[Hook] | None = None):
         from ..floorplan.raster import free_space_mask, room_type_masks
 
-        self.conf = conf if isinstance(conf, TrackerConf) else from_dict(TrackerConf, conf, "tracker")
+        self.conf = coerce(TrackerConf, conf, "tracker")
         self.plan = plan
         self.localizer = localizer
         self.grid = localizer.grid
