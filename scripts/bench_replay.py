@@ -37,7 +37,7 @@ def main() -> int:
     args = ap.parse_args()
 
     from semtrack.floorplan.generator import generate_house
-    from semtrack.io.mcap_files import read_recording
+    from semtrack.io.mcap_reader import read_recording
     from semtrack.runs import record, replay
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -26,7 +26,9 @@ import numpy as np
 from .config import from_dict
 from .errors import ConfigError, ReplayError, TrackingError
 from .geometry import angle_diff, between, compose, interpolate_poses
-from .io.mcap_files import Recording, RecordingWriter, read_recording, scan_mcap
+from .io.mcap_reader import Recording, read_recording
+from .io.mcap_scan import scan_mcap
+from .io.mcap_writer import RecordingWriter
 from .io.sinks import McapSink, OutputConf, Track, TumSink
 from .pipeline import ProgressSink, RunContext, Sink, observation_of, run
 from .provenance import provenance, provenance_metadata

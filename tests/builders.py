@@ -46,3 +46,51 @@ def r2v_dev_files(limit: int | None = None) -> list[Path]:
     """R2V annotation files from the development folders only, sorted."""
     files = sorted(p for f in R2V_DEV_FOLDERS for p in (R2V_DIR / f).rglob("*.txt"))
     return files[:limit] if limit else files
+
+
+# --------------------------------------------------------------------------- recordings (tests/test_io_*)
+
+import io  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from semtrack.geometry import compose  # noqa: E402
+from semtrack.io.mcap_writer import RecordingWriter  # noqa: E402
+from semtrack.types import Observation, Odometry  # noqa: E402
+
+
+def random_observation(rng: np.random.Generator, rays: int = 40) -> Observation:
+    """Random depths, class and room-type probabilities."""
+    s = rng.random((rays, 3)) + 0.05
+    s /= s.sum(axis=1, keepdims=True)
+    room = rng.random(13)
+    return Observation(rng.random(rays) * 5 + 0.2, s, room / room.sum())
+
+
+def make_recording(num_frames=40, seed=0, plan=None, frames_per_chunk=4, compression="zstd", images=False,
+                   hook=None, output=None):
+    """A synthetic recording: a camera walking a gentle arc with random rays. Returns (bytes or
+    path, list of (stamp, odometry, observation, ground truth))."""
+    rng = np.random.default_rng(seed)
+    plan = plan if plan is not None else two_room_floorplan()
+    buf = output if output is not None else io.BytesIO()
+    truth = []
+    pose = np.array([1.0, 1.0, 0.3])
+    with RecordingWriter(buf, plan, frames_per_chunk=frames_per_chunk, compression=compression,
+                         metadata={"frames": num_frames}) as w:
+        for k in range(num_frames):
+            odo = None
+            if k:
+                delta = np.array([0.1, 0.01 * rng.standard_normal(), 0.05])
+                pose = compose(pose, delta)
+                odo = Odometry(delta + 0.001 * rng.standard_normal(3), np.diag([1e-4, 1e-4, 1e-4]))
+            obs = random_observation(rng)
+            stamp = 1_000_000_000 + k * 100_000_000
+            kwargs = dict(odometry=odo, observation=obs, ground_truth=pose.copy())
+            if images:
+                kwargs["image"] = np.full((24, 32, 3), (k * 5) % 255, np.uint8)
+            if hook is not None:
+                kwargs = hook(k, kwargs)
+            w.write_frame(stamp, **kwargs)
+            truth.append((stamp, odo, obs, pose.copy()))
+    return (buf.getvalue() if output is None else output), truth

@@ -12,7 +12,8 @@ import pytest
 
 from builders import DATA
 from semtrack.errors import ReplayError
-from semtrack.io.mcap_files import JsonMcapWriter, read_recording
+from semtrack.io.mcap_reader import read_recording
+from semtrack.io.mcap_writer import JsonMcapWriter
 from semtrack.runs import make_tracker, record, replay
 
 NAV2_DIR = DATA / "nav2_turtlebot_depot"
@@ -240,7 +241,7 @@ def test_sample_recording_replays(tmp_path):
 
 
 def test_observation_with_wrong_ray_count_is_dropped_not_fatal(tmp_path, plan):
-    from semtrack.io.mcap_files import RecordingWriter
+    from semtrack.io.mcap_writer import RecordingWriter
     from semtrack.types import Observation
 
     src = tmp_path / "odd.mcap"

@@ -7,7 +7,7 @@ SE(2) increments in the earlier base frame, the convention of ``semtrack.types.O
 ``Odometry`` work too), plus the first ``map -> odom`` transform of ``/tf``. Topic names are
 parameters. Messages are decoded with ``mcap_ros2``'s CDR decoder (generated from the file's own
 ``ros2msg`` schema text, no code from the file is executed); the file is walked with the same
-tolerant scanner as semtrack recordings (``semtrack.io.mcap_files.scan_mcap``), so truncated or
+tolerant scanner as semtrack recordings (``semtrack.io.mcap_scan.scan_mcap``), so truncated or
 damaged bags yield what is intact.
 
 ROS odometry reports a pose covariance of the absolute pose, not of increments, so the increments
@@ -19,21 +19,19 @@ from __future__ import annotations
 import logging
 import math
 from collections import Counter
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import ReplayError
+from ..floorplan.model import Floorplan
 from ..geometry import between, interpolate_poses
+from ..types import Frame, Odometry
 from .foxglove import quaternion_to_yaw
-from .mcap_files import (
-    Frame,
-    Recording,
-    ScanResult,
-    _decode_image_bytes,
-    _max_step,
-    check_topic_schema,
-    scan_mcap,
-)
+from .mcap_reader import Recording, check_topic_schema, decode_image_bytes, max_step, source_name
+from .mcap_scan import RawChannel, RawMessage, ScanResult, Source, scan_mcap
 
 log = logging.getLogger(__name__)
 
@@ -70,7 +68,7 @@ class _Decoders:
 
         self.factory, self.scan, self.where, self.cache = DecoderFactory(), scan, where, {}
 
-    def __call__(self, channel):
+    def __call__(self, channel: RawChannel) -> Callable[[bytes], object]:
         if channel.id not in self.cache:
             schema = self.scan.schemas[channel.schema_id]
             try:
@@ -85,14 +83,15 @@ class _Decoders:
         return self.cache[channel.id]
 
 
-def _messages(scan: ScanResult, topic: str):
+def _messages(scan: ScanResult, topic: str) -> list[RawMessage]:
     ids = {c.id for c in scan.channels.values() if c.topic == topic}
     msgs = [m for m in scan.messages if m.channel_id in ids]
     msgs.sort(key=lambda m: m.log_time)
     return msgs
 
 
-def _decode_all(scan, ch, decoders, bad: Counter):
+def _decode_all(scan: ScanResult, ch: RawChannel | None, decoders: _Decoders,
+                bad: Counter) -> list[tuple[RawMessage, Any]]:
     if ch is None:
         return []
     dec = decoders(ch)
@@ -105,7 +104,7 @@ def _decode_all(scan, ch, decoders, bad: Counter):
     return out
 
 
-def odometry_summary(stamps_ns, poses, header_ns=None) -> dict:
+def odometry_summary(stamps_ns: ArrayLike, poses: ArrayLike, header_ns: ArrayLike | None = None) -> dict:
     """Message count, distance travelled (summed planar steps), duration and extent of a track."""
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
     n = len(poses)
@@ -122,8 +121,8 @@ def odometry_summary(stamps_ns, poses, header_ns=None) -> dict:
     return out
 
 
-def read_ros2(source, *, odom_topic: str = "/odom", reference_topic: str | None = "/amcl_pose",
-              image_topic: str | None = None, tf_topic: str | None = "/tf", plan=None,
+def read_ros2(source: Source, *, odom_topic: str = "/odom", reference_topic: str | None = "/amcl_pose",
+              image_topic: str | None = None, tf_topic: str | None = "/tf", plan: Floorplan | None = None,
               scan: ScanResult | None = None, decode_images: bool = True, validate_crcs: bool = True,
               frame_interval_s: float = 0.0) -> Recording:
     """Frames (odometry increments, images) and the reference track of a ROS 2 recording.
@@ -139,21 +138,10 @@ def read_ros2(source, *, odom_topic: str = "/odom", reference_topic: str | None 
 
     :raises ReplayError: not MCAP, the odometry topic missing, an unexpected schema on a topic used.
     """
-    from ..types import Odometry
-
-    where = "<bytes>" if isinstance(source, (bytes, bytearray, memoryview)) else str(source)
+    where = source_name(source)
     scan = scan if scan is not None else scan_mcap(source, validate_crcs=validate_crcs)
     decoders = _Decoders(scan, where)
-    cdr = ("cdr",)
-    odom_ch = check_topic_schema(scan, odom_topic, ODOMETRY_SCHEMAS, cdr, where)
-    if odom_ch is None:
-        raise ReplayError(f"{where}: required odometry topic {odom_topic!r} (nav_msgs/msg/Odometry) is missing; "
-                          f"topics in the file: {', '.join(sorted(scan.topic_channels())) or 'none readable'}")
-    ref_ch = check_topic_schema(scan, reference_topic, REFERENCE_SCHEMAS, cdr, where) if reference_topic else None
-    img_ch = check_topic_schema(scan, image_topic, IMAGE_SCHEMAS, cdr, where) if image_topic else None
-    if image_topic and img_ch is None:
-        raise ReplayError(f"{where}: image topic {image_topic!r} (sensor_msgs/msg/CompressedImage) is missing")
-    tf_ch = check_topic_schema(scan, tf_topic, TF_SCHEMAS, cdr, where) if tf_topic else None
+    odom_ch, ref_ch, img_ch, tf_ch = _channels(scan, where, odom_topic, reference_topic, image_topic, tf_topic)
 
     bad: Counter = Counter()
     skipped: Counter = Counter()
@@ -162,101 +150,13 @@ def read_ros2(source, *, odom_topic: str = "/odom", reference_topic: str | None 
     ref_ch = _optional(decoders, ref_ch, warnings)
     tf_ch = _optional(decoders, tf_ch, warnings)
 
-    # ---- odometry poses
-    stamps, header, poses = [], [], []
-    last = None
-    for m, msg in _decode_all(scan, odom_ch, decoders, bad):
-        try:
-            pose = _pose2(msg.pose.pose)
-            hs = _stamp_ns(msg.header)
-        except Exception:
-            skipped["odometry_invalid"] += 1
-            continue
-        if not np.all(np.isfinite(pose)):
-            skipped["odometry_not_finite"] += 1
-            continue
-        if last is not None:
-            if m.log_time == stamps[-1] and hs == header[-1] and np.array_equal(pose, last):
-                skipped["duplicate_message"] += 1
-                continue
-            if math.hypot(*(pose[:2] - last[:2])) > _max_step(m.log_time - stamps[-1]):
-                skipped["odometry_jump"] += 1
-                continue
-        stamps.append(m.log_time)
-        header.append(hs)
-        poses.append(pose)
-        last = pose
-    stamps_a = np.asarray(stamps, dtype=np.int64)
-    poses_a = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-
-    # ---- frames
-    frames: list[Frame] = []
+    stamps_a, header, poses_a = _odometry_track(scan, odom_ch, decoders, bad, skipped)
     if img_ch is None:
-        keep = _decimate(stamps_a, frame_interval_s)
-        for n, k in enumerate(keep):
-            odo = None if n == 0 else Odometry(between(poses_a[keep[n - 1]], poses_a[k]))
-            frames.append(Frame(n, int(stamps_a[k]), odo, None, None, None, poses_a[k], int(header[k])))
+        frames = _odometry_frames(stamps_a, header, poses_a, frame_interval_s)
     else:
-        prev = None
-        for m, msg in _decode_all(scan, img_ch, decoders, bad):
-            t = m.log_time
-            if len(stamps_a) == 0 or t < stamps_a[0] or t > stamps_a[-1]:
-                skipped["no_odometry"] += 1
-                continue
-            pose = interpolate_poses(stamps_a, poses_a, t)[0]
-            image = None
-            if decode_images:
-                try:
-                    data = bytes(msg.data)
-                except Exception:
-                    data = b""
-                reason, image = _decode_image_bytes(data)
-                if reason is not None:
-                    skipped[reason] += 1
-                    warnings.append(f"image at {t} ns: {reason.replace('_', ' ')}; frame skipped")
-                    continue
-            odo = None if prev is None else Odometry(between(prev, pose))
-            try:
-                hs = _stamp_ns(msg.header)
-            except Exception:
-                hs = None
-            frames.append(Frame(len(frames), int(t), odo, None, image, None, pose, hs))
-            prev = pose
-
-    # ---- reference track and first map->odom
-    reference = None
-    if ref_ch is not None:
-        r_t, r_h, r_p = [], [], []
-        for m, msg in _decode_all(scan, ref_ch, decoders, bad):
-            try:
-                p = msg.pose.pose if hasattr(msg.pose, "pose") else msg.pose
-                pose, hs = _pose2(p), _stamp_ns(msg.header)
-            except Exception:
-                skipped["reference_invalid"] += 1
-                continue
-            if np.all(np.isfinite(pose)):
-                r_t.append(m.log_time)
-                r_h.append(hs)
-                r_p.append(pose)
-        reference = {"topic": reference_topic, "stamps_ns": np.asarray(r_t, dtype=np.int64),
-                     "header_ns": np.asarray(r_h, dtype=np.int64), "poses": np.asarray(r_p).reshape(-1, 3)}
-    map_odom = map_odom_t = None
-    if tf_ch is not None:
-        dec = decoders(tf_ch)
-        for m in _messages(scan, tf_ch.topic):
-            try:
-                msg = dec(m.data)
-                for tr in msg.transforms:
-                    if tr.header.frame_id.lstrip("/") == "map" and tr.child_frame_id.lstrip("/") == "odom":
-                        t3, q = tr.transform.translation, tr.transform.rotation
-                        cand = np.array([float(t3.x), float(t3.y), _yaw(q)])
-                        if np.all(np.isfinite(cand)):
-                            map_odom, map_odom_t = cand, m.log_time
-                            break
-            except Exception:
-                bad[tf_ch.topic] += 1
-            if map_odom is not None:
-                break
+        frames = _image_frames(scan, img_ch, decoders, bad, skipped, warnings, stamps_a, poses_a, decode_images)
+    reference = _reference_track(scan, ref_ch, reference_topic, decoders, bad, skipped)
+    map_odom, map_odom_t = _first_map_to_odom(scan, tf_ch, decoders, bad)
     if reference is None and map_odom is not None:
         reference = {"topic": None, "stamps_ns": np.zeros(0, np.int64), "header_ns": np.zeros(0, np.int64),
                      "poses": np.zeros((0, 3))}
@@ -280,7 +180,139 @@ def read_ros2(source, *, odom_topic: str = "/odom", reference_topic: str | None 
     return Recording(frames, plan, report, {}, kind="ros2", reference=reference)
 
 
-def _optional(decoders, channel, warnings):
+def _channels(scan: ScanResult, where: str, odom_topic: str, reference_topic: str | None, image_topic: str | None,
+              tf_topic: str | None) -> tuple[RawChannel, RawChannel | None, RawChannel | None, RawChannel | None]:
+    """The odometry, reference, image and TF channels (None: not asked for or, but for the required
+    odometry and a named image topic, absent), their schemas checked."""
+    cdr = ("cdr",)
+    odom_ch = check_topic_schema(scan, odom_topic, ODOMETRY_SCHEMAS, cdr, where)
+    if odom_ch is None:
+        raise ReplayError(f"{where}: required odometry topic {odom_topic!r} (nav_msgs/msg/Odometry) is missing; "
+                          f"topics in the file: {', '.join(sorted(scan.topic_channels())) or 'none readable'}")
+    ref_ch = check_topic_schema(scan, reference_topic, REFERENCE_SCHEMAS, cdr, where) if reference_topic else None
+    img_ch = check_topic_schema(scan, image_topic, IMAGE_SCHEMAS, cdr, where) if image_topic else None
+    if image_topic and img_ch is None:
+        raise ReplayError(f"{where}: image topic {image_topic!r} (sensor_msgs/msg/CompressedImage) is missing")
+    tf_ch = check_topic_schema(scan, tf_topic, TF_SCHEMAS, cdr, where) if tf_topic else None
+    return odom_ch, ref_ch, img_ch, tf_ch
+
+
+def _odometry_track(scan: ScanResult, odom_ch: RawChannel, decoders: _Decoders, bad: Counter,
+                    skipped: Counter) -> tuple[np.ndarray, list[int], np.ndarray]:
+    """The accepted odometry poses: log stamps (N,), header stamps (N,), poses (N, 3); messages
+    that do not parse, are not finite, repeat the last one or jump are skipped and counted."""
+    stamps, header, poses = [], [], []
+    last = None
+    for m, msg in _decode_all(scan, odom_ch, decoders, bad):
+        try:
+            pose = _pose2(msg.pose.pose)
+            hs = _stamp_ns(msg.header)
+        except Exception:
+            skipped["odometry_invalid"] += 1
+            continue
+        if not np.all(np.isfinite(pose)):
+            skipped["odometry_not_finite"] += 1
+            continue
+        if last is not None:
+            if m.log_time == stamps[-1] and hs == header[-1] and np.array_equal(pose, last):
+                skipped["duplicate_message"] += 1
+                continue
+            if math.hypot(*(pose[:2] - last[:2])) > max_step(m.log_time - stamps[-1]):
+                skipped["odometry_jump"] += 1
+                continue
+        stamps.append(m.log_time)
+        header.append(hs)
+        poses.append(pose)
+        last = pose
+    return np.asarray(stamps, dtype=np.int64), header, np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+
+
+def _odometry_frames(stamps_a: np.ndarray, header: list[int], poses_a: np.ndarray,
+                     frame_interval_s: float) -> list[Frame]:
+    """One frame per kept odometry message (see ``_decimate``), odometry since the previous one."""
+    frames: list[Frame] = []
+    keep = _decimate(stamps_a, frame_interval_s)
+    for n, k in enumerate(keep):
+        odo = None if n == 0 else Odometry(between(poses_a[keep[n - 1]], poses_a[k]))
+        frames.append(Frame(n, int(stamps_a[k]), odo, None, None, None, poses_a[k], int(header[k])))
+    return frames
+
+
+def _image_frames(scan: ScanResult, img_ch: RawChannel, decoders: _Decoders, bad: Counter, skipped: Counter,
+                  warnings: list[str], stamps_a: np.ndarray, poses_a: np.ndarray,
+                  decode_images: bool) -> list[Frame]:
+    """One frame per image inside the odometry's time span, the odometry pose interpolated at it."""
+    frames: list[Frame] = []
+    prev = None
+    for m, msg in _decode_all(scan, img_ch, decoders, bad):
+        t = m.log_time
+        if len(stamps_a) == 0 or t < stamps_a[0] or t > stamps_a[-1]:
+            skipped["no_odometry"] += 1
+            continue
+        pose = interpolate_poses(stamps_a, poses_a, t)[0]
+        image = None
+        if decode_images:
+            try:
+                data = bytes(msg.data)
+            except Exception:
+                data = b""
+            reason, image = decode_image_bytes(data)
+            if reason is not None:
+                skipped[reason] += 1
+                warnings.append(f"image at {t} ns: {reason.replace('_', ' ')}; frame skipped")
+                continue
+        odo = None if prev is None else Odometry(between(prev, pose))
+        try:
+            hs = _stamp_ns(msg.header)
+        except Exception:
+            hs = None
+        frames.append(Frame(len(frames), int(t), odo, None, image, None, pose, hs))
+        prev = pose
+    return frames
+
+
+def _reference_track(scan: ScanResult, ref_ch: RawChannel | None, reference_topic: str | None,
+                     decoders: _Decoders, bad: Counter, skipped: Counter) -> dict | None:
+    """``{"topic", "stamps_ns", "header_ns", "poses"}`` of the finite reference poses, or None."""
+    if ref_ch is None:
+        return None
+    r_t, r_h, r_p = [], [], []
+    for m, msg in _decode_all(scan, ref_ch, decoders, bad):
+        try:
+            p = msg.pose.pose if hasattr(msg.pose, "pose") else msg.pose
+            pose, hs = _pose2(p), _stamp_ns(msg.header)
+        except Exception:
+            skipped["reference_invalid"] += 1
+            continue
+        if np.all(np.isfinite(pose)):
+            r_t.append(m.log_time)
+            r_h.append(hs)
+            r_p.append(pose)
+    return {"topic": reference_topic, "stamps_ns": np.asarray(r_t, dtype=np.int64),
+            "header_ns": np.asarray(r_h, dtype=np.int64), "poses": np.asarray(r_p).reshape(-1, 3)}
+
+
+def _first_map_to_odom(scan: ScanResult, tf_ch: RawChannel | None, decoders: _Decoders,
+                       bad: Counter) -> tuple[np.ndarray | None, int | None]:
+    """The first finite ``map -> odom`` transform of the TF topic and its log time, or (None, None)."""
+    if tf_ch is None:
+        return None, None
+    dec = decoders(tf_ch)
+    for m in _messages(scan, tf_ch.topic):
+        try:
+            msg = dec(m.data)
+            for tr in msg.transforms:
+                if tr.header.frame_id.lstrip("/") == "map" and tr.child_frame_id.lstrip("/") == "odom":
+                    t3, q = tr.transform.translation, tr.transform.rotation
+                    cand = np.array([float(t3.x), float(t3.y), _yaw(q)])
+                    if np.all(np.isfinite(cand)):
+                        return cand, m.log_time
+        except Exception:
+            bad[tf_ch.topic] += 1
+    return None, None
+
+
+def _optional(decoders: _Decoders, channel: RawChannel | None, warnings: list[str]) -> RawChannel | None:
     """``channel`` if its decoder builds, else None with a warning."""
     if channel is None:
         return None
@@ -307,7 +339,7 @@ def _decimate(stamps_ns: np.ndarray, interval_s: float) -> list[int]:
     return keep
 
 
-def interp_track(stamps_ns, poses, query_ns) -> tuple[np.ndarray, np.ndarray]:
+def interp_track(stamps_ns: ArrayLike, poses: ArrayLike, query_ns: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """Poses of a track at query times (inside its time span only): (mask (Q,), poses (Q, 3))."""
     stamps = np.asarray(stamps_ns, dtype=np.int64)
     q = np.asarray(query_ns, dtype=np.int64)

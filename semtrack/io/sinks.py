@@ -38,7 +38,8 @@ from ..floorplan.io import floorplan_to_dict
 from ..geometry import compose, inverse
 from ..pipeline.base import RunContext, Step
 from . import foxglove as fx
-from .mcap_files import FLOORPLAN_ATTACHMENT, JsonMcapWriter
+from .mcap_writer import JsonMcapWriter
+from .recording_format import FLOORPLAN_ATTACHMENT
 from .tum import se2_to_tum, write_tum
 
 
