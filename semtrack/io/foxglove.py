@@ -31,9 +31,17 @@ from __future__ import annotations
 import base64
 import json
 import math
-from typing import Any
+from collections.abc import Iterable
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+from ..floorplan.model import Floorplan
+from ..geometry import Grid
+from ..types import Observation
+
+#: What a JSON document decodes to.
+JsonValue = dict | list | str | int | float | bool | None
 
 # --------------------------------------------------------------------------- JSON Schema parts
 
@@ -195,7 +203,7 @@ def encode(msg: dict) -> bytes:
         return json.dumps(_clean(msg), separators=(",", ":"), allow_nan=False).encode()
 
 
-def decode(data: bytes) -> Any:
+def decode(data: bytes) -> JsonValue:
     """Parse one JSON message. Raises ValueError on anything that is not a JSON document."""
     if len(data) > MAX_MESSAGE_BYTES:
         raise ValueError(f"message of {len(data)} bytes exceeds {MAX_MESSAGE_BYTES}")
@@ -220,7 +228,7 @@ def time_msg(stamp_ns: int) -> dict:
     return {"sec": stamp_ns // 1_000_000_000, "nsec": stamp_ns % 1_000_000_000}
 
 
-def parse_time(t) -> int:
+def parse_time(t: object) -> int:
     """Foxglove time -> integer nanoseconds; raises ValueError if malformed."""
     if not isinstance(t, dict):
         raise ValueError(f"time must be an object, got {type(t).__name__}")
@@ -242,7 +250,7 @@ def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
     return (yaw + math.pi) % (2 * math.pi) - math.pi
 
 
-def pose_msg(pose, z: float = 0.0, ndigits: int | None = None) -> dict:
+def pose_msg(pose: ArrayLike, z: float = 0.0, ndigits: int | None = None) -> dict:
     """Planar pose (x, y, yaw) -> ``foxglove.Pose`` at height ``z``."""
     x, y, yaw = (float(v) for v in pose[:3])
     q = yaw_to_quaternion(yaw)
@@ -252,7 +260,7 @@ def pose_msg(pose, z: float = 0.0, ndigits: int | None = None) -> dict:
     return {"position": {"x": x, "y": y, "z": float(z)}, "orientation": q}
 
 
-def parse_pose(p) -> np.ndarray:
+def parse_pose(p: dict) -> np.ndarray:
     """``foxglove.Pose`` dict -> (x, y, yaw); raises ValueError if malformed (values may be NaN)."""
     pos, q = p["position"], p["orientation"]
     vals = [_num(pos.get("x")), _num(pos.get("y")), _num(q.get("x", 0.0)), _num(q.get("y", 0.0)),
@@ -276,11 +284,11 @@ def _num(v) -> float:
 
 # --------------------------------------------------------------------------- Foxglove messages
 
-def pose_in_frame(stamp_ns: int, frame_id: str, pose, ndigits: int | None = None) -> dict:
+def pose_in_frame(stamp_ns: int, frame_id: str, pose: ArrayLike, ndigits: int | None = None) -> dict:
     return {"timestamp": time_msg(stamp_ns), "frame_id": frame_id, "pose": pose_msg(pose, ndigits=ndigits)}
 
 
-def poses_in_frame(stamp_ns: int, frame_id: str, poses, ndigits: int | None = 4) -> dict:
+def poses_in_frame(stamp_ns: int, frame_id: str, poses: ArrayLike, ndigits: int | None = 4) -> dict:
     """(N, 3) planar poses -> ``foxglove.PosesInFrame`` (coordinates rounded to ``ndigits``)."""
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
     xs = np.round(poses[:, 0], ndigits) if ndigits is not None else poses[:, 0]
@@ -298,7 +306,7 @@ def poses_in_frame(stamp_ns: int, frame_id: str, poses, ndigits: int | None = 4)
 _POSE_FMT = '{"position":{"x":%de-4,"y":%de-4,"z":0},"orientation":{"x":0,"y":0,"z":%de-4,"w":%de-4}}'
 
 
-def encode_poses_in_frame(stamp_ns: int, frame_id: str, poses) -> bytes:
+def encode_poses_in_frame(stamp_ns: int, frame_id: str, poses: ArrayLike) -> bytes:
     """The JSON bytes of a ``foxglove.PosesInFrame`` of planar poses (N, 3), coordinates rounded to
     0.1 mm, built several times faster than ``encode(poses_in_frame(...))`` (for many particles).
     Non-finite poses are dropped."""
@@ -311,7 +319,7 @@ def encode_poses_in_frame(stamp_ns: int, frame_id: str, poses) -> bytes:
     return (head + ',"poses":[' + body + "]}").encode()
 
 
-def frame_transform(stamp_ns: int, parent: str, child: str, pose=(0.0, 0.0, 0.0), z: float = 0.0,
+def frame_transform(stamp_ns: int, parent: str, child: str, pose: ArrayLike = (0.0, 0.0, 0.0), z: float = 0.0,
                     rotation: dict | None = None) -> dict:
     """Transform placing ``child`` at planar ``pose`` in ``parent`` (or an explicit ``rotation``)."""
     p = pose_msg(pose, z=z)
@@ -324,7 +332,7 @@ def frame_transform(stamp_ns: int, parent: str, child: str, pose=(0.0, 0.0, 0.0)
 OPTICAL_ROTATION = {"x": -0.5, "y": 0.5, "z": -0.5, "w": 0.5}
 
 
-def grid_msg(stamp_ns: int, frame_id: str, values, grid, z: float = 0.0) -> dict:
+def grid_msg(stamp_ns: int, frame_id: str, values: ArrayLike, grid: Grid, z: float = 0.0) -> dict:
     """(H, W) cell values on a ``semtrack.geometry.Grid`` -> ``foxglove.Grid`` of float32 cells.
 
     Row 0 of ``values`` is the bottom of the grid (smallest y), as in semtrack; Foxglove's grid
@@ -382,7 +390,7 @@ def _p3(x, y, z=0.0) -> dict:
     return {"x": round(float(x), 4), "y": round(float(y), 4), "z": float(z)}
 
 
-def floorplan_entity(stamp_ns: int, plan, frame_id: str = "map") -> dict:
+def floorplan_entity(stamp_ns: int, plan: Floorplan, frame_id: str = "map") -> dict:
     """The plan as one ``foxglove.SceneEntity``: walls grey, windows blue, doors orange (LINE_LIST)."""
     walls = [p for w in plan.walls for p in (_p3(*w.a), _p3(*w.b))]
     lines = [_line(walls, CLASS_COLORS[0], 0.1)]
@@ -400,7 +408,8 @@ def floorplan_entity(stamp_ns: int, plan, frame_id: str = "map") -> dict:
     return _entity(stamp_ns, frame_id, "floorplan", lines, texts)
 
 
-def rays_entity(stamp_ns: int, pose, depth, angles, labels, frame_id: str = "map", eid: str = "rays") -> dict:
+def rays_entity(stamp_ns: int, pose: ArrayLike, depth: ArrayLike, angles: ArrayLike, labels: ArrayLike,
+                frame_id: str = "map", eid: str = "rays") -> dict:
     """Rays from planar ``pose`` along ``angles`` (relative to the heading) with lengths ``depth``,
     coloured by class ``labels`` (one LINE_LIST per class)."""
     x, y, yaw = (float(v) for v in pose[:3])
@@ -420,14 +429,15 @@ def rays_entity(stamp_ns: int, pose, depth, angles, labels, frame_id: str = "map
     return _entity(stamp_ns, frame_id, eid, lines)
 
 
-def scene_update(entities=(), deletions=()) -> dict:
+def scene_update(entities: Iterable[dict] = (), deletions: Iterable[dict] = ()) -> dict:
     return {"deletions": list(deletions), "entities": list(entities)}
 
 
 # --------------------------------------------------------------------------- semtrack messages
 
-def odometry_msg(stamp_ns: int, delta, cov=None, pose=(0.0, 0.0, 0.0), previous_stamp_ns: int | None = None,
-                 frame_id: str = "odom", child_frame_id: str = "camera") -> dict:
+def odometry_msg(stamp_ns: int, delta: ArrayLike, cov: ArrayLike | None = None, pose: ArrayLike = (0.0, 0.0, 0.0),
+                 previous_stamp_ns: int | None = None, frame_id: str = "odom",
+                 child_frame_id: str = "camera") -> dict:
     """``semtrack.Odometry``: ``delta`` (dx, dy, dyaw) since ``previous_stamp_ns`` in the previous
     camera frame, its (3, 3) covariance or None, and the integrated ``pose`` in ``frame_id``."""
     d = [float(v) for v in np.asarray(delta, dtype=np.float64).reshape(3)]
@@ -458,7 +468,7 @@ def parse_odometry(msg: dict) -> tuple[np.ndarray, np.ndarray | None, np.ndarray
     return delta, cov, pose, (None if prev is None else parse_time(prev))
 
 
-def ray_observation_msg(stamp_ns: int, obs, frame_id: str = "camera") -> dict:
+def ray_observation_msg(stamp_ns: int, obs: Observation, frame_id: str = "camera") -> dict:
     """``semtrack.RayObservation`` of a ``semtrack.types.Observation``."""
     from ..semantics import NUM_SEMANTIC_CLASSES, ROOM_TYPES, RayClass
 
@@ -472,9 +482,8 @@ def ray_observation_msg(stamp_ns: int, obs, frame_id: str = "camera") -> dict:
     }
 
 
-def parse_ray_observation(msg: dict, max_rays: int = 4096):
+def parse_ray_observation(msg: dict, max_rays: int = 4096) -> Observation:
     """``semtrack.RayObservation`` -> Observation. Raises ValueError / ObservationError if invalid."""
-    from ..types import Observation
     from ..semantics import NUM_SEMANTIC_CLASSES, ROOM_TYPES
 
     depth, sem = msg["depth"], msg["sem_probs"]

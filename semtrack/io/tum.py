@@ -15,10 +15,12 @@ from __future__ import annotations
 
 import io as _io
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import SemtrackError
 from ..geometry import wrap_angle
@@ -63,12 +65,12 @@ class TumTrajectory:
         """Summed 3-D step length, metres."""
         return float(np.linalg.norm(np.diff(self.positions_xyz, axis=0), axis=1).sum()) if len(self) > 1 else 0.0
 
-    def subset(self, index) -> "TumTrajectory":
+    def subset(self, index: slice | ArrayLike) -> TumTrajectory:
         return TumTrajectory(self.stamps_s[index], self.positions_xyz[index], self.quats_xyzw[index])
 
 
 # ----------------------------------------------------------------------------- reading / writing
-def read_tum(path, sort: bool = True, unit_tolerance: float = 1e-2) -> TumTrajectory:
+def read_tum(path: str | os.PathLike[str], sort: bool = True, unit_tolerance: float = 1e-2) -> TumTrajectory:
     """Read a TUM trajectory file.
 
     :param path: file path.
@@ -136,7 +138,8 @@ def format_tum(traj: TumTrajectory, header: str | None = None) -> str:
     return buf.getvalue()
 
 
-def write_tum(path, traj: TumTrajectory, header: str | None = "timestamp tx ty tz qx qy qz qw") -> Path:
+def write_tum(path: str | os.PathLike[str], traj: TumTrajectory,
+              header: str | None = "timestamp tx ty tz qx qy qz qw") -> Path:
     """Write ``traj`` to ``path`` atomically (temporary file in the same folder, then a rename)."""
     from ..atomic import write_atomic
 
@@ -153,7 +156,7 @@ def _clip(s: str, n: int = 80) -> str:
 
 
 # ----------------------------------------------------------------------------- rotations
-def quat_xyzw_to_rotmat(q) -> np.ndarray:
+def quat_xyzw_to_rotmat(q: ArrayLike) -> np.ndarray:
     """(..., 4) quaternions (x, y, z, w) -> (..., 3, 3) rotation matrices."""
     q = np.asarray(q, dtype=np.float64)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
@@ -171,7 +174,7 @@ def quat_xyzw_to_rotmat(q) -> np.ndarray:
     return r
 
 
-def yaw_to_quat_xyzw(yaw_rad) -> np.ndarray:
+def yaw_to_quat_xyzw(yaw_rad: ArrayLike) -> np.ndarray:
     """(...,) yaw about +z -> (..., 4) quaternions (x, y, z, w)."""
     h = np.asarray(yaw_rad, dtype=np.float64) / 2
     z = np.zeros_like(h)
@@ -183,7 +186,7 @@ def yaw_to_quat_xyzw(yaw_rad) -> np.ndarray:
 _AXES = {"x": (1, 0, 0), "-x": (-1, 0, 0), "y": (0, 1, 0), "-y": (0, -1, 0), "z": (0, 0, 1), "-z": (0, 0, -1)}
 
 
-def _axis(a) -> np.ndarray:
+def _axis(a: str | ArrayLike) -> np.ndarray:
     if isinstance(a, str):
         if a not in _AXES:
             raise SemtrackError(f"unknown axis {a!r}; expected one of {', '.join(_AXES)} or a 3-vector")
@@ -195,7 +198,7 @@ def _axis(a) -> np.ndarray:
     return v / n
 
 
-def floor_up_vector(traj: TumTrajectory, up="auto", body_up="-y") -> np.ndarray:
+def floor_up_vector(traj: TumTrajectory, up: str | ArrayLike = "auto", body_up: str | ArrayLike = "-y") -> np.ndarray:
     """The world 'up' direction (unit 3-vector) of a trajectory's floor plane.
 
     :param up: ``"auto"``: the mean over the trajectory of the body's ``body_up`` axis in the
@@ -215,8 +218,8 @@ def floor_up_vector(traj: TumTrajectory, up="auto", body_up="-y") -> np.ndarray:
     return _axis(up)
 
 
-def project_to_se2(traj: TumTrajectory, up="auto", forward="z", body_up="-y", origin: str = "first"
-                   ) -> tuple[np.ndarray, np.ndarray]:
+def project_to_se2(traj: TumTrajectory, up: str | ArrayLike = "auto", forward: str | ArrayLike = "z",
+                   body_up: str | ArrayLike = "-y", origin: str = "first") -> tuple[np.ndarray, np.ndarray]:
     """Project a 3-D trajectory onto its floor plane as SE(2) poses.
 
     The floor plane is normal to ``floor_up_vector(traj, up, body_up)``; its x axis is the first
@@ -245,7 +248,7 @@ def project_to_se2(traj: TumTrajectory, up="auto", forward="z", body_up="-y", or
     return traj.stamps_s.copy(), np.column_stack([xy, yaw])
 
 
-def se2_to_tum(stamps_s, poses, z: float = 0.0) -> TumTrajectory:
+def se2_to_tum(stamps_s: ArrayLike, poses: ArrayLike, z: float = 0.0) -> TumTrajectory:
     """Planar poses (N, 3) as a TUM trajectory: position (x, y, z), yaw about +z, body x forward."""
     poses = np.asarray(poses, dtype=np.float64)
     if poses.ndim != 2 or poses.shape[1] != 3:
@@ -255,7 +258,8 @@ def se2_to_tum(stamps_s, poses, z: float = 0.0) -> TumTrajectory:
     return TumTrajectory(stamps, xyz, yaw_to_quat_xyzw(poses[:, 2]))
 
 
-def associate(stamps_a, stamps_b, max_diff_s: float = 0.02, offset_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def associate(stamps_a: ArrayLike, stamps_b: ArrayLike, max_diff_s: float = 0.02,
+              offset_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Pair timestamps of two sorted trajectories: for each stamp of ``a`` the nearest stamp of
     ``b`` (shifted by ``offset_s``) within ``max_diff_s``, one-to-one (TUM's ``associate.py`` rule).
 
