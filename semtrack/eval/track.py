@@ -43,10 +43,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import SemtrackError
+from ..types import Frame, Odometry
 from .metrics import reconverge_frames, summarize, walk_metrics, position_errors
 
 if TYPE_CHECKING:
     from ..floorplan.model import Floorplan
+    from ..localize.localizer import Localizer
 
 logger = logging.getLogger(__name__)
 
@@ -180,77 +182,41 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
     """
     from tqdm import tqdm
 
-    from ..floorplan.generator import generate_house
     from ..localize.localizer import Localizer
-    from ..localize.sensor import SimulatedSensor
-    from ..pipeline import RunContext, observation_of, run
-    from ..sim.odometry import DriftModel
-    from ..track.tracker import Tracker
-    from ..types import Frame, Odometry
 
     conf = dict(conf or {})
-    tracker_conf, localizer_conf = conf.get("tracker"), conf.get("localizer")
-    drift_conf, walk_conf = conf.get("drift"), conf.get("walk")
     methods = tuple(methods)
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         raise SemtrackError(f"unknown method(s) {', '.join(unknown)}; known: {', '.join(METHODS)}")
-    tconf = dict(tracker_conf or {})
-    per_method: dict[str, list] = {}
-    reconv: dict[str, list] = {}
-    runs: list[WalkRun] = []
-    localizers: dict[int, tuple] = {}
-    variants = [("", localizer_conf or {})]
+    localizer_conf = dict(conf.get("localizer") or {})
+    variants = [("", localizer_conf)]
     if symmetric:
-        variants.append(("/depth-only", {**(localizer_conf or {}), "fusion": "depth"}))
+        variants.append(("/depth-only", {**localizer_conf, "fusion": "depth"}))
+    per_method: dict[str, list[dict[str, float]]] = {}
+    reconv: dict[str, list[int | None]] = {}
+    runs: list[WalkRun] = []
+    localizers: dict[tuple[int, str], Localizer] = {}
     bar = tqdm(range(num_walks), desc="walks", unit="walk", disable=not progress)
     t_start = time.perf_counter()
     for w in bar:
         wseed = seed * 1000 + w
-        if plans:
-            plan = plans[w % len(plans)]
-            key = w % len(plans)
-        elif symmetric == "rotational":
-            plan = twin_house(wseed)
-            key = None
-        else:
-            plan = generate_house(wseed, symmetric=bool(symmetric))
-            key = None
-        gt, motion, k_kid, _ = make_walk(plan, num_frames, wseed, kidnap, walk_conf)
-        drift = DriftModel(drift_conf, seed=wseed)
-        odo = [None] + [Odometry(drift.corrupt(m, 0.5), drift.step_cov(m, 0.5)) for m in motion]
-        sen = SimulatedSensor(plan, sensor, seed=wseed)
-        frames = [Frame(t, int(t * 500_000_000), odo[t], ground_truth=gt[t]) for t in range(num_frames)]
-        for f in frames:
-            f.observation = observation_of(f, sen)
-        obs = [f.observation for f in frames]
-        run_est: dict[str, np.ndarray] = {}
-        beliefs = None
-        grid = None
+        plan, key = _walk_plan(w, wseed, plans, symmetric)
+        frames, k_kid = _walk_frames(plan, num_frames, wseed, kidnap, sensor, conf)
+        gt = np.array([f.ground_truth for f in frames])
+        run_est, beliefs, grid = {}, None, None
         for suffix, lconf in variants:
-            lkey = (key, suffix)
-            if key is not None and lkey in localizers:
-                loc = localizers[lkey]
+            if key is not None and (key, suffix) in localizers:
+                loc = localizers[key, suffix]
             else:
                 loc = Localizer(plan, lconf or None, cache_dir=cache_dir)
                 if key is not None:
-                    localizers[lkey] = loc
+                    localizers[key, suffix] = loc
             grid = loc.grid if grid is None else grid
-            vols = [loc.log_likelihood(o, use_room_mask=bool(tconf.get("use_room_mask", False))) for o in obs]
-            if "single" in methods and not suffix:
-                run_est["single"] = np.stack([loc.localize(o).pose for o in obs])
-            for method in ("histogram", "particle"):
-                if method not in methods and not (method == "particle" and "particle+smoothing" in methods):
-                    continue
-                tr = Tracker(plan, loc, {**tconf, "method": method}, seed=wseed)
-                run(frames, tr, RunContext(plan, name=f"walk {w}", total=num_frames), volumes=vols)
-                name = method + suffix
-                if method in methods:
-                    run_est[name] = tr.trajectory()
-                if method == "histogram" and not suffix and len(runs) < keep_runs:
-                    beliefs = [e.belief_xy for e in tr.estimates]
-                if method == "particle" and "particle+smoothing" in methods:
-                    run_est["particle+smoothing" + suffix] = tr.smooth()
+            est, b = _track_walk(plan, loc, frames, methods, suffix, dict(conf.get("tracker") or {}), wseed,
+                                 keep_beliefs=len(runs) < keep_runs)
+            run_est.update(est)
+            beliefs = beliefs if b is None else b
         metrics = {}
         for name, est in run_est.items():
             metrics[name] = walk_metrics(est, gt)
@@ -270,6 +236,65 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
         table[m]["kidnap_reconverge_frames_median"] = float(np.median(fr))
     logger.info("evaluate_tracking: %d walks x %d frames in %.1f s", num_walks, num_frames, time.perf_counter() - t_start)
     return table, runs
+
+
+def _walk_plan(w: int, wseed: int, plans: Sequence[Floorplan] | None,
+               symmetric: bool | str) -> tuple[Floorplan, int | None]:
+    """The plan of walk ``w`` and its key for sharing localizers (None: a plan of its own)."""
+    from ..floorplan.generator import generate_house
+
+    if plans:
+        return plans[w % len(plans)], w % len(plans)
+    if symmetric == "rotational":
+        return twin_house(wseed), None
+    return generate_house(wseed, symmetric=bool(symmetric)), None
+
+
+def _walk_frames(plan: Floorplan, num_frames: int, wseed: int, kidnap: bool, sensor: str,
+                 conf: Mapping[str, Mapping[str, object] | None]) -> tuple[list[Frame], int | None]:
+    """A walk's frames: ground truth, drifting odometry of the true motion (0.5 s a frame) and the
+    simulated sensor's observations; and the kidnap frame (or None)."""
+    from ..localize.sensor import SimulatedSensor
+    from ..pipeline import observation_of
+    from ..sim.odometry import DriftModel
+
+    gt, motion, k_kid, _ = make_walk(plan, num_frames, wseed, kidnap, conf.get("walk"))
+    drift = DriftModel(conf.get("drift"), seed=wseed)
+    odo = [None] + [Odometry(drift.corrupt(m, 0.5), drift.step_cov(m, 0.5)) for m in motion]
+    sensor_ = SimulatedSensor(plan, sensor, seed=wseed)
+    frames = [Frame(t, int(t * 500_000_000), odo[t], ground_truth=gt[t]) for t in range(num_frames)]
+    for f in frames:
+        f.observation = observation_of(f, sensor_)
+    return frames, k_kid
+
+
+def _track_walk(plan: Floorplan, loc: Localizer, frames: list[Frame], methods: tuple[str, ...], suffix: str,
+                tconf: dict[str, object], wseed: int, keep_beliefs: bool
+                ) -> tuple[dict[str, np.ndarray], list[np.ndarray | None] | None]:
+    """Every method's estimates (T, 3) on one walk with one localizer (``suffix`` names its
+    variant), each tracker run through the pipeline on volumes computed once; and the
+    histogram's beliefs when ``keep_beliefs``."""
+    from ..pipeline import RunContext, run
+    from ..track.tracker import Tracker
+
+    obs = [f.observation for f in frames]
+    vols = [loc.log_likelihood(o, use_room_mask=bool(tconf.get("use_room_mask", False))) for o in obs]
+    out: dict[str, np.ndarray] = {}
+    beliefs = None
+    if "single" in methods and not suffix:
+        out["single"] = np.stack([loc.localize(o).pose for o in obs])
+    for method in ("histogram", "particle"):
+        if method not in methods and not (method == "particle" and "particle+smoothing" in methods):
+            continue
+        tr = Tracker(plan, loc, {**tconf, "method": method}, seed=wseed)
+        run(frames, tr, RunContext(plan, name=f"walk seed {wseed}", total=len(frames)), volumes=vols)
+        if method in methods:
+            out[method + suffix] = tr.trajectory()
+        if method == "histogram" and not suffix and keep_beliefs:
+            beliefs = [e.belief_xy for e in tr.estimates]
+        if method == "particle" and "particle+smoothing" in methods:
+            out["particle+smoothing" + suffix] = tr.smooth()
+    return out, beliefs
 
 
 # ----------------------------------------------------------------------------- output
