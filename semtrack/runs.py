@@ -30,7 +30,7 @@ from .io.mcap_reader import Recording, read_recording
 from .io.mcap_scan import scan_mcap
 from .io.mcap_writer import RecordingWriter
 from .io.sinks import McapSink, OutputConf, Track, TumSink
-from .pipeline import ProgressSink, RunContext, Sink, observation_of, run
+from .pipeline import ProgressSink, RunContext, RunResult, Sink, observation_of, run
 from .provenance import provenance, provenance_metadata
 
 if TYPE_CHECKING:
@@ -190,13 +190,19 @@ def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = N
     context = RunContext(plan, name=str(in_path), total=len(rec.frames), metadata=provenance_metadata(prov))
     result = run(rec.frames, tracker, context, sinks=sinks)
 
+    return _replay_metrics(rec, result, in_path, out_path, method_name, seed, start_pose) | {"provenance": prov}
+
+
+def _replay_metrics(rec: Recording, result: RunResult, in_path: Path, out_path: Path, method: str, seed: int,
+                    start_pose: np.ndarray | None) -> dict[str, object]:
+    """The replay's metrics dict (see ``replay``), without its provenance."""
     metrics: dict[str, object] = {
         "frames": result.frames,
         "skipped": dict(rec.report.get("skipped", {})),
         "frames_skipped": int(rec.report.get("frames_skipped", 0)),
         "damage": _damage(rec.report),
         "input": str(in_path), "output": str(out_path), "kind": rec.kind,
-        "method": method_name, "seed": seed,
+        "method": method, "seed": seed,
         "seconds": round(result.seconds, 3), "fps": result.fps,
         "warnings": list(rec.report.get("warnings", []))[:50],
     }
@@ -206,18 +212,18 @@ def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = N
                 "undecodable_messages"):
         if rec.report.get(key):
             metrics[key] = rec.report[key]
-    if not ros and result.ground_truth is not None:
+    if rec.kind != "ros2" and result.ground_truth is not None:
         from .eval.metrics import walk_metrics
 
         metrics["sequential"] = _jsonable(walk_metrics(result.estimates, result.ground_truth))
     if "tum" in result.summary:
         metrics["tum"] = result.summary["tum"]
-    if ros:
+    if rec.kind == "ros2":
         metrics["odometry"] = rec.report.get("odometry")
-        metrics["start_pose"] = [round(float(v), 4) for v in start_pose]
+        if start_pose is not None:
+            metrics["start_pose"] = [round(float(v), 4) for v in start_pose]
         if rec.reference is not None and len(rec.reference["poses"]):
             metrics["reference"] = reference_distances(rec, result.estimates, start_pose)
-    metrics["provenance"] = prov
     return metrics
 
 
