@@ -123,3 +123,19 @@ def test_no_import_cycles_between_components():
         if node not in state:
             cycle = visit(node)
             assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+def test_one_logger_naming_convention():
+    """Every module logs through ``logger = logging.getLogger(__name__)``."""
+    bad = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            call = node.value if isinstance(node, ast.Assign) else None
+            if not (isinstance(call, ast.Call) and isinstance(call.func, ast.Attribute)
+                    and call.func.attr == "getLogger"):
+                continue
+            names = [t.id for t in node.targets if isinstance(t, ast.Name)]
+            arg = call.args[0].id if call.args and isinstance(call.args[0], ast.Name) else None
+            if names != ["logger"] or arg != "__name__":
+                bad.append(f"{_module_name(path)}:{node.lineno}")
+    assert not bad, "loggers not named `logger = logging.getLogger(__name__)`: " + ", ".join(bad)

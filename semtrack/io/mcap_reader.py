@@ -25,7 +25,7 @@ from . import foxglove as fx
 from .mcap_scan import RawChannel, RawMessage, ScanResult, Source, scan_mcap
 from .recording_format import DEFAULT_TOPICS, FLOORPLAN_ATTACHMENT, ROLE_SCHEMAS
 
-log = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 #: Frames are rejected when the camera moves more than this between two frames (metres),
 #: plus MAX_SPEED_MPS times the time between them (long gaps after lost chunks).
@@ -206,7 +206,7 @@ def _finish_report(report: dict, scan: ScanResult, frames: _FrameAssembler, skip
                         f"{scan.report['bytes_unreadable']} bytes unreadable"
                         + (" (truncated)" if scan.report.get("truncated") else ""))
     for w in warnings:
-        log.warning(w)
+        logger.warning(w)
     if "frames" in meta and str(meta["frames"]).isdigit():
         report["frames_expected"] = int(meta["frames"])
         report["frames_lost"] = max(0, report["frames_expected"] - len(frames.frames) - report["frames_skipped"])

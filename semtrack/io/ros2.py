@@ -33,7 +33,7 @@ from .foxglove import quaternion_to_yaw
 from .mcap_reader import Recording, check_topic_schema, decode_image_bytes, max_step, source_name
 from .mcap_scan import RawChannel, RawMessage, ScanResult, Source, scan_mcap
 
-log = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 ODOMETRY_SCHEMAS = ("nav_msgs/msg/Odometry",)
 REFERENCE_SCHEMAS = ("geometry_msgs/msg/PoseWithCovarianceStamped", "geometry_msgs/msg/PoseStamped",
@@ -176,7 +176,7 @@ def read_ros2(source: Source, *, odom_topic: str = "/odom", reference_topic: str
     if reference is not None and reference["topic"]:
         report["topics"][reference["topic"]] = int(len(reference["poses"]))
     for w in warnings[:20]:
-        log.warning(w)
+        logger.warning(w)
     return Recording(frames, plan, report, {}, kind="ros2", reference=reference)
 
 

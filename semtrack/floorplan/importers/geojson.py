@@ -26,7 +26,7 @@ from ...errors import FloorplanError
 from ..model import Floorplan, Room
 from ._common import JsonFields, WallSet, largest_polygon, read_json, ring_points
 
-LOG = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 #: Wall thickness (metres) given to every shop and outline edge.
 WALL_THICKNESS_M = 0.1
@@ -74,12 +74,12 @@ def import_geojson(path, scale: float | None = None) -> Floorplan:
     for name, ring in shops:
         points = to_m(ring)
         if len(points) < 3:
-            LOG.info("%s: shop %r collapses to fewer than 3 points; skipped", path, name)
+            logger.info("%s: shop %r collapses to fewer than 3 points; skipped", path, name)
             continue
         walls.add_ring(points)
         room = _room_polygon(points)
         if room is None:
-            LOG.info("%s: shop %r is not a simple polygon; kept as walls only", path, name)
+            logger.info("%s: shop %r is not a simple polygon; kept as walls only", path, name)
         else:
             rooms.append(Room(ring_points(room), "other", name))
     outline = largest_polygon(_valid_parts(floor_polygons))
@@ -131,7 +131,7 @@ def _read_features(doc: JsonFields, data) -> tuple[list[np.ndarray], list[tuple[
         elif kind == "MultiPolygon":
             polygons = coords
         else:
-            LOG.debug("%s: %s is a %s; skipped", doc.path, where, kind)
+            logger.debug("%s: %s is a %s; skipped", doc.path, where, kind)
             continue
         rings = []
         for k, polygon in enumerate(polygons):

@@ -28,7 +28,7 @@ from ...semantics import R2V_ROOM_MAP
 from ..model import Floorplan, Opening, Room, Wall
 from ._common import importer_error, largest_polygon, place_opening, read_text, ring_points
 
-LOG = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 #: Metres per pixel. R2V has no metric scale; measured over folders 00-07 (1,002 files,
 #: 10,891 door rows): the median door segment is 47.0 px long, and a typical door is taken as
@@ -106,7 +106,7 @@ def import_r2v(path, scale: float | None = None) -> Floorplan:
     """
     plan, report = import_r2v_with_report(path, scale)
     if report.doors_dropped:
-        LOG.info("%s: dropped %d of %d doors that lie on no wall", path, report.doors_dropped,
+        logger.info("%s: dropped %d of %d doors that lie on no wall", path, report.doors_dropped,
                  report.doors + report.doors_dropped)
     return plan
 

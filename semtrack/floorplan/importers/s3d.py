@@ -27,7 +27,7 @@ from ...semantics import S3D_ROOM_MAP
 from ..model import Floorplan, Opening, Room
 from ._common import JsonFields, WallSet, footprint, place_opening, read_json
 
-LOG = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 #: Structured3D coordinates are millimetres.
 DEFAULT_SCALE_M_PER_UNIT = 0.001
@@ -159,7 +159,7 @@ def _room(scene: _Scene, k: int, kind: str, planes: list[int], metres: float) ->
     where = f"semantics[{k}] ({kind!r})"
     floors = [p for p in planes if scene.planes[p]["type"] == "floor"]
     if not floors:
-        LOG.info("%s: %s has no floor plane; skipped", scene.doc.path, where)
+        logger.info("%s: %s has no floor plane; skipped", scene.doc.path, where)
         return None
     ring = scene.floor_ring(floors[0], where, FLOOR_LEVEL_TOLERANCE_M / metres)
     xy = scene.xyz[ring, :2] * metres
@@ -168,7 +168,7 @@ def _room(scene: _Scene, k: int, kind: str, planes: list[int], metres: float) ->
         why = f"{len(xy)} corners" if shape is None else explain_validity(shape)
         raise scene.doc.error("bad room polygon", f"{where}: the floor polygon is not simple ({why})")
     if kind not in S3D_ROOM_MAP:
-        LOG.info("%s: %s: unknown room type, imported as 'other'", scene.doc.path, where)
+        logger.info("%s: %s: unknown room type, imported as 'other'", scene.doc.path, where)
     return Room(tuple((float(x), float(y)) for x, y in xy), S3D_ROOM_MAP.get(kind, "other"), kind)
 
 
@@ -186,7 +186,7 @@ def _opening(scene: _Scene, k: int, kind: str, planes: list[int], metres: float,
         opening = place_opening(kind, a, b, walls.segments, None, MAX_OPENING_OFFSET_M,
                                 MAX_OPENING_ANGLE_DEG, min_width=0.01, is_open=kind == "door")
     if opening is None:
-        LOG.info("%s: semantics[%d] (%s) lies on no wall; dropped", scene.doc.path, k, kind)
+        logger.info("%s: semantics[%d] (%s) lies on no wall; dropped", scene.doc.path, k, kind)
     return opening
 
 

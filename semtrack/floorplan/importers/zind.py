@@ -29,7 +29,7 @@ from ...semantics import zind_room_type
 from ..model import Floorplan, Opening, Room
 from ._common import JsonFields, WallSet, distance_to_segments, footprint, place_opening, read_json
 
-LOG = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 
 #: Walls are the layout polygons' edges: the room side of each wall, so no thickness.
 WALL_THICKNESS_M = 0.0
@@ -70,7 +70,7 @@ def import_zind(path, scale: float | None = None, floor: str | int | None = None
         where = f"merger.{floor_id}.{room_id}"
         found = _primary_pano(doc, complete_rooms[room_id], where)
         if found is None:
-            LOG.info("%s: %s has no pano with a layout_complete; skipped", path, where)
+            logger.info("%s: %s has no pano with a layout_complete; skipped", path, where)
             continue
         where, pano = found
         room, room_openings = _import_room(doc, pano, where, metres, walls)
