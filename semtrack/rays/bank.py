@@ -14,8 +14,10 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import SemtrackError
 from ..atomic import write_atomic
@@ -31,6 +33,9 @@ BANK_VERSION = 1
 #: Default cell size of a bank, metres, and degrees between its headings (``LocalizerConf``).
 DEFAULT_RESOLUTION = 0.1
 DEFAULT_HEADING_STEP_DEG = 10.0
+
+#: Where ray banks are cached: a folder, None for ``default_cache_dir()``, False for no cache.
+CacheDir = Union[str, os.PathLike, Literal[False], None]
 
 
 def default_cache_dir() -> Path:
@@ -61,7 +66,7 @@ class RayBank:
     def nbytes(self) -> int:
         return self.depth.nbytes + self.cls.nbytes + self.inside.nbytes
 
-    def lookup(self, xy, yaw_rad) -> tuple[np.ndarray, np.ndarray]:
+    def lookup(self, xy: ArrayLike, yaw_rad: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Depth and class of the nearest cell and nearest heading bin, for points (..., 2) and
         absolute yaws broadcastable with their leading shape. Points off the grid raise."""
         ij = self.grid.xy_to_ij(xy)
@@ -70,7 +75,8 @@ class RayBank:
         k = np.rint(np.asarray(yaw_rad) / self.heading_step_rad).astype(np.int64) % self.num_headings
         return self.depth[k, ij[..., 0], ij[..., 1]], self.cls[k, ij[..., 0], ij[..., 1]]
 
-    def save(self, path) -> None:
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the bank to ``path`` (.npz, atomically)."""
         buf = io.BytesIO()
         np.savez(buf, version=BANK_VERSION, depth=self.depth, cls=self.cls, inside=self.inside,
                  grid=np.array([*self.grid.origin_xy, self.grid.resolution, *self.grid.shape]),
@@ -78,7 +84,8 @@ class RayBank:
         write_atomic(path, buf.getvalue())
 
     @classmethod
-    def load(cls, path) -> "RayBank":
+    def load(cls, path: str | os.PathLike) -> "RayBank":
+        """Read a bank written by ``save``; another ``BANK_VERSION`` raises."""
         with np.load(path) as z:
             if int(z["version"]) != BANK_VERSION:
                 raise SemtrackError(f"{path}: ray bank version {int(z['version'])}, expected {BANK_VERSION}")
@@ -88,18 +95,23 @@ class RayBank:
 
 
 def bank_filename(plan: Floorplan, resolution: float, num_headings: int, max_range: float) -> str:
+    """The cache file name of a bank: plan content hash and the parameters."""
     return f"raybank-{plan.content_hash()}-g{resolution * 100:g}cm-h{num_headings}-r{max_range:g}m.npz"
 
 
 def build_raybank(plan: Floorplan, resolution: float = DEFAULT_RESOLUTION, heading_step_deg: float = DEFAULT_HEADING_STEP_DEG,
                   max_range: float = DEFAULT_MAX_RANGE, door_min_dist: float = DEFAULT_DOOR_MIN_DIST,
-                  cache_dir=None, overwrite: bool = False, progress: bool = False,
-                  caster: RayCaster | None = None) -> RayBank:
+                  cache_dir: CacheDir = None, overwrite: bool = False, progress: bool = False,
+                  caster: RayCaster | None = None, inside: np.ndarray | None = None) -> RayBank:
     """Build the bank of ``plan`` or load it from ``cache_dir`` (default ``default_cache_dir()``;
     pass ``cache_dir=False`` to skip the cache).
 
     :param resolution: cell size, metres (0.1 for coarse volumes).
     :param heading_step_deg: degrees between heading bins; must divide 360 (10 coarse, 1 fine).
+    :param caster: a ``RayCaster`` of ``plan`` with this ``max_range`` and ``door_min_dist``, to
+        reuse (``PlanMaps.bank`` passes its shared one); None builds one.
+    :param inside: the plan's ``inside_mask`` on ``plan_grid(plan, resolution)``, to reuse;
+        None rasterises it. Both are only used when the bank is built, not when it is loaded.
     """
     num_headings = round(360.0 / heading_step_deg)
     if num_headings < 1 or abs(num_headings * heading_step_deg - 360.0) > 1e-6:
@@ -114,7 +126,10 @@ def build_raybank(plan: Floorplan, resolution: float = DEFAULT_RESOLUTION, headi
             except Exception as exc:  # a damaged cache file is rebuilt, never trusted
                 logger.warning("Ignoring unreadable ray bank cache %s (%s)", path, exc)
     grid = plan_grid(plan, resolution)
-    inside = inside_mask(plan, grid)
+    if inside is None:
+        inside = inside_mask(plan, grid)
+    elif inside.shape != grid.shape:
+        raise SemtrackError(f"build_raybank: inside mask {inside.shape} does not match the grid {grid.shape}")
     caster = caster or RayCaster(plan, max_range=max_range, door_min_dist=door_min_dist)
     centres = grid.cell_centers()[inside]  # N, 2
     depth = np.zeros((num_headings, *grid.shape), np.float32)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..floorplan.model import Floorplan
 from ..semantics import RayClass
@@ -143,7 +144,8 @@ def _cast_bank(ox, oy, headings, edges, ecls, doorways, bin_start, bin_items, bx
             out_c[k, i] = c
 
 
-def _bin_index(edges: np.ndarray, bounds, bin_size: float):
+def _bin_index(edges: np.ndarray, bounds: tuple[float, float, float, float],
+               bin_size: float) -> tuple[np.ndarray, np.ndarray, int, int]:
     """CSR lists of the edges that come within a bin (a conservative superset), per bin."""
     xmin, ymin, xmax, ymax = bounds
     nbx = max(1, int(np.ceil((xmax - xmin) / bin_size)))
@@ -184,7 +186,7 @@ class RayCaster:
     """
 
     def __init__(self, plan: Floorplan | Segments, max_range: float = DEFAULT_MAX_RANGE,
-                 door_min_dist: float = DEFAULT_DOOR_MIN_DIST, bin_size: float = 0.5):
+                 door_min_dist: float = DEFAULT_DOOR_MIN_DIST, bin_size: float = 0.5) -> None:
         self.segments = plan if isinstance(plan, Segments) else plan_segments(plan)
         self.max_range = float(max_range)
         self.door_min_dist = float(door_min_dist)
@@ -196,11 +198,11 @@ class RayCaster:
         )
         self._index = (start, items, self.bin_origin[0], self.bin_origin[1], self.bin_size, nbx, nby)
 
-    def _args(self):
+    def _args(self) -> tuple:
         s = self.segments
         return (s.edges, s.edge_class, s.doorways, *self._index, self.max_range, self.door_min_dist)
 
-    def cast(self, origins_xy, angles_rad) -> RayHits:
+    def cast(self, origins_xy: ArrayLike, angles_rad: ArrayLike) -> RayHits:
         """Cast rays from origins (N, 2) at absolute world angles (N, R) (or (R,) for N = 1).
 
         :returns: RayHits with depth (N, R) float64 metres and cls (N, R) int8.
@@ -217,7 +219,7 @@ class RayCaster:
         _cast_many(np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1]), ang, *self._args(), depth, cls)
         return RayHits(depth, cls)
 
-    def cast_fan(self, pose, num_rays: int, fov_rad: float) -> tuple[np.ndarray, RayHits]:
+    def cast_fan(self, pose: ArrayLike, num_rays: int, fov_rad: float) -> tuple[np.ndarray, RayHits]:
         """``num_rays`` rays spread evenly over ``fov_rad`` centred on the pose's heading.
 
         Returned in increasing angle (right to left as seen by the camera); num_rays = 1 casts
@@ -228,7 +230,7 @@ class RayCaster:
         hits = self.cast([[x, y]], angles[None])
         return angles, RayHits(hits.depth[0], hits.cls[0])
 
-    def cast_headings(self, origins_xy, headings_rad) -> RayHits:
+    def cast_headings(self, origins_xy: ArrayLike, headings_rad: ArrayLike) -> RayHits:
         """Every origin (N, 2) at every heading (O,): RayHits of shape (O, N) (bank layout)."""
         xy = np.atleast_2d(np.asarray(origins_xy, dtype=np.float64))
         hd = np.asarray(headings_rad, dtype=np.float64)
@@ -246,14 +248,14 @@ def fan_angles(yaw_rad: float, num_rays: int, fov_rad: float) -> np.ndarray:
     return float(yaw_rad) + np.linspace(-fov_rad / 2, fov_rad / 2, num_rays)
 
 
-def cast_reference(segments: Segments, origin_xy, angle_rad: float, max_range: float = DEFAULT_MAX_RANGE,
+def cast_reference(segments: Segments, origin_xy: ArrayLike, angle_rad: float, max_range: float = DEFAULT_MAX_RANGE,
                    door_min_dist: float = DEFAULT_DOOR_MIN_DIST) -> tuple[float, int]:
     """One ray, in plain numpy over all edges: the simple reference the fast caster is tested
     and benchmarked against. Same door rule and tie-break (lower class wins a tie)."""
     ox, oy = float(origin_xy[0]), float(origin_xy[1])
     dx, dy = np.cos(angle_rad), np.sin(angle_rad)
 
-    def hits(seg):
+    def hits(seg: np.ndarray) -> np.ndarray:
         ex, ey = seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]
         den = dx * ey - dy * ex
         with np.errstate(divide="ignore", invalid="ignore"):
