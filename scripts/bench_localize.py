@@ -176,7 +176,7 @@ def main() -> None:
     plan = benchmark_plan()
     with tempfile.TemporaryDirectory() as cache:
         loc = Localizer(plan, cache_dir=cache)
-    sensor = SimulatedSensor(plan, "noisy", seed=args.seed, caster=loc.caster)
+    sensor = SimulatedSensor(loc.maps, "noisy", seed=args.seed)
     poses = sample_poses(plan, max(args.runs, args.baseline_runs), np.random.default_rng(args.seed))
     observations = [sensor.observe(p) for p in poses]
     for obs in observations[:3]:  # warm-up (numba kernels are cached on disk, first calls page in)

@@ -40,7 +40,7 @@ def loc(plan):
 
 @pytest.fixture(scope="module")
 def oracle(plan, loc):
-    return SimulatedSensor(plan, "oracle", seed=0, caster=loc.caster)
+    return SimulatedSensor(loc.maps, "oracle", seed=0)
 
 
 def _obs(depth, labels, room=None):
@@ -314,7 +314,7 @@ def test_conf_is_strict():
 
 # ----------------------------------------------------------------------------- sensor
 def test_sensor_casts_rays_at_exact_angles(plan, loc):
-    sensor = SimulatedSensor(plan, "oracle", caster=loc.caster)
+    sensor = SimulatedSensor(loc.maps, "oracle")
     pose = np.array([2.0, 3.0, 0.7])
     obs = sensor.observe(pose)
     hits = loc.caster.cast(pose[None, :2], (pose[2] + ray_angles())[None])
@@ -330,9 +330,9 @@ def test_noisy_sensor_statistics_and_determinism(plan, loc):
     from semtrack.eval.single import sample_poses
 
     poses = sample_poses(plan, 300, np.random.default_rng(5))
-    exact = SimulatedSensor(plan, "oracle", caster=loc.caster)
-    a = SimulatedSensor(plan, "noisy", seed=11, caster=loc.caster)
-    b = SimulatedSensor(plan, "noisy", seed=11, caster=loc.caster)
+    exact = SimulatedSensor(loc.maps, "oracle")
+    a = SimulatedSensor(loc.maps, "noisy", seed=11)
+    b = SimulatedSensor(loc.maps, "noisy", seed=11)
     rel, right, acc = [], [], []
     for p in poses:
         o, ob, ex = a.observe(p), b.observe(p), exact.observe(p)
@@ -347,14 +347,14 @@ def test_noisy_sensor_statistics_and_determinism(plan, loc):
     assert 0.03 < np.mean(rel > 0.3) < 0.12
     assert 0.62 < np.mean(right) < 0.82  # room accuracy 0.72
     assert 0.8 < np.mean(acc) < 0.97
-    c = SimulatedSensor(plan, "noisy", seed=12, caster=loc.caster)
-    d = SimulatedSensor(plan, "noisy", seed=11, caster=loc.caster)
+    c = SimulatedSensor(loc.maps, "noisy", seed=12)
+    d = SimulatedSensor(loc.maps, "noisy", seed=11)
     assert not np.array_equal(c.observe(poses[0]).depth, d.observe(poses[0]).depth)
 
 
 def test_localize_is_deterministic(plan, loc):
-    s1 = SimulatedSensor(plan, "noisy", seed=3, caster=loc.caster)
-    s2 = SimulatedSensor(plan, "noisy", seed=3, caster=loc.caster)
+    s1 = SimulatedSensor(loc.maps, "noisy", seed=3)
+    s2 = SimulatedSensor(loc.maps, "noisy", seed=3)
     for p in [[2.0, 2.0, 0.4], [6.0, 5.0, -2.0]]:
         r1, r2 = loc.localize(s1.observe(p)), loc.localize(s2.observe(p))
         assert np.array_equal(r1.pose, r2.pose) and np.array_equal(r1.candidates, r2.candidates)

@@ -26,35 +26,45 @@ import argparse
 import json
 import logging
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ..floorplan.model import Floorplan
+    from ..maps import PlanMaps
 
 logger = logging.getLogger(__name__)
 
 ROWS = ("depth", "semantic", "fused", "fused+refine", "fused+room", "fused+room+refine")
 COLUMNS = ("recall_0.1m", "recall_0.5m", "recall_1m", "recall_1m_30deg", "median_err_m", "median_err_deg")
 POSE_CLEARANCE_M = 0.3
+#: Cell size, metres, of the grid poses are drawn on (finer than the localizer's 0.1 m).
+POSE_RESOLUTION_M = 0.05
 
 
 # ----------------------------------------------------------------------------- poses
-def sample_poses(plan, num: int, rng: np.random.Generator, clearance: float = POSE_CLEARANCE_M,
-                 resolution: float = 0.05) -> np.ndarray:
+def sample_poses(plan: Floorplan | PlanMaps, num: int, rng: np.random.Generator,
+                 clearance: float = POSE_CLEARANCE_M, resolution: float = POSE_RESOLUTION_M) -> np.ndarray:
     """``num`` random poses (num, 3): position uniform over cells inside a room polygon and at
-    least ``clearance`` metres from any obstacle (``free_space_mask`` at ``resolution``, jittered
-    within the cell), heading uniform in [-pi, pi)."""
-    from ..errors import FloorplanError
-    from ..floorplan.raster import free_space_mask, room_type_masks
-    from ..geometry import Grid
+    least ``clearance`` metres from any obstacle (``PlanMaps.free_space`` at ``resolution``,
+    jittered within the cell), heading uniform in [-pi, pi).
 
-    grid = Grid.covering(plan.bounds, resolution, margin=resolution)
-    ok = free_space_mask(plan, grid, clearance)
-    if plan.rooms:
-        ok &= room_type_masks(plan, grid).any(axis=0)
+    :param plan: the plan's ``PlanMaps`` at ``resolution``, or a ``Floorplan`` to build maps for
+        (``PlanMaps.of``).
+    """
+    from ..errors import FloorplanError
+    from ..maps import PlanMaps
+
+    maps = PlanMaps.of(plan, resolution)
+    ok = maps.free_space(clearance)
+    if maps.plan.rooms:
+        ok = ok & maps.room_type_masks.any(axis=0)
     cells = np.argwhere(ok)
     if cells.shape[0] == 0:
-        raise FloorplanError(f"plan {plan.name!r}: no free cell {clearance} m away from walls inside a room")
+        raise FloorplanError(f"plan {maps.plan.name!r}: no free cell {clearance} m away from walls inside a room")
     ij = cells[rng.integers(0, cells.shape[0], num)]
-    xy = grid.ij_to_xy(ij) + rng.uniform(-resolution / 2, resolution / 2, (num, 2))
+    xy = maps.grid.ij_to_xy(ij) + rng.uniform(-resolution / 2, resolution / 2, (num, 2))
     return np.column_stack([xy, rng.uniform(-np.pi, np.pi, num)])
 
 
@@ -106,7 +116,7 @@ def evaluate_single(plans, poses_per_plan: int, sensor_preset="noisy", seed: int
         pose_ss, sensor_ss = _plan_seed(seed, h).spawn(2)
         pose_rng = np.random.default_rng(pose_ss)
         loc = Localizer(plan, conf, cache_dir=cache_dir)
-        sensor = SimulatedSensor(plan, sensor_preset, seed=sensor_ss, caster=loc.caster)
+        sensor = SimulatedSensor(loc.maps, sensor_preset, seed=sensor_ss)
         buf = np.empty((loc.num_headings, *loc.grid.shape), np.float32)
         for gt in sample_poses(plan, poses_per_plan, pose_rng):
             obs = sensor.observe(gt)
@@ -168,7 +178,7 @@ def calibrate_temperatures(plans, poses_per_plan: int, sensor_preset="noisy", se
         pose_ss, sensor_ss = _plan_seed(seed, h).spawn(2)
         pose_rng = np.random.default_rng(pose_ss)
         loc = Localizer(plan, conf, cache_dir=cache_dir)
-        sensor = SimulatedSensor(plan, sensor_preset, seed=sensor_ss, caster=loc.caster)
+        sensor = SimulatedSensor(loc.maps, sensor_preset, seed=sensor_ss)
         table = semantic_cost_table(loc.conf.semantic_score)
         inside = loc.bank.inside
         for gt in sample_poses(plan, poses_per_plan, pose_rng):

@@ -1,7 +1,8 @@
 """The single-frame localizer: observation -> calibrated log-volume -> top-K -> refined pose.
 
-``Localizer(plan)`` builds (or loads from the cache) the plan's 10-degree ray bank at 0.1 m and
-an exact ray caster once; ``localize(obs)`` returns the pose, the refined candidates and the
+``Localizer(maps)`` takes the plan's 10-degree ray bank at 0.1 m (built or loaded from the cache),
+its exact ray caster and room-type masks from a ``semtrack.maps.PlanMaps`` (or wraps a bare
+``Floorplan`` in maps of its own); ``localize(obs)`` returns the pose, the refined candidates and the
 volume with per-stage timings; ``log_likelihood(obs)`` is the tracker's observation model (the
 same volume); ``score_poses(obs, poses)`` scores particles with all 40 rays at their exact poses
 on a 1-degree bank (built lazily).
@@ -20,9 +21,9 @@ import numpy as np
 from ..config import coerce, invalid
 from ..errors import ObservationError
 from ..floorplan.model import Floorplan
-from ..floorplan.raster import room_type_masks
 from ..geometry import Grid, heading_bins
-from ..rays.bank import DEFAULT_HEADING_STEP_DEG, DEFAULT_RESOLUTION
+from ..maps import PlanMaps
+from ..rays.bank import DEFAULT_HEADING_STEP_DEG, DEFAULT_RESOLUTION, CacheDir, RayBank
 from ..rays.cast import DEFAULT_DOOR_MIN_DIST, DEFAULT_MAX_RANGE
 from .extract import default_stages, refine_candidates, topk_candidates
 from ..types import DEFAULT_NUM_RAYS, Observation
@@ -232,27 +233,27 @@ def _score_poses_kernel(depth_hwo, cls_hwo, inside, x0, y0, res, step, poses, an
 class Localizer:
     """Single-frame localisation on one floorplan.
 
-    :param plan: the floorplan. :param conf: LocalizerConf, a dict of overrides, or None.
-    :param cache_dir: ray-bank cache folder (None: ``$SEMTRACK_CACHE`` or ``~/.cache/semtrack``;
-        False: no cache).
+    :param plan: the plan's ``PlanMaps`` at ``conf.resolution`` (shared with the tracker and the
+        simulated sensor), or a ``Floorplan`` to build maps for (``PlanMaps.of``).
+    :param conf: LocalizerConf, a dict of overrides, or None.
+    :param cache_dir: ray-bank cache folder of new maps (None: ``$SEMTRACK_CACHE`` or
+        ``~/.cache/semtrack``; False: no cache); maps passed in keep their own.
     """
 
     default_conf = LocalizerConf()
 
-    def __init__(self, plan: Floorplan, conf: LocalizerConf | dict | None = None, cache_dir=None):
-        from ..rays import RayCaster, build_raybank
-
+    def __init__(self, plan: Floorplan | PlanMaps, conf: LocalizerConf | dict | None = None,
+                 cache_dir: CacheDir = None) -> None:
         conf = coerce(LocalizerConf, conf, "localizer")
         self.conf = conf
-        self.plan = plan
-        self.cache_dir = cache_dir
+        self.maps = PlanMaps.of(plan, conf.resolution, cache_dir)
+        self.plan = self.maps.plan
         logger.info("Localizer conf: %s", dataclasses.asdict(conf))
-        self.caster = RayCaster(plan, max_range=conf.max_range, door_min_dist=conf.door_min_dist)
-        self.bank = build_raybank(plan, conf.resolution, conf.heading_step_deg, conf.max_range,
-                                  conf.door_min_dist, cache_dir=cache_dir, caster=self.caster)
-        self.room_masks = room_type_masks(plan, self.bank.grid)
+        self.caster = self.maps.caster(conf.max_range, conf.door_min_dist)
+        self.bank = self.maps.bank(conf.heading_step_deg, conf.max_range, conf.door_min_dist)
+        self.room_masks = self.maps.room_type_masks
         self.builder = VolumeBuilder(self.bank, self.room_masks)
-        self._fine = None
+        self._fine: tuple[np.ndarray, np.ndarray, RayBank] | None = None
         self._norm_cache: tuple | None = None
         self._samplers: dict = {}
         self._coarse(_dummy_observation(conf.num_rays), conf)  # validates the coarse-ray geometry
@@ -351,13 +352,12 @@ class Localizer:
         conf = self.conf if use_room_mask is None else dataclasses.replace(self.conf, use_room_mask=use_room_mask)
         return self._volume(obs, conf, out)[0].log_volume
 
-    def _fine_bank(self):
+    def _fine_bank(self) -> tuple[np.ndarray, np.ndarray, RayBank]:
+        """The fine bank of ``score_poses`` (from the maps, built on first use), with its depth
+        and classes cell-major."""
         if self._fine is None:
-            from ..rays import build_raybank
-
             c = self.conf
-            bank = build_raybank(self.plan, c.resolution, c.fine_heading_step_deg, c.max_range, c.door_min_dist,
-                                 cache_dir=self.cache_dir, caster=self.caster)
+            bank = self.maps.bank(c.fine_heading_step_deg, c.max_range, c.door_min_dist)
             # Cell-major (H, W, O): a particle's 40 rays read ~80 adjacent bins, a few cache lines.
             self._fine = (np.ascontiguousarray(bank.depth.transpose(1, 2, 0)),
                           np.ascontiguousarray(bank.cls.transpose(1, 2, 0)), bank)

@@ -46,6 +46,7 @@ import numpy as np
 from ..config import coerce
 from ..errors import ConfigError, ObservationError
 from ..floorplan.model import Floorplan
+from ..maps import PlanMaps
 from ..rays.cast import DEFAULT_MAX_RANGE
 from ..semantics import NUM_SEMANTIC_CLASSES, ROOM_INDEX, ROOM_TYPES, RayClass
 from ..types import DEFAULT_FOV_DEG, DEFAULT_NUM_RAYS, Observation, ray_angles
@@ -133,20 +134,23 @@ def sensor_conf(preset: str | SensorConf | dict) -> SensorConf:
 class SimulatedSensor:
     """Simulated depth + semantic rays + room head for a plan.
 
-    :param plan: the floorplan. :param preset: ``"noisy"``, ``"oracle"`` or a ``SensorConf``.
+    :param plan: the plan's ``PlanMaps`` (its ``caster(conf.max_range)`` casts the rays: pass
+        the localizer's maps to share its caster), or a ``Floorplan`` to build maps for
+        (``PlanMaps.of``; the sensor needs no grid).
+    :param preset: ``"noisy"``, ``"oracle"`` or a ``SensorConf``.
     :param seed: seed of the sensor's numpy Generator (same seed, same poses -> same outputs).
     """
 
-    def __init__(self, plan: Floorplan, preset: str | SensorConf = "noisy", seed: int = 0, caster=None):
-        from ..rays import RayCaster
-
-        self.plan = plan
+    def __init__(self, plan: Floorplan | PlanMaps, preset: str | SensorConf = "noisy",
+                 seed: int | np.random.SeedSequence = 0) -> None:
+        self.maps = PlanMaps.of(plan)
+        self.plan = self.maps.plan
         self.conf = sensor_conf(preset)
         self.rng = np.random.default_rng(seed)
-        self.caster = caster or RayCaster(plan, max_range=self.conf.max_range)
+        self.caster = self.maps.caster(self.conf.max_range)
         self.angles = ray_angles(self.conf.num_rays, self.conf.fov_deg)
         self._room_polys = None
-        self._plan_types = sorted({ROOM_INDEX[r.type] for r in plan.rooms})
+        self._plan_types = sorted({ROOM_INDEX[r.type] for r in self.plan.rooms})
 
     # ------------------------------------------------------------------ interface
     def predict(self, frame: SensorFrame) -> Observation:

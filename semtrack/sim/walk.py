@@ -4,7 +4,7 @@ A walk is planned and timed in four steps:
 
 1. **Route**: a sequence of goals, each in another room than the last (a random free cell,
    weighted towards the room's interior), joined by shortest paths on the free-space grid
-   (``free_space_mask`` with ``clearance`` metres, largest connected part) with A* over 8
+   (``PlanMaps.free_space`` with ``clearance`` metres, largest connected part) with A* over 8
    neighbours; the step cost grows near walls (``1 + wall_cost * exp(-d / wall_cost_m)``), so the
    path keeps to the middle of rooms and passes doors centrally, as people do.
 2. **Smoothing**: the grid path is resampled every 5 cm and smoothed with a Gaussian of
@@ -36,8 +36,8 @@ import numpy as np
 
 from ..errors import SemtrackError
 from ..floorplan.model import Floorplan
-from ..floorplan.raster import free_space_mask, obstacle_distance, polygon_mask, with_clearance
 from ..geometry import Grid, wrap_angle
+from ..maps import PlanMaps
 
 logger = logging.getLogger(__name__)
 
@@ -166,41 +166,48 @@ def _astar(cost, start, goal):
 
 
 class WalkPlanner:
-    """Free-space grid, cost map and per-room cells of a plan (reusable for many walks)."""
+    """Free-space grid, cost map and per-room cells of a plan (reusable for many walks).
 
-    def __init__(self, plan: Floorplan, conf: WalkConf | dict | None = None):
+    :param plan: the plan's ``PlanMaps`` at ``conf.resolution`` (its free space at ``clearance``
+        and ``min_clearance``, obstacle distance and room masks are used: pass the localizer's
+        maps to share them), or a ``Floorplan`` to build maps for (``PlanMaps.of``).
+    :param conf: ``WalkConf``, a dict of overrides, or None.
+    """
+
+    def __init__(self, plan: Floorplan | PlanMaps, conf: WalkConf | dict | None = None) -> None:
         from ..config import coerce
-        from ..floorplan.raster import plan_grid
 
-        self.plan = plan
         self.conf = coerce(WalkConf, conf, "walk")
         c = self.conf
-        self.grid: Grid = plan_grid(plan, c.resolution)
-        free0 = free_space_mask(plan, self.grid, 0.0)
-        self.dist_m = obstacle_distance(free0, self.grid)
-        free = with_clearance(free0, self.dist_m, c.clearance, self.grid)
+        self.maps = PlanMaps.of(plan, c.resolution)
+        self.plan = self.maps.plan
+        self.grid: Grid = self.maps.grid
+        self.dist_m = self.maps.obstacle_distance
+        free = self.maps.free_space(c.clearance)
         n, lab = cv2.connectedComponents(free.astype(np.uint8), connectivity=8)
         if n <= 1:
-            raise SemtrackError(f"plan {plan.name!r}: no free space with {c.clearance} m clearance to walk in")
+            raise SemtrackError(f"plan {self.plan.name!r}: no free space with {c.clearance} m clearance to walk in")
         sizes = np.bincount(lab.ravel())
         sizes[0] = 0
         self.free = lab == int(np.argmax(sizes))
         self.cost = np.where(self.free, 1.0 + c.wall_cost * np.exp(-self.dist_m / c.wall_cost_m), np.inf)
-        self.safe = with_clearance(free0, self.dist_m, c.min_clearance, self.grid)
-        self.room_cells = []
-        for room in plan.rooms:
-            cells = np.argwhere(polygon_mask(self.grid, room.polygon) & self.free)
+        self.safe = self.maps.free_space(c.min_clearance)
+        self.room_cells: list[np.ndarray] = []
+        for room_mask in self.maps.room_masks:
+            cells = np.argwhere(room_mask & self.free)
             if len(cells):
                 self.room_cells.append(cells)
         if not self.room_cells:  # no typed rooms: the whole free space is one "room"
             self.room_cells.append(np.argwhere(self.free))
 
-    def random_goal(self, rng, room: int) -> np.ndarray:
+    def random_goal(self, rng: np.random.Generator, room: int) -> np.ndarray:
+        """A goal cell (2,) in ``room_cells[room]``, drawn with weight growing with the distance
+        to obstacles (the room's interior)."""
         cells = self.room_cells[room]
         w = self.dist_m[cells[:, 0], cells[:, 1]] ** 2 + 1e-3  # prefer the room's interior
         return cells[rng.choice(len(cells), p=w / w.sum())]
 
-    def route(self, rng, length_m: float) -> list[np.ndarray]:
+    def route(self, rng: np.random.Generator, length_m: float) -> list[np.ndarray]:
         """Legs (each a (P, 2) cell path from one goal to the next, in another room), together at
         least ``length_m`` long (if the plan allows)."""
         n_rooms = len(self.room_cells)
@@ -263,7 +270,8 @@ def _gauss1d(a: np.ndarray, sigma: float) -> np.ndarray:
     return np.stack([np.convolve(pad[:, d], k, mode="valid") for d in range(a.shape[1])], axis=1)
 
 
-def _on_mask(planner: WalkPlanner, xy, mask) -> np.ndarray:
+def _on_mask(planner: WalkPlanner, xy: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """bool (N,): points (N, 2) on a True cell of ``mask`` (False off the grid)."""
     ij = planner.grid.xy_to_ij(xy)
     ok = planner.grid.contains_ij(ij)
     out = np.zeros(len(xy), bool)
@@ -272,10 +280,11 @@ def _on_mask(planner: WalkPlanner, xy, mask) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- timing
-def simulate_walk(plan: Floorplan, num_frames: int, seed: int = 0, conf: WalkConf | dict | None = None,
+def simulate_walk(plan: Floorplan | PlanMaps, num_frames: int, seed: int = 0, conf: WalkConf | dict | None = None,
                   planner: WalkPlanner | None = None) -> Walk:
     """A human-like walk of ``num_frames`` frames through ``plan`` (see the module docstring).
 
+    :param plan: the plan's ``PlanMaps`` or the ``Floorplan`` (see ``WalkPlanner``).
     :param planner: a ``WalkPlanner`` of the same plan and conf, to reuse between walks.
     """
     from ..config import coerce
@@ -339,7 +348,8 @@ def simulate_walk(plan: Floorplan, num_frames: int, seed: int = 0, conf: WalkCon
     return Walk(stamps, poses, pitch_roll[idx], np.concatenate(legs))
 
 
-def _look_around(rng, t, c: WalkConf) -> np.ndarray:
+def _look_around(rng: np.random.Generator, t: np.ndarray, c: WalkConf) -> np.ndarray:
+    """Look-around yaw offsets (T,) at times ``t``: two sinusoids plus glances."""
     d2r = np.pi / 180
     out = np.zeros_like(t)
     for amp, per in ((c.look_amp_deg, c.look_period_s), (c.look2_amp_deg, c.look2_period_s)):
@@ -359,7 +369,8 @@ def _look_around(rng, t, c: WalkConf) -> np.ndarray:
     return out
 
 
-def _jitter(rng, t, c: WalkConf) -> np.ndarray:
+def _jitter(rng: np.random.Generator, t: np.ndarray, c: WalkConf) -> np.ndarray:
+    """Camera pitch and roll (T, 2), radians: AR(1) noise plus a gait bob."""
     d2r = np.pi / 180
     dt = t[1] - t[0] if len(t) > 1 else c.sim_dt_s
     a = math.exp(-dt / c.jitter_tau_s)

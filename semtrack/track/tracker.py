@@ -50,17 +50,22 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
 import numpy as np
 
 from ..config import coerce
 from ..errors import TrackingError
+from ..floorplan.model import Floorplan
 from ..geometry import angle_diff, wrap_angle
+from ..maps import PlanMaps
 from .histogram import HistogramConf, HistogramFilter
 from .particle import ParticleConf, ParticleFilter
 from .smoother import IncrementalSmoother, SmootherConf, smooth_batch
 from ..types import Estimate, Odometry
+
+if TYPE_CHECKING:
+    from ..localize.localizer import Localizer
 
 logger = logging.getLogger(__name__)
 
@@ -121,8 +126,11 @@ Hook = Callable[[Estimate], None]
 class Tracker:
     """Tracks a camera through ``plan`` with ``localizer``'s observation model.
 
-    :param plan: the floorplan (its free space is the filters' support).
-    :param localizer: a ``semtrack.localize.localizer.Localizer`` of the same plan (its ``grid``,
+    :param plan: the localizer's ``PlanMaps`` (``localizer.maps``) or its ``Floorplan``: either
+        way the tracker uses ``localizer.maps``, so the free space (the filters' support, at
+        ``support_clearance_m``) and the room of each cell come from the same rasters as the
+        localizer's bank and room masks. Other maps or another plan raise ``TrackingError``.
+    :param localizer: a ``semtrack.localize.localizer.Localizer`` (its ``maps``, ``grid``,
         ``num_headings``, ``log_likelihood`` and ``score_poses`` are used).
     :param conf: ``TrackerConf`` or a dict of overrides (e.g. ``{"method": "particle",
         "particle": {"max_particles": 1000}}``).
@@ -132,28 +140,21 @@ class Tracker:
 
     default_conf = TrackerConf()
 
-    def __init__(self, plan, localizer, conf: TrackerConf | dict | None = None, seed: int = 0,
-                 hooks: Sequence[Hook] | None = None):
-        from ..floorplan.raster import free_space_mask, room_type_masks
-
+    def __init__(self, plan: PlanMaps | Floorplan, localizer: Localizer, conf: TrackerConf | dict | None = None,
+                 seed: int = 0, hooks: Sequence[Hook] | None = None) -> None:
         self.conf = coerce(TrackerConf, conf, "tracker")
-        self.plan = plan
+        self.maps = _localizer_maps(plan, localizer)
+        self.plan = self.maps.plan
         self.localizer = localizer
         self.grid = localizer.grid
         self.num_headings = int(localizer.num_headings)
         self.seed = int(seed)
         self.hooks = list(hooks or [])
-        support = free_space_mask(plan, self.grid, self.conf.support_clearance_m)
+        support = self.maps.free_space(self.conf.support_clearance_m)
         if not support.any():
-            support = free_space_mask(plan, self.grid, 0.0)
+            support = self.maps.free_space(0.0)
         self.support = support
-        self._room_index = None
-        if self.conf.room_weight > 0:
-            masks = room_type_masks(plan, self.grid)  # T, H, W
-            idx = np.full(self.grid.shape, -1, np.int64)
-            for t in range(masks.shape[0]):
-                idx[masks[t]] = t
-            self._room_index = idx
+        self._room_index = self.maps.room_type_index if self.conf.room_weight > 0 else None
         m = self.conf.method
         self.hf = HistogramFilter(self.grid, self.num_headings, support, self.conf.histogram) \
             if m in (Method.HISTOGRAM, Method.HYBRID) else None
@@ -333,6 +334,18 @@ class Tracker:
     def trajectory(self) -> np.ndarray:
         """(T, 3) the filter's per-frame poses."""
         return np.stack([e.pose for e in self.estimates]) if self.estimates else np.zeros((0, 3))
+
+
+def _localizer_maps(plan: PlanMaps | Floorplan, localizer: Localizer) -> PlanMaps:
+    """``localizer.maps``, after checking that ``plan`` names the same maps or plan."""
+    maps = localizer.maps
+    if isinstance(plan, PlanMaps):
+        if plan is not maps:
+            raise TrackingError(f"Tracker: {plan!r} are not the localizer's maps {maps!r}; pass localizer.maps "
+                                "(or build the localizer from these maps) so both share one set")
+    elif plan is not maps.plan and plan.content_hash() != maps.plan.content_hash():
+        raise TrackingError(f"Tracker: plan {plan.name!r} is not the localizer's plan {maps.plan.name!r}")
+    return maps
 
 
 __all__ = ["Tracker", "TrackerConf", "Method"]
