@@ -3,7 +3,8 @@
 
 * ``SemtrackConf`` is the root schema: its sections are the components' own dataclasses
   (``localizer: LocalizerConf``, ``tracker: TrackerConf``, ``sensor: SensorConf``, ``walk:
-  WalkConf``, ``drift: DriftConf``), imported lazily so this module stays a low layer.
+  WalkConf``, ``drift: DriftConf``, ``input: runs.InputConf``, ``output: io.sinks.OutputConf``),
+  imported by name on first use so this module stays a low layer.
 * ``load_config(name_or_file, overrides)`` returns a validated ``SemtrackConf``;
   ``read_config`` the same settings as the (validated) nested mapping that was given, for code
   that must know what was set explicitly.
@@ -24,18 +25,11 @@ import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import Any, TypeVar
 
 import yaml
 
 from .errors import ConfigError
-
-if TYPE_CHECKING:
-    from .localize.localizer import LocalizerConf
-    from .localize.sensor import SensorConf
-    from .sim.odometry import DriftConf
-    from .sim.walk import WalkConf
-    from .track.tracker import TrackerConf
 
 #: Package holding the shipped presets (``<name>.yaml``), found with ``importlib.resources``.
 PRESET_PACKAGE = "semtrack.configs"
@@ -72,10 +66,10 @@ def coerce(cls: type[T], value, where: str | None = None) -> T:
     raise ConfigError(f"{where}: expected a mapping of {cls.__name__} settings, got {value!r}")
 
 
-def from_dict(cls: type[T], data: dict | None, where: str = "") -> T:
-    """Build dataclass ``cls`` from its defaults updated by ``data``; unknown keys and values of
-    the wrong type raise ``ConfigError`` naming ``where.key``. Nested dataclass fields take
-    nested mappings; enum fields their values; tuple fields lists."""
+def from_dict(cls: type[T], data: dict | None, where: str = "", base: T | None = None) -> T:
+    """Build dataclass ``cls`` from its defaults (or the fields of ``base``) updated by ``data``;
+    unknown keys and values of the wrong type raise ``ConfigError`` naming ``where.key``. Nested
+    dataclass fields take nested mappings; enum fields their values; tuple fields lists."""
     data = dict(data or {})
     where = where or cls.__name__
     names = {f.name: f for f in dataclasses.fields(cls) if f.init}
@@ -83,10 +77,14 @@ def from_dict(cls: type[T], data: dict | None, where: str = "") -> T:
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}")
     hints = _hints(cls)
-    kwargs: dict[str, Any] = {}
+    kwargs: dict[str, Any] = {} if base is None else {n: getattr(base, n) for n in names}
     for name, value in data.items():
         f = names[name]
-        kwargs[name] = _check(value, hints.get(name), _default(f), f"{where}.{name}")
+        current = _default(f) if base is None else getattr(base, name)
+        if base is not None and dataclasses.is_dataclass(current) and isinstance(value, dict):
+            kwargs[name] = from_dict(type(current), value, f"{where}.{name}", base=current)
+        else:
+            kwargs[name] = _check(value, hints.get(name), current, f"{where}.{name}")
     try:
         return cls(**kwargs)
     except ConfigError as exc:
@@ -204,13 +202,16 @@ def _plain(v):
 
 # =========================================================================== root schema
 
-#: section name -> (module, class) of the component's conf dataclass.
+#: section name -> (module, class) of the component's conf dataclass, imported by name on first
+#: use (``section_class``) so that this module stays below the components it configures.
 SECTIONS: dict[str, tuple[str, str]] = {
     "localizer": ("semtrack.localize.localizer", "LocalizerConf"),
     "tracker": ("semtrack.track.tracker", "TrackerConf"),
     "sensor": ("semtrack.localize.sensor", "SensorConf"),
     "walk": ("semtrack.sim.walk", "WalkConf"),
     "drift": ("semtrack.sim.odometry", "DriftConf"),
+    "input": ("semtrack.runs", "InputConf"),
+    "output": ("semtrack.io.sinks", "OutputConf"),
 }
 
 
@@ -241,13 +242,18 @@ class SemtrackConf:
         the ``oracle`` preset).
     :param walk: simulated walks (``record``, ``eval track``, ``demo``).
     :param drift: simulated odometry drift.
+    :param input: how ``replay`` reads recordings (topics, ROS 2 frame interval).
+    :param output: what ``replay`` writes (belief and particle topics).
     """
 
-    localizer: LocalizerConf = field(default_factory=_section_factory("localizer"))
-    tracker: TrackerConf = field(default_factory=_section_factory("tracker"))
-    sensor: SensorConf = field(default_factory=_section_factory("sensor"))
-    walk: WalkConf = field(default_factory=_section_factory("walk"))
-    drift: DriftConf = field(default_factory=_section_factory("drift"))
+    # The types are the SECTIONS classes; this low layer names them without importing them.
+    localizer: Any = field(default_factory=_section_factory("localizer"))
+    tracker: Any = field(default_factory=_section_factory("tracker"))
+    sensor: Any = field(default_factory=_section_factory("sensor"))
+    walk: Any = field(default_factory=_section_factory("walk"))
+    drift: Any = field(default_factory=_section_factory("drift"))
+    input: Any = field(default_factory=_section_factory("input"))
+    output: Any = field(default_factory=_section_factory("output"))
 
     def __post_init__(self):
         for name in SECTIONS:

@@ -18,7 +18,110 @@ COMMAND_MODULES = ("demo", "plan", "eval_cmd", "tracking")
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Shows defaults and keeps the description's line breaks."""
+    """Shows defaults and keeps the description's line breaks. A flag that sets a configuration
+    value (``add_setting``) shows the dataclass default, read only when help is printed."""
+
+    def _get_help_string(self, action):
+        key = getattr(action, "conf_key", None)
+        if key is None:
+            return super()._get_help_string(action)
+        from ..config import default
+
+        value = default(key)
+        shown = "none" if value is None else " ".join(map(str, value)) if isinstance(value, tuple) else value
+        return f"{action.help} (default: {shown}; same as --set {key}=...)".replace("%", "%%")
+
+
+# =========================================================================== configuration options
+
+def add_config_options(parser: argparse.ArgumentParser) -> None:
+    """``--config NAME|FILE`` and ``--set section.key=value`` (repeatable): every command that
+    reads settings takes these two, spelt the same (``semtrack.config``)."""
+    g = parser.add_argument_group("configuration")
+    g.add_argument("--config", default=None, metavar="NAME|FILE",
+                   help="a preset shipped with semtrack (paper, particle, hybrid) or a YAML file "
+                        "(e.g. configs/mine.yaml); without it, the defaults")
+    g.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", dest="set",
+                   help="override one setting, e.g. --set tracker.particle.max_particles=1000 (repeatable; "
+                        "applied after --config; an unknown key is an error)")
+
+
+def add_setting(parser, *flags: str, key: str, help: str, **kwargs) -> argparse.Action:
+    """A flag that is sugar for ``--set key=VALUE`` (e.g. ``--resolution`` for
+    ``localizer.resolution``): its default is the dataclass's, never repeated here; given, it is
+    applied after the ``--set`` overrides."""
+    action = parser.add_argument(*flags, default=None, help=help, **kwargs)
+    action.conf_key = key  # type: ignore[attr-defined]
+    settings = list(parser.get_default("_settings") or [])
+    parser.set_defaults(_settings=settings + [(action.dest, key)])
+    return action
+
+
+def config_overrides(args: argparse.Namespace) -> list[str]:
+    """The command's overrides: its ``--set`` items, then those of the setting flags given."""
+    import json
+
+    out = list(getattr(args, "set", None) or [])
+    for dest, key in getattr(args, "_settings", None) or []:
+        value = getattr(args, dest, None)
+        if value is not None:
+            out.append(f"{key}={json.dumps(value)}")
+    return out
+
+
+def command_config(args: argparse.Namespace):
+    """The command's validated ``SemtrackConf`` (``--config``, ``--set`` and setting flags)."""
+    from ..config import load_config
+
+    return load_config(getattr(args, "config", None), config_overrides(args))
+
+
+def command_settings(args: argparse.Namespace) -> dict:
+    """The settings the command was given (``--config``, ``--set``, setting flags) as the nested
+    mapping given, validated; for code that tells what was set from what was defaulted."""
+    from ..config import read_config
+
+    return read_config(getattr(args, "config", None), config_overrides(args))
+
+
+#: ``--sensor`` choices: the simulated sensor's presets (``localize.sensor.PRESETS``).
+SENSOR_PRESETS = ("noisy", "oracle")
+
+
+def add_sensor_option(parser) -> None:
+    """``--sensor noisy|oracle``: the preset the ``sensor`` section starts from."""
+    parser.add_argument("--sensor", choices=SENSOR_PRESETS, default=None,
+                        help="simulated ray sensor preset; settings of the sensor section (--set sensor.KEY=...) "
+                             "apply on top (default: the sensor section, whose defaults are the noisy preset)")
+
+
+def sensor_choice(args: argparse.Namespace, conf, settings: dict):
+    """The simulated sensor of a command with ``--sensor``: ``(name, preset, conf)``, ``name`` the
+    preset's (``custom`` when settings change it), ``preset`` what ``SimulatedSensor`` takes (the
+    preset name when nothing changes it, else a ``SensorConf``), ``conf`` the ``SemtrackConf``
+    with that sensor section (for provenance)."""
+    import dataclasses
+
+    from ..config import from_dict
+    from ..localize.sensor import PRESETS
+
+    given = dict(settings.get("sensor") or {})
+    name = getattr(args, "sensor", None) or "noisy"
+    sensor = from_dict(type(PRESETS[name]), given, "sensor", base=PRESETS[name])
+    conf = dataclasses.replace(conf, sensor=sensor)
+    if not given:
+        return name, name, conf
+    same = [k for k, v in PRESETS.items() if v == sensor]
+    return (same[0] if same else "custom"), sensor, conf
+
+
+def command_provenance(args: argparse.Namespace, config=None, plan=None) -> dict:
+    """``semtrack.provenance.provenance`` of this command: its command line, ``--seed`` (if it
+    has one), ``plan`` and the resolved ``config`` (default: ``command_config(args)``)."""
+    from ..provenance import command_line, provenance
+
+    conf = command_config(args) if config is None else config
+    return provenance(conf, seed=getattr(args, "seed", None), plan=plan, command=command_line(getattr(args, "argv", None)))
 
 
 def check_output(path, force: bool, inputs=()) -> Path:
@@ -60,6 +163,7 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     level = logging.DEBUG if args.debug else logging.INFO if args.verbose else logging.WARNING
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     if not getattr(args, "func", None):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 
 def register(sub) -> None:
-    from . import HelpFormatter
+    from . import HelpFormatter, add_config_options
 
     p = sub.add_parser(
         "demo", formatter_class=HelpFormatter, help="run the pipeline end to end on a generated house",
@@ -19,12 +19,14 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", default="out", help="output folder")
     p.add_argument("--seed", type=int, default=0, help="random seed (house, poses, walk)")
     p.add_argument("--frames", type=int, default=60, help="frames of the simulated walk")
+    add_config_options(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     import numpy as np
 
+    from . import command_config, command_provenance, command_settings, sensor_choice
     from ..atomic import write_atomic
     from ..eval.single import sample_poses
     from ..floorplan.generator import generate_house
@@ -33,6 +35,9 @@ def run(args) -> int:
     from ..rays.bank import build_raybank
     from ..viz import save_plan_figure
 
+    args.settings = command_settings(args)
+    args.sensor_name, args.sensor_preset, args.conf = sensor_choice(args, command_config(args), args.settings)
+    loc = args.conf.localizer
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     summary: dict = {"seed": args.seed}
@@ -43,7 +48,7 @@ def run(args) -> int:
     print(f"1. house: {summary['plan']['rooms']} rooms, {summary['plan']['area_m2']} m2 -> {out / 'plan.json'}")
 
     t0 = time.perf_counter()
-    bank = build_raybank(plan, 0.1, 10.0)
+    bank = build_raybank(plan, loc.resolution, loc.heading_step_deg, loc.max_range, loc.door_min_dist)
     summary["raybank"] = {"shape": list(bank.depth.shape), "seconds": round(time.perf_counter() - t0, 2)}
     print(f"2. ray bank {bank.depth.shape} (headings, rows, cols) in {summary['raybank']['seconds']} s, cached")
 
@@ -54,6 +59,7 @@ def run(args) -> int:
 
     for step in _later_stages():
         step(plan, args, out, summary)
+    summary["provenance"] = command_provenance(args, args.conf, plan)
     write_atomic(out / "summary.json", json.dumps(summary, indent=1).encode())
     print(f"summary -> {out / 'summary.json'}")
     return 0
@@ -64,18 +70,18 @@ def _localize_stage(plan, args, out, summary) -> None:
     from ..eval.single import evaluate_single, format_table
 
     rows = ("depth", "fused", "fused+room+refine")
-    table = evaluate_single([plan], 30, "noisy", seed=args.seed, rows=rows)
+    table = evaluate_single([plan], 30, args.sensor_preset, seed=args.seed, conf=args.conf.localizer, rows=rows)
     summary["single_frame"] = table
-    print("4. single-frame localisation, 30 random poses, noisy simulated rays:")
-    print("   " + format_table(table, "noisy").replace("\n", "\n   "))
+    print(f"4. single-frame localisation, 30 random poses, {args.sensor_name} simulated rays:")
+    print("   " + format_table(table, args.sensor_name).replace("\n", "\n   "))
 
 
 def _track_stage(plan, args, out, summary) -> None:
     """Track one simulated walk with every method and plot it."""
     from ..eval.track import evaluate_tracking, format_table, plot_walk
 
-    table, runs = evaluate_tracking(1, args.frames, plans=[plan], sensor="noisy", seed=args.seed,
-                                    progress=False, keep_runs=1)
+    table, runs = evaluate_tracking(1, args.frames, plans=[plan], sensor=args.sensor_preset, seed=args.seed,
+                                    conf=args.settings, progress=False, keep_runs=1)
     summary["tracking"] = table
     plot_walk(runs[0], out / "track.png")
     print(f"5. tracking a {args.frames}-frame walk (0.5 s a frame), noisy rays, drifting odometry:")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import importlib
 
 #: eval subcommand -> module providing ``add_arguments(parser)`` and ``run(args)``.
@@ -12,7 +13,7 @@ EVALUATIONS = {
 
 
 def register(sub) -> None:
-    from . import HelpFormatter
+    from . import HelpFormatter, add_config_options, add_sensor_option
 
     p = sub.add_parser("eval", help="evaluate single-frame localisation or tracking",
                        description="Evaluation tables over generated homes or given plans.",
@@ -27,4 +28,18 @@ def register(sub) -> None:
             raise
         q = evals.add_parser(name, help=help_text, description=help_text, formatter_class=HelpFormatter)
         module.add_arguments(q)
-        q.set_defaults(func=module.run)
+        add_sensor_option(q)
+        add_config_options(q)
+        q.set_defaults(func=functools.partial(_run, module))
+
+
+def _run(module, args) -> int:
+    """Resolve the configuration for the evaluation (the eval modules never import the CLI):
+    ``args.conf`` (``SemtrackConf``), ``args.settings`` (what was given), ``args.sensor_name``,
+    ``args.sensor_preset`` (what ``SimulatedSensor`` takes) and ``args.provenance``."""
+    from . import command_config, command_provenance, command_settings, sensor_choice
+
+    args.settings = command_settings(args)
+    args.sensor_name, args.sensor_preset, args.conf = sensor_choice(args, command_config(args), args.settings)
+    args.provenance = command_provenance(args, args.conf)
+    return module.run(args)

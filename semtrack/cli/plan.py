@@ -6,7 +6,7 @@ import json
 import time
 from pathlib import Path
 
-from . import check_output
+from . import add_config_options, add_setting, check_output, command_config, command_provenance
 
 IMPORT_KINDS = ("r2v", "geojson", "zind", "s3d", "rosmap")
 
@@ -47,14 +47,17 @@ def register(sub) -> None:
     p = sub.add_parser(
         "raybank", formatter_class=HelpFormatter, help="build (or reuse) the cached ray bank of a plan",
         description="Cast a ray from every cell centre at every heading and cache the result, keyed\n"
-                    "by the plan's content and the parameters. Prints the bank's size and build time.\n\n"
+                    "by the plan's content and the parameters (the localizer section's: the bank a\n"
+                    "Localizer with the same configuration uses). Prints the bank's size and build time.\n\n"
                     "example:  semtrack raybank plan.json --resolution 0.1 --heading-step 10")
     p.add_argument("plan", help="plan JSON")
-    p.add_argument("--resolution", type=float, default=0.1, help="cell size, metres")
-    p.add_argument("--heading-step", type=float, default=10.0, help="degrees between headings (divides 360)")
-    p.add_argument("--max-range", type=float, default=15.0, help="maximum ray length, metres")
+    add_setting(p, "--resolution", key="localizer.resolution", type=float, help="cell size, metres")
+    add_setting(p, "--heading-step", key="localizer.heading_step_deg", type=float,
+                help="degrees between headings (divides 360)")
+    add_setting(p, "--max-range", key="localizer.max_range", type=float, help="maximum ray length, metres")
     p.add_argument("--cache-dir", default=None, help="cache folder (default: $SEMTRACK_CACHE or ~/.cache/semtrack)")
     p.add_argument("--rebuild", action="store_true", help="rebuild even if a cached bank exists")
+    add_config_options(p)
     p.set_defaults(func=_raybank)
 
     p = sub.add_parser(
@@ -67,9 +70,11 @@ def register(sub) -> None:
     p.add_argument("--pose", nargs=3, type=float, required=True, metavar=("X", "Y", "THETA"),
                    help="camera position in metres and heading in radians (CCW from +x)")
     p.add_argument("--rays", type=int, default=1, help="number of rays")
-    p.add_argument("--fov", type=float, default=80.0, help="field of view, degrees")
-    p.add_argument("--max-range", type=float, default=15.0, help="maximum ray length, metres")
-    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    add_setting(p, "--fov", key="sensor.fov_deg", type=float, help="field of view, degrees")
+    add_setting(p, "--max-range", key="localizer.max_range", type=float, help="maximum ray length, metres")
+    p.add_argument("--json", action="store_true",
+                   help='print JSON instead of a table: {"rays": [...], "provenance": {...}}')
+    add_config_options(p)
     p.set_defaults(func=_cast)
 
     p = sub.add_parser(
@@ -81,8 +86,9 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", required=True, help="output PNG")
     p.add_argument("--pose", nargs=3, type=float, default=None, metavar=("X", "Y", "THETA"),
                    help="also draw rays cast from this pose")
-    p.add_argument("--rays", type=int, default=40, help="number of rays with --pose")
-    p.add_argument("--fov", type=float, default=80.0, help="field of view with --pose, degrees")
+    add_setting(p, "--rays", key="sensor.num_rays", type=int, help="number of rays with --pose")
+    add_setting(p, "--fov", key="sensor.fov_deg", type=float, help="field of view with --pose, degrees")
+    add_config_options(p)
     p.set_defaults(func=_show)
 
 
@@ -116,13 +122,14 @@ def _raybank(args) -> int:
     from ..floorplan.io import load_floorplan
     from ..rays.bank import bank_filename, build_raybank, default_cache_dir
 
+    c = command_config(args).localizer
     plan = load_floorplan(args.plan, max_extent_m=5000)
-    num = round(360 / args.heading_step)
+    num = round(360 / c.heading_step_deg)
     cache = Path(args.cache_dir) if args.cache_dir else default_cache_dir()
-    path = cache / bank_filename(plan, args.resolution, num, args.max_range)
+    path = cache / bank_filename(plan, c.resolution, num, c.max_range)
     cached = path.exists() and not args.rebuild
     t0 = time.perf_counter()
-    bank = build_raybank(plan, args.resolution, args.heading_step, args.max_range, cache_dir=cache,
+    bank = build_raybank(plan, c.resolution, c.heading_step_deg, c.max_range, c.door_min_dist, cache_dir=cache,
                          overwrite=args.rebuild, progress=True)
     dt = time.perf_counter() - t0
     h, w = bank.grid.shape
@@ -138,12 +145,13 @@ def _cast(args) -> int:
     from ..rays.cast import RayCaster
     from ..semantics import RayClass
 
+    conf = command_config(args)
     plan = load_floorplan(args.plan, max_extent_m=5000)
-    caster = RayCaster(plan, max_range=args.max_range)
-    angles, hits = caster.cast_fan(args.pose, args.rays, np.deg2rad(args.fov))
+    caster = RayCaster(plan, max_range=conf.localizer.max_range, door_min_dist=conf.localizer.door_min_dist)
+    angles, hits = caster.cast_fan(args.pose, args.rays, np.deg2rad(conf.sensor.fov_deg))
     rays = [{"angle": float(a), "depth": float(d), "class": int(c)} for a, d, c in zip(angles, hits.depth, hits.cls)]
     if args.json:
-        print(json.dumps({"rays": rays}))
+        print(json.dumps({"rays": rays, "provenance": command_provenance(args, conf, plan)}))
     else:
         print(f"{'angle deg':>10} {'depth m':>8}  class")
         for r in rays:
@@ -158,8 +166,9 @@ def _show(args) -> int:
     from ..rays.cast import fan_angles
     from ..viz import save_plan_figure
 
+    sensor = command_config(args).sensor
     plan = load_floorplan(args.plan, max_extent_m=5000)
-    angles = None if args.pose is None else fan_angles(args.pose[2], args.rays, np.deg2rad(args.fov))
+    angles = None if args.pose is None else fan_angles(args.pose[2], sensor.num_rays, np.deg2rad(sensor.fov_deg))
     save_plan_figure(plan, args.output, args.pose, angles, title=plan.name or Path(args.plan).name)
     print(f"wrote {args.output}")
     return 0

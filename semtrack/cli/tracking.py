@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from . import check_output
+from . import add_config_options, add_sensor_option, add_setting, check_output
 
 
 def register(sub) -> None:
@@ -26,10 +26,11 @@ def register(sub) -> None:
     p.add_argument("--plan", default=None, help="plan JSON; without it, a generated house of seed --seed")
     p.add_argument("--seed", type=int, default=0, help="seed of the walk, odometry drift and sensor noise")
     p.add_argument("--frames", type=int, default=200, help="number of frames")
-    p.add_argument("--sensor", default="noisy", help="simulated sensor preset: noisy (network-like errors) or oracle (exact rays)")
+    add_sensor_option(p)
     p.add_argument("--fps", type=float, default=None, help="frame rate of the stamps; without it, the walk's (2 frames/s)")
     p.add_argument("-o", "--output", required=True, help="output .mcap")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    add_config_options(p)
     p.set_defaults(func=_record)
 
     p = sub.add_parser(
@@ -55,40 +56,43 @@ def register(sub) -> None:
     p.add_argument("--json", default=None, help="write the metrics and skip counts to this JSON file")
     p.add_argument("--method", default=None, choices=("histogram", "particle", "hybrid"),
                    help="tracking method; without it, the config's (histogram), particle for ROS 2 odometry-only")
-    p.add_argument("--config", default=None, help="config preset name (configs/) or YAML file")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="config override, e.g. --set tracker.particle.max_particles=1000 (repeatable)")
     p.add_argument("--seed", type=int, default=0, help="tracker seed")
-    p.add_argument("--odom-topic", default=None, help="odometry topic; without it, /odom")
-    p.add_argument("--reference-topic", default="/amcl_pose",
-                   help="ROS 2: reference pose topic the track is compared with and started from")
-    p.add_argument("--image-topic", default=None, help="ROS 2: sensor_msgs/msg/CompressedImage topic, if any")
+    add_setting(p, "--odom-topic", key="input.odometry_topic", help="odometry topic; none: /odom")
+    add_setting(p, "--reference-topic", key="input.reference_topic",
+                help="ROS 2: reference pose topic the track is compared with and started from")
+    add_setting(p, "--image-topic", key="input.image_topic", help="ROS 2: sensor_msgs/msg/CompressedImage topic, if any")
     p.add_argument("--tum", default=None, metavar="PREFIX",
                    help="also write TUM trajectories PREFIXestimate.tum (+ groundtruth.tum, reference.tum)")
-    p.add_argument("--frame-interval", type=float, default=0.0, metavar="SEC",
+    add_setting(p, "--frame-interval", key="input.frame_interval_s", type=float, metavar="SEC",
                    help="ROS 2 odometry-only: one tracker frame per SEC seconds, odometry in between composed "
                         "(0: a frame per odometry message)")
-    p.add_argument("--belief-every", type=int, default=5, help="publish /belief every N frames (0: never)")
-    p.add_argument("--max-particles", type=int, default=500, help="particles published per frame (thinned)")
+    add_setting(p, "--belief-every", key="output.belief_every", type=int, help="publish /belief every N frames (0: never)")
+    add_setting(p, "--max-particles", key="output.max_particles", type=int,
+                help="particles published per frame (thinned)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    add_config_options(p)
     p.set_defaults(func=_replay)
 
 
 def _record(args) -> int:
+    from . import command_config, command_settings, sensor_choice
     from ..floorplan.io import load_floorplan
     from ..runs import record
 
     out = Path(args.output)
     check_output(out, args.force, [args.plan])
     plan = load_floorplan(args.plan) if args.plan else None
-    info = record(out, plan=plan, seed=args.seed, num_frames=args.frames, sensor=args.sensor, fps=args.fps)
+    settings = command_settings(args)
+    _, sensor, _ = sensor_choice(args, command_config(args), settings)
+    settings.pop("sensor", None)
+    info = record(out, plan=plan, seed=args.seed, num_frames=args.frames, sensor=sensor, fps=args.fps, conf=settings)
     print(f"recorded {info['frames']} frames ({info['bytes']} bytes, plan {info['plan']!r}) -> {out}")
     return 0
 
 
 def _replay(args) -> int:
-    from ..config import read_config
+    from . import command_settings
     from ..floorplan.io import load_floorplan
     from ..runs import replay
 
@@ -98,13 +102,7 @@ def _replay(args) -> int:
         from ..errors import ReplayError
 
         raise ReplayError("--json would overwrite the input file")
-    conf = read_config(args.config, args.set)
-    # the flags are sugar for the ``input`` and ``output`` sections
-    inp = {"odometry_topic": args.odom_topic, "reference_topic": args.reference_topic,
-           "image_topic": args.image_topic, "frame_interval_s": args.frame_interval}
-    conf["input"] = {**inp, **(conf.get("input") or {})}
-    conf["output"] = {"belief_every": args.belief_every, "max_particles": args.max_particles,
-                      **(conf.get("output") or {})}
+    conf = command_settings(args)  # --config, --set, and the flags: sugar for input.* and output.*
     plan = load_floorplan(args.plan) if args.plan else None
     metrics = replay(args.input, out, plan=plan, method=args.method, conf=conf, seed=args.seed,
                      progress=not args.no_progress, tum_prefix=args.tum)

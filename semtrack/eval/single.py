@@ -253,31 +253,24 @@ def format_table(results: dict, sensor: str) -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The evaluation's own options; ``semtrack.cli.eval_cmd`` adds ``--sensor``, ``--config``
+    and ``--set`` and resolves them into ``args.conf`` (``SemtrackConf``), ``args.sensor_name``,
+    ``args.sensor_preset`` and ``args.provenance`` before ``run``."""
+    parser.epilog = ("example:  semtrack eval single --homes 20 --poses 25 --seed 1 --set localizer.fusion=linear "
+                     "--json single.json")
     g = parser.add_argument_group("data")
     g.add_argument("--homes", type=int, default=20, help="number of generated homes (seeds seed .. seed+N-1)")
     g.add_argument("--poses", type=int, default=25, help="random poses per home")
     g.add_argument("--plans", nargs="+", default=None, metavar="FILE",
                    help="plan JSON files to use instead of generated homes")
-    g.add_argument("--sensor", choices=("noisy", "oracle"), default="noisy", help="simulated ray sensor preset")
     g.add_argument("--seed", type=int, default=0, help="seed of homes, poses and sensor noise")
-    g = parser.add_argument_group("localizer options")
-    g.add_argument("--config", default=None,
-                   help="YAML file or preset whose 'localizer' section overrides the defaults")
-    g.add_argument("overrides", nargs="*", default=[], metavar="KEY=VALUE",
-                   help="LocalizerConf overrides, e.g. fusion=linear semantic_score=mismatch "
-                        "(before --plans, which takes every following word)")
     g.add_argument("--cache-dir", default=None, help="ray-bank cache folder")
     g = parser.add_argument_group("output options")
-    g.add_argument("--json", default=None, metavar="PATH", help="write {row: metrics} as JSON")
+    g.add_argument("--json", default=None, metavar="PATH",
+                   help="write {row: metrics, ..., provenance: {...}} as JSON")
     g.add_argument("--calibrate", action="store_true",
                    help="fit the volume temperatures on these poses and print them instead of the table")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
-def _localizer_conf(args):
-    from ..config import load_config
-
-    return load_config(args.config, [f"localizer.{o}" for o in args.overrides]).localizer
 
 
 def _plans(args):
@@ -291,21 +284,23 @@ def _plans(args):
 
 
 def run(args) -> int:
-    conf = _localizer_conf(args)
+    from ..atomic import write_atomic
+
+    name, sensor, conf = args.sensor_name, args.sensor_preset, args.conf
     plans = _plans(args)
     progress = not args.no_progress
     if args.calibrate:
-        fit = calibrate_temperatures(plans, args.poses, args.sensor, args.seed, conf, args.cache_dir, progress)
+        fit = calibrate_temperatures(plans, args.poses, sensor, args.seed, conf.localizer, args.cache_dir, progress)
         print(json.dumps(fit, indent=1))
         if args.json:
-            Path(args.json).write_text(json.dumps(fit, indent=1))
+            fit = {**fit, "provenance": args.provenance}
+            write_atomic(Path(args.json), (json.dumps(fit, indent=1) + "\n").encode())
         return 0
-    results = evaluate_single(plans, args.poses, args.sensor, args.seed, conf, args.cache_dir, progress)
-    print(f"single-frame localisation: {len(plans)} plans x {args.poses} poses, sensor {args.sensor}, "
-          f"seed {args.seed}, fusion {conf.fusion}, semantic score {conf.semantic_score}")
-    print(format_table(results, args.sensor))
+    results = evaluate_single(plans, args.poses, sensor, args.seed, conf.localizer, args.cache_dir, progress)
+    print(f"single-frame localisation: {len(plans)} plans x {args.poses} poses, sensor {name}, "
+          f"seed {args.seed}, fusion {conf.localizer.fusion}, semantic score {conf.localizer.semantic_score}")
+    print(format_table(results, name))
     if args.json:
-        path = Path(args.json)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(results, indent=1))
+        out = {**results, "provenance": args.provenance}
+        write_atomic(Path(args.json), (json.dumps(out, indent=1) + "\n").encode())
     return 0

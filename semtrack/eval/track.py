@@ -369,11 +369,15 @@ def plot_walk(run: WalkRun, path, frame_belief: int | None = None) -> None:
 
 # ----------------------------------------------------------------------------- CLI
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The evaluation's own options; ``semtrack.cli.eval_cmd`` adds ``--sensor``, ``--config``
+    and ``--set`` and resolves them into ``args.conf`` (``SemtrackConf``), ``args.settings`` (the
+    settings given), ``args.sensor_name``, ``args.sensor_preset`` and ``args.provenance``."""
+    parser.epilog = ("example:  semtrack eval track --walks 20 --frames 100 --seed 1 --methods histogram particle "
+                     "--set tracker.histogram.temperature=0.5 --json track.json")
     g = parser.add_argument_group("data")
     g.add_argument("--walks", type=int, default=20, help="number of walks (one generated home each)")
     g.add_argument("--frames", type=int, default=100, help="frames per walk (0.5 s apart)")
     g.add_argument("--plans", nargs="+", default=None, metavar="FILE", help="plan JSON files to walk instead of generated homes")
-    g.add_argument("--sensor", choices=("noisy", "oracle"), default="noisy", help="simulated ray sensor preset")
     g.add_argument("--seed", type=int, default=0, help="seed of homes, walks, odometry and sensor noise")
     g.add_argument("--kidnap", action="store_true", help="teleport the camera mid-walk (odometry unaware) and report re-convergence")
     g.add_argument("--symmetric", nargs="?", const="mirror", default=None, choices=("mirror", "rotational"),
@@ -381,39 +385,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "(depth alone truly ambiguous); also runs the trackers with a depth-only likelihood")
     g = parser.add_argument_group("tracker options")
     g.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS, help="methods to evaluate")
-    g.add_argument("--config", default=None, help="YAML file or preset whose 'tracker' / 'localizer' sections override defaults")
-    g.add_argument("overrides", nargs="*", default=[], metavar="KEY=VALUE",
-                   help="overrides, e.g. tracker.histogram.temperature=0.5 localizer.fusion=linear")
-    g.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="set_overrides",
-                   help="an override that may follow options taking several values (repeatable)")
     g.add_argument("--cache-dir", default=None, help="ray-bank cache folder")
     g = parser.add_argument_group("output options")
-    g.add_argument("--json", default=None, metavar="PATH", help="write {method: metrics} as JSON")
+    g.add_argument("--json", default=None, metavar="PATH", help="write {method: metrics, ..., provenance: {...}} as JSON")
     g.add_argument("--plot", default=None, metavar="PATH", help="PNG of the first walk")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args) -> int:
-    from ..config import read_config
     from ..floorplan.io import write_atomic
 
-    conf = read_config(args.config, list(args.overrides) + list(getattr(args, "set_overrides", []) or []))
     plans = None
     if args.plans:
         from ..floorplan import load_floorplan
 
         plans = [load_floorplan(p) for p in args.plans]
     t0 = time.perf_counter()
-    table, runs = evaluate_tracking(args.walks, args.frames, plans, args.sensor, args.seed, kidnap=args.kidnap,
-                                    symmetric=args.symmetric or False, methods=args.methods, conf=conf,
+    table, runs = evaluate_tracking(args.walks, args.frames, plans, args.sensor_preset, args.seed, kidnap=args.kidnap,
+                                    symmetric=args.symmetric or False, methods=args.methods, conf=args.settings,
                                     cache_dir=args.cache_dir, progress=not args.no_progress,
                                     keep_runs=1 if args.plot else 0)
-    print(f"semtrack eval track: {args.walks} walks x {args.frames} frames, sensor {args.sensor}, seed {args.seed}"
+    print(f"semtrack eval track: {args.walks} walks x {args.frames} frames, sensor {args.sensor_name}, seed {args.seed}"
           f"{', kidnap' if args.kidnap else ''}{f', {args.symmetric}-symmetric homes' if args.symmetric else ''}"
           f" ({time.perf_counter() - t0:.1f} s)")
     print(format_table(table))
     if args.json:
-        write_atomic(args.json, (json.dumps(table, indent=1) + "\n").encode())
+        write_atomic(args.json, (json.dumps({**table, "provenance": args.provenance}, indent=1) + "\n").encode())
     if args.plot and runs:
         plot_walk(runs[0], args.plot)
     return 0
