@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 #: Modules that register subcommands, in the order ``--help`` lists them.
-COMMAND_MODULES = ("demo", "plan", "eval_cmd", "tracking")
+COMMAND_MODULES = ("demo", "plan", "eval_cmd", "tracking", "render")
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):

@@ -1,0 +1,147 @@
+"""Renderer commands: render (one view of a plan), dataset make (sharded image datasets)."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+from . import check_output
+
+
+def _size(text: str) -> tuple[int, int]:
+    import argparse
+
+    m = re.fullmatch(r"(\d+)[xX](\d+)", text.strip())
+    if not m:
+        raise argparse.ArgumentTypeError(f"size must look like 320x180, got {text!r}")
+    return int(m.group(1)), int(m.group(2))
+
+
+def register(sub) -> None:
+    from . import HelpFormatter
+
+    p = sub.add_parser(
+        "render", formatter_class=HelpFormatter, help="render a camera image of a plan with its ground-truth rays",
+        description="Render a perspective image of a floorplan (walls to a per-home ceiling height, doors,\n"
+                    "windows, materials, furniture, lights, camera effects) from a pose. The JSON holds the\n"
+                    "40 ground-truth rays (ray 0 = leftmost column), the room type and the camera.\n"
+                    "The seed draws the home's materials and furniture and the camera effects.\n\n"
+                    "example:  semtrack render plan.json --pose 2.0 1.5 0.3 --height 1.5 -o view.png --json rays.json")
+    p.add_argument("plan", help="plan JSON")
+    p.add_argument("--pose", nargs=3, type=float, required=True, metavar=("X", "Y", "THETA"),
+                   help="camera position in metres and heading in radians (CCW from +x)")
+    p.add_argument("--height", type=float, default=1.55, help="camera height above the floor, metres")
+    p.add_argument("--pitch", type=float, default=0.0, help="pitch, degrees (positive looks up)")
+    p.add_argument("--roll", type=float, default=0.0, help="roll, degrees (positive: right side down)")
+    p.add_argument("--size", type=_size, default=(320, 180), help="image size WxH, pixels")
+    p.add_argument("--fov", type=float, default=80.0, help="horizontal field of view, degrees")
+    p.add_argument("--seed", type=int, default=0, help="seed of the home's look and of the camera effects")
+    p.add_argument("--no-effects", action="store_true", help="no noise, blur, white-balance or exposure jitter")
+    p.add_argument("--no-furniture", action="store_true", help="leave the rooms empty")
+    p.add_argument("-o", "--output", required=True, help="output image (.png, or .jpg for the JPEG itself)")
+    p.add_argument("--json", default=None, help="also write the ground truth as JSON here")
+    p.add_argument("--depth", default=None, help="also write the per-pixel depth map (.npy, metres)")
+    p.add_argument("--force", action="store_true", help="overwrite existing output files")
+    p.set_defaults(func=_render)
+
+    p = sub.add_parser("dataset", formatter_class=HelpFormatter, help="make image datasets from floorplans",
+                       description="Image datasets rendered from generated or given floorplans.")
+    dsub = p.add_subparsers(dest="dataset_command", metavar="ACTION")
+    m = dsub.add_parser(
+        "make", formatter_class=HelpFormatter, help="render a sharded dataset (resumable)",
+        description="Render M views of each of N homes (generated from seeds, or the given plans) into\n"
+                    "one shard per home, with a manifest (versions, seeds, camera, split). The split is\n"
+                    "fixed by home: a home's split depends only on its seed. Rerunning the same\n"
+                    "command resumes: finished shards are kept.\n\n"
+                    "example:  semtrack dataset make --homes 100 --views 50 -o data/renders --workers 2")
+    m.add_argument("--homes", type=int, default=None, help="number of generated homes (default: 10, or the plans)")
+    m.add_argument("--views", type=int, default=50, help="views per home")
+    m.add_argument("-o", "--output", required=True, help="output folder")
+    m.add_argument("--seed", type=int, default=0, help="base seed (home k uses seed * 1000003 + k)")
+    m.add_argument("--plans", nargs="*", default=None, help="plan JSON files to use instead of generated homes")
+    m.add_argument("--workers", type=int, default=1, help="worker processes")
+    m.add_argument("--size", type=_size, default=(320, 180), help="image size WxH, pixels")
+    m.add_argument("--fov", type=float, default=80.0, help="horizontal field of view, degrees")
+    m.add_argument("--depth-maps", action="store_true", help="also store per-pixel depth (float16) and class maps")
+    m.add_argument("--stats", default=None, help="write dataset statistics (JSON) here when done")
+    m.set_defaults(func=_dataset_make)
+    s = dsub.add_parser("stats", formatter_class=HelpFormatter, help="statistics of a dataset split",
+                        description="Class frequencies per ray, depth histogram, room types, furniture occlusion.\n\n"
+                                    "example:  semtrack dataset stats data/renders --split train")
+    s.add_argument("root", help="dataset folder")
+    s.add_argument("--split", default="train", choices=("train", "val", "test", "all"))
+    s.add_argument("--json", default=None, help="write the statistics here")
+    s.set_defaults(func=_dataset_stats)
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+def _render(args) -> int:
+    import cv2
+    import numpy as np
+
+    from ..floorplan.io import load_floorplan
+    from ..render import CameraConf, Renderer, RenderConf, View, build_scene
+    from ..render.config import RenderError
+
+    out = check_output(args.output, args.force, inputs=[args.plan])
+    if not out.suffix.lower() in (".png", ".jpg", ".jpeg"):
+        raise RenderError(f"output {out}: expected a .png or .jpg file name")
+    outs = [check_output(p, args.force, inputs=[args.plan]) for p in (args.json, args.depth) if p]
+    plan = load_floorplan(args.plan)
+    conf = RenderConf(camera=CameraConf(args.size[0], args.size[1], args.fov), furniture=not args.no_furniture)
+    scene = build_scene(plan, args.seed, conf)
+    view = View(*args.pose, height=args.height, pitch_deg=args.pitch, roll_deg=args.roll)
+    sample = Renderer(conf).render(scene, view, seed=args.seed, effects=not args.no_effects,
+                                   depth_map=bool(args.depth))
+    from ..atomic import write_atomic
+
+    if out.suffix.lower() in (".jpg", ".jpeg"):
+        write_atomic(out, sample.jpeg)
+    else:
+        img = cv2.imdecode(np.frombuffer(sample.jpeg, np.uint8), cv2.IMREAD_COLOR)
+        write_atomic(out, cv2.imencode(".png", img)[1].tobytes())
+    if args.json:
+        doc = sample.to_json()
+        doc["plan"] = str(args.plan)
+        doc["scene"] = scene.describe()
+        write_atomic(Path(args.json), (json.dumps(doc, indent=1) + "\n").encode())
+    if args.depth:
+        import io
+
+        buf = io.BytesIO()
+        np.save(buf, sample.depth_map)
+        write_atomic(Path(args.depth), buf.getvalue())
+    print(f"wrote {out}: {args.size[0]}x{args.size[1]}, room {sample.room_type}, "
+          f"rays {float(sample.depth.min()):.2f}-{float(sample.depth.max()):.2f} m"
+          + "".join(f", {p}" for p in outs))
+    return 0
+
+
+def _dataset_make(args) -> int:
+    from ..render.dataset import make_dataset
+
+    summary = make_dataset(args.output, homes=args.homes, views=args.views, seed=args.seed, plans=args.plans,
+                           workers=args.workers, size=args.size, fov=args.fov, depth_maps=args.depth_maps,
+                           progress=True)
+    print(json.dumps(summary))
+    if args.stats:
+        from ..render.dataset import dataset_stats
+        from ..atomic import write_atomic
+
+        stats = dataset_stats(args.output, "train")
+        write_atomic(Path(args.stats), (json.dumps(stats, indent=1) + "\n").encode())
+    return 0
+
+
+def _dataset_stats(args) -> int:
+    from ..render.dataset import dataset_stats
+
+    stats = dataset_stats(args.root, args.split)
+    text = json.dumps(stats, indent=1)
+    if args.json:
+        from ..atomic import write_atomic
+
+        write_atomic(Path(args.json), (text + "\n").encode())
+    print(text)
+    return 0

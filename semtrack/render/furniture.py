@@ -1,0 +1,337 @@
+"""Furniture that is not in the floorplan, placed per room type, as boxes.
+
+Each item is a few axis-aligned boxes in its own frame (x along the wall it stands against,
+y away from the wall, z up), placed against a room's wall or in the room's middle, never in a
+door's swing zone, tall items never in front of a window. Ground-truth rays ignore furniture
+(the paper's rays are the plan's walls); the renderer draws it, and the dataset records which
+rays it hides.
+
+A placed box is a row of ``BOX_FIELDS``: centre x, y, axis direction ux, uy (unit; the other
+axis is (-uy, ux)), half extents hx (along u) and hy, bottom and top heights z0, z1, then a
+material index and the room index.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from shapely.geometry import Polygon, box as shapely_box
+from shapely.geometry.polygon import orient
+from shapely.ops import unary_union
+from shapely.affinity import rotate, translate
+
+#: Column layout of the box array.
+BOX_FIELDS = ("cx", "cy", "ux", "uy", "hx", "hy", "z0", "z1", "material", "room")
+#: Materials furniture uses (the scene draws one texture and tint for each, per home).
+MATERIALS = ("wood", "wood2", "fabric", "fabric2", "white", "dark", "metal", "plant", "bedding",
+             "stone", "ceramic", "door_leaf")
+M = {name: i for i, name in enumerate(MATERIALS)}
+
+Part = tuple[float, float, float, float, float, float, str]  # x0, y0, x1, y1, z0, z1, material
+
+
+def _legs(w, d, z_top, mat, t=0.045, inset=0.03) -> list[Part]:
+    xs = (-w / 2 + inset, w / 2 - inset - t)
+    ys = (inset, d - inset - t)
+    return [(x, y, x + t, y + t, 0.0, z_top, mat) for x in xs for y in ys]
+
+
+def _table(rng, w, d, z_top, mat) -> list[Part]:
+    return [(-w / 2, 0, w / 2, d, z_top - 0.04, z_top, mat)] + _legs(w, d, z_top - 0.04, mat)
+
+
+def _chair(rng, mat) -> list[Part]:
+    w = rng.uniform(0.42, 0.5)
+    seat = rng.uniform(0.43, 0.48)
+    return ([(-w / 2, 0, w / 2, w, seat - 0.04, seat, mat)] + _legs(w, w, seat - 0.04, mat, t=0.035, inset=0.01)
+            + [(-w / 2, 0, w / 2, 0.04, seat, seat + rng.uniform(0.35, 0.5), mat)])
+
+
+def _sofa(rng, w, d, mat) -> list[Part]:
+    arm = rng.uniform(0.1, 0.22)
+    return [(-w / 2, 0, w / 2, d, 0.05, rng.uniform(0.4, 0.46), mat),
+            (-w / 2, 0, w / 2, 0.22, 0.05, rng.uniform(0.78, 0.9), mat),
+            (-w / 2, 0, -w / 2 + arm, d, 0.05, 0.62, mat), (w / 2 - arm, 0, w / 2, d, 0.05, 0.62, mat),
+            (-w / 2 + 0.05, 0.05, w / 2 - 0.05, d - 0.05, 0.0, 0.05, "dark")]
+
+
+def _bed(rng, w, d, frame, bedding) -> list[Part]:
+    top = rng.uniform(0.45, 0.6)
+    return [(-w / 2, 0, w / 2, d, 0.0, top - 0.2, frame),
+            (-w / 2 + 0.03, 0.05, w / 2 - 0.03, d - 0.03, top - 0.2, top, bedding),
+            (-w / 2 - 0.03, 0, w / 2 + 0.03, 0.06, 0.0, rng.uniform(0.9, 1.2), frame),
+            (-w / 2 + 0.1, 0.1, w / 2 - 0.1, 0.45, top, top + 0.12, bedding)]
+
+
+def _box(w, d, z0, z1, mat) -> list[Part]:
+    return [(-w / 2, 0, w / 2, d, z0, z1, mat)]
+
+
+def _plant(rng, w) -> list[Part]:
+    pot = rng.uniform(0.25, 0.4)
+    return [(-w / 2 + 0.05, 0.05, w / 2 - 0.05, w - 0.05, 0.0, pot, "dark"),
+            (-w / 2, 0, w / 2, w, pot, pot + rng.uniform(0.5, 1.2), "plant")]
+
+
+def _tv_stand(rng, w, d, wood) -> list[Part]:
+    tv_w = min(w * 0.85, rng.uniform(0.9, 1.5))
+    z = rng.uniform(0.45, 0.55)
+    return [(-w / 2, 0, w / 2, d, 0.0, z, wood),
+            (-tv_w / 2, 0.1, tv_w / 2, 0.16, z + 0.05, z + 0.05 + tv_w * 0.58, "dark")]
+
+
+def _toilet(rng) -> list[Part]:
+    return [(-0.19, 0.0, 0.19, 0.2, 0.0, 0.8, "ceramic"), (-0.18, 0.2, 0.18, 0.68, 0.0, 0.42, "ceramic")]
+
+
+def _kitchen_run(rng, length, upper_z1, with_upper) -> list[Part]:
+    d = 0.62
+    parts = [(-length / 2, 0, length / 2, d - 0.02, 0.1, 0.88, "white" if rng.random() < 0.6 else "wood"),
+             (-length / 2, 0, length / 2, d - 0.06, 0.0, 0.1, "dark"),
+             (-length / 2, 0, length / 2, d, 0.88, 0.92, "stone")]
+    if with_upper:
+        parts.append((-length / 2, 0, length / 2, 0.35, 1.45, upper_z1, "white" if rng.random() < 0.7 else "wood"))
+    return parts
+
+
+@dataclass
+class _Item:
+    parts: list[Part]
+    width: float
+    depth: float
+    tall: float  # top height of the item, for the window rule
+
+
+def _item(parts: list[Part]) -> _Item:
+    x0 = min(p[0] for p in parts)
+    x1 = max(p[2] for p in parts)
+    y1 = max(p[3] for p in parts)
+    return _Item(parts, x1 - x0, y1, max(p[5] for p in parts))
+
+
+def _catalogue(rng, room_type: str, ceiling: float) -> tuple[list[_Item], list[str]]:
+    """Items against walls for a room of this type, and the centre pieces wanted."""
+    u = rng.uniform
+    wood = "wood" if rng.random() < 0.5 else "wood2"
+    wall: list[_Item] = []
+    centre: list[str] = []
+    cab_top = min(ceiling - 0.1, u(1.9, 2.3))
+    if room_type == "living_room":
+        wall.append(_item(_sofa(rng, u(1.6, 2.4), u(0.85, 0.98), "fabric")))
+        wall.append(_item(_tv_stand(rng, u(1.2, 1.9), u(0.38, 0.48), wood)))
+        wall.append(_item(_box(u(0.7, 1.1), u(0.28, 0.38), 0.0, u(1.6, 2.0), wood)))  # bookshelf
+        wall.append(_item(_sofa(rng, u(0.75, 0.95), u(0.8, 0.9), "fabric2")))  # armchair
+        wall.append(_item(_plant(rng, u(0.35, 0.55))))
+        wall.append(_item(_box(u(0.8, 1.6), u(0.4, 0.5), 0.0, u(0.75, 0.95), "white" if rng.random() < 0.5 else wood)))
+        centre += ["rug", "coffee_table"]
+    elif room_type == "bedroom":
+        bw = u(0.9, 1.8)
+        wall.append(_item(_bed(rng, bw, u(1.95, 2.1), wood, "bedding")))
+        wall.append(_item(_box(u(1.0, 2.0), u(0.55, 0.62), 0.0, cab_top, "white" if rng.random() < 0.5 else wood)))
+        wall.append(_item(_box(u(0.4, 0.5), u(0.35, 0.45), 0.0, u(0.45, 0.6), wood)))  # nightstand
+        wall.append(_item(_box(u(0.8, 1.2), u(0.42, 0.5), 0.0, u(0.75, 0.9), wood)))  # dresser
+        wall.append(_item(_table(rng, u(1.0, 1.3), u(0.55, 0.65), u(0.72, 0.76), wood)))  # desk
+        centre += ["rug"]
+    elif room_type == "kitchen":
+        wall.append(_item(_kitchen_run(rng, u(1.6, 3.4), min(ceiling - 0.05, u(2.1, 2.35)), rng.random() < 0.8)))
+        wall.append(_item(_kitchen_run(rng, u(1.0, 2.4), min(ceiling - 0.05, u(2.1, 2.35)), rng.random() < 0.5)))
+        wall.append(_item(_box(u(0.6, 0.75), u(0.62, 0.72), 0.0, u(1.7, 1.95), "metal" if rng.random() < 0.5 else "white")))
+        centre += ["dining_table"]
+    elif room_type == "dining_room":
+        wall.append(_item(_box(u(1.2, 1.8), u(0.4, 0.5), 0.0, u(0.8, 0.95), wood)))  # sideboard
+        wall.append(_item(_box(u(0.8, 1.2), u(0.4, 0.5), 0.0, u(1.7, 2.0), wood)))  # cabinet
+        wall.append(_item(_plant(rng, u(0.35, 0.5))))
+        centre += ["dining_table", "rug"]
+    elif room_type == "office":
+        wall.append(_item(_table(rng, u(1.1, 1.7), u(0.6, 0.8), u(0.72, 0.76), wood)))
+        wall.append(_item(_box(u(0.7, 1.0), u(0.3, 0.38), 0.0, u(1.6, 2.0), wood)))
+        wall.append(_item(_box(u(0.7, 1.0), u(0.3, 0.38), 0.0, u(1.6, 2.0), "white")))
+        wall.append(_item(_box(u(0.45, 0.8), u(0.5, 0.6), 0.0, u(0.6, 1.3), "metal")))
+        centre += ["chair"]
+    elif room_type in ("bathroom",):
+        wall.append(_item(_box(u(1.5, 1.75), u(0.7, 0.8), 0.0, u(0.5, 0.6), "ceramic")))  # bathtub
+        wall.append(_item(_box(u(0.6, 1.0), u(0.45, 0.55), 0.0, u(0.8, 0.9), "white")))  # vanity
+        wall.append(_item(_toilet(rng)))
+        wall.append(_item(_box(u(0.58, 0.62), u(0.58, 0.62), 0.0, 0.85, "white")))  # washing machine
+    elif room_type == "toilet":
+        wall.append(_item(_toilet(rng)))
+        wall.append(_item(_box(u(0.4, 0.6), u(0.3, 0.4), 0.0, u(0.8, 0.9), "white")))
+    elif room_type in ("corridor", "entrance"):
+        wall.append(_item(_box(u(0.7, 1.2), u(0.28, 0.36), 0.0, u(0.8, 1.1), wood)))  # shoe cabinet
+        wall.append(_item(_box(u(0.8, 1.2), u(0.35, 0.45), 0.0, cab_top, "white")))  # coat closet
+        wall.append(_item(_plant(rng, u(0.3, 0.45))))
+    elif room_type in ("storage", "laundry"):
+        wall.append(_item(_box(u(0.8, 1.4), u(0.35, 0.5), 0.0, u(1.6, 2.1), "metal" if rng.random() < 0.5 else wood)))
+        wall.append(_item(_box(u(0.8, 1.4), u(0.35, 0.5), 0.0, u(1.6, 2.1), wood)))
+        wall.append(_item(_box(u(0.4, 0.7), u(0.35, 0.5), 0.0, u(0.3, 0.8), "fabric2")))  # boxes
+        wall.append(_item(_box(u(0.58, 0.62), u(0.58, 0.62), 0.0, 0.85, "white")))
+    else:  # balcony, other
+        wall.append(_item(_box(u(0.6, 1.2), u(0.4, 0.6), 0.0, u(0.5, 1.0), wood)))
+        wall.append(_item(_plant(rng, u(0.35, 0.55))))
+    return wall, centre
+
+
+def _footprint(cx, cy, ux, uy, hx, hy) -> Polygon:
+    vx, vy = -uy, ux
+    pts = [(cx + sx * hx * ux + sy * hy * vx, cy + sx * hx * uy + sy * hy * vy)
+           for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    return Polygon(pts)
+
+
+def _place_parts(parts: list[Part], origin, u, n, room: int) -> list[list[float]]:
+    """Boxes of an item whose frame is at ``origin`` with x along ``u`` and y along ``n``."""
+    out = []
+    for x0, y0, x1, y1, z0, z1, mat in parts:
+        xc, yc = (x0 + x1) / 2, (y0 + y1) / 2
+        c = origin + u * xc + n * yc
+        # A box is symmetric about its centre, so the sign of its second axis does not matter.
+        out.append([c[0], c[1], u[0], u[1], (x1 - x0) / 2, (y1 - y0) / 2, z0, z1, M[mat], room])
+    return out
+
+
+def _item_footprint(item: _Item, origin, u, n) -> Polygon:
+    x0 = min(p[0] for p in item.parts)
+    x1 = max(p[2] for p in item.parts)
+    y0 = min(p[1] for p in item.parts)
+    y1 = max(p[3] for p in item.parts)
+    c = origin + u * (x0 + x1) / 2 + n * (y0 + y1) / 2
+    return _footprint(c[0], c[1], u[0], u[1], (x1 - x0) / 2, (y1 - y0) / 2)
+
+
+def place_furniture(plan, rng, ceiling: float, sill: float, door_height: float, density: float = 0.7,
+                    open_leaf_prob: float = 0.7, room_walls_half=None):
+    """Boxes (N, 10) of furniture and open door leaves for a plan, and their footprints.
+
+    :returns: (boxes float64 (N, len(BOX_FIELDS)), list of shapely footprints of whole items).
+    """
+    wall_lines = np.array([[*w.a, *w.b, w.thickness] for w in plan.walls], dtype=np.float64)
+    door_zones, window_zones, leaves = [], [], []
+    boxes: list[list[float]] = []
+    for o in plan.openings:
+        w = plan.walls[o.wall]
+        a, b = np.asarray(o.a, float), np.asarray(o.b, float)
+        u = (b - a) / max(np.linalg.norm(b - a), 1e-9)
+        n = np.array([-u[1], u[0]])
+        mid = (a + b) / 2
+        if o.kind == "door":
+            zone = _footprint(mid[0], mid[1], u[0], u[1], o.width / 2 + 0.15, w.thickness / 2 + 1.0)
+            door_zones.append(zone)
+            if o.is_open and rng.random() < open_leaf_prob:
+                hinge_end = a if rng.random() < 0.5 else b
+                side = 1.0 if rng.random() < 0.5 else -1.0
+                toward = (b - a) / np.linalg.norm(b - a) * (1 if hinge_end is a else -1)
+                ang = math.radians(rng.uniform(75, 105))
+                # the leaf turns from the doorway line (toward) by ang into the side of n
+                nn = n * side
+                lu = toward * math.cos(ang) + nn * math.sin(ang)
+                hinge = hinge_end + nn * (w.thickness / 2)
+                length = o.width - 0.03
+                c = hinge + lu * (length / 2)
+                t = 0.02
+                boxes.append([c[0], c[1], lu[0], lu[1], length / 2, t, 0.0, door_height - 0.01, M["door_leaf"], -1])
+                leaves.append(_footprint(c[0], c[1], lu[0], lu[1], length / 2, t))
+        else:
+            window_zones.append(_footprint(mid[0], mid[1], u[0], u[1], o.width / 2 + 0.1, w.thickness / 2 + 0.45))
+    forbidden_all = unary_union(door_zones) if door_zones else Polygon()
+    windows_all = unary_union(window_zones) if window_zones else Polygon()
+    footprints: list[Polygon] = list(leaves)
+    taken = unary_union(leaves) if leaves else Polygon()
+    for ri, room in enumerate(plan.rooms):
+        poly = orient(Polygon(room.polygon), 1.0)
+        half = _room_wall_half(poly, wall_lines)
+        inner = poly.buffer(-half - 0.005, join_style=2)
+        if inner.is_empty:
+            continue
+        wall_items, centre = _catalogue(rng, room.type, ceiling)
+        coords = np.asarray(poly.exterior.coords)[:-1]
+        edges = [(coords[k], coords[(k + 1) % len(coords)]) for k in range(len(coords))]
+        placed_front = {}
+        for idx, item in enumerate(wall_items):
+            if rng.random() > density:
+                continue
+            for _ in range(25):
+                p0, p1 = edges[int(rng.integers(len(edges)))]
+                L = float(np.linalg.norm(p1 - p0))
+                if L < item.width + 0.1:
+                    continue
+                u = (p1 - p0) / L
+                n = np.array([-u[1], u[0]])  # inward for a counter-clockwise room
+                pos = rng.uniform(item.width / 2 + 0.03, L - item.width / 2 - 0.03)
+                origin = p0 + u * pos + n * (half + rng.uniform(0.01, 0.05))
+                fp = _item_footprint(item, origin, u, n)
+                if not inner.contains(fp) or fp.intersects(forbidden_all) or fp.buffer(0.02).intersects(taken):
+                    continue
+                if item.tall > sill - 0.03 and fp.intersects(windows_all):
+                    continue
+                boxes.extend(_place_parts(item.parts, origin, u, n, ri))
+                footprints.append(fp)
+                taken = taken.union(fp)
+                placed_front[idx] = (origin, u, n, item)
+                break
+        for what in centre:
+            if rng.random() > density + 0.15:
+                continue
+            c = np.asarray(inner.centroid.coords[0]) + rng.uniform(-0.3, 0.3, 2)
+            ang = 0.0 if rng.random() < 0.8 else rng.uniform(0, np.pi)
+            u = np.array([math.cos(ang), math.sin(ang)])
+            n = np.array([-u[1], u[0]])
+            if what == "rug":
+                w, d = rng.uniform(1.4, 2.6), rng.uniform(1.0, 1.8)
+                parts = [(-w / 2, 0, w / 2, d, 0.0, 0.012, "fabric2")]
+                item = _item(parts)
+                origin = c - n * d / 2
+                fp = _item_footprint(item, origin, u, n)
+                if inner.contains(fp) and not fp.intersects(forbidden_all):
+                    boxes.extend(_place_parts(parts, origin, u, n, ri))  # rugs may lie under furniture
+                continue
+            if what == "coffee_table" and 0 in placed_front:
+                o, su, sn, sofa = placed_front[0]
+                w, d = rng.uniform(0.8, 1.2), rng.uniform(0.5, 0.7)
+                parts = _table(rng, w, d, rng.uniform(0.38, 0.46), "wood")
+                origin, u, n = o + sn * (sofa.depth + rng.uniform(0.35, 0.55)), su, sn
+                groups = [(parts, origin, u, n)]
+            elif what == "dining_table":
+                w, d = rng.uniform(1.1, 1.8), rng.uniform(0.75, 1.0)
+                origin = c - n * d / 2
+                groups = [(_table(rng, w, d, rng.uniform(0.72, 0.77), "wood"), origin, u, n)]
+                chair_mat = "wood2" if rng.random() < 0.6 else "dark"
+                for k in range(int(rng.integers(2, 5))):
+                    side = -1 if k % 2 == 0 else 1
+                    x = (-w / 4 if k < 2 else w / 4)
+                    ch = _chair(rng, chair_mat)
+                    if side < 0:  # in front of the near side, facing the table
+                        groups.append((ch, origin + u * x - n * 0.15, -u, -n))
+                    else:
+                        groups.append((ch, origin + u * x + n * (d + 0.15), u, n))
+            elif what == "chair":
+                groups = [(_chair(rng, "dark"), c, u, n)]
+            else:
+                continue
+            fps = [_item_footprint(_item(p), o, uu, nn) for p, o, uu, nn in groups]
+            if all(inner.contains(fp) and not fp.intersects(forbidden_all) and not fp.intersects(taken)
+                   for fp in fps):
+                for (p, o, uu, nn), fp in zip(groups, fps):
+                    boxes.extend(_place_parts(p, o, uu, nn, ri))
+                    footprints.append(fp)
+                    taken = taken.union(fp)
+    arr = np.asarray(boxes, dtype=np.float64).reshape(-1, len(BOX_FIELDS))
+    return arr, footprints
+
+
+def _room_wall_half(poly: Polygon, wall_lines: np.ndarray) -> float:
+    """Half the thickness of the thickest wall along a room's outline (room polygons of
+    generated plans run along wall centrelines; imported ones along the wall faces, thickness 0)."""
+    coords = np.asarray(poly.exterior.coords)[:-1]
+    best = 0.0
+    for k in range(len(coords)):
+        m = (coords[k] + coords[(k + 1) % len(coords)]) / 2
+        a, b = wall_lines[:, :2], wall_lines[:, 2:4]
+        ab = b - a
+        t = np.clip(np.einsum("ij,ij->i", m - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
+        d = np.hypot(*(m - a - t[:, None] * ab).T)
+        j = int(np.argmin(d))
+        if d[j] < 0.05:
+            best = max(best, wall_lines[j, 4] / 2)
+    return best
