@@ -8,6 +8,8 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+from types import TracebackType
+from typing import Literal
 
 
 class AtomicOutput:
@@ -15,7 +17,7 @@ class AtomicOutput:
     ``discard`` (or an exception inside ``with``) removes the temporary file; the target is never
     touched unless the write completed."""
 
-    def __init__(self, path):
+    def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, self.tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
@@ -42,10 +44,11 @@ class AtomicOutput:
             if os.path.exists(self.tmp):
                 os.unlink(self.tmp)
 
-    def __enter__(self):
+    def __enter__(self) -> AtomicOutput:
         return self
 
-    def __exit__(self, exc_type, exc, tb):
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> Literal[False]:
         if exc_type is None:
             self.commit()
         else:
@@ -53,7 +56,7 @@ class AtomicOutput:
         return False
 
 
-def write_atomic(path, data: bytes) -> Path:
+def write_atomic(path: str | os.PathLike[str], data: bytes) -> Path:
     """Write bytes to ``path`` atomically."""
     with AtomicOutput(path) as out:
         out.stream.write(data)

@@ -44,7 +44,7 @@ class Observation:
     room_probs: np.ndarray | None = None
     fov_deg: float = DEFAULT_FOV_DEG
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         depth = np.asarray(self.depth, dtype=np.float64)
         sem = np.asarray(self.sem_probs, dtype=np.float64)
         object.__setattr__(self, "depth", depth)
@@ -113,7 +113,7 @@ class Odometry:
     delta: np.ndarray
     cov: np.ndarray | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         d = np.asarray(self.delta, dtype=np.float64)
         object.__setattr__(self, "delta", d)
         if d.shape != (3,):
