@@ -15,6 +15,7 @@ the same plan.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -162,7 +163,7 @@ def generate_house(seed: int, num_rooms: int | None = None, symmetric: bool = Fa
 
 
 # ====================================================================== room programme
-def _programme(rng, n: int) -> list[str]:
+def _programme(rng: np.random.Generator, n: int) -> list[str]:
     """Room types of an n-room apartment: living room first, then kitchen, bathroom, bedrooms..."""
     if n == 2:
         return ["living_room", "bathroom"]  # a studio
@@ -179,7 +180,8 @@ def _programme(rng, n: int) -> list[str]:
     return types
 
 
-def _room_areas(rng, types: list[str], copies: list[int] | None = None, fixed_m2: float = 0.0) -> list[float]:
+def _room_areas(rng: np.random.Generator, types: list[str], copies: list[int] | None = None,
+                fixed_m2: float = 0.0) -> list[float]:
     """Target areas (dm²) per room, living spaces rescaled so the plan's total fits the range.
 
     :param copies: how often each room occurs in the plan (2 for a room and its mirror image).
@@ -198,7 +200,7 @@ def _room_areas(rng, types: list[str], copies: list[int] | None = None, fixed_m2
 
 
 # ====================================================================== layouts
-def _draw_layout(rng, n: int, symmetric: bool) -> _Layout | None:
+def _draw_layout(rng: np.random.Generator, n: int, symmetric: bool) -> _Layout | None:
     if symmetric:
         layout = _symmetric_layout(rng, n)
         flips = (False, False, bool(rng.random() < 0.5))  # only a flip in y keeps the x mirror
@@ -210,31 +212,33 @@ def _draw_layout(rng, n: int, symmetric: bool) -> _Layout | None:
             layout = _l_layout(rng, n)
         else:
             layout = _rect_layout(rng, n)
-        flips = tuple(bool(v) for v in rng.random(3) < 0.5)
+        transpose, flip_x, flip_y = (bool(v) for v in rng.random(3) < 0.5)
+        flips = (transpose, flip_x, flip_y)
     if layout is None:
         return None
     return _transform(layout, *flips)
 
 
-def _footprint(rng, area_dm2: float, aspect_range=(1.0, 1.7)) -> tuple[int, int]:
+def _footprint(rng: np.random.Generator, area_dm2: float,
+               aspect_range: tuple[float, float] = (1.0, 1.7)) -> tuple[int, int]:
     """(width, height) in dm of a rectangle of about ``area_dm2``, width >= height."""
     aspect = rng.uniform(*aspect_range)
     w = max(1, round(math.sqrt(area_dm2 * aspect)))
     return w, max(1, round(area_dm2 / w))
 
 
-def _rect_layout(rng, n: int) -> _Layout | None:
+def _rect_layout(rng: np.random.Generator, n: int) -> _Layout | None:
     """A rectangle split recursively into the programme's rooms."""
     types = _programme(rng, n)
     areas = _room_areas(rng, types)
     w, h = _footprint(rng, sum(areas))
-    parts = _split_into_rooms(rng, (0, 0, w, h), [(int(i), areas[i]) for i in rng.permutation(n)], n)
+    parts = _filled(_split_into_rooms(rng, (0, 0, w, h), [(int(i), areas[i]) for i in rng.permutation(n)], n))
     if parts is None:
         return None
     return _Layout(parts, types, [(0, 0), (w, 0), (w, h), (0, h)], w, h)
 
 
-def _l_layout(rng, n: int) -> _Layout | None:
+def _l_layout(rng: np.random.Generator, n: int) -> _Layout | None:
     """An L: a main rectangle and a narrower wing on top of it, each split into rooms."""
     types = _programme(rng, n)
     areas = _room_areas(rng, types)
@@ -256,12 +260,14 @@ def _l_layout(rng, n: int) -> _Layout | None:
     wing = _split_into_rooms(rng, (0, h_main, w_wing, h), [(i, areas[i]) for i in order[j:]], n)
     if main is None or wing is None:
         return None
-    parts = [m if m is not None else g for m, g in zip(main, wing)]
+    parts = _filled([m if m is not None else g for m, g in zip(main, wing)])
+    if parts is None:
+        return None
     outline = [(0, 0), (w, 0), (w, h_main), (w_wing, h_main), (w_wing, h), (0, h)]
     return _Layout(parts, types, outline, w, h)
 
 
-def _corridor_layout(rng, n: int) -> _Layout | None:
+def _corridor_layout(rng: np.random.Generator, n: int) -> _Layout | None:
     """A corridor with a row of rooms on each side, often with the living room across one end."""
     types = _programme(rng, n - 1)
     areas = _room_areas(rng, types, fixed_m2=10.0)  # leave room for the corridor's own area
@@ -292,10 +298,13 @@ def _corridor_layout(rng, n: int) -> _Layout | None:
             parts[i] = [(xa, y0, xb, y1)]
     parts[n - 1] = [(x_start, depth[0], x_start + length, depth[0] + corridor_w)]
     w = x_start + length
-    return _Layout(parts, types + ["corridor"], [(0, 0), (w, 0), (w, h), (0, h)], w, h)
+    rooms = _filled(parts)
+    if rooms is None:
+        return None
+    return _Layout(rooms, types + ["corridor"], [(0, 0), (w, 0), (w, h), (0, h)], w, h)
 
 
-def _symmetric_layout(rng, n: int) -> _Layout | None:
+def _symmetric_layout(rng: np.random.Generator, n: int) -> _Layout | None:
     """A central strip (1-2 rooms, spanning the axis) between a left half and its mirror image.
 
     Odd n: one central room; even n: two stacked central rooms. The left half holds
@@ -325,7 +334,9 @@ def _symmetric_layout(rng, n: int) -> _Layout | None:
         low = [max(_min_side(t), 0 if t == "corridor" else math.ceil(strip_w / MAX_ROOM_ASPECT)) for t in central]
         y_cut = min(max(round(h * c_areas[0] / sum(c_areas)), low[0]), h - low[1])
         parts = [[(half_w, 0, half_w + strip_w, y_cut)], [(half_w, y_cut, half_w + strip_w, h)]]
-    left = _split_into_rooms(rng, (0, 0, half_w, h), [(int(i), s_areas[i]) for i in rng.permutation(k)], k) if k else []
+    left: list[list[Rect]] | None = []
+    if k:
+        left = _filled(_split_into_rooms(rng, (0, 0, half_w, h), [(int(i), s_areas[i]) for i in rng.permutation(k)], k))
     if left is None:
         return None
     right = [[(w - x1, y0, w - x0, y1) for x0, y0, x1, y1 in room] for room in left]
@@ -377,7 +388,8 @@ def _row_cuts(start: int, span: int, weights: list[float]) -> list[int]:
     return [start + round(c * span / cum[-1]) for c in cum]
 
 
-def _split_into_rooms(rng, rect: Rect, items: list[tuple[int, float]], n: int) -> list[list[Rect] | None] | None:
+def _split_into_rooms(rng: np.random.Generator, rect: Rect, items: list[tuple[int, float]],
+                      n: int) -> list[list[Rect] | None] | None:
     """Give each (room index, target area) of items a part of rect by recursive two-way splits.
 
     Returns n entries (None for rooms not in items), each room's list of rectangles, or None
@@ -387,7 +399,14 @@ def _split_into_rooms(rng, rect: Rect, items: list[tuple[int, float]], n: int) -
     return out if _split(rng, rect, items, out) else None
 
 
-def _split(rng, rect: Rect, items: list[tuple[int, float]], out: list) -> bool:
+def _filled(parts: list[list[Rect] | None] | None) -> list[list[Rect]] | None:
+    """The rooms' rectangles when every room has some, else None."""
+    if parts is None or any(room is None for room in parts):
+        return None
+    return [room for room in parts if room is not None]
+
+
+def _split(rng: np.random.Generator, rect: Rect, items: list[tuple[int, float]], out: list[list[Rect] | None]) -> bool:
     """Fill out[room] for the items in rect (see _split_into_rooms); False if they do not fit."""
     if len(items) == 1:
         out[items[0][0]] = [rect]
@@ -419,7 +438,8 @@ def _split(rng, rect: Rect, items: list[tuple[int, float]], out: list) -> bool:
     return False
 
 
-def _split_at(rng, rect: Rect, items, out, k: int, vertical: bool, cut: int) -> bool:
+def _split_at(rng: np.random.Generator, rect: Rect, items: list[tuple[int, float]], out: list[list[Rect] | None],
+              k: int, vertical: bool, cut: int) -> bool:
     """Cut rect at ``cut`` dm from its low side, items[:k] on the low side, and recurse."""
     x0, y0, x1, y1 = rect
     span = (x1 - x0) if vertical else (y1 - y0)
@@ -432,7 +452,7 @@ def _split_at(rng, rect: Rect, items, out, k: int, vertical: bool, cut: int) -> 
     return _split(rng, first, items[:k], out) and _split(rng, second, items[k:], out)
 
 
-def _carve(rng, rect: Rect, items: list[tuple[int, float]], out: list) -> bool:
+def _carve(rng: np.random.Generator, rect: Rect, items: list[tuple[int, float]], out: list[list[Rect] | None]) -> bool:
     """Put the smaller of two rooms in a corner of rect; the larger one gets the L around it."""
     (big, _), (small, area) = sorted(items, key=lambda it: -it[1])
     x0, y0, x1, y1 = rect
@@ -511,7 +531,7 @@ def _extract_walls(parts: list[list[Rect]]) -> list[_WallPiece]:
         horizontal.setdefault(y1, []).append((x0, x1, r, -1))
         vertical.setdefault(x0, []).append((y0, y1, r, +1))  # room right of its left edge
         vertical.setdefault(x1, []).append((y0, y1, r, -1))
-    walls = []
+    walls: list[_WallPiece] = []
     for coord in sorted(horizontal):
         walls += [_WallPiece((lo, coord), (hi, coord), rooms) for lo, hi, rooms in _line_pieces(horizontal[coord])]
     for coord in sorted(vertical):
@@ -522,9 +542,9 @@ def _extract_walls(parts: list[list[Rect]]) -> list[_WallPiece]:
 def _line_pieces(edges: list[tuple[int, int, int, int]]) -> list[tuple[int, int, tuple[int, int | None]]]:
     """Merged (lo, hi, (room, room-or-None)) wall pieces of the room edges on one line."""
     cuts = sorted({e[0] for e in edges} | {e[1] for e in edges})
-    pieces: list[list] = []
+    pieces: list[tuple[int, int, tuple[int, int | None]]] = []
     for lo, hi in zip(cuts[:-1], cuts[1:]):
-        side = {+1: None, -1: None}
+        side: dict[int, int | None] = {+1: None, -1: None}
         for a, b, r, s in edges:
             if a <= lo and hi <= b:
                 side[s] = r
@@ -533,14 +553,14 @@ def _line_pieces(edges: list[tuple[int, int, int, int]]) -> list[tuple[int, int,
         pair = tuple(sorted(r for r in side.values() if r is not None))
         rooms = (pair[0], pair[1] if len(pair) == 2 else None)
         if pieces and pieces[-1][1] == lo and pieces[-1][2] == rooms:
-            pieces[-1][1] = hi
+            pieces[-1] = (pieces[-1][0], hi, rooms)
         else:
-            pieces.append([lo, hi, rooms])
-    return [(lo, hi, rooms) for lo, hi, rooms in pieces]
+            pieces.append((lo, hi, rooms))
+    return pieces
 
 
 # ====================================================================== openings
-def _place_openings(rng, layout: _Layout, walls: list[_WallPiece]) -> list[_Hole] | None:
+def _place_openings(rng: np.random.Generator, layout: _Layout, walls: list[_WallPiece]) -> list[_Hole] | None:
     """Entrance, interior doors (every room reachable) and windows; None if impossible."""
     mirror_wall = _mirror_walls(layout, walls) if layout.mirror is not None else None
     entrance = _place_entrance(rng, layout, walls, mirror_wall)
@@ -551,10 +571,11 @@ def _place_openings(rng, layout: _Layout, walls: list[_WallPiece]) -> list[_Hole
         return None
     holes = [entrance] + doors
     windows = _place_windows(rng, layout, walls, holes)
-    if layout.mirror is not None:
-        windows = _break_window_symmetry(rng, layout, walls, holes, windows, mirror_wall)
-        if windows is None:
+    if mirror_wall is not None:  # a symmetric layout
+        unmirrored = _break_window_symmetry(rng, layout, walls, holes, windows, mirror_wall)
+        if unmirrored is None:
             return None
+        windows = unmirrored
     return holes + windows
 
 
@@ -562,7 +583,7 @@ def _mirror_walls(layout: _Layout, walls: list[_WallPiece]) -> list[int]:
     """mirror_wall[i]: index of the wall that is wall i mirrored about x = width/2."""
     w = layout.width
     index = {(p.a, p.b): i for i, p in enumerate(walls)}
-    out = []
+    out: list[int] = []
     for p in walls:
         if p.horizontal:  # mirroring swaps the ends of a horizontal wall
             key = ((w - p.b[0], p.b[1]), (w - p.a[0], p.a[1]))
@@ -583,13 +604,14 @@ def _self_mirror(i: int, walls: list[_WallPiece], mirror_wall: list[int] | None)
     return mirror_wall is not None and mirror_wall[i] == i and walls[i].horizontal
 
 
-def _centred_width(length: int, widths) -> int | None:
+def _centred_width(length: int, widths: Iterable[int]) -> int | None:
     """A width from widths with the parity of length, so a centred opening lies on whole dm."""
     fits = [w for w in widths if (length - w) % 2 == 0 and w + 2 * DOOR_END_CLEARANCE <= length]
     return fits[0] if fits else None
 
 
-def _place_entrance(rng, layout: _Layout, walls: list[_WallPiece], mirror_wall) -> _Hole | None:
+def _place_entrance(rng: np.random.Generator, layout: _Layout, walls: list[_WallPiece],
+                    mirror_wall: list[int] | None) -> _Hole | None:
     """The closed front door: on an exterior wall of the best-placed room (hall, living...)."""
     by_room: dict[int, list[int]] = {}
     for i, p in enumerate(walls):
@@ -612,7 +634,7 @@ def _place_entrance(rng, layout: _Layout, walls: list[_WallPiece], mirror_wall) 
     return _Hole("door", i, lo, lo + width, is_open=False)
 
 
-def _door_on(rng, i: int, walls: list[_WallPiece], mirror_wall) -> _Hole | None:
+def _door_on(rng: np.random.Generator, i: int, walls: list[_WallPiece], mirror_wall: list[int] | None) -> _Hole | None:
     """An open interior door on wall i, often near one end as in real flats; None if it won't fit."""
     length = walls[i].length
     if _self_mirror(i, walls, mirror_wall):
@@ -635,7 +657,8 @@ def _door_on(rng, i: int, walls: list[_WallPiece], mirror_wall) -> _Hole | None:
     return _Hole("door", i, lo, lo + width)
 
 
-def _place_interior_doors(rng, layout: _Layout, walls: list[_WallPiece], mirror_wall) -> list[_Hole] | None:
+def _place_interior_doors(rng: np.random.Generator, layout: _Layout, walls: list[_WallPiece],
+                          mirror_wall: list[int] | None) -> list[_Hole] | None:
     """Doors on shared walls along a random spanning tree of the rooms, plus a few extra ones.
 
     Kruskal over shuffled walls: walls between hubs (corridor, living room) first, then walls
@@ -652,8 +675,13 @@ def _place_interior_doors(rng, layout: _Layout, walls: list[_WallPiece], mirror_
             r = parent[r]
         return r
 
-    def priority(i: int) -> tuple[int, int]:
+    def rooms(i: int) -> tuple[int, int]:
         a, b = walls[i].rooms
+        assert b is not None, "doors go on interior walls, which have a room on each side"
+        return a, b
+
+    def priority(i: int) -> tuple[int, int]:
+        a, b = rooms(i)
         service = types[a] in _SERVICE_ROOMS or types[b] in _SERVICE_ROOMS
         hubs = (types[a] in _HUB_ROOMS) + (types[b] in _HUB_ROOMS)
         return (3 if service else 2 - hubs, -hubs)  # hall-living first, bedroom-bedroom last
@@ -674,12 +702,12 @@ def _place_interior_doors(rng, layout: _Layout, walls: list[_WallPiece], mirror_
             if d.wall not in used:
                 used.add(d.wall)
                 doors.append(d)
-                a, b = walls[d.wall].rooms
+                a, b = rooms(d.wall)
                 parent[find(a)] = find(b)
         return True
 
     for i in order:
-        a, b = walls[i].rooms
+        a, b = rooms(i)
         if find(a) != find(b):
             add(i)
     if len({find(r) for r in range(len(types))}) != 1:
@@ -699,7 +727,7 @@ def _free_offsets(length: int, width: int, taken: list[tuple[int, int]]) -> list
             if all(lo + width + OPENING_GAP <= a or b + OPENING_GAP <= lo for a, b in taken)]
 
 
-def _window_on_room(rng, room: int, layout: _Layout, walls: list[_WallPiece],
+def _window_on_room(rng: np.random.Generator, room: int, layout: _Layout, walls: list[_WallPiece],
                     taken: dict[int, list[tuple[int, int]]], exclude_centred: bool = False) -> _Hole | None:
     """One window on a random exterior wall of room, clear of the wall's other openings."""
     options = [i for i, p in enumerate(walls) if p.exterior and p.rooms[0] == room]
@@ -719,12 +747,13 @@ def _window_on_room(rng, room: int, layout: _Layout, walls: list[_WallPiece],
     return None
 
 
-def _place_windows(rng, layout: _Layout, walls: list[_WallPiece], holes: list[_Hole]) -> list[_Hole]:
+def _place_windows(rng: np.random.Generator, layout: _Layout, walls: list[_WallPiece],
+                   holes: list[_Hole]) -> list[_Hole]:
     """Windows on exterior walls only, per room type; in symmetric plans the right half gets fewer."""
     taken: dict[int, list[tuple[int, int]]] = {}
     for h in holes:
         taken.setdefault(h.wall, []).append((h.lo, h.hi))
-    windows = []
+    windows: list[_Hole] = []
     for room, t in enumerate(layout.types):
         (c_min, c_max), _ = _WINDOWS[t]
         count = int(rng.integers(c_min, c_max + 1))
@@ -738,9 +767,10 @@ def _place_windows(rng, layout: _Layout, walls: list[_WallPiece], holes: list[_H
     return windows
 
 
-def _break_window_symmetry(rng, layout, walls, holes, windows, mirror_wall) -> list[_Hole] | None:
+def _break_window_symmetry(rng: np.random.Generator, layout: _Layout, walls: list[_WallPiece], holes: list[_Hole],
+                           windows: list[_Hole], mirror_wall: list[int]) -> list[_Hole] | None:
     """Make sure the windows are not mirror-symmetric (the right half's draw could match the left)."""
-    def key(hs):
+    def key(hs: Iterable[_Hole]) -> set[tuple[int, int, int]]:
         return {(h.wall, h.lo, h.hi) for h in hs}
 
     windows = list(windows)
@@ -753,7 +783,7 @@ def _break_window_symmetry(rng, layout, walls, holes, windows, mirror_wall) -> l
         for h in holes + windows:
             taken.setdefault(h.wall, []).append((h.lo, h.hi))
         left = [r for r, room in enumerate(layout.parts) if _bbox(room)[0] + _bbox(room)[2] <= layout.width]
-        added = None
+        added: _Hole | None = None
         for r in left:
             added = _window_on_room(rng, r, layout, walls, taken, exclude_centred=True)
             if added is not None:
@@ -786,7 +816,7 @@ def _to_floorplan(layout: _Layout, walls: list[_WallPiece], holes: list[_Hole], 
     openings = tuple(Opening(h.kind, h.wall, along(walls[h.wall], h.lo), along(walls[h.wall], h.hi), h.is_open)
                      for h in holes)
     counts: dict[str, int] = {}
-    rooms = []
+    rooms: list[Room] = []
     for room, t in zip(layout.parts, layout.types):
         counts[t] = counts.get(t, 0) + 1
         rooms.append(Room(tuple(m(p) for p in _room_polygon(room)), t, f"{t}-{counts[t]}"))
@@ -819,7 +849,9 @@ def generate_grid_house(seed: int = 0, size_m: float = 20.0, rooms_per_side: int
     rng = np.random.default_rng(seed)
     n, s = rooms_per_side, size_m / rooms_per_side
     kinds = [t for t in ROOM_TYPES if t not in ("other", "balcony", "entrance")]
-    walls, openings, rooms = [], [], []
+    walls: list[Wall] = []
+    openings: list[Opening] = []
+    rooms: list[Room] = []
     corners = [(0.0, 0.0), (size_m, 0.0), (size_m, size_m), (0.0, size_m)]
     for a, b in zip(corners, corners[1:] + corners[:1]):
         walls.append(Wall(a, b, EXTERIOR_THICKNESS))
@@ -842,5 +874,6 @@ def generate_grid_house(seed: int = 0, size_m: float = 20.0, rooms_per_side: int
             x0, y0 = j * s, i * s
             rooms.append(Room(((x0, y0), (x0 + s, y0), (x0 + s, y0 + s), (x0, y0 + s)),
                               kinds[int(rng.integers(len(kinds)))]))
-    return Floorplan(walls, openings, rooms, outline=tuple(corners), name=f"grid{n}x{n}-{size_m:g}m-{seed}",
+    return Floorplan(tuple(walls), tuple(openings), tuple(rooms), outline=tuple(corners),
+                     name=f"grid{n}x{n}-{size_m:g}m-{seed}",
                      source=f"generate_grid_house(seed={seed}, size_m={size_m}, rooms_per_side={n})")

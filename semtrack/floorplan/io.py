@@ -8,18 +8,20 @@ the element and the field that is wrong. Writing is atomic (temporary file + ren
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
+from typing import Any
 
 from ..atomic import write_atomic
 from ..errors import FloorplanError
-from .model import DEFAULT_MAX_EXTENT_M, Floorplan, Opening, Room, Wall
+from .model import DEFAULT_MAX_EXTENT_M, Floorplan, Opening, Point, Room, Wall
 
 FORMAT_NAME = "semtrack.floorplan"
 FORMAT_VERSION = 1
 SCHEMA_PATH = Path(__file__).with_name("floorplan.schema.json")
 
 
-def floorplan_to_dict(plan: Floorplan) -> dict:
+def floorplan_to_dict(plan: Floorplan) -> dict[str, object]:
     """The JSON-ready dict of a plan (format version 1)."""
     return {
         "format": FORMAT_NAME,
@@ -37,7 +39,7 @@ def floorplan_to_dict(plan: Floorplan) -> dict:
     }
 
 
-def floorplan_from_dict(d, where: str = "floorplan", max_extent_m: float = DEFAULT_MAX_EXTENT_M) -> Floorplan:
+def floorplan_from_dict(d: object, where: str = "floorplan", max_extent_m: float = DEFAULT_MAX_EXTENT_M) -> Floorplan:
     """Build and validate a plan from a dict in format version 1."""
     if not isinstance(d, dict):
         raise FloorplanError(f"{where}: expected a JSON object at the top level, got {type(d).__name__}")
@@ -51,7 +53,8 @@ def floorplan_from_dict(d, where: str = "floorplan", max_extent_m: float = DEFAU
     if d["units"] != "m":
         raise FloorplanError(f"{where}: 'units' is {d['units']!r}; semtrack plans are in metres (\"m\")")
 
-    def items(key):
+    # The elements are untrusted JSON values (Any): Floorplan.validate checks every field's type.
+    def items(key: str) -> list[Any]:
         v = d.get(key, [])
         if not isinstance(v, list):
             raise FloorplanError(f"{where}: '{key}' must be a list, got {type(v).__name__}")
@@ -60,12 +63,12 @@ def floorplan_from_dict(d, where: str = "floorplan", max_extent_m: float = DEFAU
                 raise FloorplanError(f"{where}: {key}[{i}] must be an object, got {type(e).__name__}")
         return v
 
-    def need(e, key, i, field):
+    def need(e: dict[str, Any], key: str, i: int, field: str) -> Any:
         if field not in e:
             raise FloorplanError(f"{where}: {key}[{i}] is missing field '{field}'")
         return e[field]
 
-    def point(v, name):
+    def point(v: object, name: str) -> Point:
         if not isinstance(v, list) or len(v) != 2:
             raise FloorplanError(f"{where}: {name} must be a point [x, y], got {v!r}")
         return (v[0], v[1])
@@ -76,7 +79,7 @@ def floorplan_from_dict(d, where: str = "floorplan", max_extent_m: float = DEFAU
                  e.get("thickness", 0.1))
             for i, e in enumerate(items("walls"))
         ]
-        openings = []
+        openings: list[Opening] = []
         for i, e in enumerate(items("openings")):
             is_open = e.get("open", True)
             if not isinstance(is_open, bool):
@@ -86,7 +89,7 @@ def floorplan_from_dict(d, where: str = "floorplan", max_extent_m: float = DEFAU
                         point(need(e, "openings", i, "a"), f"openings[{i}].a"),
                         point(need(e, "openings", i, "b"), f"openings[{i}].b"), is_open)
             )
-        rooms = []
+        rooms: list[Room] = []
         for i, e in enumerate(items("rooms")):
             poly = need(e, "rooms", i, "polygon")
             if not isinstance(poly, list):
@@ -102,7 +105,7 @@ def floorplan_from_dict(d, where: str = "floorplan", max_extent_m: float = DEFAU
         raise FloorplanError(f"{where}: {exc}") from None
 
 
-def load_floorplan(path, max_extent_m: float = DEFAULT_MAX_EXTENT_M) -> Floorplan:
+def load_floorplan(path: str | os.PathLike[str], max_extent_m: float = DEFAULT_MAX_EXTENT_M) -> Floorplan:
     """Read and validate a plan JSON file."""
     path = Path(path)
     try:
@@ -118,7 +121,7 @@ def load_floorplan(path, max_extent_m: float = DEFAULT_MAX_EXTENT_M) -> Floorpla
     return floorplan_from_dict(d, where=str(path), max_extent_m=max_extent_m)
 
 
-def save_floorplan(plan: Floorplan, path) -> Path:
+def save_floorplan(plan: Floorplan, path: str | os.PathLike[str]) -> Path:
     """Write a plan as JSON, atomically (a crash never leaves a half-written file)."""
     path = Path(path)
     write_atomic(path, json.dumps(floorplan_to_dict(plan), indent=1).encode())

@@ -10,12 +10,17 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import FloorplanError
 from ..semantics import ROOM_TYPES
+
+if TYPE_CHECKING:
+    from shapely.geometry.base import BaseGeometry
 
 Point = tuple[float, float]
 
@@ -78,7 +83,7 @@ class Floorplan:
     source: str = ""
     max_extent_m: float = field(default=DEFAULT_MAX_EXTENT_M, compare=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         # Normalise containers to tuples so the plan is hashable and immutable.
         object.__setattr__(self, "walls", tuple(self.walls))
         object.__setattr__(self, "openings", tuple(self.openings))
@@ -104,7 +109,7 @@ class Floorplan:
     def windows(self) -> tuple[Opening, ...]:
         return tuple(o for o in self.openings if o.kind == "window")
 
-    def outline_polygon(self):
+    def outline_polygon(self) -> BaseGeometry:
         """The outline as a shapely Polygon (the union of rooms when no outline is given)."""
         from shapely.geometry import Polygon
         from shapely.ops import unary_union
@@ -168,7 +173,7 @@ class Floorplan:
             )
 
 
-def _check_number(v, where: str, minimum: float | None = None) -> None:
+def _check_number(v: object, where: str, minimum: float | None = None) -> None:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
         raise FloorplanError(f"{where}: expected a number, got {v!r}")
     if not math.isfinite(v):
@@ -177,14 +182,14 @@ def _check_number(v, where: str, minimum: float | None = None) -> None:
         raise FloorplanError(f"{where}: must be >= {minimum}, got {v}")
 
 
-def _check_point(p, where: str) -> None:
+def _check_point(p: object, where: str) -> None:
     if not isinstance(p, (tuple, list, np.ndarray)) or len(p) != 2:
         raise FloorplanError(f"{where}: expected a point [x, y], got {p!r}")
     _check_number(p[0], f"{where}[0] (x)")
     _check_number(p[1], f"{where}[1] (y)")
 
 
-def _check_polygon(poly, where: str) -> None:
+def _check_polygon(poly: Sequence[object], where: str) -> None:
     from shapely.geometry import Polygon
     from shapely.validation import explain_validity
 
@@ -199,7 +204,7 @@ def _check_polygon(poly, where: str) -> None:
         raise FloorplanError(f"{where}: zero area")
 
 
-def _point_segment(p, a, b) -> tuple[float, float]:
+def _point_segment(p: Sequence[float], a: Sequence[float], b: Sequence[float]) -> tuple[float, float]:
     """Distance of p from segment ab and the parameter t of its projection on the line ab."""
     ax, ay = a
     dx, dy = b[0] - ax, b[1] - ay

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import Floorplan
 from ..semantics import RayClass
+from .model import Floorplan, Opening
 
 
 @dataclass(frozen=True)
@@ -37,8 +37,12 @@ class Segments:
 
 def plan_segments(plan: Floorplan) -> Segments:
     """The segments of a plan, in metres."""
-    edges, classes, doorways, quads, quad_class = [], [], [], [], []
-    by_wall: dict[int, list] = {}
+    edges: list[list[float]] = []
+    classes: list[RayClass] = []
+    doorways: list[list[float]] = []
+    quads: list[list[np.ndarray]] = []
+    quad_class: list[RayClass] = []
+    by_wall: dict[int, list[Opening]] = {}
     for o in plan.openings:
         by_wall.setdefault(o.wall, []).append(o)
     for wi, wall in enumerate(plan.walls):
@@ -48,17 +52,19 @@ def plan_segments(plan: Floorplan) -> Segments:
         n = np.array([-u[1], u[0]])
         h = wall.thickness / 2
         # Intervals along the wall, in metres from a: (start, end, class or None for a doorway).
-        cuts = []
+        cuts: list[tuple[float, float, RayClass | None]] = []
         for o in by_wall.get(wi, []):
             t0, t1 = sorted((float(np.dot(np.asarray(o.a) - a, u)), float(np.dot(np.asarray(o.b) - a, u))))
             t0, t1 = max(t0, 0.0), min(t1, length)
+            cls: RayClass | None
             if o.kind == "window":
                 cls = RayClass.WINDOW
             else:
                 cls = None if o.is_open else RayClass.DOOR
             cuts.append((t0, t1, cls))
         cuts.sort(key=lambda c: c[0])
-        pieces, pos = [], -h
+        pieces: list[tuple[float, float, RayClass | None]] = []
+        pos = -h
         for t0, t1, cls in cuts:
             if t0 > pos:
                 pieces.append((pos, t0, RayClass.WALL))

@@ -7,6 +7,9 @@ the form ``"<kind>: <reason>: <file>: <detail>"``.
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
+
 from ...errors import FloorplanError
 from ..model import Floorplan
 from .geojson import import_geojson
@@ -16,7 +19,7 @@ from .s3d import import_s3d
 from .zind import import_zind
 
 #: Importer by kind, as named on the command line (``semtrack import --kind r2v ...``).
-IMPORTERS = {
+IMPORTERS: dict[str, Callable[[str | os.PathLike[str], float | None], Floorplan]] = {
     "r2v": import_r2v,
     "geojson": import_geojson,
     "zind": import_zind,
@@ -25,7 +28,7 @@ IMPORTERS = {
 }
 
 
-def import_plan(kind: str, path, scale: float | None = None) -> Floorplan:
+def import_plan(kind: str, path: str | os.PathLike[str], scale: float | None = None) -> Floorplan:
     """Import the floorplan file ``path`` of format ``kind`` (a key of ``IMPORTERS``).
 
     :param scale: metres per source unit, None for the format's default.

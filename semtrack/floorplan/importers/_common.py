@@ -9,19 +9,33 @@ from __future__ import annotations
 
 import json
 import math
+import os
+from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Iterable
+from types import EllipsisType
+from typing import TypeVar, overload
 
 import numpy as np
 from shapely.geometry import LineString, MultiPolygon, Polygon
 from shapely.geometry import Point as ShapelyPoint
+from shapely.geometry.base import BaseGeometry
 from shapely.ops import unary_union
 
 from ...errors import FloorplanError
 from ..model import Opening, Point, Wall
 
+#: A 2-D point as the importers pass it around: a pair of numbers or a row of an array.
+PointLike = Sequence[float] | np.ndarray
+#: A wall segment (end a, end b).
+Segment = tuple[Point, Point]
+#: The accepted Python types of a JSON field (``JsonFields.check``): a type or a tuple of types.
+JsonTypes = type | tuple[type, ...]
 
-def importer_error(kind: str, reason: str, path, detail: str) -> FloorplanError:
+_T = TypeVar("_T")
+_U = TypeVar("_U")
+
+
+def importer_error(kind: str, reason: str, path: str | os.PathLike[str], detail: str) -> FloorplanError:
     """A FloorplanError whose message starts with the importer and a short reason category."""
     return FloorplanError(f"{kind}: {reason}: {path}: {detail}")
 
@@ -31,20 +45,20 @@ def reason_of(exc: FloorplanError) -> str:
     return ":".join(str(exc).split(":")[:2])
 
 
-def read_text(kind: str, path) -> str:
+def read_text(kind: str, path: str | os.PathLike[str]) -> str:
     """The file's text; a missing or unreadable file is a FloorplanError naming it."""
-    path = Path(path)
+    file = Path(path)
     try:
-        return path.read_text(encoding="utf-8")
+        return file.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise importer_error(kind, "cannot read", path, "no such file") from None
+        raise importer_error(kind, "cannot read", file, "no such file") from None
     except IsADirectoryError:
-        raise importer_error(kind, "cannot read", path, "is a folder, expected a file") from None
+        raise importer_error(kind, "cannot read", file, "is a folder, expected a file") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise importer_error(kind, "cannot read", path, str(exc)) from None
+        raise importer_error(kind, "cannot read", file, str(exc)) from None
 
 
-def read_json(kind: str, path):
+def read_json(kind: str, path: str | os.PathLike[str]) -> object:
     """The parsed JSON of a file; bad JSON is a FloorplanError with line and column."""
     text = read_text(kind, path)
     try:
@@ -56,39 +70,65 @@ def read_json(kind: str, path):
 
 
 class JsonFields:
-    """Checked access to a parsed JSON document: errors name the file and the field's path."""
+    """Checked access to a parsed JSON document: errors name the file and the field's path.
 
-    def __init__(self, kind: str, path):
+    ``get`` and ``check`` return the value typed as what they checked it to be: ``dict`` gives
+    ``dict[Any, Any]``, ``(int, float)`` gives ``int | float``, no types gives ``object``.
+    """
+
+    def __init__(self, kind: str, path: str | os.PathLike[str]) -> None:
         self.kind = kind
         self.path = Path(path)
 
     def error(self, reason: str, detail: str) -> FloorplanError:
         return importer_error(self.kind, reason, self.path, detail)
 
-    def get(self, obj, key: str, where: str, types=None, default=...):
+    @overload
+    def get(self, obj: object, key: str, where: str, types: type[_T], default: _T | EllipsisType = ...) -> _T: ...
+
+    @overload
+    def get(self, obj: object, key: str, where: str, types: tuple[type[_T], type[_U]],
+            default: _T | _U | EllipsisType = ...) -> _T | _U: ...
+
+    @overload
+    def get(self, obj: object, key: str, where: str, types: None = None, default: object = ...) -> object: ...
+
+    def get(self, obj: object, key: str, where: str, types: JsonTypes | None = None, default: object = ...) -> object:
         """``obj[key]``, checked to be of ``types`` (a type or tuple); ``where`` names ``obj``."""
-        self.check(obj, where, dict)
-        if key not in obj:
+        d = self.check(obj, where, dict)
+        if key not in d:
             if default is not ...:
                 return default
             raise self.error("missing field", f"{where} has no field '{key}'")
-        return self.check(obj[key], f"{where}.{key}", types)
+        return self._check(d[key], f"{where}.{key}", types)
 
-    def check(self, value, where: str, types=None):
+    @overload
+    def check(self, value: object, where: str, types: type[_T]) -> _T: ...
+
+    @overload
+    def check(self, value: object, where: str, types: tuple[type[_T], type[_U]]) -> _T | _U: ...
+
+    @overload
+    def check(self, value: object, where: str, types: None = None) -> object: ...
+
+    def check(self, value: object, where: str, types: JsonTypes | None = None) -> object:
         """``value`` itself, checked to be of ``types`` (None: anything)."""
+        return self._check(value, where, types)
+
+    def _check(self, value: object, where: str, types: JsonTypes | None) -> object:
         # JSON true/false are Python bools, which are ints: accept them only where asked for.
         is_bool = isinstance(value, bool) and bool not in _tuple(types or ())
         if types is not None and (not isinstance(value, types) or is_bool):
             raise self.error("bad field", f"{where} must be {_type_names(types)}, got {value!r:.80}")
         return value
 
-    def number(self, obj, key: str, where: str, default=...) -> float:
+    def number(self, obj: object, key: str, where: str, default: float | EllipsisType = ...) -> float:
         value = self.get(obj, key, where, (int, float), default)
         if value is not None and not math.isfinite(value):
             raise self.error("bad field", f"{where}.{key} is not finite ({value})")
         return value
 
-    def points(self, value, where: str, dims: int = 2) -> np.ndarray:
+    def points(self, value: object, where: str, dims: int = 2) -> np.ndarray:
         """A list of points (each ``dims`` numbers, extra coordinates ignored) as an (N, dims) array."""
         if not isinstance(value, list):
             raise self.error("bad coordinates", f"{where} must be a list of points, got {type(value).__name__}")
@@ -102,11 +142,11 @@ class JsonFields:
         return arr
 
 
-def _tuple(types) -> tuple:
+def _tuple(types: JsonTypes) -> tuple[type, ...]:
     return types if isinstance(types, tuple) else (types,)
 
 
-def _type_names(types) -> str:
+def _type_names(types: JsonTypes) -> str:
     names = {dict: "an object", list: "a list", str: "a string", int: "a number", float: "a number",
              bool: "true or false"}
     return " or ".join(dict.fromkeys(names.get(t, t.__name__) for t in _tuple(types)))
@@ -116,29 +156,29 @@ class WallSet:
     """Walls collected from polygon edges; an edge equal to an earlier one (either direction,
     endpoints equal after rounding to ``tolerance`` metres) gets the earlier wall's index."""
 
-    def __init__(self, thickness: float, tolerance: float = 1e-6, min_length: float = 1e-6):
+    def __init__(self, thickness: float, tolerance: float = 1e-6, min_length: float = 1e-6) -> None:
         self.thickness = thickness
         self.tolerance = tolerance
         self.min_length = min_length
-        self.segments: list[tuple[Point, Point]] = []
-        self._index: dict[tuple, int] = {}
+        self.segments: list[Segment] = []
+        self._index: dict[tuple[tuple[int, int], tuple[int, int]], int] = {}
 
-    def add(self, a, b) -> int | None:
+    def add(self, a: PointLike, b: PointLike) -> int | None:
         """Add segment a-b; return its wall index (None when shorter than ``min_length``)."""
-        a, b = (float(a[0]), float(a[1])), (float(b[0]), float(b[1]))
-        if math.dist(a, b) < self.min_length:
+        pa, pb = (float(a[0]), float(a[1])), (float(b[0]), float(b[1]))
+        if math.dist(pa, pb) < self.min_length:
             return None
-        ka, kb = self._key(a), self._key(b)
+        ka, kb = self._key(pa), self._key(pb)
         key = (ka, kb) if ka <= kb else (kb, ka)
         if key not in self._index:
             self._index[key] = len(self.segments)
-            self.segments.append((a, b))
+            self.segments.append((pa, pb))
         return self._index[key]
 
-    def add_ring(self, ring) -> list[int]:
+    def add_ring(self, ring: Iterable[PointLike]) -> list[int]:
         """Add the edges of a closed ring (points without the closing repeat); return their indices."""
-        ring = list(ring)
-        indices = [self.add(ring[k], ring[(k + 1) % len(ring)]) for k in range(len(ring))]
+        pts = list(ring)
+        indices = [self.add(pts[k], pts[(k + 1) % len(pts)]) for k in range(len(pts))]
         return [i for i in indices if i is not None]
 
     def walls(self) -> tuple[Wall, ...]:
@@ -148,7 +188,8 @@ class WallSet:
         return (round(p[0] / self.tolerance), round(p[1] / self.tolerance))
 
 
-def place_opening(kind: str, a, b, segments, candidates: Iterable[int] | None = None,
+def place_opening(kind: str, a: PointLike, b: PointLike, segments: Sequence[tuple[PointLike, PointLike]],
+                  candidates: Iterable[int] | None = None,
                   max_offset: float = 0.1, max_angle_deg: float = 15.0, min_width: float = 1e-3,
                   is_open: bool = True) -> Opening | None:
     """The opening a-b projected onto the wall it overlaps most, clipped to that wall.
@@ -163,7 +204,7 @@ def place_opening(kind: str, a, b, segments, candidates: Iterable[int] | None = 
     if length < min_width:
         return None
     direction = (b - a) / length
-    best = None
+    best: tuple[tuple[float, float], int, np.ndarray, np.ndarray, float, float] | None = None
     for i in range(len(segments)) if candidates is None else candidates:
         p, q = np.asarray(segments[i][0], dtype=np.float64), np.asarray(segments[i][1], dtype=np.float64)
         wall_length = float(np.linalg.norm(q - p))
@@ -190,7 +231,8 @@ def place_opening(kind: str, a, b, segments, candidates: Iterable[int] | None = 
     return Opening(kind, int(i), (float(end_a[0]), float(end_a[1])), (float(end_b[0]), float(end_b[1])), is_open)
 
 
-def distance_to_segments(a, b, segments, candidates: Iterable[int]) -> float:
+def distance_to_segments(a: PointLike, b: PointLike, segments: Sequence[tuple[PointLike, PointLike]],
+                         candidates: Iterable[int]) -> float:
     """The smallest distance (segments' units) from the midpoint of a-b to any candidate segment."""
     mid = ShapelyPoint((a[0] + b[0]) / 2, (a[1] + b[1]) / 2)
     return min((LineString(segments[i]).distance(mid) for i in candidates), default=math.inf)
@@ -202,7 +244,7 @@ def ring_points(polygon: Polygon) -> tuple[Point, ...]:
     return tuple((float(x), float(y)) for x, y in coords)
 
 
-def largest_polygon(geometry) -> Polygon | None:
+def largest_polygon(geometry: BaseGeometry) -> Polygon | None:
     """The largest polygon of a (Multi)Polygon or collection, None when it has no area."""
     if isinstance(geometry, Polygon):
         parts = [geometry]

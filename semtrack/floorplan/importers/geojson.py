@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import logging
 import math
+import os
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +45,7 @@ EARTH_RADIUS_M = 6378137.0
 _KIND = "geojson"
 
 
-def import_geojson(path, scale: float | None = None) -> Floorplan:
+def import_geojson(path: str | os.PathLike[str], scale: float | None = None) -> Floorplan:
     """Import a GeoJSON FeatureCollection of floor and shop polygons in lon/lat.
 
     :param path: the ``.json``/``.geojson`` file; a ``floor_info.json`` beside it fixes the frame.
@@ -64,13 +66,13 @@ def import_geojson(path, scale: float | None = None) -> Floorplan:
         return clean_ring(lonlat_to_xy(ring_lonlat) * factor)
 
     walls = WallSet(WALL_THICKNESS_M, tolerance=1e-3)
-    floor_polygons = []
+    floor_polygons: list[Polygon] = []
     for ring in floors:
         points = to_m(ring)
         if len(points) >= 3:
             walls.add_ring(points)
             floor_polygons.append(Polygon(points))
-    rooms = []
+    rooms: list[Room] = []
     for name, ring in shops:
         points = to_m(ring)
         if len(points) < 3:
@@ -93,7 +95,7 @@ def import_geojson(path, scale: float | None = None) -> Floorplan:
 def clean_ring(points: np.ndarray) -> list[tuple[float, float]]:
     """A closed ring (metres, closing repeat optional) without edges shorter than MIN_EDGE_M and
     without vertices collinear with their neighbours (within COLLINEAR_TOLERANCE_M)."""
-    pts = [tuple(map(float, p)) for p in points]
+    pts = [(float(x), float(y)) for x, y in points]
     if len(pts) > 1 and math.dist(pts[0], pts[-1]) < MIN_EDGE_M:
         pts = pts[:-1]
     kept: list[tuple[float, float]] = []
@@ -112,12 +114,14 @@ def clean_ring(points: np.ndarray) -> list[tuple[float, float]]:
     return kept
 
 
-def _read_features(doc: JsonFields, data) -> tuple[list[np.ndarray], list[tuple[str, np.ndarray]]]:
+def _read_features(doc: JsonFields, data: object) -> tuple[list[np.ndarray], list[tuple[str, np.ndarray]]]:
     """Floor rings and (name, ring) shops, each ring an (N, 2) lon/lat array (outer rings only)."""
-    if doc.get(data, "type", "the file", str) != "FeatureCollection":
-        raise doc.error("not a FeatureCollection", f"'type' is {data['type']!r}")
-    features = doc.get(data, "features", "the file", list)
-    floors, shops = [], []
+    top = doc.check(data, "the file", dict)
+    if doc.get(top, "type", "the file", str) != "FeatureCollection":
+        raise doc.error("not a FeatureCollection", f"'type' is {top['type']!r}")
+    features = doc.get(top, "features", "the file", list)
+    floors: list[np.ndarray] = []
+    shops: list[tuple[str, np.ndarray]] = []
     for i, feature in enumerate(features):
         where = f"features[{i}]"
         geometry = doc.get(feature, "geometry", where, (dict, type(None)))
@@ -133,7 +137,7 @@ def _read_features(doc: JsonFields, data) -> tuple[list[np.ndarray], list[tuple[
         else:
             logger.debug("%s: %s is a %s; skipped", doc.path, where, kind)
             continue
-        rings = []
+        rings: list[np.ndarray] = []
         for k, polygon in enumerate(polygons):
             if not isinstance(polygon, list) or not polygon:
                 raise doc.error("bad coordinates", f"{where}.geometry polygon {k} has no rings")
@@ -146,14 +150,14 @@ def _read_features(doc: JsonFields, data) -> tuple[list[np.ndarray], list[tuple[
     return floors, shops
 
 
-def _lonlat(doc: JsonFields, ring, where: str) -> np.ndarray:
+def _lonlat(doc: JsonFields, ring: object, where: str) -> np.ndarray:
     arr = doc.points(ring, where)
     if (np.abs(arr[:, 0]) > 180).any() or (np.abs(arr[:, 1]) > 90).any():
         raise doc.error("bad coordinates", f"{where} is not lon/lat in degrees (|lon| <= 180, |lat| <= 90)")
     return arr
 
 
-def _projection(doc: JsonFields, path: Path, frame_rings: list[np.ndarray]):
+def _projection(doc: JsonFields, path: Path, frame_rings: list[np.ndarray]) -> Callable[[np.ndarray], np.ndarray]:
     """lon/lat (N, 2) -> metres (N, 2): the floor_info box when present, else equirectangular."""
     allpts = np.concatenate(frame_rings)
     lon0, lat0 = allpts.min(axis=0)
@@ -181,7 +185,7 @@ def _floor_size(info: Path) -> tuple[float, float]:
     return float(width), float(height)
 
 
-def _room_polygon(points) -> Polygon | None:
+def _room_polygon(points: list[tuple[float, float]]) -> Polygon | None:
     shape = Polygon(points)
     if not shape.is_valid:
         shape = largest_polygon(shape.buffer(0))
@@ -190,12 +194,12 @@ def _room_polygon(points) -> Polygon | None:
     return Polygon(shape.exterior)
 
 
-def _valid_parts(polygons: list[Polygon]):
+def _valid_parts(polygons: list[Polygon]) -> MultiPolygon:
     parts = [p if p.is_valid else largest_polygon(p.buffer(0)) for p in polygons]
     return MultiPolygon([p for p in parts if p is not None and p.area > 0])
 
 
-def _line_distance(p, a, b) -> float:
+def _line_distance(p: Sequence[float], a: Sequence[float], b: Sequence[float]) -> float:
     """Distance from p to the line through a and b (to a when a == b)."""
     dx, dy = b[0] - a[0], b[1] - a[1]
     length = math.hypot(dx, dy)
@@ -204,7 +208,7 @@ def _line_distance(p, a, b) -> float:
     return abs(dx * (p[1] - a[1]) - dy * (p[0] - a[0])) / length
 
 
-def _check_scale(doc: JsonFields, scale) -> float:
+def _check_scale(doc: JsonFields, scale: object) -> float:
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale) or scale <= 0:
         raise doc.error("bad scale", f"scale must be a positive factor, got {scale!r}")
     return float(scale)

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import logging
 import math
+import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,7 +28,7 @@ from shapely.geometry import LineString, Polygon, box
 from ...errors import FloorplanError
 from ...semantics import R2V_ROOM_MAP
 from ..model import Floorplan, Opening, Room, Wall
-from ._common import importer_error, largest_polygon, place_opening, read_text, ring_points
+from ._common import PointLike, Segment, importer_error, largest_polygon, place_opening, read_text, ring_points
 
 logger = logging.getLogger(__name__)
 
@@ -94,7 +96,7 @@ class R2VReport:
     outline_parts: int
 
 
-def import_r2v(path, scale: float | None = None) -> Floorplan:
+def import_r2v(path: str | os.PathLike[str], scale: float | None = None) -> Floorplan:
     """Import an R2V ``.txt`` floor plan.
 
     :param path: the R2V file.
@@ -111,14 +113,13 @@ def import_r2v(path, scale: float | None = None) -> Floorplan:
     return plan
 
 
-def import_r2v_with_report(path, scale: float | None = None) -> tuple[Floorplan, R2VReport]:
+def import_r2v_with_report(path: str | os.PathLike[str], scale: float | None = None) -> tuple[Floorplan, R2VReport]:
     """``import_r2v`` and the counts of what it kept and dropped."""
     path = Path(path)
     rows = read_r2v_rows(path)
     scale = _check_scale(path, scale) if scale is not None else _own_scale(rows)
     wall_rows = [r for r in rows if r.category == "wall"]
-    walls_px = snap_wall_ends(_segments(wall_rows), SNAP_TOLERANCE_PX)
-    walls_px = _unique_segments(walls_px)
+    walls_px = _unique_segments(snap_wall_ends(_segments(wall_rows), SNAP_TOLERANCE_PX))
     if not walls_px:
         detail = "the file has no 'wall' rows" if not wall_rows else "every wall has zero length"
         raise importer_error(_KIND, "no walls", path, detail)
@@ -131,16 +132,16 @@ def import_r2v_with_report(path, scale: float | None = None) -> tuple[Floorplan,
     face_labels, unplaced = label_faces(faces, labels)
 
     door_rows = [r for r in rows if r.category == "door"]
-    openings = place_doors(_segments(door_rows), walls_px)
-    dropped = len(door_rows) - sum(o is not None for o in openings)
-    openings = list(dict.fromkeys(o for o in openings if o is not None))
+    placed = place_doors(_segments(door_rows), walls_px)
+    dropped = len(door_rows) - sum(o is not None for o in placed)
+    openings = list(dict.fromkeys(o for o in placed if o is not None))
 
     union = shapely.unary_union(faces)
     outline_px = largest_polygon(union)
     outline_parts = len(shapely.get_parts(union))
     y_ref = max(max(a[1], b[1]) for a, b in walls_px)
 
-    def to_m(p):
+    def to_m(p: PointLike) -> tuple[float, float]:
         return (float(p[0]) * scale, (y_ref - float(p[1])) * scale)
 
     rooms = [Room(tuple(to_m(p) for p in ring_points(face)), _room_type(names), "+".join(names))
@@ -162,9 +163,9 @@ def import_r2v_with_report(path, scale: float | None = None) -> tuple[Floorplan,
     return plan, report
 
 
-def read_r2v_rows(path) -> list[R2VRow]:
+def read_r2v_rows(path: str | os.PathLike[str]) -> list[R2VRow]:
     """The rows of an R2V file; a row without 4 finite coordinates and a category is an error."""
-    rows = []
+    rows: list[R2VRow] = []
     for number, line in enumerate(read_text(_KIND, path).splitlines(), start=1):
         fields = line.split()
         if not fields:
@@ -200,7 +201,7 @@ def snap_wall_ends(segments: np.ndarray, tolerance: float) -> np.ndarray:
     return out
 
 
-def wall_faces(segments) -> list[Polygon]:
+def wall_faces(segments: Sequence[Segment]) -> list[Polygon]:
     """The bounded faces of the noded wall graph (slivers dropped), pixels."""
     lines = [LineString(s) for s in segments]
     noded = shapely.unary_union(lines, grid_size=NODING_GRID_PX)
@@ -235,7 +236,7 @@ def label_faces(faces: list[Polygon], labels: list[R2VRow]) -> tuple[list[tuple[
     return [tuple(sorted(s, key=lambda n: (order[n], n))) for s in found], unplaced
 
 
-def place_doors(doors: np.ndarray, walls: list) -> list[Opening | None]:
+def place_doors(doors: np.ndarray, walls: Sequence[Segment]) -> list[Opening | None]:
     """Each door on the wall it overlaps most (pixels), or None when it lies on no wall."""
     return [place_opening("door", a, b, walls, max_offset=DOOR_WALL_TOLERANCE_PX,
                           max_angle_deg=DOOR_WALL_MAX_ANGLE_DEG, min_width=1.0)
@@ -250,11 +251,12 @@ def _segments(rows: list[R2VRow]) -> np.ndarray:
     return np.array([r.segment for r in rows], dtype=np.float64).reshape(-1, 2, 2)  # N, 2 ends, xy
 
 
-def _unique_segments(segments: np.ndarray) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+def _unique_segments(segments: np.ndarray) -> list[Segment]:
     """Segments without zero-length ones and exact duplicates (either direction), in order."""
-    seen, out = set(), []
-    for a, b in segments:
-        a, b = (float(a[0]), float(a[1])), (float(b[0]), float(b[1]))
+    seen: set[Segment] = set()
+    out: list[Segment] = []
+    for ea, eb in segments:
+        a, b = (float(ea[0]), float(ea[1])), (float(eb[0]), float(eb[1]))
         if a == b or (a, b) in seen or (b, a) in seen:
             continue
         seen.add((a, b))
@@ -276,7 +278,7 @@ def _nearest_point_on_others(segments: np.ndarray, i: int, p: np.ndarray) -> tup
     return q[k], float(dist[k])
 
 
-def _own_scale(rows) -> float:
+def _own_scale(rows: list[R2VRow]) -> float:
     """Metres per pixel that make this file's median door TYPICAL_DOOR_WIDTH_M wide."""
     widths = [math.dist(*r.segment) for r in rows if r.category == "door"]
     widths = [w for w in widths if w > 0]

@@ -11,7 +11,10 @@ the top of the map (largest y); ``origin`` [x, y, yaw] is the pose of the lower-
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypedDict, TypeGuard
 
 import cv2
 import numpy as np
@@ -31,7 +34,18 @@ _KIND = "rosmap"
 _SUPPORTED_MODES = ("trinary", "scale")
 
 
-def import_rosmap(yaml_path, scale: float | None = None) -> Floorplan:
+class MapMeta(TypedDict):
+    """The checked keys of a map_server yaml (``origin`` is x, y metres and yaw radians)."""
+
+    image: str
+    resolution: float
+    origin: tuple[float, float, float]
+    negate: bool
+    occupied_thresh: float
+    free_thresh: float
+
+
+def import_rosmap(yaml_path: str | os.PathLike[str], scale: float | None = None) -> Floorplan:
     """Import a ROS map_server map.
 
     :param yaml_path: the map's ``.yaml`` (keys image, resolution, origin, occupied_thresh,
@@ -56,7 +70,7 @@ def import_rosmap(yaml_path, scale: float | None = None) -> Floorplan:
         x, y = float(col) * resolution, (height - float(row)) * resolution
         return (ox + c * x - s * y, oy + s * x + c * y)
 
-    def centre(col, row):
+    def centre(col: float, row: float) -> tuple[float, float]:
         return to_m(col + 0.5, row + 0.5)
 
     walls = WallSet(thickness=0.0)
@@ -69,7 +83,7 @@ def import_rosmap(yaml_path, scale: float | None = None) -> Floorplan:
     if not walls.segments:
         raise importer_error(_KIND, "no walls", image_path, "the map has no occupied cells")
 
-    rooms = ()
+    rooms: tuple[Room, ...] = ()
     room = _largest_region_polygon(free, centre)
     if room is not None:
         rooms = (Room(ring_points(room), "other", "free space"),)
@@ -83,7 +97,7 @@ def import_rosmap(yaml_path, scale: float | None = None) -> Floorplan:
         raise importer_error(_KIND, "invalid plan", yaml_path, str(exc)) from None
 
 
-def classify_cells(image: np.ndarray, meta: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def classify_cells(image: np.ndarray, meta: MapMeta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(occupied, free, known) boolean masks, shape (rows, cols), from an 8-bit map image."""
     value = image.astype(np.float64)
     p = value / 255.0 if meta["negate"] else (255.0 - value) / 255.0
@@ -98,7 +112,7 @@ def _contours(mask: np.ndarray, mode: int) -> list[np.ndarray]:
     return [cv2.approxPolyDP(c, APPROX_TOLERANCE_CELLS, True).reshape(-1, 2) for c in found]
 
 
-def _largest_region_polygon(free: np.ndarray, centre) -> Polygon | None:
+def _largest_region_polygon(free: np.ndarray, centre: Callable[[float, float], tuple[float, float]]) -> Polygon | None:
     """The outer boundary of the largest 4-connected free region, as a valid polygon (metres)."""
     count, labels, stats, _ = cv2.connectedComponentsWithStats(free.astype(np.uint8), connectivity=4)
     if count < 2:
@@ -114,7 +128,7 @@ def _largest_region_polygon(free: np.ndarray, centre) -> Polygon | None:
     return None if shape is None or shape.area <= 0 else Polygon(shape.exterior)
 
 
-def _read_meta(yaml_path: Path) -> dict:
+def _read_meta(yaml_path: Path) -> MapMeta:
     """The map yaml, checked; parsed with ``yaml.safe_load`` (plain data, nothing executed)."""
     try:
         meta = yaml.safe_load(read_text(_KIND, yaml_path))
@@ -123,7 +137,7 @@ def _read_meta(yaml_path: Path) -> dict:
     if not isinstance(meta, dict):
         raise importer_error(_KIND, "invalid YAML", yaml_path, "expected a mapping of map_server keys")
 
-    def need(key):
+    def need(key: str) -> object:
         if key not in meta:
             raise importer_error(_KIND, "missing field", yaml_path, f"no '{key}' key")
         return meta[key]
@@ -148,7 +162,7 @@ def _read_meta(yaml_path: Path) -> dict:
         raise importer_error(_KIND, "bad field", yaml_path,
                              f"free_thresh {free_thresh} exceeds occupied_thresh {occupied_thresh}")
     return {"image": image, "resolution": _positive(yaml_path, "resolution", need("resolution")),
-            "origin": tuple(float(v) for v in origin), "negate": bool(negate),
+            "origin": (float(origin[0]), float(origin[1]), float(origin[2])), "negate": bool(negate),
             "occupied_thresh": occupied_thresh, "free_thresh": free_thresh}
 
 
@@ -165,17 +179,17 @@ def _read_image(yaml_path: Path, image_path: Path) -> np.ndarray:
     return image
 
 
-def _is_number(v) -> bool:
+def _is_number(v: object) -> TypeGuard[float]:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _positive(path: Path, key: str, value) -> float:
+def _positive(path: Path, key: str, value: object) -> float:
     if not _is_number(value) or not math.isfinite(value) or value <= 0:
         raise importer_error(_KIND, "bad field", path, f"'{key}' must be a positive number, got {value!r}")
     return float(value)
 
 
-def _fraction(path: Path, key: str, value) -> float:
+def _fraction(path: Path, key: str, value: object) -> float:
     if not _is_number(value) or not 0 <= value <= 1:
         raise importer_error(_KIND, "bad field", path, f"'{key}' must be a number in [0, 1], got {value!r}")
     return float(value)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -51,13 +52,13 @@ _NON_ROOM_TYPES = _OPENING_TYPES + ("outwall",)
 class _Scene:
     """The checked graph of an annotation_3d.json: coordinates and incidence matrices."""
 
-    def __init__(self, doc: JsonFields, data):
+    def __init__(self, doc: JsonFields, data: object) -> None:
         self.doc = doc
         junctions = doc.get(data, "junctions", "the file", list)
         coords = [doc.get(j, "coordinate", f"junctions[{k}]", list) for k, j in enumerate(junctions)]
         self.xyz = doc.points(coords, "junctions[].coordinate", dims=3)  # J, 3
         self.planes = doc.get(data, "planes", "the file", list)
-        self.plane_index = {}
+        self.plane_index: dict[int, int] = {}
         for k, plane in enumerate(self.planes):
             self.plane_index[doc.get(plane, "ID", f"planes[{k}]", int)] = k
             doc.get(plane, "type", f"planes[{k}]", str)
@@ -66,7 +67,7 @@ class _Scene:
         self.line_junctions = self._matrix(data, "lineJunctionMatrix", n_lines, len(self.xyz))
         self.semantics = doc.get(data, "semantics", "the file", list)
 
-    def _matrix(self, data, key: str, rows: int, cols: int) -> np.ndarray:
+    def _matrix(self, data: object, key: str, rows: int, cols: int) -> np.ndarray:
         value = self.doc.get(data, key, "the file", list)
         try:
             matrix = np.asarray(value, dtype=np.float64)
@@ -82,7 +83,7 @@ class _Scene:
         semantic = self.semantics[k]
         kind = self.doc.get(semantic, "type", where, str)
         ids = self.doc.get(semantic, "planeID", where, list)
-        positions = []
+        positions: list[int] = []
         for pid in ids:
             if isinstance(pid, bool) or not isinstance(pid, int) or pid not in self.plane_index:
                 sid = semantic.get("ID", "?")
@@ -104,7 +105,7 @@ class _Scene:
 
     def floor_ring(self, plane: int, where: str, level_tolerance: float) -> list[int]:
         """Junction positions around the floor plane's polygon (the largest loop its lines form)."""
-        pairs = [self.line_ends(line) for line in np.flatnonzero(self.plane_lines[plane])]
+        pairs = [self.line_ends(int(line)) for line in np.flatnonzero(self.plane_lines[plane])]
         if pairs:
             z = self.xyz[:, 2]
             floor_z = min(min(z[a], z[b]) for a, b in pairs)
@@ -116,7 +117,7 @@ class _Scene:
         return max(loops, key=lambda loop: Polygon(self.xyz[loop, :2]).area if len(loop) >= 3 else 0.0)
 
 
-def import_s3d(path, scale: float | None = None) -> Floorplan:
+def import_s3d(path: str | os.PathLike[str], scale: float | None = None) -> Floorplan:
     """Import a Structured3D ``annotation_3d.json``.
 
     :param path: the scene's annotation file.
@@ -130,7 +131,8 @@ def import_s3d(path, scale: float | None = None) -> Floorplan:
     metres = DEFAULT_SCALE_M_PER_UNIT if scale is None else _check_scale(doc, scale)
     scene = _Scene(doc, read_json(_KIND, path))
     walls = WallSet(WALL_THICKNESS_M, tolerance=WALL_DEDUPE_M)
-    rooms, opening_semantics = [], []
+    rooms: list[Room] = []
+    opening_semantics: list[tuple[int, str, list[int]]] = []
     for k in range(len(scene.semantics)):
         kind, planes = scene.semantic_planes(k)
         if kind in _OPENING_TYPES:
@@ -142,7 +144,7 @@ def import_s3d(path, scale: float | None = None) -> Floorplan:
                 rooms.append(room)
     if not rooms:
         raise doc.error("no rooms", "no semantic of a room type has a floor plane")
-    openings = []
+    openings: list[Opening] = []
     for k, kind, planes in opening_semantics:
         opening = _opening(scene, k, kind, planes, metres, walls)
         if opening is not None:
@@ -199,11 +201,14 @@ def _loops(pairs: list[tuple[int, int]]) -> list[list[int]] | None:
             neighbours.setdefault(b, []).append(a)
     if any(len(n) != 2 for n in neighbours.values()):
         return None
-    loops, seen = [], set()
+    loops: list[list[int]] = []
+    seen: set[int] = set()
     for start in neighbours:
         if start in seen:
             continue
-        loop, prev, cur = [start], None, start
+        loop: list[int] = [start]
+        prev: int | None = None
+        cur = start
         seen.add(start)
         while True:
             a, b = neighbours[cur]
@@ -217,7 +222,7 @@ def _loops(pairs: list[tuple[int, int]]) -> list[list[int]] | None:
     return loops
 
 
-def _check_scale(doc: JsonFields, scale) -> float:
+def _check_scale(doc: JsonFields, scale: object) -> float:
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale) or scale <= 0:
         raise doc.error("bad scale", f"scale must be a positive number of metres per unit, got {scale!r}")
     return float(scale)

@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 from shapely.geometry import Polygon
@@ -45,7 +47,15 @@ _KIND = "zind"
 _OPENING_FIELDS = (("doors", "door"), ("windows", "window"))
 
 
-def import_zind(path, scale: float | None = None, floor: str | int | None = None) -> Floorplan:
+class ZindTransformation(TypedDict):
+    """A pano's ``floor_plan_transformation``, checked: rotation (degrees), scale, translation (2,)."""
+
+    rotation: float
+    scale: float
+    translation: np.ndarray
+
+
+def import_zind(path: str | os.PathLike[str], scale: float | None = None, floor: str | int | None = None) -> Floorplan:
     """Import one floor of a ZInD home.
 
     :param path: the home's ``zind_data.json``.
@@ -86,14 +96,14 @@ def import_zind(path, scale: float | None = None, floor: str | int | None = None
         raise doc.error("invalid plan", str(exc)) from None
 
 
-def zind_to_floor(points: np.ndarray, transformation: dict) -> np.ndarray:
+def zind_to_floor(points: np.ndarray, transformation: ZindTransformation) -> np.ndarray:
     """Local pano-frame points (N, 2) into the floor frame, as ZInD's ``to_global``."""
     angle = math.radians(transformation["rotation"])
     rotation = np.array([[math.cos(angle), math.sin(angle)], [-math.sin(angle), math.cos(angle)]])
     return points @ rotation * transformation["scale"] + np.asarray(transformation["translation"])
 
 
-def _import_room(doc: JsonFields, pano: dict, where: str, metres: float,
+def _import_room(doc: JsonFields, pano: dict[str, object], where: str, metres: float,
                  walls: WallSet) -> tuple[Room, list[Opening]]:
     """The room of one pano's complete layout; its edges are added to ``walls``."""
     transformation = _transformation(doc, pano, where)
@@ -110,7 +120,7 @@ def _import_room(doc: JsonFields, pano: dict, where: str, metres: float,
         raise doc.error("bad room polygon", f"{lwhere}.vertices is not a simple polygon ({why})")
     label = doc.get(pano, "label", where, str, default="")
     edge_ids = walls.add_ring([tuple(p) for p in ring])
-    openings = []
+    openings: list[Opening] = []
     for field, kind in _OPENING_FIELDS:
         fwhere = f"{lwhere}.{field}"
         points = doc.points(doc.get(layout, field, lwhere, list, default=[]), fwhere)
@@ -130,7 +140,7 @@ def _import_room(doc: JsonFields, pano: dict, where: str, metres: float,
     return room, openings
 
 
-def _floor_key(doc: JsonFields, merger: dict, floor) -> str:
+def _floor_key(doc: JsonFields, merger: dict[str, object], floor: str | int | None) -> str:
     if not merger:
         raise doc.error("no floors", "'merger' is empty")
     if floor is None:
@@ -141,7 +151,7 @@ def _floor_key(doc: JsonFields, merger: dict, floor) -> str:
     return key
 
 
-def _metres_per_coordinate(doc: JsonFields, data: dict, floor_id: str, scale) -> float:
+def _metres_per_coordinate(doc: JsonFields, data: object, floor_id: str, scale: object) -> float:
     if scale is not None:
         if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale) or scale <= 0:
             raise doc.error("bad scale", f"scale must be a positive number of metres per coordinate, got {scale!r}")
@@ -157,10 +167,10 @@ def _metres_per_coordinate(doc: JsonFields, data: dict, floor_id: str, scale) ->
     return float(value)
 
 
-def _primary_pano(doc: JsonFields, complete_room, where: str) -> tuple[str, dict] | None:
+def _primary_pano(doc: JsonFields, complete_room: object, where: str) -> tuple[str, dict[str, object]] | None:
     """(where, pano) of the complete room's first primary pano with a complete layout, else of
     its first pano with one; None when no pano has one."""
-    candidates = []
+    candidates: list[tuple[bool, str, dict[str, object]]] = []
     for partial_id in sorted(doc.check(complete_room, where, dict)):
         partial = doc.get(complete_room, partial_id, where, dict)
         for pano_id in sorted(partial):
@@ -174,7 +184,7 @@ def _primary_pano(doc: JsonFields, complete_room, where: str) -> tuple[str, dict
     return pano_where, pano
 
 
-def _transformation(doc: JsonFields, pano: dict, where: str) -> dict:
+def _transformation(doc: JsonFields, pano: dict[str, object], where: str) -> ZindTransformation:
     twhere = f"{where}.floor_plan_transformation"
     t = doc.get(pano, "floor_plan_transformation", where, dict)
     translation = doc.points([doc.get(t, "translation", twhere, list)], f"{twhere}.translation")[0]
