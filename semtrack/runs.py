@@ -23,8 +23,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .config import from_dict
-from .errors import ConfigError, ReplayError, TrackingError
+from .config import SECTIONS, SemtrackConf, coerce, resolve
+from .errors import ReplayError, TrackingError
 from .geometry import angle_diff, between, compose, interpolate_poses
 from .io.mcap_reader import Recording, read_recording
 from .io.mcap_scan import scan_mcap
@@ -37,9 +37,10 @@ if TYPE_CHECKING:
     from .floorplan.model import Floorplan
     from .track.tracker import Tracker
 
-#: Configuration sections a run reads (``tracker``, ``localizer``: the tracker; ``drift``,
-#: ``walk``: ``record``; ``input``: how recordings are read; ``output``: what replay writes).
-CONFIG_SECTIONS = ("tracker", "localizer", "drift", "walk", "input", "output")
+#: Configuration sections: the root schema's (``semtrack.config.SECTIONS``). A run reads
+#: ``tracker``, ``localizer`` (the tracker), ``drift``, ``walk`` (``record``), ``input`` (how
+#: recordings are read) and ``output`` (what replay writes).
+CONFIG_SECTIONS = tuple(SECTIONS)
 
 Config = Mapping[str, Mapping[str, object]]
 
@@ -61,11 +62,13 @@ class InputConf:
     frame_interval_s: float = 0.0
 
 
-def _sections(conf: Config | None) -> dict[str, dict[str, object]]:
+def _sections(conf: Config | SemtrackConf | None) -> dict[str, dict[str, object]]:
+    """The settings given, by section, validated against the root schema (``config.resolve``:
+    an unknown section or key, or a bad value, raises ``ConfigError`` naming it)."""
+    if isinstance(conf, SemtrackConf):
+        conf = conf.to_dict()
     conf = dict(conf or {})
-    unknown = sorted(set(conf) - set(CONFIG_SECTIONS))
-    if unknown:
-        raise ConfigError(f"unknown config section(s) {', '.join(unknown)}; known: {', '.join(CONFIG_SECTIONS)}")
+    resolve(conf)
     return {k: dict(v or {}) for k, v in conf.items()}
 
 
@@ -158,8 +161,8 @@ def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = N
     if out_path.exists() and in_path.exists() and out_path.resolve() == in_path.resolve():
         raise ReplayError(f"output {out_path} is the input file; refusing to overwrite it")
     sections = _sections(conf)
-    in_conf = from_dict(InputConf, sections.pop("input", None), "input")
-    out_conf = from_dict(OutputConf, sections.pop("output", None), "output")
+    in_conf = coerce(InputConf, sections.pop("input", None), "input")
+    out_conf = coerce(OutputConf, sections.pop("output", None), "output")
     rec = recording if recording is not None else read_input(in_path, plan, in_conf)
     plan = _check_replayable(rec, in_path, in_conf)
     ros = rec.kind == "ros2"

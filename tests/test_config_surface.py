@@ -114,7 +114,8 @@ def test_no_component_copies_the_coercion():
         text = path.read_text()
         if path.name == "config.py":
             continue
-        for pattern in (r"isinstance\(conf, \w+Conf\)", r"isinstance\(preset, dict\)", r"conf or \w+Conf\(\)"):
+        for pattern in (r"isinstance\(\w+, \w+Conf\) else", r"isinstance\(\w+, dict\):\s+\w+ = from_dict",
+                        r"isinstance\(preset, dict\)", r"conf or \w+Conf\(\)", r"= from_dict\(\w+Conf"):
             hits += [f"{path.relative_to(ROOT)}: {m}" for m in re.findall(pattern, text)]
     assert not hits, "\n".join(hits)
 
