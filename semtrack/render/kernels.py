@@ -470,17 +470,18 @@ def tone_pass(lin, gain, read_std, shot, vignette, seed, lut, out):
     cxn, cyn = (W - 1) / 2.0, (H - 1) / 2.0
     r2max = cxn * cxn + cyn * cyn
     state = np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(0x632BE59BD9B4E019)
-    m16 = np.uint64(0xFFFF)
+    m10 = np.uint64(0x3FF)
     for v in range(H):
         for u in range(W):
             du, dv = u - cxn, v - cyn
             vig = 1.0 - vignette * (du * du + dv * dv) / r2max
+            state = state * np.uint64(6364136223846793005) + np.uint64(1442695040888963407)
+            z = state ^ (state >> np.uint64(29))
             for c in range(3):
-                state = state * np.uint64(6364136223846793005) + np.uint64(1442695040888963407)
-                z = state ^ (state >> np.uint64(29))
-                g = (float(z & m16) + float((z >> np.uint64(16)) & m16) + float((z >> np.uint64(32)) & m16)
-                     + float((z >> np.uint64(48)) & m16)) / 65535.0 - 2.0
-                g *= 1.7320508
+                # one 64-bit draw per pixel: per channel two 10-bit uniforms, a triangular
+                # variate of unit variance (close enough to sensor noise)
+                a = float((z >> np.uint64(20 * c)) & m10) + float((z >> np.uint64(20 * c + 10)) & m10)
+                g = (a / 1023.0 - 1.0) * 2.4494897
                 x = lin[v, u, c] * gain[c] * vig
                 if x < 0.0:
                     x = 0.0
