@@ -3,7 +3,8 @@
 
 * ``SemtrackConf`` is the root schema: its sections are the components' own dataclasses
   (``localizer: LocalizerConf``, ``tracker: TrackerConf``, ``sensor: SensorConf``, ``walk:
-  WalkConf``, ``drift: DriftConf``, ``input: runs.InputConf``, ``output: io.sinks.OutputConf``),
+  WalkConf``, ``drift: DriftConf``, ``input: runs.InputConf``, ``output: io.sinks.OutputConf``,
+  ``render: render.config.RenderConf``),
   imported by name on first use so this module stays a low layer.
 * ``load_config(name_or_file, overrides)`` returns a validated ``SemtrackConf``;
   ``read_config`` the same settings as the (validated) nested mapping that was given, for code
@@ -212,6 +213,7 @@ SECTIONS: dict[str, tuple[str, str]] = {
     "drift": ("semtrack.sim.odometry", "DriftConf"),
     "input": ("semtrack.runs", "InputConf"),
     "output": ("semtrack.io.sinks", "OutputConf"),
+    "render": ("semtrack.render.config", "RenderConf"),
 }
 
 
@@ -244,6 +246,7 @@ class SemtrackConf:
     :param drift: simulated odometry drift.
     :param input: how ``replay`` reads recordings (topics, ROS 2 frame interval).
     :param output: what ``replay`` writes (belief and particle topics).
+    :param render: the renderer (camera model, materials, furniture, effects: ``semtrack render``).
     """
 
     # The types are the SECTIONS classes; this low layer names them without importing them.
@@ -254,6 +257,7 @@ class SemtrackConf:
     drift: Any = field(default_factory=_section_factory("drift"))
     input: Any = field(default_factory=_section_factory("input"))
     output: Any = field(default_factory=_section_factory("output"))
+    render: Any = field(default_factory=_section_factory("render"))
 
     def __post_init__(self):
         for name in SECTIONS:

@@ -39,7 +39,7 @@ def test_config_may_be_the_root_dataclass_or_a_mapping():
     assert from_conf == from_dict
     assert from_conf["tracker"]["method"] == "particle" and from_conf["tracker"]["particle"]["max_particles"] == 900
     assert from_conf["localizer"]["refine_xy_steps_m"] == [0.1, 0.05, 0.025]  # tuples as lists
-    assert set(from_conf) == {"localizer", "tracker", "sensor", "walk", "drift", "input", "output"}
+    assert set(from_conf) == {"localizer", "tracker", "sensor", "walk", "drift", "input", "output", "render"}
     with pytest.raises(ConfigError, match="unknown config section"):
         provenance({"trakcer": {}}, seed=0, plan=None)
 

@@ -6,7 +6,7 @@ import json
 import re
 from pathlib import Path
 
-from . import check_output
+from . import add_config_options, add_setting, check_output
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -34,8 +34,9 @@ def register(sub) -> None:
     p.add_argument("--height", type=float, default=1.55, help="camera height above the floor, metres")
     p.add_argument("--pitch", type=float, default=0.0, help="pitch, degrees (positive looks up)")
     p.add_argument("--roll", type=float, default=0.0, help="roll, degrees (positive: right side down)")
-    p.add_argument("--size", type=_size, default=(320, 180), help="image size WxH, pixels")
-    p.add_argument("--fov", type=float, default=80.0, help="horizontal field of view, degrees")
+    p.add_argument("--size", type=_size, default=None,
+                   help="image size WxH, pixels (default: render.camera.width x render.camera.height, 320x180)")
+    add_setting(p, "--fov", key="render.camera.hfov_deg", type=float, help="horizontal field of view, degrees")
     p.add_argument("--seed", type=int, default=0, help="seed of the home's look and of the camera effects")
     p.add_argument("--no-effects", action="store_true", help="no noise, blur, white-balance or exposure jitter")
     p.add_argument("--no-furniture", action="store_true", help="leave the rooms empty")
@@ -43,6 +44,7 @@ def register(sub) -> None:
     p.add_argument("--json", default=None, help="also write the ground truth as JSON here")
     p.add_argument("--depth", default=None, help="also write the per-pixel depth map (.npy, metres)")
     p.add_argument("--force", action="store_true", help="overwrite existing output files")
+    add_config_options(p)
     p.set_defaults(func=_render)
 
     p = sub.add_parser("dataset", formatter_class=HelpFormatter, help="make image datasets from floorplans",
@@ -80,8 +82,11 @@ def _render(args) -> int:
     import cv2
     import numpy as np
 
+    import dataclasses
+
+    from . import command_config, command_provenance
     from ..floorplan.io import load_floorplan
-    from ..render import CameraConf, Renderer, RenderConf, View, build_scene
+    from ..render import Renderer, View, build_scene
     from ..render.config import RenderError
 
     out = check_output(args.output, args.force, inputs=[args.plan])
@@ -89,7 +94,13 @@ def _render(args) -> int:
         raise RenderError(f"output {out}: expected a .png or .jpg file name")
     outs = [check_output(p, args.force, inputs=[args.plan]) for p in (args.json, args.depth) if p]
     plan = load_floorplan(args.plan)
-    conf = RenderConf(camera=CameraConf(args.size[0], args.size[1], args.fov), furniture=not args.no_furniture)
+    settings = command_config(args)
+    conf = settings.render
+    if args.size:
+        conf = dataclasses.replace(conf, camera=dataclasses.replace(conf.camera, width=args.size[0], height=args.size[1]))
+    if args.no_furniture:
+        conf = dataclasses.replace(conf, furniture=False)
+    settings = dataclasses.replace(settings, render=conf)
     scene = build_scene(plan, args.seed, conf)
     view = View(*args.pose, height=args.height, pitch_deg=args.pitch, roll_deg=args.roll)
     sample = Renderer(conf).render(scene, view, seed=args.seed, effects=not args.no_effects,
@@ -105,6 +116,7 @@ def _render(args) -> int:
         doc = sample.to_json()
         doc["plan"] = str(args.plan)
         doc["scene"] = scene.describe()
+        doc["provenance"] = command_provenance(args, settings, plan)
         write_atomic(Path(args.json), (json.dumps(doc, indent=1) + "\n").encode())
     if args.depth:
         import io
@@ -112,7 +124,7 @@ def _render(args) -> int:
         buf = io.BytesIO()
         np.save(buf, sample.depth_map)
         write_atomic(Path(args.depth), buf.getvalue())
-    print(f"wrote {out}: {args.size[0]}x{args.size[1]}, room {sample.room_type}, "
+    print(f"wrote {out}: {conf.camera.width}x{conf.camera.height}, room {sample.room_type}, "
           f"rays {float(sample.depth.min()):.2f}-{float(sample.depth.max()):.2f} m"
           + "".join(f", {p}" for p in outs))
     return 0
