@@ -1,0 +1,305 @@
+"""Image datasets rendered from floorplans: one shard per home, a manifest, a split by home.
+
+Layout of a dataset folder::
+
+    manifest.json        settings, versions, seeds, camera, and every home with its split
+    shard-00000.npz      the views of home 0 (written atomically: a shard exists only complete)
+    ...
+
+A shard holds ``N`` views: ``jpeg`` (all JPEG files concatenated, uint8) with ``offsets``
+(N + 1), ``depth`` (N, 40) float32 metres and ``classes`` (N, 40) int8 (the ground-truth rays,
+ray 0 = leftmost column), ``occluded`` (N, 40) int8, ``room`` (N,) int16 (index in
+``ROOM_TYPES``), ``pose`` (N, 3) x, y, yaw, ``camera`` (N, 4) height m, pitch deg, roll deg,
+ceiling m, ``strategy`` (N,) int8 (index in ``views.STRATEGIES``), ``intrinsics`` (fx, fy, cx,
+cy, W, H), optionally ``depth_map`` (N, H, W) float16 and ``class_map`` (N, H, W) int8.
+
+The split is fixed by home and depends only on the home's seed (generated homes) or its plan's
+content hash (given plans): 80 % train, 10 % val, 10 % test. Adding homes never moves one.
+Making is resumable: run the same command again and finished shards are kept.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import logging
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SemtrackError
+from ..semantics import ROOM_INDEX, ROOM_TYPES
+
+LOG = logging.getLogger(__name__)
+FORMAT = "semtrack.render.dataset"
+VERSION = 1
+SPLITS = ("train", "val", "test")
+#: Seed of generated home k: base_seed * HOME_STRIDE + k.
+HOME_STRIDE = 1000003
+
+
+class DatasetError(SemtrackError):
+    """A dataset folder is missing, damaged or was made with other settings."""
+
+
+def split_of(key: str) -> str:
+    """The split of a home named by ``key`` (its seed as text, or its plan hash): 8/1/1."""
+    h = int(hashlib.sha256(key.encode()).hexdigest()[:8], 16) % 10
+    return "train" if h < 8 else "val" if h == 8 else "test"
+
+
+def _homes(homes, plans, seed):
+    if plans:
+        from ..floorplan.io import load_floorplan
+
+        out = []
+        for k, p in enumerate(plans):
+            plan = load_floorplan(p)
+            key = plan.content_hash()
+            out.append({"index": k, "seed": seed * HOME_STRIDE + k, "name": Path(p).stem, "plan": str(p),
+                        "plan_hash": key, "split": split_of(key)})
+        return out[:homes] if homes else out
+    n = 10 if homes is None else homes
+    if n < 1:
+        raise DatasetError(f"--homes must be at least 1, got {n}")
+    return [{"index": k, "seed": seed * HOME_STRIDE + k, "name": f"house-{seed * HOME_STRIDE + k}",
+             "plan": None, "split": split_of(str(seed * HOME_STRIDE + k))} for k in range(n)]
+
+
+def make_dataset(out, homes: int | None = None, views: int = 50, seed: int = 0, plans=None, workers: int = 1,
+                 size=(320, 180), fov: float = 80.0, depth_maps: bool = False, conf=None,
+                 progress: bool = False) -> dict:
+    """Render a dataset into folder ``out`` (see the module docstring); returns a summary.
+
+    :raises DatasetError: ``out`` holds a dataset made with other settings, or bad arguments.
+    """
+    from ..config import coerce, to_dict
+    from ..floorplan import generator
+    from .config import RENDERER_VERSION, CameraConf, RenderConf
+
+    if views < 1:
+        raise DatasetError(f"--views must be at least 1, got {views}")
+    if workers < 1:
+        raise DatasetError(f"--workers must be at least 1, got {workers}")
+    if seed < 0:
+        raise DatasetError(f"--seed must be non-negative, got {seed}")
+    base = coerce(RenderConf, conf, "render")
+    conf = RenderConf(**{**{f: getattr(base, f) for f in base.__dataclass_fields__},
+                         "camera": CameraConf(int(size[0]), int(size[1]), float(fov))})
+    root = Path(out)
+    root.mkdir(parents=True, exist_ok=True)
+    home_list = _homes(homes, plans, seed)
+    for h in home_list:
+        h["shard"] = f"shard-{h['index']:05d}.npz"
+    settings = {"format": FORMAT, "version": VERSION, "renderer_version": RENDERER_VERSION,
+                "generator": "semtrack.floorplan.generator.generate_house" if not plans else "plans",
+                "generator_source_hash": _source_hash(generator.__file__), "seed": seed,
+                "views_per_home": views, "depth_maps": depth_maps, "camera": conf.camera.intrinsics,
+                "render": to_dict(conf), "split_rule": "sha256(home seed or plan hash) % 10: 0-7 train, 8 val, 9 test",
+                "home_seed_rule": f"seed * {HOME_STRIDE} + index"}
+    mpath = root / "manifest.json"
+    if mpath.exists():
+        old = json.loads(mpath.read_text())
+        mine = {k: v for k, v in settings.items()}
+        theirs = {k: old.get(k) for k in settings}
+        if json.loads(json.dumps(mine)) != theirs:
+            diff = [k for k in settings if json.loads(json.dumps(mine[k])) != theirs[k]]
+            raise DatasetError(f"{root} holds a dataset made with other settings ({', '.join(diff)}); "
+                               "use another folder")
+        known = {h["index"]: h for h in old.get("homes", [])}
+        for h in home_list:
+            if h["index"] in known and known[h["index"]]["seed"] != h["seed"]:
+                raise DatasetError(f"{root}: home {h['index']} has another seed in the manifest")
+    _write_manifest(mpath, {**settings, "homes": home_list, "complete": False})
+    todo = [h for h in home_list if not _shard_ok(root / h["shard"])]
+    t0 = time.perf_counter()
+    jobs = [(str(root), h, views, conf, depth_maps) for h in todo]
+    done = 0
+    if workers == 1 or len(jobs) <= 1:
+        for j in jobs:
+            _render_home(j)
+            done += 1
+            if progress:
+                print(f"  shard {done}/{len(jobs)}", flush=True)
+    else:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork") if hasattr(os, "fork") else mp.get_context("spawn")
+        with ctx.Pool(workers, initializer=_init_worker) as pool:
+            for _ in pool.imap_unordered(_render_home, jobs):
+                done += 1
+                if progress and (done % max(1, len(jobs) // 20) == 0 or done == len(jobs)):
+                    print(f"  shard {done}/{len(jobs)}", flush=True)
+    elapsed = time.perf_counter() - t0
+    counts = {s: sum(views for h in home_list if h["split"] == s) for s in SPLITS}
+    _write_manifest(mpath, {**settings, "homes": home_list, "complete": True, "views": counts})
+    return {"dataset": str(root), "homes": len(home_list), "rendered_homes": len(todo), "kept_homes": len(home_list) - len(todo),
+            "views": counts, "seconds": round(elapsed, 2), "workers": workers,
+            "views_per_s": round(len(todo) * views / elapsed, 1) if todo and elapsed > 0 else None}
+
+
+def _init_worker():
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+
+def _source_hash(path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+
+
+def _write_manifest(path: Path, doc: dict) -> None:
+    from ..atomic import write_atomic
+
+    write_atomic(path, (json.dumps(doc, indent=1) + "\n").encode())
+
+
+def _shard_ok(path: Path) -> bool:
+    if not path.exists():
+        return False
+    try:
+        with np.load(path) as z:
+            return "offsets" in z.files
+    except Exception:  # a damaged shard is rendered again
+        return False
+
+
+def _render_home(job) -> str:
+    root, home, views, conf, depth_maps = job
+    from ..atomic import write_atomic
+    from ..floorplan.generator import generate_house
+    from ..floorplan.io import load_floorplan
+    from .renderer import Renderer
+    from .scene import build_scene
+    from .views import STRATEGIES, ViewSampler
+
+    plan = load_floorplan(home["plan"]) if home["plan"] else generate_house(home["seed"])
+    scene = build_scene(plan, home["seed"], conf)
+    sampler = ViewSampler(scene)
+    renderer = Renderer(conf)
+    rng = np.random.default_rng([home["seed"], 0x71E3])
+    names = [s for s, _ in STRATEGIES]
+    W, H = conf.camera.width, conf.camera.height
+    blobs, depth, classes, occl, room, pose, cam, strat = [], [], [], [], [], [], [], []
+    dmaps, cmaps = [], []
+    for i in range(views):
+        v, name = sampler.sample(rng)
+        s = renderer.render(scene, v, seed=int(home["seed"]) * 7919 + i, depth_map=depth_maps, class_map=depth_maps)
+        blobs.append(np.frombuffer(s.jpeg, np.uint8))
+        depth.append(s.depth)
+        classes.append(s.classes)
+        occl.append(s.occluded)
+        room.append(ROOM_INDEX[s.room_type])
+        pose.append((v.x, v.y, v.yaw))
+        cam.append((v.height, v.pitch_deg, v.roll_deg, scene.ceiling))
+        strat.append(names.index(name))
+        if depth_maps:
+            dmaps.append(s.depth_map.astype(np.float16))
+            cmaps.append(s.class_map)
+    offsets = np.zeros(views + 1, np.int64)
+    offsets[1:] = np.cumsum([len(b) for b in blobs])
+    intr = conf.camera.intrinsics
+    arrays = {"jpeg": np.concatenate(blobs), "offsets": offsets, "depth": np.stack(depth).astype(np.float32),
+              "classes": np.stack(classes).astype(np.int8), "occluded": np.stack(occl).astype(np.int8),
+              "room": np.asarray(room, np.int16), "pose": np.asarray(pose, np.float32),
+              "camera": np.asarray(cam, np.float32), "strategy": np.asarray(strat, np.int8),
+              "intrinsics": np.array([intr["fx"], intr["fy"], intr["cx"], intr["cy"], W, H], np.float64),
+              "home": np.array([home["index"], home["seed"]], np.int64)}
+    if depth_maps:
+        arrays["depth_map"] = np.stack(dmaps)
+        arrays["class_map"] = np.stack(cmaps)
+    out = Path(root) / home["shard"]
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    write_atomic(out, buf.getvalue())
+    return str(out)
+
+
+# ---------------------------------------------------------------------------- reading
+def read_manifest(root) -> dict:
+    path = Path(root) / "manifest.json"
+    if not path.exists():
+        raise DatasetError(f"{root}: no manifest.json (not a dataset made by semtrack dataset make)")
+    try:
+        doc = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise DatasetError(f"{path}: not valid JSON ({exc})") from None
+    if doc.get("format") != FORMAT:
+        raise DatasetError(f"{path}: format {doc.get('format')!r}, expected {FORMAT!r}")
+    if doc.get("version") != VERSION:
+        raise DatasetError(f"{path}: version {doc.get('version')!r}; this semtrack reads version {VERSION}")
+    return doc
+
+
+def split_shards(root, split: str = "train") -> list[Path]:
+    """The existing shard files of a split ("train", "val", "test" or "all"), in home order."""
+    if split not in SPLITS + ("all",):
+        raise DatasetError(f"split must be one of {', '.join(SPLITS + ('all',))}, got {split!r}")
+    doc = read_manifest(root)
+    return [Path(root) / h["shard"] for h in doc["homes"]
+            if (split == "all" or h["split"] == split) and (Path(root) / h["shard"]).exists()]
+
+
+def load_shard(path) -> dict:
+    """A shard's arrays (see the module docstring)."""
+    try:
+        with np.load(path) as z:
+            return {k: z[k] for k in z.files}
+    except Exception as exc:
+        raise DatasetError(f"{path}: cannot read shard ({exc})") from None
+
+
+def decode_jpeg(shard: dict, i: int) -> np.ndarray:
+    """View ``i`` of a loaded shard as (H, W, 3) uint8 RGB."""
+    import cv2
+
+    o = shard["offsets"]
+    img = cv2.imdecode(shard["jpeg"][o[i]:o[i + 1]], cv2.IMREAD_COLOR)
+    return img[..., ::-1]
+
+
+def dataset_stats(root, split: str = "train") -> dict:
+    """Class frequencies per ray, depth histogram, room types, fraction of rays hidden by
+    furniture, view strategies and camera heights, over a split."""
+    from .views import STRATEGIES
+
+    shards = split_shards(root, split)
+    if not shards:
+        raise DatasetError(f"{root}: no shards in split {split!r}")
+    depth, classes, occl, room, cam, strat = [], [], [], [], [], []
+    for p in shards:
+        s = load_shard(p)
+        depth.append(s["depth"])
+        classes.append(s["classes"])
+        occl.append(s["occluded"])
+        room.append(s["room"])
+        cam.append(s["camera"])
+        strat.append(s["strategy"])
+    depth, classes, occl = np.concatenate(depth), np.concatenate(classes), np.concatenate(occl)
+    room, cam, strat = np.concatenate(room), np.concatenate(cam), np.concatenate(strat)
+    n = depth.shape[0]
+    names = ("wall", "window", "door", "unknown")
+    per_ray = {c: [round(float(v), 4) for v in (classes == k).mean(axis=0)] for k, c in enumerate(names)}
+    edges = np.r_[np.arange(0, 4, 0.25), np.arange(4, 15.01, 1.0)]
+    hist, _ = np.histogram(depth, bins=edges)
+    rooms = {ROOM_TYPES[k]: int((room == k).sum()) for k in range(len(ROOM_TYPES)) if (room == k).any()}
+    return {"split": split, "views": n, "homes": len(shards), "rays": int(depth.size),
+            "class_frequency": {c: round(float((classes == k).mean()), 4) for k, c in enumerate(names)},
+            "class_frequency_per_ray": per_ray,
+            "depth_m": {"median": round(float(np.median(depth)), 3), "mean": round(float(depth.mean()), 3),
+                        "under_0.5": round(float((depth < 0.5).mean()), 4),
+                        "under_0.7": round(float((depth < 0.7).mean()), 4),
+                        "under_1": round(float((depth < 1.0).mean()), 4),
+                        "over_5": round(float((depth > 5.0).mean()), 4),
+                        "histogram_edges": [round(float(e), 2) for e in edges],
+                        "histogram_counts": [int(c) for c in hist]},
+            "room_types": rooms,
+            "furniture_occluded": {"any": round(float((occl > 0).mean()), 4),
+                                   "at_eye_height": round(float((occl == 2).mean()), 4)},
+            "strategies": {s: int((strat == k).sum()) for k, (s, _) in enumerate(STRATEGIES)},
+            "camera_height_m": {"p5": round(float(np.percentile(cam[:, 0], 5)), 3),
+                                "median": round(float(np.median(cam[:, 0])), 3),
+                                "p95": round(float(np.percentile(cam[:, 0], 95)), 3)},
+            "ceiling_m": {"min": round(float(cam[:, 3].min()), 3), "max": round(float(cam[:, 3].max()), 3)},
+            "pitch_deg_std": round(float(cam[:, 1].std()), 3), "roll_deg_std": round(float(cam[:, 2].std()), 3)}
