@@ -79,6 +79,7 @@ def record(out_path: str | Path, plan: Floorplan | None = None, seed: int = 0, n
            frames_per_chunk: int = 10) -> dict[str, object]:
     """Simulate a walk and write it as a recording. Returns {frames, bytes, plan, path}."""
     from .localize.sensor import SimulatedSensor
+    from .maps import PlanMaps
     from .sim.source import walk_frames
 
     sections = _sections(conf)
@@ -86,8 +87,9 @@ def record(out_path: str | Path, plan: Floorplan | None = None, seed: int = 0, n
         from .floorplan.generator import generate_house
 
         plan = generate_house(seed)
-    frames = walk_frames(plan, seed, num_frames, sections.get("walk"), sections.get("drift"), fps)
-    predictor = SimulatedSensor(plan, sensor, seed)
+    maps = PlanMaps(plan)  # shared by the walk planner and the sensor
+    frames = walk_frames(maps, seed, num_frames, sections.get("walk"), sections.get("drift"), fps)
+    predictor = SimulatedSensor(maps, sensor, seed)
     meta: dict[str, object] = {"frames": len(frames), "seed": seed, "sensor": sensor, "plan": plan.name,
                                "generator": "semtrack record"}
     meta.update(provenance_metadata(provenance(sections, seed=seed, plan=plan, command="record")))

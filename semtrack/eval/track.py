@@ -49,6 +49,7 @@ from .metrics import reconverge_frames, summarize, walk_metrics, position_errors
 if TYPE_CHECKING:
     from ..floorplan.model import Floorplan
     from ..localize.localizer import Localizer
+    from ..maps import PlanMaps
 
 logger = logging.getLogger(__name__)
 
@@ -182,7 +183,9 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
     """
     from tqdm import tqdm
 
-    from ..localize.localizer import Localizer
+    from ..config import coerce
+    from ..localize.localizer import Localizer, LocalizerConf
+    from ..maps import PlanMaps
 
     conf = dict(conf or {})
     methods = tuple(methods)
@@ -197,19 +200,25 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
     reconv: dict[str, list[int | None]] = {}
     runs: list[WalkRun] = []
     localizers: dict[tuple[int, str], Localizer] = {}
+    # one PlanMaps per plan, shared by the walk planner, the sensor and every localizer variant
+    maps_of: dict[int | None, PlanMaps] = {}
+    resolution = coerce(LocalizerConf, localizer_conf, "localizer").resolution
     bar = tqdm(range(num_walks), desc="walks", unit="walk", disable=not progress)
     t_start = time.perf_counter()
     for w in bar:
         wseed = seed * 1000 + w
         plan, key = _walk_plan(w, wseed, plans, symmetric)
-        frames, k_kid = _walk_frames(plan, num_frames, wseed, kidnap, sensor, conf)
+        if key is None or key not in maps_of:
+            maps_of[key] = PlanMaps(plan, resolution, cache_dir)
+        maps = maps_of[key]
+        frames, k_kid = _walk_frames(maps, num_frames, wseed, kidnap, sensor, conf)
         gt = np.array([f.ground_truth for f in frames])
         run_est, beliefs, grid = {}, None, None
         for suffix, lconf in variants:
             if key is not None and (key, suffix) in localizers:
                 loc = localizers[key, suffix]
             else:
-                loc = Localizer(plan, lconf or None, cache_dir=cache_dir)
+                loc = Localizer(maps, lconf or None)
                 if key is not None:
                     localizers[key, suffix] = loc
             grid = loc.grid if grid is None else grid
@@ -250,18 +259,23 @@ def _walk_plan(w: int, wseed: int, plans: Sequence[Floorplan] | None,
     return generate_house(wseed, symmetric=bool(symmetric)), None
 
 
-def _walk_frames(plan: Floorplan, num_frames: int, wseed: int, kidnap: bool, sensor: str,
+def _walk_frames(maps: PlanMaps, num_frames: int, wseed: int, kidnap: bool, sensor: str,
                  conf: Mapping[str, Mapping[str, object] | None]) -> tuple[list[Frame], int | None]:
     """A walk's frames: ground truth, drifting odometry of the true motion (0.5 s a frame) and the
-    simulated sensor's observations; and the kidnap frame (or None)."""
+    simulated sensor's observations; and the kidnap frame (or None). The walk is planned on
+    ``maps`` when its grid has the walk's resolution."""
+    from ..config import coerce
     from ..localize.sensor import SimulatedSensor
     from ..pipeline import observation_of
     from ..sim.odometry import DriftModel
+    from ..sim.walk import WalkConf
 
-    gt, motion, k_kid, _ = make_walk(plan, num_frames, wseed, kidnap, conf.get("walk"))
+    walk_conf = coerce(WalkConf, conf.get("walk"), "walk")
+    on = maps if walk_conf.resolution == maps.resolution else maps.plan
+    gt, motion, k_kid, _ = make_walk(on, num_frames, wseed, kidnap, walk_conf)
     drift = DriftModel(conf.get("drift"), seed=wseed)
     odo = [None] + [Odometry(drift.corrupt(m, 0.5), drift.step_cov(m, 0.5)) for m in motion]
-    sensor_ = SimulatedSensor(plan, sensor, seed=wseed)
+    sensor_ = SimulatedSensor(maps, sensor, seed=wseed)
     frames = [Frame(t, int(t * 500_000_000), odo[t], ground_truth=gt[t]) for t in range(num_frames)]
     for f in frames:
         f.observation = observation_of(f, sensor_)

@@ -11,6 +11,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from ..floorplan.model import Floorplan
+from ..maps import PlanMaps
 from ..types import Frame
 from .odometry import DriftConf, DriftModel
 from .walk import WalkConf, simulate_walk
@@ -19,7 +20,7 @@ from .walk import WalkConf, simulate_walk
 FIRST_STAMP_NS = 1_000_000_000
 
 
-def walk_frames(plan: Floorplan, seed: int = 0, num_frames: int = 200,
+def walk_frames(plan: Floorplan | PlanMaps, seed: int = 0, num_frames: int = 200,
                 walk: WalkConf | Mapping[str, object] | None = None,
                 drift: DriftConf | Mapping[str, object] | None = None, fps: float | None = None) -> list[Frame]:
     """A human-like walk of ``num_frames`` (``simulate_walk``) with the drift model's odometry
