@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -363,17 +362,18 @@ def test_localize_is_deterministic(plan, loc):
 
 
 def test_eval_single_runs_and_is_seeded(tmp_path, plan):
-    from semtrack.eval.single import ROWS, evaluate_single, run
+    from semtrack.cli import main
+    from semtrack.eval.single import ROWS, evaluate_single
 
     path = save_floorplan(plan, tmp_path / "plan.json")
     a = evaluate_single([plan], 4, "noisy", seed=2, cache_dir=tmp_path)
     b = evaluate_single([plan], 4, "noisy", seed=2, cache_dir=tmp_path)
     assert a == b and tuple(a) == ROWS
-    args = SimpleNamespace(homes=1, poses=3, plans=[str(path)], sensor="oracle", seed=0, config=None,
-                           overrides=["top_k=3"], cache_dir=str(tmp_path), json=str(tmp_path / "r.json"),
-                           calibrate=False, no_progress=True)
-    assert run(args) == 0
+    assert main(["eval", "single", "--poses", "3", "--sensor", "oracle", "--seed", "0", "--set", "localizer.top_k=3",
+                 "--cache-dir", str(tmp_path), "--json", str(tmp_path / "r.json"), "--no-progress",
+                 "--plans", str(path)]) == 0
     out = json.loads((tmp_path / "r.json").read_text())
+    assert out.pop("provenance")["config"]["localizer"]["top_k"] == 3
     assert set(out) == set(ROWS)
     assert set(out["fused"]) == {"recall_0.1m", "recall_0.5m", "recall_1m", "recall_1m_30deg",
                                  "median_err_m", "median_err_deg"}
