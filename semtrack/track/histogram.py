@@ -44,14 +44,19 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, TypedDict
 
 import cv2
 import numba
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import TrackingError
 from ..geometry import Grid, heading_bins, wrap_angle
 from .motion import DiffusionConf, diffusion_sigmas
+
+if TYPE_CHECKING:
+    from ..types import Odometry
 
 logger = logging.getLogger(__name__)
 
@@ -90,6 +95,25 @@ class HistogramConf:
     cov_min_mass: float = 0.05
     num_modes: int = 5
     mode_separation_m: float = 1.0
+
+
+class FilterEstimate(TypedDict):
+    """A filter's estimate (``HistogramFilter.estimate``, ``ParticleFilter.estimate``).
+
+    ``pose`` (3,) x, y metres, yaw radians; ``cov`` (3, 3); ``mass`` the probability mass around
+    the estimate; ``modes`` (K, 4) = x, y, yaw, mass (first = the estimate).
+    """
+
+    pose: np.ndarray
+    cov: np.ndarray
+    mass: float
+    modes: np.ndarray
+
+
+class HistogramEstimate(FilterEstimate):
+    """``FilterEstimate`` and ``belief_xy`` (H, W), max over heading, normalised, or None."""
+
+    belief_xy: np.ndarray | None
 
 
 # ----------------------------------------------------------------------------- kernels
@@ -138,13 +162,13 @@ def shift_blur_taps(shift: float, sigma: float) -> tuple[int, np.ndarray]:
     return a - r, w
 
 
-def shift_blur_taps_many(shifts, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+def shift_blur_taps_many(shifts: ArrayLike, sigma: float) -> tuple[np.ndarray, np.ndarray]:
     """``shift_blur_taps`` for many shifts with one sigma, vectorised when all are 3-tap.
 
     :returns: o0 (N,) int64 and w (N, L) float32 (rows zero-padded to a common length)."""
-    shifts = np.asarray(shifts, dtype=np.float64)
-    n = np.floor(shifts + 0.5)
-    mu = shifts - n
+    sh = np.asarray(shifts, dtype=np.float64)
+    n = np.floor(sh + 0.5)
+    mu = sh - n
     v = sigma * sigma
     if v + 0.25 <= 1.0:  # every |mu| <= 0.5 fits the 3-tap kernel
         am = np.abs(mu)
@@ -152,7 +176,7 @@ def shift_blur_taps_many(shifts, sigma: float) -> tuple[np.ndarray, np.ndarray]:
         s2 = np.where(bil, am, v + mu * mu)
         w = np.stack([(s2 - mu) / 2, 1.0 - s2, (s2 + mu) / 2], axis=1)
         return (n - 1).astype(np.int64), w.astype(np.float32)
-    taps = [shift_blur_taps(float(x), sigma) for x in shifts]
+    taps = [shift_blur_taps(float(x), sigma) for x in sh]
     L = max(len(t[1]) for t in taps)
     w = np.zeros((len(taps), L), np.float32)
     for k, (_, t) in enumerate(taps):
@@ -160,7 +184,8 @@ def shift_blur_taps_many(shifts, sigma: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array([t[0] for t in taps], np.int64), w
 
 
-def _shift_filter_slice(src, dst, o0c, wc, o0r, wr):
+def _shift_filter_slice(src: np.ndarray, dst: np.ndarray, o0c: int, wc: np.ndarray, o0r: int,
+                        wr: np.ndarray) -> None:
     """dst = 0 except dst[i, j] = sum_{p,q} wr[p] wc[q] src[i - (o0r + p), j - (o0c + q)]: a 2-D
     separable shift-and-blur with any integer offset, by one ``cv2.sepFilter2D`` on views.
 
@@ -187,7 +212,7 @@ def _shift_filter_slice(src, dst, o0c, wc, o0r, wr):
                     borderType=cv2.BORDER_CONSTANT | cv2.BORDER_ISOLATED)
 
 
-def _axis_plan(o0: int, L: int, n: int):
+def _axis_plan(o0: int, L: int, n: int) -> tuple[int, int, int, int]:
     """For taps w[q] at source offsets o0 + q (q < L) along an axis of length n: the source view
     [s0, s1), the view offset D (output index = source-view index + D) and the cv2 anchor."""
     if o0 >= 0:  # shift towards higher indices: read backwards only, offset D = o0
@@ -201,7 +226,8 @@ def _axis_plan(o0: int, L: int, n: int):
 
 
 @numba.njit(cache=True, fastmath={"contract", "arcp", "nsz", "reassoc"})
-def _mix_headings(T, out, floor, head_o0, head_w, scale):
+def _mix_headings(T: np.ndarray, out: np.ndarray, floor: np.ndarray, head_o0: int, head_w: np.ndarray,
+                  scale: float | np.float32) -> float:
     """out[k'] = floor + scale * sum_h head_w[h] * T[k' - head_o0 - h (mod O)]; returns sum(out)."""
     O, H, W = T.shape
     Lh = head_w.shape[0]
@@ -222,12 +248,13 @@ def _mix_headings(T, out, floor, head_o0, head_w, scale):
             acc = np.float32(0.0)
             for j in range(W):
                 acc += o[j]
-            total += acc
+            total += float(acc)
     return total
 
 
 @numba.njit(cache=True, fastmath={"contract", "arcp", "nsz", "reassoc"})
-def _mix_multiply_sum(T, out, lik, floor, supp, head_o0, head_w, scale):
+def _mix_multiply_sum(T: np.ndarray, out: np.ndarray, lik: np.ndarray, floor: np.ndarray, supp: np.ndarray,
+                      head_o0: int, head_w: np.ndarray, scale: float | np.float32) -> tuple[float, float, float, int]:
     """Fused pending heading mix and observation update:
     prior = floor + scale * sum_h head_w[h] T[k' - head_o0 - h]; out = prior * lik (a NaN or
     negative likelihood counts as 0). Returns (sum out, sum prior, sum lik * supp, NaN count).
@@ -280,15 +307,15 @@ def _mix_multiply_sum(T, out, lik, floor, supp, head_o0, head_w, scale):
                 o[j] = v
                 a_post += v
                 a_u += ej * sp[j]
-            s_post += a_post
-            s_prior += a_prior
-            s_unif += a_u
+            s_post += float(a_post)
+            s_prior += float(a_prior)
+            s_unif += float(a_u)
             nan += n_bad
     return s_post, s_prior, s_unif, nan
 
 
 @numba.njit(cache=True, fastmath={"contract", "arcp", "nsz", "reassoc"})
-def _scaled_arg(ll, tau, m, arg):
+def _scaled_arg(ll: np.ndarray, tau: float | np.float32, m: float | np.float32, arg: np.ndarray) -> None:
     """arg = tau * (ll - m); -inf stays -inf (no 'ninf' fast-math flag)."""
     a = ll.ravel()
     o = arg.ravel()
@@ -318,7 +345,8 @@ class HistogramFilter:
 
     default_conf = HistogramConf()
 
-    def __init__(self, grid: Grid, num_headings: int, support: np.ndarray, conf: HistogramConf | dict | None = None):
+    def __init__(self, grid: Grid, num_headings: int, support: np.ndarray,
+                 conf: HistogramConf | dict[str, object] | None = None) -> None:
         from ..config import coerce
 
         self.conf = coerce(HistogramConf, conf, "histogram")
@@ -337,7 +365,8 @@ class HistogramFilter:
         self._P = np.empty(shape, np.float32)  # unnormalised belief, total mass self._mass
         self._T = np.empty(shape, np.float32)  # shifted slices awaiting the heading mix
         self._arg = np.empty(shape, np.float32)  # likelihood workspace
-        self._pending = None  # (floor (H, W), head_o0, head_w, scale) of a predict not yet mixed
+        # (floor (H, W), head_o0, head_w, scale) of a predict not yet mixed
+        self._pending: tuple[np.ndarray, int, np.ndarray, np.float32] | None = None
         # Uniform density per cell (sums to 1 over support x headings) and the support weights.
         self._unif = (support / (self.num_support * self.num_headings)).astype(np.float32)
         self._supp_w = (support / self.num_support).astype(np.float32)
@@ -401,7 +430,8 @@ class HistogramFilter:
             raise TrackingError(f"{name}: expected shape (O, H, W) = {self._P.shape}, got {v.shape}")
 
     # ------------------------------------------------------------------ motion
-    def motion_kernels(self, delta, cov=None):
+    def motion_kernels(self, delta: ArrayLike, cov: ArrayLike | None = None
+                       ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray], tuple[int, np.ndarray]]:
         """Per-heading separable kernels of the motion update (exposed for tests and tools):
         ((col o0 (O,), col w (O, L)), (row o0, row w), (heading o0, heading w))."""
         d = np.asarray(delta, dtype=np.float64)
@@ -416,7 +446,7 @@ class HistogramFilter:
         head_o0, head_w = shift_blur_taps(float(wrap_angle(d[2])) / self.heading_step, sig_yaw / self.heading_step)
         return cols, rows, (head_o0, head_w)
 
-    def predict(self, odometry) -> None:
+    def predict(self, odometry: Odometry | ArrayLike) -> None:
         """Motion update by an ``Odometry`` (or a (3,) delta: dx forward, dy left metres, dyaw
         radians, in the previous camera frame). Any motion size is exact (no kernel cap).
 
@@ -494,7 +524,7 @@ class HistogramFilter:
         return log_ev
 
     # ------------------------------------------------------------------ estimate
-    def estimate(self, with_modes: bool = True, with_belief: bool = True):
+    def estimate(self, with_modes: bool = True, with_belief: bool = True) -> HistogramEstimate:
         """The posterior's mode, refined.
 
         :returns: dict with ``pose`` (3,), ``cov`` (3, 3), ``mass`` (window mass), ``modes``
@@ -506,7 +536,8 @@ class HistogramFilter:
         flat = int(np.argmax(P))
         k, i, j = np.unravel_index(flat, P.shape)
         pose, cov, mass = self._window_stats(int(k), int(i), int(j))
-        out = {"pose": pose, "cov": cov, "mass": mass, "modes": np.array([[*pose, mass]]), "belief_xy": None}
+        out: HistogramEstimate = {"pose": pose, "cov": cov, "mass": mass, "modes": np.array([[*pose, mass]]),
+                                  "belief_xy": None}
         if with_belief or with_modes:
             bxy = P.max(axis=0)
             if with_belief:
@@ -515,7 +546,7 @@ class HistogramFilter:
                 out["modes"] = self._modes(pose, mass)
         return out
 
-    def _window_stats(self, k, i, j):
+    def _window_stats(self, k: int, i: int, j: int) -> tuple[np.ndarray, np.ndarray, float]:
         res = self.grid.resolution
         w = max(1, int(round(self.conf.window_m / res)))
         wh = int(self.conf.window_headings)
@@ -549,7 +580,7 @@ class HistogramFilter:
         cov = np.array([[cxx, cxy, 0.0], [cxy, cyy, 0.0], [0.0, 0.0, cth]]) / max(mass, self.conf.cov_min_mass)
         return np.array([xy[0], xy[1], yaw]), cov, min(mass, 1.0)
 
-    def _modes(self, best_pose, best_mass):
+    def _modes(self, best_pose: np.ndarray, best_mass: float) -> np.ndarray:
         res = self.grid.resolution
         marg = self._P.sum(axis=0, dtype=np.float32) / np.float32(self._mass)  # H, W position marginal
         r = max(1, int(round(self.conf.mode_separation_m / res)))
@@ -576,7 +607,7 @@ class HistogramFilter:
         return np.stack(modes)
 
 
-def _delta_cov(odometry):
+def _delta_cov(odometry: Odometry | ArrayLike) -> tuple[np.ndarray, np.ndarray | None]:
     from ..types import Odometry
 
     if isinstance(odometry, Odometry):
@@ -588,7 +619,8 @@ def _delta_cov(odometry):
 
 
 # ----------------------------------------------------------------------------- reference
-def predict_reference(belief: np.ndarray, delta, grid: Grid, sigma_xy: float, sigma_yaw: float) -> np.ndarray:
+def predict_reference(belief: np.ndarray, delta: ArrayLike, grid: Grid, sigma_xy: float,
+                      sigma_yaw: float) -> np.ndarray:
     """Straightforward motion update with ``scipy.ndimage`` (per slice ``shift`` with order 1,
     ``gaussian_filter``, then heading shift and blur by ``np.roll``): the reference the benchmark
     and tests compare the compiled kernel with. No mixing, no normalisation."""
@@ -603,7 +635,8 @@ def predict_reference(belief: np.ndarray, delta, grid: Grid, sigma_xy: float, si
         c, s = np.cos(yaws[k]), np.sin(yaws[k])
         dc = (c * d[0] - s * d[1]) / grid.resolution
         dr = (s * d[0] + c * d[1]) / grid.resolution
-        sl = ndimage.shift(belief[k].astype(np.float64), (dr, dc), order=1, mode="grid-constant", cval=0.0, prefilter=False)
+        sl = ndimage.shift(belief[k].astype(np.float64), (dr, dc), order=1, mode="grid-constant", cval=0.0,
+                           prefilter=False)
         if sigma_xy > 0:
             sl = ndimage.gaussian_filter(sl, sigma_xy / grid.resolution, mode="constant", truncate=3.0)
         out[k] = sl

@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..geometry import wrap_angle
 
@@ -48,7 +49,7 @@ class MotionConf:
     use_odometry_cov: bool = True
 
 
-def decompose(delta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def decompose(delta: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(..., 3) relative motions -> (rot1, trans, rot2), each (...,).
 
     Below 1 cm of translation rot1 = 0 (the direction of travel is undefined), as in AMCL."""
@@ -59,13 +60,13 @@ def decompose(delta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return rot1, trans, rot2
 
 
-def compose_motion(rot1, trans, rot2) -> np.ndarray:
+def compose_motion(rot1: ArrayLike, trans: ArrayLike, rot2: ArrayLike) -> np.ndarray:
     """Inverse of ``decompose``: (rot1, trans, rot2) -> (..., 3) relative motion."""
-    rot1, trans, rot2 = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (rot1, trans, rot2)))
-    return np.stack([trans * np.cos(rot1), trans * np.sin(rot1), wrap_angle(rot1 + rot2)], axis=-1)
+    r1, t, r2 = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (rot1, trans, rot2)))
+    return np.stack([t * np.cos(r1), t * np.sin(r1), wrap_angle(r1 + r2)], axis=-1)
 
 
-def motion_sigmas(delta, conf: MotionConf) -> tuple[float, float, float]:
+def motion_sigmas(delta: ArrayLike, conf: MotionConf) -> tuple[float, float, float]:
     """Standard deviations (sigma_rot1, sigma_trans, sigma_rot2) of the AMCL model for one motion."""
     rot1, trans, rot2 = (float(v) for v in decompose(delta))
     # Forward or backward travel (nav2's rule, for both rotations).
@@ -77,24 +78,25 @@ def motion_sigmas(delta, conf: MotionConf) -> tuple[float, float, float]:
     return float(s_r1), float(s_t), float(s_r2)
 
 
-def sample_motion(poses, delta, conf: MotionConf, rng: np.random.Generator, cov=None) -> np.ndarray:
+def sample_motion(poses: ArrayLike, delta: ArrayLike, conf: MotionConf, rng: np.random.Generator,
+                  cov: ArrayLike | None = None) -> np.ndarray:
     """Move particles ``poses`` (N, 3) by the odometry ``delta`` (3,) (in each particle's own
     frame) with AMCL noise; returns new (N, 3) poses (the input is not modified).
 
     :param cov: optional (3, 3) odometry covariance (dx, dy, dyaw); with
         ``conf.use_odometry_cov`` its Gaussian noise is added on top of the AMCL noise.
     """
-    poses = np.asarray(poses, dtype=np.float64)
-    n = poses.shape[0]
+    p = np.asarray(poses, dtype=np.float64)
+    n = p.shape[0]
     rot1, trans, rot2 = (float(v) for v in decompose(delta))
     s_r1, s_t, s_r2 = motion_sigmas(delta, conf)
     r1 = rot1 + rng.standard_normal(n) * s_r1
     t = trans + rng.standard_normal(n) * s_t
     r2 = rot2 + rng.standard_normal(n) * s_r2
-    yaw = poses[:, 2]
-    out = np.empty_like(poses)
-    out[:, 0] = poses[:, 0] + t * np.cos(yaw + r1)
-    out[:, 1] = poses[:, 1] + t * np.sin(yaw + r1)
+    yaw = p[:, 2]
+    out = np.empty_like(p)
+    out[:, 0] = p[:, 0] + t * np.cos(yaw + r1)
+    out[:, 1] = p[:, 1] + t * np.sin(yaw + r1)
     out[:, 2] = yaw + r1 + r2
     # Floors: isotropic jitter so that particles never collapse onto one pose.
     out[:, :2] += rng.standard_normal((n, 2)) * conf.min_sigma_xy
@@ -110,7 +112,7 @@ def sample_motion(poses, delta, conf: MotionConf, rng: np.random.Generator, cov=
     return out
 
 
-def _is_pd(c) -> bool:
+def _is_pd(c: np.ndarray) -> bool:
     try:
         np.linalg.cholesky(c)
         return True
@@ -146,7 +148,8 @@ class DiffusionConf:
     bin_spread: bool = True
 
 
-def diffusion_sigmas(delta, conf: DiffusionConf, heading_step_rad: float, cov=None) -> tuple[float, float]:
+def diffusion_sigmas(delta: ArrayLike, conf: DiffusionConf, heading_step_rad: float,
+                     cov: ArrayLike | None = None) -> tuple[float, float]:
     """(sigma_xy metres, sigma_yaw radians) of the histogram filter's diffusion for one motion.
 
     Grows with the motion without any cap: a 5 m jump gets a proportionally wider blur."""

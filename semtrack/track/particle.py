@@ -43,16 +43,28 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Callable
+from typing import TYPE_CHECKING, overload
 
 import cv2
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import TrackingError
 from ..geometry import Grid, wrap_angle
 from .motion import MotionConf, sample_motion
+
+if TYPE_CHECKING:
+    from ..types import Odometry
+    from .histogram import FilterEstimate
+
+#: An observation's log-likelihood volume (O, H, W), a function computing it when it is needed,
+#: or None (sample uniformly).
+VolumeSource = np.ndarray | Callable[[], np.ndarray] | None
+#: Log-likelihoods (N,) of the particles, or a function ``poses (N, 3) -> (N,)``.
+LogLikelihoods = np.ndarray | Callable[[np.ndarray], np.ndarray]
 
 logger = logging.getLogger(__name__)
 
@@ -121,7 +133,7 @@ class ParticleConf:
     num_modes: int = 5
     motion: MotionConf = field(default_factory=MotionConf)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "resampling", Resampling(self.resampling))
         object.__setattr__(self, "injection", Injection(self.injection))
         if not 1 <= self.min_particles <= self.max_particles:
@@ -167,7 +179,15 @@ def filterpy_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarr
         np.random.set_state(state)
 
 
-def kld_count(num_bins, err: float, z: float):
+@overload
+def kld_count(num_bins: float, err: float, z: float) -> int: ...
+
+
+@overload
+def kld_count(num_bins: np.ndarray, err: float, z: float) -> np.ndarray: ...
+
+
+def kld_count(num_bins: float | np.ndarray, err: float, z: float) -> int | np.ndarray:
     """Fox's KLD bound: particles needed for ``num_bins`` occupied bins (scalar or array)."""
     k = np.maximum(np.asarray(num_bins, dtype=np.float64), 2.0)
     a = 2.0 / (9.0 * (k - 1))
@@ -192,14 +212,15 @@ class ParticleFilter:
 
     def __init__(self, grid: Grid, support: np.ndarray, num_headings: int = 36,
                  loglik_fn: Callable[[np.ndarray], np.ndarray] | None = None,
-                 conf: ParticleConf | dict | None = None, seed: int = 0):
+                 conf: ParticleConf | dict[str, object] | None = None, seed: int = 0) -> None:
         from ..config import coerce
 
         self.conf = coerce(ParticleConf, conf, "particle")
         self.grid = grid
         self.support = np.asarray(support, dtype=bool)
         if self.support.shape != tuple(grid.shape):
-            raise TrackingError(f"ParticleFilter: support mask {self.support.shape} does not match the grid {grid.shape}")
+            raise TrackingError(f"ParticleFilter: support mask {self.support.shape} does not match the grid "
+                                f"{grid.shape}")
         if not self.support.any():
             raise TrackingError("ParticleFilter: the support (free space) mask is empty")
         self._support_flat = np.flatnonzero(self.support.ravel())
@@ -208,10 +229,10 @@ class ParticleFilter:
         self.rng = np.random.default_rng(seed)
         self.poses = np.zeros((0, 3))
         self.log_w = np.zeros(0)
-        self._l_slow = None  # log of AMCL's w_slow / w_fast
-        self._l_fast = None
+        self._l_slow: float | None = None  # log of AMCL's w_slow / w_fast
+        self._l_fast: float | None = None
         self._n_avg = 0
-        self._evidence_avg = None
+        self._evidence_avg: float | None = None
         self.last_log_evidence = 0.0
         #: log of the number of poses the log-likelihoods are normalised over (cells x headings):
         #: added to log sum_i w_i L_i it gives the evidence ratio against a uniform belief.
@@ -240,7 +261,7 @@ class ParticleFilter:
         w = self.weights
         return float(1.0 / np.sum(w * w)) if len(w) else 0.0
 
-    def initialize(self, volume=None, n: int | None = None, poses: np.ndarray | None = None) -> None:
+    def initialize(self, volume: VolumeSource = None, n: int | None = None, poses: np.ndarray | None = None) -> None:
         """(Re)initialise: from explicit ``poses``, by sampling a log-likelihood ``volume``
         (O, H, W) (or a callable returning it), or uniformly over the free space."""
         n = int(n or self.conf.max_particles)
@@ -251,7 +272,8 @@ class ParticleFilter:
             self.poses = p.copy()
         else:
             v = volume() if callable(volume) else volume
-            self.poses = self.sample_volume(v, n, self.conf.init_temperature) if v is not None else self.sample_uniform(n)
+            self.poses = (self.sample_volume(v, n, self.conf.init_temperature) if v is not None
+                          else self.sample_uniform(n))
         self.log_w = np.full(len(self.poses), -math.log(len(self.poses)))
         self._l_slow = self._l_fast = None
 
@@ -281,7 +303,7 @@ class ParticleFilter:
         yaw = k * step + self.rng.uniform(-step / 2, step / 2, n)
         return self._cells_to_poses(self._support_flat[s], yaw)
 
-    def _cells_to_poses(self, flat_cells, yaw) -> np.ndarray:
+    def _cells_to_poses(self, flat_cells: np.ndarray, yaw: np.ndarray) -> np.ndarray:
         H, W = self.grid.shape
         i, j = np.divmod(flat_cells, W)
         ij = np.stack([i, j], axis=1) + self.rng.uniform(-0.5, 0.5, (len(flat_cells), 2))
@@ -289,7 +311,7 @@ class ParticleFilter:
         return np.column_stack([xy, wrap_angle(yaw)])
 
     # ------------------------------------------------------------------ motion
-    def predict(self, odometry) -> None:
+    def predict(self, odometry: Odometry | ArrayLike) -> None:
         """Move every particle by the odometry (``Odometry`` or a (3,) delta) with AMCL noise."""
         from .histogram import _delta_cov
 
@@ -299,7 +321,8 @@ class ParticleFilter:
         self.poses = sample_motion(self.poses, delta, self.conf.motion, self.rng, cov)
 
     # ------------------------------------------------------------------ observation
-    def update(self, loglik=None, volume=None, temperature: float | None = None) -> float:
+    def update(self, loglik: LogLikelihoods | None = None, volume: VolumeSource = None,
+               temperature: float | None = None) -> float:
         """Weight the particles by the observation, then resample if needed.
 
         :param loglik: (N,) log-likelihoods of the current particles, or a callable
@@ -315,7 +338,8 @@ class ParticleFilter:
             raise TrackingError("ParticleFilter.update: no log-likelihood given (loglik or loglik_fn)")
         ll = np.asarray(fn(self.poses) if callable(fn) else fn, dtype=np.float64)
         if ll.shape != (self.num_particles,):
-            raise TrackingError(f"ParticleFilter.update: expected {self.num_particles} log-likelihoods, got shape {ll.shape}")
+            raise TrackingError(f"ParticleFilter.update: expected {self.num_particles} log-likelihoods, "
+                                f"got shape {ll.shape}")
         tau = self.conf.temperature if temperature is None else float(temperature)
         bad = ~np.isfinite(ll) & ~(ll == -np.inf)  # NaN and +inf
         if bad.any():
@@ -342,7 +366,7 @@ class ParticleFilter:
         self._maybe_resample(volume)
         return float(lse)
 
-    def _on_support(self, poses) -> np.ndarray:
+    def _on_support(self, poses: np.ndarray) -> np.ndarray:
         ij = self.grid.xy_to_ij(poses[:, :2])
         ok = self.grid.contains_ij(ij)
         out = np.zeros(len(poses), bool)
@@ -355,7 +379,7 @@ class ParticleFilter:
         it w_slow stays near the first, pre-convergence likelihood for ~1 / a_slow = 1000 frames,
         longer than a walk, and a kidnap after convergence would never trigger injection."""
         c = self.conf
-        if self._l_slow is None:
+        if self._l_slow is None or self._l_fast is None:  # set together: both or neither
             self._l_slow = self._l_fast = -np.inf
             self._n_avg = 0
         self._n_avg += 1
@@ -374,7 +398,7 @@ class ParticleFilter:
     def injection_fraction(self) -> float:
         """AMCL's max(0, 1 - w_fast / w_slow), capped at ``max_injection``; 0 unless ``lost``
         (when ``evidence_gate``)."""
-        if self._l_slow is None or self._n_avg < 2:
+        if self._l_slow is None or self._l_fast is None or self._n_avg < 2:
             return 0.0
         if self.conf.evidence_gate and not self.lost:
             return 0.0
@@ -382,7 +406,7 @@ class ParticleFilter:
         lf = self._corrected(self._l_fast, self.conf.alpha_fast)
         return float(min(self.conf.max_injection, max(0.0, 1.0 - math.exp(min(0.0, lf - ls)))))
 
-    def _maybe_resample(self, volume) -> None:
+    def _maybe_resample(self, volume: VolumeSource) -> None:
         c = self.conf
         frac = self.injection_fraction
         n_now = self.num_particles
@@ -409,7 +433,7 @@ class ParticleFilter:
         self.log_w = np.full(n, -math.log(n))
         self.last_resampled = True
 
-    def _resample_indices(self, w, n) -> np.ndarray:
+    def _resample_indices(self, w: np.ndarray, n: int) -> np.ndarray:
         if self.conf.resampling == Resampling.FILTERPY:
             idx = filterpy_resample(w, self.rng)
             if n != len(idx):  # filterpy resamples N from N: draw the rest the same way
@@ -418,7 +442,7 @@ class ParticleFilter:
             return idx
         return systematic_resample(w, self.rng, n)
 
-    def _kld_size(self, poses) -> int:
+    def _kld_size(self, poses: np.ndarray) -> int:
         """Smallest prefix length n of ``poses`` (in random order) satisfying the KLD bound."""
         c = self.conf
         n_all = len(poses)
@@ -436,7 +460,7 @@ class ParticleFilter:
         return int(np.clip(n, c.min_particles, c.max_particles))
 
     # ------------------------------------------------------------------ estimate
-    def estimate(self) -> dict:
+    def estimate(self) -> FilterEstimate:
         """Weighted circular mean of the heaviest cluster.
 
         :returns: dict with ``pose`` (3,), ``cov`` (3, 3), ``mass`` (cluster weight), ``modes``
@@ -457,8 +481,8 @@ class ParticleFilter:
         masses = np.bincount(plab, weights=w, minlength=nlab)
         masses[0] = 0.0  # background label
         order = np.argsort(-masses)
-        modes = []
-        best = None
+        modes: list[list[float]] = []
+        best: tuple[np.ndarray, np.ndarray, float] | None = None
         for li in order[: max(1, self.conf.num_modes)]:
             if masses[li] <= 0:
                 break
@@ -467,12 +491,14 @@ class ParticleFilter:
             modes.append([*pose, masses[li]])
             if best is None:
                 best = (pose, cov, float(masses[li]))
+        if best is None:  # the weights are normalised, so some cluster has mass unless they are NaN
+            raise TrackingError("ParticleFilter.estimate: no cluster has any weight")
         pose, cov, mass = best
         cov = cov / max(mass, self.conf.cov_min_mass)
         return {"pose": pose, "cov": cov, "mass": mass, "modes": np.array(modes)}
 
 
-def _cluster_mean(p: np.ndarray, w: np.ndarray):
+def _cluster_mean(p: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Weighted mean (circular in yaw, restricted to the heaviest +-45 deg heading sector) and
     covariance of one cluster's particles."""
     w = w / w.sum()

@@ -19,12 +19,22 @@ gtsam is imported inside the functions: it is heavy and only smoothing needs it.
 from __future__ import annotations
 
 import logging
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import TrackingError
 from ..geometry import compose, wrap_angle
+
+if TYPE_CHECKING:
+    import gtsam
+
+#: Per-step values between consecutive frames: T - 1 odometry increments (3,) or covariances
+#: (3, 3), None where there is none; a list or an array.
+Increments = Sequence[ArrayLike | None] | np.ndarray
 
 logger = logging.getLogger(__name__)
 
@@ -70,7 +80,7 @@ class SmootherConf:
     lag_frames: int = 0
     trust_last_m: float = 1.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("robust", "robust_odometry"):
             if getattr(self, name) not in ("cauchy", "huber", "none"):
                 from ..config import invalid
@@ -78,14 +88,14 @@ class SmootherConf:
                 raise invalid(self, name, f"expected cauchy, huber or none, got {getattr(self, name)!r}")
 
 
-def _conf(conf) -> SmootherConf:
+def _conf(conf: SmootherConf | dict[str, object] | None) -> SmootherConf:
     from ..config import coerce
 
     return coerce(SmootherConf, conf, "smoother")
 
 
 # ----------------------------------------------------------------------------- noise models
-def odometry_cov(delta, conf: SmootherConf) -> np.ndarray:
+def odometry_cov(delta: ArrayLike, conf: SmootherConf) -> np.ndarray:
     """Default (3, 3) covariance of an odometry increment (diagonal, growing with the motion)."""
     d = np.asarray(delta, dtype=np.float64)
     t = float(np.hypot(d[0], d[1]))
@@ -95,13 +105,13 @@ def odometry_cov(delta, conf: SmootherConf) -> np.ndarray:
     return np.diag([s_xy * s_xy, s_xy * s_xy, s_yaw * s_yaw])
 
 
-def prior_cov_body(pose, cov_world, conf: SmootherConf) -> np.ndarray:
+def prior_cov_body(pose: ArrayLike, cov_world: ArrayLike, conf: SmootherConf) -> np.ndarray:
     """A world-frame (x, y, yaw) covariance rotated into the pose's body frame, floored, PD."""
     c = np.asarray(cov_world, dtype=np.float64).copy()
     if c.shape != (3, 3) or not np.all(np.isfinite(c)):
         c = np.diag([1e4, 1e4, 1e2])
     c = 0.5 * (c + c.T)
-    th = float(pose[2])
+    th = float(np.asarray(pose, dtype=np.float64)[2])
     R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
     out = np.zeros((3, 3))
     out[:2, :2] = R.T @ c[:2, :2] @ R
@@ -112,7 +122,7 @@ def prior_cov_body(pose, cov_world, conf: SmootherConf) -> np.ndarray:
     return (v * np.maximum(w, 1e-9)) @ v.T
 
 
-def _noise(cov, robust: str, k: float):
+def _noise(cov: ArrayLike, robust: str, k: float) -> gtsam.noiseModel.Base:
     import gtsam
 
     base = gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov, dtype=np.float64))
@@ -123,7 +133,8 @@ def _noise(cov, robust: str, k: float):
     return base
 
 
-def _factors(i, pose, cov, odo, odo_cov, conf: SmootherConf):
+def _factors(i: int, pose: ArrayLike | None, cov: ArrayLike, odo: ArrayLike | None, odo_cov: ArrayLike | None,
+             conf: SmootherConf) -> gtsam.NonlinearFactorGraph:
     """New factors for frame i: its prior (if pose is not None) and the between factor from
     frame i - 1 (if odo is not None)."""
     import gtsam
@@ -133,29 +144,31 @@ def _factors(i, pose, cov, odo, odo_cov, conf: SmootherConf):
         oc = odometry_cov(odo, conf) if odo_cov is None else np.asarray(odo_cov, dtype=np.float64)
         oc = oc + np.diag([1e-8, 1e-8, 1e-10])
         noise = _noise(oc, conf.robust_odometry, conf.robust_odometry_k)
-        graph.add(gtsam.BetweenFactorPose2(i - 1, i, gtsam.Pose2(*map(float, odo)), noise))
+        graph.add(gtsam.BetweenFactorPose2(i - 1, i, gtsam.Pose2(*map(float, np.asarray(odo))), noise))
     if pose is not None:
         pc = prior_cov_body(pose, cov, conf)
-        graph.add(gtsam.PriorFactorPose2(i, gtsam.Pose2(*map(float, pose)), _noise(pc, conf.robust, conf.robust_k)))
+        graph.add(gtsam.PriorFactorPose2(i, gtsam.Pose2(*map(float, np.asarray(pose))),
+                                         _noise(pc, conf.robust, conf.robust_k)))
     return graph
 
 
-def _check_inputs(poses, covs, odometry, odo_covs):
-    poses = np.asarray(poses, dtype=np.float64)
-    T = len(poses)
-    if poses.ndim != 2 or poses.shape[1] != 3:
-        raise TrackingError(f"smoother: poses must be (T, 3), got {poses.shape}")
-    covs = np.asarray(covs, dtype=np.float64)
-    if covs.shape != (T, 3, 3):
-        raise TrackingError(f"smoother: covariances must be (T, 3, 3), got {covs.shape}")
+def _check_inputs(poses: ArrayLike, covs: ArrayLike, odometry: Increments,
+                  odo_covs: Increments | None) -> tuple[np.ndarray, np.ndarray]:
+    p = np.asarray(poses, dtype=np.float64)
+    T = len(p)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise TrackingError(f"smoother: poses must be (T, 3), got {p.shape}")
+    c = np.asarray(covs, dtype=np.float64)
+    if c.shape != (T, 3, 3):
+        raise TrackingError(f"smoother: covariances must be (T, 3, 3), got {c.shape}")
     if len(odometry) != T - 1:
         raise TrackingError(f"smoother: expected {T - 1} odometry increments for {T} frames, got {len(odometry)}")
     if odo_covs is not None and len(odo_covs) != T - 1:
         raise TrackingError(f"smoother: expected {T - 1} odometry covariances, got {len(odo_covs)}")
-    return poses, covs
+    return p, c
 
 
-def chain_initial(poses, covs, odometry, anchor: int | None = None) -> np.ndarray:
+def chain_initial(poses: np.ndarray, covs: np.ndarray, odometry: Increments, anchor: int | None = None) -> np.ndarray:
     """Initial guess: the odometry chained forwards and backwards from frame ``anchor`` (default:
     the frame whose prior is the most confident, smallest position covariance determinant, in the
     second half of the run, where a filter has usually converged). ``None`` increments restart at
@@ -173,17 +186,20 @@ def chain_initial(poses, covs, odometry, anchor: int | None = None) -> np.ndarra
         a = start + int(np.argmin(dets[start:])) if T > 1 else 0
     out = np.array(poses, dtype=np.float64)
     for i in range(a + 1, T):
-        if odometry[i - 1] is not None:
-            out[i] = compose(out[i - 1], odometry[i - 1])
+        step = odometry[i - 1]
+        if step is not None:
+            out[i] = compose(out[i - 1], step)
     for i in range(a - 1, -1, -1):
-        if odometry[i] is not None:
-            inv = between(odometry[i], np.zeros(3))  # odometry^-1
+        step = odometry[i]
+        if step is not None:
+            inv = between(step, np.zeros(3))  # odometry^-1
             out[i] = compose(out[i + 1], inv)
     return out
 
 
-def smooth_batch(poses, covs, odometry, odo_covs=None, conf: SmootherConf | dict | None = None,
-                 initial: np.ndarray | None = None) -> np.ndarray:
+def smooth_batch(poses: ArrayLike, covs: ArrayLike, odometry: Increments, odo_covs: Increments | None = None,
+                 conf: SmootherConf | dict[str, object] | None = None,
+                 initial: ArrayLike | None = None) -> np.ndarray:
     """Smooth a whole run with Levenberg-Marquardt.
 
     :param poses: (T, 3) filter estimates (x, y, yaw), map frame; a row of NaN = no prior.
@@ -202,42 +218,42 @@ def smooth_batch(poses, covs, odometry, odo_covs=None, conf: SmootherConf | dict
     """
     import gtsam
 
-    conf = _conf(conf)
-    poses, covs = _check_inputs(poses, covs, odometry, odo_covs)
-    T = len(poses)
+    c = _conf(conf)
+    p, covs_w = _check_inputs(poses, covs, odometry, odo_covs)
+    T = len(p)
     if T == 0:
         return np.zeros((0, 3))
     graph = gtsam.NonlinearFactorGraph()
-    has_prior = np.all(np.isfinite(poses), axis=1)
+    has_prior = np.all(np.isfinite(p), axis=1)
     for i in range(T):
         odo = odometry[i - 1] if i > 0 else None
         oc = odo_covs[i - 1] if (i > 0 and odo_covs is not None) else None
-        graph.push_back(_factors(i, poses[i] if has_prior[i] else None, covs[i], odo, oc, conf))
+        graph.push_back(_factors(i, p[i] if has_prior[i] else None, covs_w[i], odo, oc, c))
     if initial is not None:
         starts = [np.asarray(initial, dtype=np.float64)]
     else:
-        chain = chain_initial(poses, covs, odometry)
-        starts = [chain, np.where(has_prior[:, None], poses, chain)]
+        chain = chain_initial(p, covs_w, odometry)
+        starts = [chain, np.where(has_prior[:, None], p, chain)]
         last = int(np.flatnonzero(has_prior)[-1]) if has_prior.any() else T - 1
         if has_prior.any():
-            starts.append(chain_initial(poses, covs, odometry, anchor=last))
+            starts.append(chain_initial(p, covs_w, odometry, anchor=last))
     params = gtsam.LevenbergMarquardtParams()
-    params.setMaxIterations(conf.max_iterations)
-    results = []
+    params.setMaxIterations(c.max_iterations)
+    results: list[tuple[float, np.ndarray]] = []
     for init in starts:
         values = gtsam.Values()
         for i in range(T):
             values.insert(i, gtsam.Pose2(*map(float, init[i])))
         result = gtsam.LevenbergMarquardtOptimizer(graph, values, params).optimize()
         results.append((graph.error(result), _values_to_array(result, range(T))))
-    if initial is None and has_prior.any() and conf.trust_last_m > 0:
-        keep = [r for r in results if np.hypot(*(r[1][last, :2] - poses[last, :2])) <= conf.trust_last_m]
+    if initial is None and has_prior.any() and c.trust_last_m > 0:
+        keep = [r for r in results if np.hypot(*(r[1][last, :2] - p[last, :2])) <= c.trust_last_m]
         results = keep or results
     return min(results, key=lambda r: r[0])[1]
 
 
-def _values_to_array(values, keys) -> np.ndarray:
-    out = []
+def _values_to_array(values: gtsam.Values, keys: Iterable[int]) -> np.ndarray:
+    out: list[list[float]] = []
     for k in keys:
         p = values.atPose2(k)
         out.append([p.x(), p.y(), p.theta()])
@@ -252,7 +268,7 @@ class IncrementalSmoother:
         last frame matches ``smooth_batch`` on the same inputs, up to convergence).
     """
 
-    def __init__(self, conf: SmootherConf | dict | None = None):
+    def __init__(self, conf: SmootherConf | dict[str, object] | None = None) -> None:
         import gtsam
 
         self.conf = _conf(conf)
@@ -260,19 +276,21 @@ class IncrementalSmoother:
         params.setRelinearizeThreshold(0.01)
         params.relinearizeSkip = 1
         self._fixed_lag = self.conf.lag_frames > 0
+        self._isam: gtsam.IncrementalFixedLagSmoother | gtsam.ISAM2
         if self._fixed_lag:
             self._isam = gtsam.IncrementalFixedLagSmoother(float(self.conf.lag_frames), params)
         else:
             self._isam = gtsam.ISAM2(params)
         self._n = 0
-        self._last = None  # latest smoothed pose
-        self._final = {}  # frame -> last estimate of frames that left the fixed-lag window
+        self._last: np.ndarray | None = None  # latest smoothed pose
+        self._final: dict[int, np.ndarray] = {}  # frame -> last estimate of frames that left the fixed-lag window
 
     @property
     def num_frames(self) -> int:
         return self._n
 
-    def update(self, pose, cov, odometry=None, odo_cov=None, extra_iterations: int = 0) -> np.ndarray:
+    def update(self, pose: ArrayLike | None, cov: ArrayLike, odometry: ArrayLike | None = None,
+               odo_cov: ArrayLike | None = None, extra_iterations: int = 0) -> np.ndarray:
         """Add frame ``num_frames``: its prior (``pose`` (3,) and ``cov`` (3, 3); pose None = no
         prior) and the odometry from the previous frame (None for the first frame or a gap).
 
@@ -291,7 +309,7 @@ class IncrementalSmoother:
             guess = np.asarray(pose, dtype=np.float64)
         values = gtsam.Values()
         values.insert(i, gtsam.Pose2(*map(float, guess)))
-        if self._fixed_lag:
+        if isinstance(self._isam, gtsam.IncrementalFixedLagSmoother):  # lag_frames > 0
             self._isam.update(graph, values, {i: float(i)})
             est = self._isam.calculateEstimate()
             self._remember(est)
@@ -305,7 +323,7 @@ class IncrementalSmoother:
         self._n += 1
         return self._last.copy()
 
-    def _remember(self, est) -> None:
+    def _remember(self, est: gtsam.Values) -> None:
         for k in est.keys():
             p = est.atPose2(k)
             self._final[int(k)] = np.array([p.x(), p.y(), p.theta()])
