@@ -1,0 +1,82 @@
+"""The README's picture of the renderer: 12 views from 3 generated homes, each with its
+ground-truth rays drawn under it (depth as bars coloured by class; a dot marks rays whose wall
+furniture hides).
+
+    python -m semtrack.render.figure docs/renders.png
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+CLASS_COLOURS = ("#8c8c8c", "#3d7fd9", "#d9483d", "#000000")
+CLASS_NAMES = ("wall", "window", "door", "unknown")
+
+
+def save_render_figure(path, homes=(11, 23, 42), views_per_home: int = 4, seed: int = 0) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+
+    from ..floorplan.generator import generate_house
+    from .renderer import Renderer
+    from .scene import build_scene
+    from .views import ViewSampler
+
+    renderer = Renderer()
+    samples = []
+    for h in homes:
+        scene = build_scene(generate_house(h), h)
+        sampler = ViewSampler(scene)
+        rng = np.random.default_rng([seed, h])
+        wanted = ["room", "wall", "doorway", "room"]
+        got = []
+        while len(got) < views_per_home:
+            v, name = sampler.sample(rng)
+            if name == wanted[len(got) % len(wanted)]:
+                got.append((renderer.render(scene, v, seed=len(samples) + len(got)), name))
+        samples += got
+    cols = 4
+    rows = (len(samples) + cols - 1) // cols
+    fig = plt.figure(figsize=(cols * 3.6, rows * 3.0), dpi=110)
+    grid = fig.add_gridspec(rows * 2, cols, height_ratios=[3, 1.1] * rows, hspace=0.28, wspace=0.06)
+    import cv2
+
+    for k, (s, name) in enumerate(samples):
+        r, c = divmod(k, cols)
+        ax = fig.add_subplot(grid[2 * r, c])
+        img = cv2.imdecode(np.frombuffer(s.jpeg, np.uint8), cv2.IMREAD_COLOR)[..., ::-1]
+        ax.imshow(img)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_title(f"{s.room_type}, {name} view, h {s.view.height:.2f} m", fontsize=8)
+        bx = fig.add_subplot(grid[2 * r + 1, c])
+        x = np.arange(40)
+        bx.bar(x, s.depth, width=0.85, color=[CLASS_COLOURS[int(q)] for q in s.classes])
+        occ = np.flatnonzero(s.occluded > 0)
+        bx.plot(occ, np.full(occ.size, -0.35), "k.", markersize=2.5)
+        bx.set_xlim(-0.6, 39.6)
+        top = max(2.0, float(np.ceil(s.depth.max())))
+        bx.set_ylim(-0.7, top)
+        bx.set_yticks([0, top])
+        bx.tick_params(labelsize=6)
+        bx.set_xticks([])
+        if c == 0:
+            bx.set_ylabel("depth m", fontsize=6)
+    fig.legend(handles=[Patch(color=col, label=n) for col, n in zip(CLASS_COLOURS[:3], CLASS_NAMES[:3])],
+               loc="lower center", ncol=3, fontsize=8, frameon=False, bbox_to_anchor=(0.5, 0.0))
+    fig.suptitle("semtrack renders (320x180, 80° HFOV) with their 40 ground-truth rays "
+                 "(ray 0 = left column; dots: furniture in front of the wall)", fontsize=9)
+    from ..atomic import AtomicOutput
+
+    with AtomicOutput(path) as out:
+        fig.savefig(out.stream, format="png", bbox_inches="tight")
+    plt.close(fig)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    save_render_figure(sys.argv[1] if len(sys.argv) > 1 else "docs/renders.png")
