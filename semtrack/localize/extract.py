@@ -18,12 +18,18 @@ supplement, "Ray Similarity Measurement"; lower is better).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..geometry import wrap_angle
+
+if TYPE_CHECKING:
+    from ..rays.cast import RayCaster
 
 
 def nms_peaks(max_xy: np.ndarray, radius_cells: int) -> np.ndarray:
@@ -96,7 +102,8 @@ class RefineStage:
 
 
 def default_stages(delta_ang_deg: float = 5.0, delta_max_deg: float = 5.0,
-                   xy_steps_m=(0.05, 0.025), fine_yaw_deg=(2.5,)) -> list[RefineStage]:
+                   xy_steps_m: Sequence[float] = (0.05, 0.025),
+                   fine_yaw_deg: Sequence[float] = (2.5,)) -> list[RefineStage]:
     """Stage 0: yaw offsets 0, +-delta_ang, ... up to +-delta_max (the paper) with +-xy_steps_m[0];
     each later stage: +-fine_yaw_deg[s - 1] with +-xy_steps_m[s]."""
     n = int(round(delta_max_deg / delta_ang_deg)) if delta_ang_deg > 0 else 0
@@ -109,14 +116,15 @@ def default_stages(delta_ang_deg: float = 5.0, delta_max_deg: float = 5.0,
     return stages
 
 
-def ray_scores(depth_pred, labels_pred, depth_cast, cls_cast, alpha: float) -> np.ndarray:
+def ray_scores(depth_pred: ArrayLike, labels_pred: ArrayLike, depth_cast: np.ndarray, cls_cast: np.ndarray,
+               alpha: float) -> np.ndarray:
     """``alpha * mean|depth error| + (1 - alpha) * mean label mismatch`` over the last axis."""
     d = np.abs(depth_cast - depth_pred).mean(axis=-1)
     s = (cls_cast != labels_pred).mean(axis=-1)
     return alpha * d + (1.0 - alpha) * s
 
 
-def refine_candidates(caster, poses: np.ndarray, angles_rad: np.ndarray, depth_pred: np.ndarray,
+def refine_candidates(caster: RayCaster, poses: np.ndarray, angles_rad: np.ndarray, depth_pred: np.ndarray,
                       labels_pred: np.ndarray, stages: list[RefineStage], alpha: float,
                       keep: tuple[int, ...] = (), polish: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Refine candidate poses (K, 3) against the predicted rays (R,) at ray angles (R,).

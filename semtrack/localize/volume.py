@@ -46,17 +46,28 @@ One core, 20 m x 20 m at 0.1 m x 36 headings: ~7 ms (``scripts/bench_localize.py
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import Enum
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 from llvmlite import ir
 from numba import types
+from numba.core.typing.templates import Signature
 from numba.extending import intrinsic
+from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
 from ..semantics import NUM_SEMANTIC_CLASSES, RayClass
+
+if TYPE_CHECKING:
+    from ..rays.bank import RayBank
+    from ..types import Observation
+
+#: What a numba ``@intrinsic`` returns: its signature and the LLVM code generator.
+_IntrinsicImpl = tuple[Signature, Callable[[object, ir.IRBuilder, Signature, Sequence[ir.Value]], ir.Value]]
 
 NUM_BANK_CLASSES = len(RayClass)  # WALL, WINDOW, DOOR, UNKNOWN
 
@@ -104,7 +115,7 @@ def coarse_angles(num_rays: int = 9, step_deg: float = 10.0) -> np.ndarray:
     return np.deg2rad(((num_rays - 1) / 2 - np.arange(num_rays)) * step_deg)
 
 
-def interpolate_depth(depth, angles_rad, target_rad) -> np.ndarray:
+def interpolate_depth(depth: ArrayLike, angles_rad: ArrayLike, target_rad: ArrayLike) -> np.ndarray:
     """Depth at exact target angles by linear interpolation between the two neighbouring rays;
     beyond the outermost rays, linear extrapolation from the two outermost (never clamped).
 
@@ -125,7 +136,7 @@ def interpolate_depth(depth, angles_rad, target_rad) -> np.ndarray:
     return np.maximum(out, 0.0)
 
 
-def majority_vote(labels, angles_rad, target_rad, window: int = 3) -> np.ndarray:
+def majority_vote(labels: ArrayLike, angles_rad: ArrayLike, target_rad: ArrayLike, window: int = 3) -> np.ndarray:
     """Semantic label at each target angle: the most frequent label among the ``window`` rays
     centred on the ray nearest the target angle (fewer at the image border). Ties: the nearest
     ray's label if it is among the tied, else the lowest class id.
@@ -151,7 +162,7 @@ def majority_vote(labels, angles_rad, target_rad, window: int = 3) -> np.ndarray
     return np.where(tied[np.arange(t.shape[0]), c_lab], c_lab, np.argmax(tied, axis=1)).astype(np.int64)
 
 
-def heading_offsets(target_rad, heading_step_rad: float) -> np.ndarray:
+def heading_offsets(target_rad: ArrayLike, heading_step_rad: float) -> np.ndarray:
     """Bank heading-bin offset of each coarse ray, (V,) int64; the targets must lie on bins."""
     o = np.asarray(target_rad) / heading_step_rad
     r = np.rint(o)
@@ -188,7 +199,8 @@ class CoarseSampler:
     :param angles_rad: (R,) observation ray angles. :param target_rad: (V,) coarse ray angles.
     """
 
-    def __init__(self, angles_rad, target_rad, window: int = 3, heading_step_rad: float = np.deg2rad(10.0)):
+    def __init__(self, angles_rad: ArrayLike, target_rad: ArrayLike, window: int = 3,
+                 heading_step_rad: float = np.deg2rad(10.0)) -> None:
         if window < 1 or window % 2 == 0:
             raise ConfigError(f"vote_window must be a positive odd number of rays, got {window}")
         a = np.asarray(angles_rad, dtype=np.float64)
@@ -209,7 +221,7 @@ class CoarseSampler:
         self._win = np.clip(idx, 0, a.shape[0] - 1)
         self._classes = np.arange(NUM_SEMANTIC_CLASSES)
 
-    def __call__(self, depth, labels) -> CoarseRays:
+    def __call__(self, depth: ArrayLike, labels: ArrayLike) -> CoarseRays:
         d = np.asarray(depth, dtype=np.float64)
         lab = np.asarray(labels, dtype=np.int64)
         dv = np.maximum(d[self._i0] + self._w * (d[self._i1] - d[self._i0]), 0.0)
@@ -221,7 +233,7 @@ class CoarseSampler:
         return CoarseRays(self.target, dv, voted.astype(np.int64), self.offsets)
 
 
-def coarse_rays(obs, num_rays: int = 9, step_deg: float = 10.0, window: int = 3,
+def coarse_rays(obs: Observation, num_rays: int = 9, step_deg: float = 10.0, window: int = 3,
                 heading_step_rad: float = np.deg2rad(10.0)) -> CoarseRays:
     """Reduce an Observation's rays to the coarse rays (depth interpolated, semantics voted)."""
     target = coarse_angles(num_rays, step_deg)
@@ -255,29 +267,29 @@ def mask_spans(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 # ----------------------------------------------------------------------------- fast math
 @intrinsic
-def _f32_bits(typingctx, x):
+def _f32_bits(typingctx: object, x: types.Type) -> _IntrinsicImpl | None:
     if x != types.float32:
         return None
 
-    def codegen(context, builder, signature, args):
+    def codegen(context: object, builder: ir.IRBuilder, signature: Signature, args: Sequence[ir.Value]) -> ir.Value:
         return builder.bitcast(args[0], ir.IntType(32))
 
     return types.int32(types.float32), codegen
 
 
 @intrinsic
-def _bits_f32(typingctx, x):
+def _bits_f32(typingctx: object, x: types.Type) -> _IntrinsicImpl | None:
     if x != types.int32:
         return None
 
-    def codegen(context, builder, signature, args):
+    def codegen(context: object, builder: ir.IRBuilder, signature: Signature, args: Sequence[ir.Value]) -> ir.Value:
         return builder.bitcast(args[0], ir.FloatType())
 
     return types.float32(types.int32), codegen
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
-def exp_f32(x):
+def exp_f32(x: np.float32) -> np.float32:
     """exp(x) for float32 x <= ~88, relative error < 4e-6, vectorisable (Cephes exp2f polynomial
     on a rounded power of two); x below -87 gives ~1e-38 instead of 0."""
     x = max(x, np.float32(-87.0))
@@ -291,12 +303,13 @@ def exp_f32(x):
     p = p * f + np.float32(2.402264791363012e-1)
     p = p * f + np.float32(6.931472028550421e-1)
     p = p * f + np.float32(1.0)
-    return _bits_f32(np.int32(_f32_bits(p) + (np.int32(n) << np.int32(23))))
+    # numba calls an intrinsic without its typing context (mypy sees (typingctx, x)).
+    return _bits_f32(np.int32(_f32_bits(p) + (np.int32(n) << np.int32(23))))  # type: ignore[call-arg]
 
 
 # log(1 + u) on [0, 1]: Chebyshev fit of degree 8 (power form), |error| < 2e-7 in float32.
 @numba.njit(cache=True, fastmath=True, inline="always")
-def log1p_unit_f32(u):
+def log1p_unit_f32(u: np.float32) -> np.float32:
     """log(1 + u) for float32 u in [0, 1], absolute error < 2e-7, vectorisable."""
     p = np.float32(-0.006074877643740236)
     p = p * u + np.float32(0.03441859352056854)
@@ -312,7 +325,9 @@ def log1p_unit_f32(u):
 
 # ----------------------------------------------------------------------------- kernels
 @numba.njit(cache=True, fastmath=True)
-def _costs_pass(bank_d, planes, labels, spans, d_obs, offs, coef, ncomp, out_a, out_b, acc_d, acc_s, emin_xy):
+def _costs_pass(bank_d: np.ndarray, planes: np.ndarray, labels: np.ndarray, spans: np.ndarray, d_obs: np.ndarray,
+                offs: np.ndarray, coef: np.ndarray, ncomp: int, out_a: np.ndarray, out_b: np.ndarray,
+                acc_d: np.ndarray, acc_s: np.ndarray, emin_xy: np.ndarray) -> np.ndarray:
     """Energies E_c = coef[c, 0] * D + coef[c, 1] * S of span cells into out_a (c = 0) and out_b
     (c = 1, if ncomp == 2), the log-normaliser log sum exp(-E_c) of each (online: rescaled when
     a smaller minimum appears, so every exponent is <= 0), and, for one component, the minimum
@@ -404,7 +419,8 @@ def _costs_pass(bank_d, planes, labels, spans, d_obs, offs, coef, ncomp, out_a, 
 
 
 @numba.njit(cache=True, fastmath=True)
-def _output_pass(spans, gaps, ncomp, shift_a, shift_b, out_a, out_b, max_xy):
+def _output_pass(spans: np.ndarray, gaps: np.ndarray, ncomp: int, shift_a: float, shift_b: float, out_a: np.ndarray,
+                 out_b: np.ndarray, max_xy: np.ndarray) -> None:
     """out_a <- log-volume: -E_a + shift_a (one component; max_xy already holds the minimum
     energy per cell and becomes shift_a - that), or logaddexp(-E_a + shift_a, -E_b + shift_b)
     (linear fusion) with its max over heading into max_xy; -inf in the gaps. (The heading argmax
@@ -498,7 +514,7 @@ class VolumeBuilder:
     """Builds coarse log-volumes on one ray bank. Holds scratch buffers: not thread-safe (use one
     builder per thread)."""
 
-    def __init__(self, bank, room_masks: np.ndarray | None = None):
+    def __init__(self, bank: RayBank, room_masks: np.ndarray | None = None) -> None:
         self.bank = bank
         self.num_headings, self.shape = bank.num_headings, bank.grid.shape
         self._bank_d = np.ascontiguousarray(bank.depth, dtype=np.float32)
@@ -543,7 +559,8 @@ class VolumeBuilder:
         self._run_costs(rays, cost_table, self.spans, np.eye(2), 2, d, s)
         return d, s
 
-    def _run_costs(self, rays, cost_table, spans, coef, ncomp, out, scratch, emin_xy=None):
+    def _run_costs(self, rays: CoarseRays, cost_table: np.ndarray, spans: np.ndarray, coef: np.ndarray, ncomp: int,
+                   out: np.ndarray, scratch: np.ndarray, emin_xy: np.ndarray | None = None) -> np.ndarray:
         planes = self.semantic_planes(cost_table)
         if rays.num_rays * int(np.max(cost_table)) > 255:
             raise ConfigError(f"{rays.num_rays} coarse rays overflow the uint8 semantic cost")
@@ -587,7 +604,7 @@ class VolumeBuilder:
 
 
 # ----------------------------------------------------------------------------- references
-def cost_volumes_reference(bank, rays: CoarseRays, cost_table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def cost_volumes_reference(bank: RayBank, rays: CoarseRays, cost_table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Brute-force numpy D and S (O, H, W) float64 over all cells (tests and benchmark baseline)."""
     n_o = bank.num_headings
     d = np.zeros(bank.depth.shape, np.float64)
@@ -599,13 +616,13 @@ def cost_volumes_reference(bank, rays: CoarseRays, cost_table: np.ndarray) -> tu
     return d, s
 
 
-def log_volume_reference(bank, rays: CoarseRays, params: VolumeParams, cost_table: np.ndarray,
+def log_volume_reference(bank: RayBank, rays: CoarseRays, params: VolumeParams, cost_table: np.ndarray,
                          mask: np.ndarray | None = None) -> np.ndarray:
     """Brute-force float64 log-volume (O, H, W): the definition the kernels are tested against."""
     d, s = cost_volumes_reference(bank, rays, cost_table)
     m = np.broadcast_to(np.asarray(bank.inside if mask is None else mask, bool), d.shape)
 
-    def log_softmax(e):
+    def log_softmax(e: np.ndarray) -> np.ndarray:
         x = np.where(m, -e, -np.inf)
         mx = x[m].max()
         return x - (mx + np.log(np.exp(x[m] - mx).sum()))
