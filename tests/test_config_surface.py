@@ -208,7 +208,7 @@ def test_defaults_live_in_one_constant_each():
     with pytest.raises(ConfigError, match="localizer.nope: no such setting"):
         default("localizer.nope")
     # no literal 15 m / 0.6 m / 0.1 m / 10 deg default is written out again
-    pattern = re.compile(r"(max_range|door_min_dist|resolution|heading_step_deg)(: float)? = (15\.0|0\.6|0\.1|10\.0)\b")
+    pattern = re.compile(r"(max_range|door_min_dist|resolution|heading_step_deg)(: float)? ?= ?(15\.0|0\.6|0\.1|10\.0)\b")
     for path in (ROOT / "semtrack").rglob("*.py"):
         if path.name not in ("cast.py", "bank.py"):
             text = path.read_text()

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..floorplan.importers.s3d import import_s3d
-from ..rays.cast import RayCaster
+from ..rays.cast import DEFAULT_MAX_RANGE, RayCaster
 from .common import RealDataError, ground_truth_sample
 
 IMAGE_NAMES = ("rgb_rawlight.png", "rgb_coldlight.png", "rgb_warmlight.png")
@@ -56,7 +56,7 @@ def read_s3d_camera_pose(path) -> dict:
             "hfov_deg": math.degrees(2 * xfov), "vfov_deg": math.degrees(2 * yfov)}
 
 
-def structured3d_views(scene_dir, num_rays: int = 40, max_range: float = 15.0):
+def structured3d_views(scene_dir, num_rays: int = 40, max_range: float = DEFAULT_MAX_RANGE):
     """Yield a ``render.Sample`` per perspective view of one Structured3D scene, in sorted
     order of room and position folders.
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..floorplan.importers.zind import import_zind
 from ..floorplan.model import Floorplan, Opening, Room, Wall
-from ..rays.cast import RayCaster
+from ..rays.cast import DEFAULT_MAX_RANGE, RayCaster
 from .common import RealDataError, ground_truth_sample
 
 
@@ -60,7 +60,7 @@ def pano_to_perspective(pano: np.ndarray, yaw_offset_rad: float, width: int, hei
 
 
 def zind_views(home_dir, floor: str | int | None = None, headings: int = 8, width: int = 320, height: int = 180,
-               hfov_deg: float = 80.0, num_rays: int = 40, max_range: float = 15.0):
+               hfov_deg: float = 80.0, num_rays: int = 40, max_range: float = DEFAULT_MAX_RANGE):
     """Yield a ``render.Sample`` for each panorama of a ZInD home at ``headings`` headings (the
     first the panorama's centre column, then every 360/headings degrees counter-clockwise).
 
