@@ -36,6 +36,7 @@ from .provenance import provenance, provenance_metadata
 if TYPE_CHECKING:
     from .floorplan.model import Floorplan
     from .track.tracker import Tracker
+    from .types import Frame
 
 #: Configuration sections: the root schema's (``semtrack.config.SECTIONS``). A run reads
 #: ``tracker``, ``localizer`` (the tracker), ``drift``, ``walk`` (``record``), ``input`` (how
@@ -76,8 +77,13 @@ def _sections(conf: Config | SemtrackConf | None) -> dict[str, dict[str, object]
 
 def record(out_path: str | Path, plan: Floorplan | None = None, seed: int = 0, num_frames: int = 200,
            sensor: str = "noisy", fps: float | None = None, conf: Config | None = None,
-           frames_per_chunk: int = 10) -> dict[str, object]:
-    """Simulate a walk and write it as a recording. Returns {frames, bytes, plan, path}."""
+           frames_per_chunk: int = 10, images: bool = False) -> dict[str, object]:
+    """Simulate a walk and write it as a recording. Returns {frames, bytes, plan, path}.
+
+    :param images: also render every frame (``semtrack.render``, settings from the ``render``
+        section) and write ``/camera/image`` (JPEG) and ``/camera/calibration``, as a phone
+        would record; the rays are still the simulated sensor's.
+    """
     from .localize.sensor import SimulatedSensor
     from .maps import PlanMaps
     from .sim.source import walk_frames
@@ -88,16 +94,49 @@ def record(out_path: str | Path, plan: Floorplan | None = None, seed: int = 0, n
 
         plan = generate_house(seed)
     maps = PlanMaps(plan)  # shared by the walk planner and the sensor
-    frames = walk_frames(maps, seed, num_frames, sections.get("walk"), sections.get("drift"), fps)
+    walk = walk_frames(maps, seed, num_frames, sections.get("walk"), sections.get("drift"), fps)
     predictor = SimulatedSensor(maps, sensor, seed)
-    meta: dict[str, object] = {"frames": len(frames), "seed": seed, "sensor": sensor, "plan": plan.name,
+    camera = _FrameCamera(plan, seed, sections.get("render"), walk.pitch_roll) if images else None
+    meta: dict[str, object] = {"frames": len(walk.frames), "seed": seed, "sensor": sensor, "plan": plan.name,
                                "generator": "semtrack record"}
     meta.update(provenance_metadata(provenance(sections, seed=seed, plan=plan, command="record")))
     with RecordingWriter(out_path, plan, frames_per_chunk=frames_per_chunk, metadata=meta) as w:
-        for f in frames:
+        for f in walk.frames:
+            jpeg = camera.jpeg(f) if camera is not None else None
             w.write_frame(f.stamp_ns, odometry=f.odometry, observation=observation_of(f, predictor),
-                          ground_truth=f.ground_truth)
-    return {"frames": len(frames), "bytes": Path(out_path).stat().st_size, "plan": plan.name, "path": str(out_path)}
+                          image=jpeg, ground_truth=f.ground_truth,
+                          fov_deg=camera.fov_deg if camera is not None else None)
+    return {"frames": len(walk.frames), "bytes": Path(out_path).stat().st_size, "plan": plan.name,
+            "path": str(out_path)}
+
+
+class _FrameCamera:
+    """Renders the frames of a simulated walk: one scene (heights, materials, furniture) per
+    recording, a camera height per walk drawn from the render settings, the walk's pitch and
+    roll per frame, and seeded camera effects per frame."""
+
+    def __init__(self, plan: Floorplan, seed: int, render_conf: Mapping[str, object] | None,
+                 pitch_roll: np.ndarray) -> None:
+        from .config import coerce
+        from .render import RenderConf, Renderer, build_scene
+
+        conf = coerce(RenderConf, render_conf, "render")
+        self.renderer = Renderer(conf)
+        self.scene = build_scene(plan, seed, conf)
+        self.seed = seed
+        self.height = float(np.random.default_rng([seed, 0xCA3E]).uniform(*conf.camera_height))
+        self.pitch_roll_deg = np.degrees(pitch_roll)
+        self.fov_deg = float(conf.camera.hfov_deg)
+
+    def jpeg(self, frame: Frame) -> bytes:
+        from .render import View
+
+        x, y, yaw = (float(v) for v in frame.ground_truth)
+        pitch, roll = (float(v) for v in self.pitch_roll_deg[frame.index])
+        sample = self.renderer.render(self.scene, View(x, y, yaw, self.height, pitch, roll),
+                                      seed=self.seed * 100_003 + frame.index)
+        assert sample.jpeg is not None
+        return sample.jpeg
 
 
 # =========================================================================== tracker glue

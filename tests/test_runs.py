@@ -34,7 +34,7 @@ def simulate(plan, seed, frames):
     from semtrack.pipeline import observation_of
     from semtrack.sim.source import walk_frames
 
-    out = walk_frames(plan, seed, frames)
+    out = walk_frames(plan, seed, frames).frames
     sensor = SimulatedSensor(plan, "noisy", seed)
     for f in out:
         f.observation = observation_of(f, sensor)
@@ -253,3 +253,29 @@ def test_observation_with_wrong_ray_count_is_dropped_not_fatal(tmp_path, plan):
             w.write_frame(f.stamp_ns, odometry=f.odometry, observation=obs, ground_truth=f.ground_truth)
     m = replay(src, tmp_path / "out.mcap", method="particle", progress=False)
     assert m["frames"] == 20 and m["observations_dropped"] == {"observation_30_rays_not_40": 1}
+
+
+def test_record_with_images_writes_jpeg_and_calibration(tmp_path, plan):
+    """``record --images``: every frame gets a rendered JPEG of the true pose and a pinhole
+    calibration; the reader decodes them; the same seed gives the same bytes."""
+    from mcap.reader import make_reader
+
+    a, b = tmp_path / "a.mcap", tmp_path / "b.mcap"
+    record(a, plan=plan, seed=SEED, num_frames=6, images=True)
+    record(b, plan=plan, seed=SEED, num_frames=6, images=True)
+    assert a.read_bytes() == b.read_bytes()
+    with open(a, "rb") as f:
+        r = make_reader(f)
+        msgs = {}
+        for schema, ch, m in r.iter_messages(topics=["/camera/image", "/camera/calibration"]):
+            msgs.setdefault(ch.topic, []).append((schema.name, json.loads(m.data)))
+    assert [s for s, _ in msgs["/camera/image"]] == ["foxglove.CompressedImage"] * 6
+    assert msgs["/camera/image"][0][1]["format"] == "jpeg"
+    cal = msgs["/camera/calibration"][0][1]
+    assert (cal["width"], cal["height"]) == (320, 180)
+    assert abs(cal["K"][0] - 160 / np.tan(np.radians(40))) < 0.5   # fx of an 80 deg HFOV
+    rec = read_recording(a)
+    assert len(rec.frames) == 6 and all(f.image is not None and f.image.shape == (180, 320, 3) for f in rec.frames)
+    # consecutive frames of a walk differ (the camera moves), and images are not blank
+    assert np.abs(rec.frames[0].image.astype(int) - rec.frames[5].image.astype(int)).mean() > 1.0
+    assert rec.frames[0].image.std() > 5.0

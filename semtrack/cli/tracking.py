@@ -22,12 +22,16 @@ def register(sub) -> None:
                     "examples:\n"
                     "  semtrack generate-house --seed 7 -o house.json\n"
                     "  semtrack record --plan house.json --seed 7 --frames 200 -o logs/walk.mcap\n"
-                    "  semtrack record --seed 7 -o logs/walk.mcap            (generated house of that seed)")
+                    "  semtrack record --seed 7 -o logs/walk.mcap            (generated house of that seed)\n"
+                    "  semtrack record --seed 7 --frames 60 --images -o logs/walk_images.mcap")
     p.add_argument("--plan", default=None, help="plan JSON; without it, a generated house of seed --seed")
     p.add_argument("--seed", type=int, default=0, help="seed of the walk, odometry drift and sensor noise")
     p.add_argument("--frames", type=int, default=200, help="number of frames")
     add_sensor_option(p)
     p.add_argument("--fps", type=float, default=None, help="frame rate of the stamps; without it, the walk's (2 frames/s)")
+    p.add_argument("--images", action="store_true",
+                   help="also render every frame (semtrack.render, the 'render' section) into /camera/image "
+                        "(foxglove.CompressedImage, JPEG) and /camera/calibration, as a phone would record")
     p.add_argument("-o", "--output", required=True, help="output .mcap")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     add_config_options(p)
@@ -86,7 +90,8 @@ def _record(args) -> int:
     settings = command_settings(args)
     _, sensor, _ = sensor_choice(args, command_config(args), settings)
     settings.pop("sensor", None)
-    info = record(out, plan=plan, seed=args.seed, num_frames=args.frames, sensor=sensor, fps=args.fps, conf=settings)
+    info = record(out, plan=plan, seed=args.seed, num_frames=args.frames, sensor=sensor, fps=args.fps, conf=settings,
+                  images=args.images)
     print(f"recorded {info['frames']} frames ({info['bytes']} bytes, plan {info['plan']!r}) -> {out}")
     return 0
 

@@ -7,6 +7,7 @@ rays, a renderer and a network for images) turns each frame's ground-truth pose 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -20,9 +21,21 @@ from .walk import WalkConf, simulate_walk
 FIRST_STAMP_NS = 1_000_000_000
 
 
+@dataclass(frozen=True)
+class SimulatedWalk:
+    """A simulated walk as the pipeline sees it, and what a renderer needs besides.
+
+    :param frames: one ``Frame`` per step: stamp, odometry (None first), ground-truth pose.
+    :param pitch_roll: (T, 2) camera pitch and roll, radians (the walk's gait and jitter).
+    """
+
+    frames: list[Frame]
+    pitch_roll: np.ndarray
+
+
 def walk_frames(plan: Floorplan | PlanMaps, seed: int = 0, num_frames: int = 200,
                 walk: WalkConf | Mapping[str, object] | None = None,
-                drift: DriftConf | Mapping[str, object] | None = None, fps: float | None = None) -> list[Frame]:
+                drift: DriftConf | Mapping[str, object] | None = None, fps: float | None = None) -> SimulatedWalk:
     """A human-like walk of ``num_frames`` (``simulate_walk``) with the drift model's odometry
     (``DriftModel``, same seed), as frames stamped from ``FIRST_STAMP_NS``: at the walk's own
     times, or every ``1 / fps`` seconds when ``fps`` is given. Frame 0 has no odometry."""
@@ -33,4 +46,5 @@ def walk_frames(plan: Floorplan | PlanMaps, seed: int = 0, num_frames: int = 200
     if fps:
         stamps_ns = FIRST_STAMP_NS + np.arange(len(w.poses), dtype=np.int64) * int(round(1e9 / fps))
     poses = np.asarray(w.poses, dtype=np.float64)
-    return [Frame(k, int(stamps_ns[k]), odometry[k], ground_truth=poses[k]) for k in range(len(poses))]
+    frames = [Frame(k, int(stamps_ns[k]), odometry[k], ground_truth=poses[k]) for k in range(len(poses))]
+    return SimulatedWalk(frames, np.asarray(w.pitch_roll, dtype=np.float64))
