@@ -33,7 +33,7 @@ import numpy as np
 from ..errors import SemtrackError
 from ..semantics import ROOM_INDEX, ROOM_TYPES
 
-LOG = logging.getLogger(__name__)
+logger = logging.getLogger(__name__)
 FORMAT = "semtrack.render.dataset"
 VERSION = 1
 SPLITS = ("train", "val", "test")
