@@ -31,7 +31,8 @@ from __future__ import annotations
 import base64
 import json
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
+from typing import overload
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -42,6 +43,8 @@ from ..types import Observation
 
 #: What a JSON document decodes to.
 JsonValue = dict | list | str | int | float | bool | None
+#: A planar pose (x, y, yaw) as the message builders take it: a sequence or an array (first 3 used).
+PoseLike = Sequence[float] | np.ndarray
 
 # --------------------------------------------------------------------------- JSON Schema parts
 
@@ -65,7 +68,7 @@ _BYTES = {"type": "string", "contentEncoding": "base64"}
 _NUMBERS = {"type": "array", "items": {"type": "number"}}
 
 
-def _obj(title: str, description: str, **props) -> dict:
+def _obj(title: str, description: str, **props: object) -> dict:
     return {"title": title, "description": description, "type": "object", "properties": props}
 
 
@@ -177,7 +180,15 @@ def schema_bytes(name: str) -> bytes:
 
 # --------------------------------------------------------------------------- encode / decode
 
-def _clean(v):
+@overload
+def _clean(v: dict) -> dict: ...
+
+
+@overload
+def _clean(v: object) -> object: ...
+
+
+def _clean(v: object) -> object:
     """Numpy scalars/arrays to JSON types; non-finite floats to None (JSON has no NaN)."""
     if isinstance(v, dict):
         return {k: _clean(x) for k, x in v.items()}
@@ -250,7 +261,7 @@ def quaternion_to_yaw(x: float, y: float, z: float, w: float) -> float:
     return (yaw + math.pi) % (2 * math.pi) - math.pi
 
 
-def pose_msg(pose: ArrayLike, z: float = 0.0, ndigits: int | None = None) -> dict:
+def pose_msg(pose: PoseLike, z: float = 0.0, ndigits: int | None = None) -> dict:
     """Planar pose (x, y, yaw) -> ``foxglove.Pose`` at height ``z``."""
     x, y, yaw = (float(v) for v in pose[:3])
     q = yaw_to_quaternion(yaw)
@@ -270,7 +281,7 @@ def parse_pose(p: dict) -> np.ndarray:
     return np.array([vals[0], vals[1], quaternion_to_yaw(*vals[2:])])
 
 
-def _num(v) -> float:
+def _num(v: object) -> float:
     """A JSON number (or null -> NaN); raises ValueError on anything else."""
     if v is None:
         return math.nan
@@ -284,16 +295,16 @@ def _num(v) -> float:
 
 # --------------------------------------------------------------------------- Foxglove messages
 
-def pose_in_frame(stamp_ns: int, frame_id: str, pose: ArrayLike, ndigits: int | None = None) -> dict:
+def pose_in_frame(stamp_ns: int, frame_id: str, pose: PoseLike, ndigits: int | None = None) -> dict:
     return {"timestamp": time_msg(stamp_ns), "frame_id": frame_id, "pose": pose_msg(pose, ndigits=ndigits)}
 
 
 def poses_in_frame(stamp_ns: int, frame_id: str, poses: ArrayLike, ndigits: int | None = 4) -> dict:
     """(N, 3) planar poses -> ``foxglove.PosesInFrame`` (coordinates rounded to ``ndigits``)."""
-    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    xs = np.round(poses[:, 0], ndigits) if ndigits is not None else poses[:, 0]
-    ys = np.round(poses[:, 1], ndigits) if ndigits is not None else poses[:, 1]
-    qz, qw = np.sin(0.5 * poses[:, 2]), np.cos(0.5 * poses[:, 2])
+    p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    xs = np.round(p[:, 0], ndigits) if ndigits is not None else p[:, 0]
+    ys = np.round(p[:, 1], ndigits) if ndigits is not None else p[:, 1]
+    qz, qw = np.sin(0.5 * p[:, 2]), np.cos(0.5 * p[:, 2])
     if ndigits is not None:
         qz, qw = np.round(qz, ndigits), np.round(qw, ndigits)
     out = [{"position": {"x": x, "y": y, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": z, "w": w}}
@@ -310,16 +321,16 @@ def encode_poses_in_frame(stamp_ns: int, frame_id: str, poses: ArrayLike) -> byt
     """The JSON bytes of a ``foxglove.PosesInFrame`` of planar poses (N, 3), coordinates rounded to
     0.1 mm, built several times faster than ``encode(poses_in_frame(...))`` (for many particles).
     Non-finite poses are dropped."""
-    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    poses = poses[np.all(np.isfinite(poses), axis=1) & np.all(np.abs(poses[:, :2]) < 1e9, axis=1)]
-    rows = np.column_stack([poses[:, 0], poses[:, 1], np.sin(0.5 * poses[:, 2]), np.cos(0.5 * poses[:, 2])])
+    p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    p = p[np.all(np.isfinite(p), axis=1) & np.all(np.abs(p[:, :2]) < 1e9, axis=1)]
+    rows = np.column_stack([p[:, 0], p[:, 1], np.sin(0.5 * p[:, 2]), np.cos(0.5 * p[:, 2])])
     q = np.rint(rows * 1e4).astype(np.int64)
     body = ",".join([_POSE_FMT] * len(q)) % tuple(q.ravel().tolist()) if len(q) else ""
     head = json.dumps({"timestamp": time_msg(stamp_ns), "frame_id": frame_id}, separators=(",", ":"))[:-1]
     return (head + ',"poses":[' + body + "]}").encode()
 
 
-def frame_transform(stamp_ns: int, parent: str, child: str, pose: ArrayLike = (0.0, 0.0, 0.0), z: float = 0.0,
+def frame_transform(stamp_ns: int, parent: str, child: str, pose: PoseLike = (0.0, 0.0, 0.0), z: float = 0.0,
                     rotation: dict | None = None) -> dict:
     """Transform placing ``child`` at planar ``pose`` in ``parent`` (or an explicit ``rotation``)."""
     p = pose_msg(pose, z=z)
@@ -367,7 +378,7 @@ def camera_calibration(stamp_ns: int, frame_id: str, width: int, height: int, fo
             "P": [fx, 0.0, cx, 0.0, 0.0, fx, cy, 0.0, 0.0, 0.0, 1.0, 0.0]}
 
 
-def _color(r, g, b, a=1.0) -> dict:
+def _color(r: float, g: float, b: float, a: float = 1.0) -> dict:
     return {"r": float(r), "g": float(g), "b": float(b), "a": float(a)}
 
 
@@ -375,18 +386,19 @@ def _color(r, g, b, a=1.0) -> dict:
 CLASS_COLORS = (_color(0.85, 0.85, 0.85), _color(0.2, 0.6, 1.0), _color(1.0, 0.55, 0.1), _color(0.5, 0.5, 0.5))
 
 
-def _line(points, color, thickness=0.05, kind=2) -> dict:
+def _line(points: list[dict], color: dict, thickness: float = 0.05, kind: int = 2) -> dict:
     return {"type": kind, "pose": pose_msg((0.0, 0.0, 0.0)), "thickness": thickness, "scale_invariant": False,
             "points": points, "color": color, "colors": [], "indices": []}
 
 
-def _entity(stamp_ns: int, frame_id: str, eid: str, lines=(), texts=(), frame_locked=False) -> dict:
+def _entity(stamp_ns: int, frame_id: str, eid: str, lines: Iterable[dict] = (), texts: Iterable[dict] = (),
+            frame_locked: bool = False) -> dict:
     return {"timestamp": time_msg(stamp_ns), "frame_id": frame_id, "id": eid, "lifetime": {"sec": 0, "nsec": 0},
             "frame_locked": frame_locked, "metadata": [], "arrows": [], "cubes": [], "spheres": [],
             "cylinders": [], "lines": list(lines), "triangles": [], "texts": list(texts), "models": []}
 
 
-def _p3(x, y, z=0.0) -> dict:
+def _p3(x: float, y: float, z: float = 0.0) -> dict:
     return {"x": round(float(x), 4), "y": round(float(y), 4), "z": float(z)}
 
 
@@ -400,7 +412,7 @@ def floorplan_entity(stamp_ns: int, plan: Floorplan, frame_id: str = "map") -> d
         lines.append(_line(wins, CLASS_COLORS[1], 0.14))
     if doors:
         lines.append(_line(doors, CLASS_COLORS[2], 0.14))
-    texts = []
+    texts: list[dict] = []
     for r in plan.rooms:
         c = np.mean(np.asarray(r.polygon, dtype=np.float64), axis=0)
         texts.append({"pose": pose_msg((c[0], c[1], 0.0), z=0.05), "billboard": True, "font_size": 14.0,
@@ -408,7 +420,7 @@ def floorplan_entity(stamp_ns: int, plan: Floorplan, frame_id: str = "map") -> d
     return _entity(stamp_ns, frame_id, "floorplan", lines, texts)
 
 
-def rays_entity(stamp_ns: int, pose: ArrayLike, depth: ArrayLike, angles: ArrayLike, labels: ArrayLike,
+def rays_entity(stamp_ns: int, pose: PoseLike, depth: ArrayLike, angles: ArrayLike, labels: ArrayLike,
                 frame_id: str = "map", eid: str = "rays") -> dict:
     """Rays from planar ``pose`` along ``angles`` (relative to the heading) with lengths ``depth``,
     coloured by class ``labels`` (one LINE_LIST per class)."""
@@ -416,13 +428,13 @@ def rays_entity(stamp_ns: int, pose: ArrayLike, depth: ArrayLike, angles: ArrayL
     a = yaw + np.asarray(angles, dtype=np.float64)
     d = np.asarray(depth, dtype=np.float64)
     ex, ey = x + d * np.cos(a), y + d * np.sin(a)
-    labels = np.asarray(labels)
-    lines = []
+    lab = np.asarray(labels)
+    lines: list[dict] = []
     origin = _p3(x, y, 0.02)
     for k, color in enumerate(CLASS_COLORS):
-        idx = np.flatnonzero(labels == k)
+        idx = np.flatnonzero(lab == k)
         if idx.size:
-            pts = []
+            pts: list[dict] = []
             for i in idx.tolist():
                 pts += [origin, _p3(ex[i], ey[i], 0.02)]
             lines.append(_line(pts, color, 0.02))

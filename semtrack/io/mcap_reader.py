@@ -13,6 +13,7 @@ import logging
 from collections import Counter
 from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
+from typing import TypeGuard
 
 import numpy as np
 
@@ -20,7 +21,7 @@ from ..errors import ReplayError, SemtrackError
 from ..floorplan.io import floorplan_from_dict
 from ..floorplan.model import Floorplan
 from ..geometry import between
-from ..types import Frame, Observation, Odometry
+from ..types import Frame, Odometry
 from . import foxglove as fx
 from .mcap_scan import RawChannel, RawMessage, ScanResult, Source, scan_mcap
 from .recording_format import DEFAULT_TOPICS, FLOORPLAN_ATTACHMENT, ROLE_SCHEMAS
@@ -212,7 +213,7 @@ def _finish_report(report: dict, scan: ScanResult, frames: _FrameAssembler, skip
         report["frames_lost"] = max(0, report["frames_expected"] - len(frames.frames) - report["frames_skipped"])
 
 
-def _finite(a: np.ndarray | None) -> bool:
+def _finite(a: np.ndarray | None) -> TypeGuard[np.ndarray]:
     return a is not None and bool(np.all(np.isfinite(a)))
 
 
@@ -233,9 +234,9 @@ class _FrameAssembler:
 
     def add(self, t: int, g: Mapping[str, dict]) -> str | None:
         """Accept the frame of log time ``t`` (None) or give the reason it is rejected."""
-        reason, fr = self._assemble(t, g)
-        if reason is not None:
-            return reason
+        fr = self._assemble(t, g)
+        if isinstance(fr, str):
+            return fr
         if self.last_t is not None:
             self.step_dt.append(t - self.last_t)
         self.frames.append(fr)
@@ -246,45 +247,45 @@ class _FrameAssembler:
             self.last_gt, self.last_gt_t = fr.ground_truth, t
         return None
 
-    def _assemble(self, t: int, g: Mapping[str, dict]) -> tuple[str | None, Frame | None]:
-        """(reason, None) for a rejected frame, (None, Frame) for an accepted one."""
+    def _assemble(self, t: int, g: Mapping[str, dict]) -> Frame | str:
+        """The frame, or the reason it is rejected."""
         first = not self.frames
         odometry = odom_pose = observation = image = gt = None
         if "odometry" in g:
             reason, odometry, odom_pose = self._odometry(t, g["odometry"], first)
             if reason is not None:
-                return reason, None
+                return reason
         elif not first:
-            return "odometry_missing", None
+            return "odometry_missing"
         if "rays" in g:
             try:
                 observation = fx.parse_ray_observation(g["rays"])
             except (ValueError, KeyError, TypeError, AttributeError, SemtrackError):
-                return "observation_invalid", None
+                return "observation_invalid"
         if "image" in g and self.decode_images:
             reason, image = _decode_image(g["image"])
             if reason is not None:
                 self.warnings.append(f"frame at {t} ns: {reason.replace('_', ' ')}; frame skipped")
-                return reason, None
+                return reason
         if "ground_truth" in g:
             reason, gt = self._ground_truth(t, g["ground_truth"])
             if reason is not None:
-                return reason, None
-        return None, Frame(len(self.frames), t, odometry, observation, image, gt, odom_pose)
+                return reason
+        return Frame(len(self.frames), t, odometry, observation, image, gt, odom_pose)
 
     def _odometry(self, t: int, msg: dict,
                   first: bool) -> tuple[str | None, Odometry | None, np.ndarray | None]:
         """(reason, None, None) or (None, the odometry since the last accepted frame — None for the
         first frame —, the integrated odometry pose or None)."""
         try:
-            delta, cov, odom_pose, prev = fx.parse_odometry(msg)
+            delta, cov, parsed_pose, prev = fx.parse_odometry(msg)
         except (ValueError, KeyError, TypeError, AttributeError):
             return "odometry_invalid", None, None
-        if not _finite(odom_pose):
-            odom_pose = None
-        if first:
+        odom_pose = parsed_pose if _finite(parsed_pose) else None
+        last_t = self.last_t
+        if first or last_t is None:  # last_t is set once a frame is accepted
             return None, None, odom_pose
-        limit = max_step(t - self.last_t)
+        limit = max_step(t - last_t)
 
         def sane(d: np.ndarray | None) -> bool:
             return _finite(d) and float(np.hypot(d[0], d[1])) <= limit
@@ -295,7 +296,7 @@ class _FrameAssembler:
             if not sane(delta):
                 return "odometry_jump", None, None
         else:
-            reason, delta, cov = self._bridge(t, delta, cov, odom_pose, sane)
+            reason, delta, cov = self._bridge(t - last_t, delta, cov, odom_pose, sane)
             if reason is not None:
                 return reason, None, None
         try:
@@ -303,7 +304,7 @@ class _FrameAssembler:
         except SemtrackError:
             return "odometry_invalid", None, None
 
-    def _bridge(self, t: int, delta: np.ndarray, cov: np.ndarray | None, odom_pose: np.ndarray | None,
+    def _bridge(self, dt: int, delta: np.ndarray, cov: np.ndarray | None, odom_pose: np.ndarray | None,
                 sane: Callable[[np.ndarray | None], bool]) -> tuple[str | None, np.ndarray, np.ndarray | None]:
         """The frame before this one was lost or rejected: bridge the gap with the integrated
         odometry poses; if that is impossible or absurd (the lost frame carried the absurd motion),
@@ -313,7 +314,7 @@ class _FrameAssembler:
         bridged = between(last_pose, odom_pose) if (odom_pose is not None and last_pose is not None) else None
         if bridged is not None and sane(bridged):
             if cov is not None and _finite(cov) and self.step_dt:
-                cov = cov * max(1.0, (t - self.last_t) / float(np.median(self.step_dt[:50])))
+                cov = cov * max(1.0, dt / float(np.median(self.step_dt[:50])))
             self.info["odometry_bridged"] += 1
             return None, bridged, cov
         if sane(delta):
@@ -329,7 +330,8 @@ class _FrameAssembler:
             return "ground_truth_invalid", None
         if not _finite(gt):
             return "ground_truth_not_finite", None
-        if self.last_gt is not None and float(np.hypot(*(gt[:2] - self.last_gt[:2]))) > max_step(t - self.last_gt_t):
+        if (self.last_gt is not None and self.last_gt_t is not None
+                and float(np.hypot(*(gt[:2] - self.last_gt[:2]))) > max_step(t - self.last_gt_t)):
             return "ground_truth_jump", None
         return None, gt
 

@@ -17,6 +17,7 @@ import struct
 import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import TypedDict
 
 from ..errors import ReplayError
 
@@ -27,8 +28,10 @@ MAX_CHUNK_BYTES = 512 * 2**20
 
 #: What a reader reads: a path or the bytes of a file.
 Source = str | os.PathLike[str] | bytes | bytearray | memoryview
-#: The bytes a scan walks: in memory or mapped from the file.
+#: The bytes a record is parsed from.
 Buffer = bytes | mmap.mmap | memoryview
+#: The whole file a scan walks: in memory or mapped (``bytes.find`` / ``mmap.find`` search it).
+FileBuffer = bytes | mmap.mmap
 
 
 class _Bad(Exception):
@@ -107,6 +110,42 @@ class RawMessage:
     data: bytes
 
 
+class Damage(TypedDict):
+    """One damaged record of a scan: where it starts, how long it claims to be, what and why."""
+
+    offset: int
+    bytes: int
+    record: str
+    reason: str
+
+
+class _ScanReportBase(TypedDict):
+    file_bytes: int
+    chunks_read: int
+    chunks_damaged: int
+    damaged: list[Damage]  # the first hundred
+    truncated: bool
+    bytes_unreadable: int
+    complete: bool  # the walk reached the footer
+    summary_schemas_used: int
+
+
+class ScanReport(_ScanReportBase, total=False):
+    """What a scan read and lost; the keys below are present only where they apply."""
+
+    damaged_records: int
+    attachments_damaged: list[str]
+    messages_read: int
+    messages_expected: int
+    messages_lost: int
+    messages_lost_estimate: int
+
+
+def _new_report(file_bytes: int) -> ScanReport:
+    return {"file_bytes": file_bytes, "chunks_read": 0, "chunks_damaged": 0, "damaged": [], "truncated": False,
+            "bytes_unreadable": 0, "complete": False, "summary_schemas_used": 0}
+
+
 @dataclass
 class ScanResult:
     """Everything a file-order walk of an MCAP file recovered, and what it could not."""
@@ -118,10 +157,10 @@ class ScanResult:
     messages: list[RawMessage] = field(default_factory=list)
     attachments: dict[str, bytes] = field(default_factory=dict)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
-    report: dict = field(default_factory=dict)
+    report: ScanReport = field(default_factory=lambda: _new_report(0))
 
     def topic_channels(self) -> dict[str, RawChannel]:
-        out = {}
+        out: dict[str, RawChannel] = {}
         for c in sorted(self.channels.values(), key=lambda c: c.id):
             out.setdefault(c.topic, c)
         return out
@@ -233,7 +272,7 @@ def _statistics(body: Buffer) -> dict[str, int]:
     return {"message_count": msg_count, "chunk_count": chunk_count}
 
 
-def _find_next_chunk(buf: Buffer, start: int, n: int, validate_crcs: bool) -> int | None:
+def _find_next_chunk(buf: FileBuffer, start: int, n: int, validate_crcs: bool) -> int | None:
     """Offset of the next record at or after ``start`` that is a chunk parsing cleanly (with a
     matching CRC), or None. Used to resynchronise after a damaged record length."""
     pos = start
@@ -281,7 +320,7 @@ def scan_mcap(source: Source, validate_crcs: bool = True, resync: bool = True) -
         f.close()
 
 
-def _scan(buf: Buffer, where: str, validate_crcs: bool, resync: bool) -> ScanResult:
+def _scan(buf: FileBuffer, where: str, validate_crcs: bool, resync: bool) -> ScanResult:
     if len(buf) < 8 or bytes(buf[:8]) != MAGIC:
         raise ReplayError(f"{where}: not an MCAP file (missing the MCAP magic bytes)")
     scanner = _Scanner(buf, validate_crcs, resync)
@@ -292,12 +331,11 @@ def _scan(buf: Buffer, where: str, validate_crcs: bool, resync: bool) -> ScanRes
 class _Scanner:
     """The state of one file-order walk: what was recovered so far and the damage report."""
 
-    def __init__(self, buf: Buffer, validate_crcs: bool, resync: bool):
+    def __init__(self, buf: FileBuffer, validate_crcs: bool, resync: bool) -> None:
         self.buf, self.n = buf, len(buf)
         self.validate_crcs, self.resync = validate_crcs, resync
         self.res = ScanResult()
-        self.rep = {"file_bytes": self.n, "chunks_read": 0, "chunks_damaged": 0, "damaged": [], "truncated": False,
-                    "bytes_unreadable": 0, "complete": False, "summary_schemas_used": 0}
+        self.rep = _new_report(self.n)
         self.res.report = self.rep
         self.in_summary = False
         self.summary_schemas: dict[int, RawSchema] = {}
@@ -403,7 +441,7 @@ class _Scanner:
             rep["bytes_unreadable"] += end - pos
             self.damage(pos, end - pos, "chunk", str(exc) or type(exc).__name__)
             return
-        inner = []
+        inner: list[tuple[int, bytes]] = []
         try:
             for rec in _records(raw):
                 inner.append(rec)

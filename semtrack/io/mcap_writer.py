@@ -15,7 +15,7 @@ from collections import Counter
 from collections.abc import Mapping
 from pathlib import Path
 from types import TracebackType
-from typing import BinaryIO
+from typing import IO, BinaryIO, Literal, TypeVar
 
 import numpy as np
 
@@ -48,6 +48,9 @@ def _library_id() -> str:
         return "semtrack"
 
 
+_W = TypeVar("_W", bound="_CloseOrAbort")
+
+
 class _CloseOrAbort:
     """``with`` support for writers: ``close()`` on success, ``abort()`` on an exception."""
 
@@ -57,11 +60,11 @@ class _CloseOrAbort:
     def abort(self) -> None:
         raise NotImplementedError
 
-    def __enter__(self):
+    def __enter__(self: _W) -> _W:
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> bool:
+                 tb: TracebackType | None) -> Literal[False]:
         if exc_type is None:
             self.close()
         else:
@@ -74,10 +77,11 @@ class JsonMcapWriter(_CloseOrAbort):
     binary stream. Channels are registered on first use or up front with ``channel``."""
 
     def __init__(self, output: Destination, *, profile: str = "", chunk_size: int = 4 * 2**20,
-                 compression: str = "zstd"):
+                 compression: str = "zstd") -> None:
         from mcap.writer import CompressionType, Writer
 
-        self._atomic = None
+        self._atomic: AtomicOutput | None = None
+        stream: IO[bytes]
         if isinstance(output, (str, os.PathLike)):
             self._atomic = AtomicOutput(output)
             stream = self._atomic.stream

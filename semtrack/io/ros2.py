@@ -20,7 +20,7 @@ import logging
 import math
 from collections import Counter
 from collections.abc import Callable
-from typing import Any
+from types import SimpleNamespace
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -47,15 +47,17 @@ def is_ros2(scan: ScanResult) -> bool:
     return scan.profile == "ros2" or any(s.encoding in ("ros2msg", "ros2idl") for s in scan.schemas.values())
 
 
-def _yaw(q) -> float:
+# Decoded CDR messages are ``SimpleNamespace`` objects built from the file's own schema text
+# (``mcap_ros2``): nothing about their fields is trusted, every access is inside a try/except.
+def _yaw(q: SimpleNamespace) -> float:
     return quaternion_to_yaw(float(q.x), float(q.y), float(q.z), float(q.w))
 
 
-def _stamp_ns(header) -> int:
+def _stamp_ns(header: SimpleNamespace) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
-def _pose2(pose) -> np.ndarray:
+def _pose2(pose: SimpleNamespace) -> np.ndarray:
     p, q = pose.position, pose.orientation
     return np.array([float(p.x), float(p.y), _yaw(q)])
 
@@ -63,16 +65,21 @@ def _pose2(pose) -> np.ndarray:
 class _Decoders:
     """CDR decoders per schema id; a schema that does not parse raises ReplayError naming the topic."""
 
-    def __init__(self, scan: ScanResult, where: str):
+    def __init__(self, scan: ScanResult, where: str) -> None:
         from mcap_ros2.decoder import DecoderFactory
 
-        self.factory, self.scan, self.where, self.cache = DecoderFactory(), scan, where, {}
+        self.factory, self.scan, self.where = DecoderFactory(), scan, where
+        self.cache: dict[int, Callable[[bytes], SimpleNamespace]] = {}
 
-    def __call__(self, channel: RawChannel) -> Callable[[bytes], object]:
+    def __call__(self, channel: RawChannel) -> Callable[[bytes], SimpleNamespace]:
         if channel.id not in self.cache:
+            from mcap.records import Schema
+
             schema = self.scan.schemas[channel.schema_id]
             try:
-                dec = self.factory.decoder_for(channel.message_encoding, schema)
+                dec = self.factory.decoder_for(
+                    channel.message_encoding,
+                    Schema(id=schema.id, data=schema.data, encoding=schema.encoding, name=schema.name))
             except Exception as exc:  # McapROS2DecodeError, parse errors of a hostile schema
                 raise ReplayError(f"{self.where}: cannot parse schema {schema.name!r} of topic "
                                   f"{channel.topic!r} ({exc})") from None
@@ -91,11 +98,11 @@ def _messages(scan: ScanResult, topic: str) -> list[RawMessage]:
 
 
 def _decode_all(scan: ScanResult, ch: RawChannel | None, decoders: _Decoders,
-                bad: Counter) -> list[tuple[RawMessage, Any]]:
+                bad: Counter) -> list[tuple[RawMessage, SimpleNamespace]]:
     if ch is None:
         return []
     dec = decoders(ch)
-    out = []
+    out: list[tuple[RawMessage, SimpleNamespace]] = []
     for m in _messages(scan, ch.topic):
         try:
             out.append((m, dec(m.data)))
@@ -104,20 +111,22 @@ def _decode_all(scan: ScanResult, ch: RawChannel | None, decoders: _Decoders,
     return out
 
 
-def odometry_summary(stamps_ns: ArrayLike, poses: ArrayLike, header_ns: ArrayLike | None = None) -> dict:
+def odometry_summary(stamps_ns: ArrayLike, poses: ArrayLike, header_ns: ArrayLike | None = None) -> dict[str, object]:
     """Message count, distance travelled (summed planar steps), duration and extent of a track."""
-    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
-    n = len(poses)
-    out = {"messages": int(n)}
+    p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    n = len(p)
+    out: dict[str, object] = {"messages": int(n)}
     if n:
-        steps = np.hypot(np.diff(poses[:, 0]), np.diff(poses[:, 1]))
+        stamps = np.asarray(stamps_ns)
+        steps = np.hypot(np.diff(p[:, 0]), np.diff(p[:, 1]))
         out.update(
             distance_m=round(float(steps.sum()), 4),
-            duration_s=round((int(stamps_ns[-1]) - int(stamps_ns[0])) * 1e-9, 4),
-            x_range_m=[round(float(poses[:, 0].min()), 3), round(float(poses[:, 0].max()), 3)],
-            y_range_m=[round(float(poses[:, 1].min()), 3), round(float(poses[:, 1].max()), 3)])
-        if header_ns is not None and len(header_ns):
-            out["header_duration_s"] = round((int(header_ns[-1]) - int(header_ns[0])) * 1e-9, 4)
+            duration_s=round((int(stamps[-1]) - int(stamps[0])) * 1e-9, 4),
+            x_range_m=[round(float(p[:, 0].min()), 3), round(float(p[:, 0].max()), 3)],
+            y_range_m=[round(float(p[:, 1].min()), 3), round(float(p[:, 1].max()), 3)])
+        header = None if header_ns is None else np.asarray(header_ns)
+        if header is not None and len(header):
+            out["header_duration_s"] = round((int(header[-1]) - int(header[0])) * 1e-9, 4)
     return out
 
 
@@ -164,17 +173,18 @@ def read_ros2(source: Source, *, odom_topic: str = "/odom", reference_topic: str
         reference["map_to_odom"] = map_odom
         reference["map_to_odom_stamp_ns"] = map_odom_t
 
-    report = {
+    topics = {odom_topic: len(stamps_a)}
+    report: dict[str, object] = {
         "source": where, "scan": scan.report, "kind": "ros2", "frames": len(frames),
         "skipped": dict(sorted(skipped.items())), "frames_skipped": int(sum(skipped.values())),
         "warnings": warnings, "floorplan": "given" if plan is not None else "none",
         "odometry": odometry_summary(stamps_a, poses_a, np.asarray(header, dtype=np.int64)),
-        "topics": {odom_topic: len(stamps_a)}, "frame_interval_s": frame_interval_s,
+        "topics": topics, "frame_interval_s": frame_interval_s,
     }
     if bad:
         report["undecodable_messages"] = dict(bad)
     if reference is not None and reference["topic"]:
-        report["topics"][reference["topic"]] = int(len(reference["poses"]))
+        topics[reference["topic"]] = int(len(reference["poses"]))
     for w in warnings[:20]:
         logger.warning(w)
     return Recording(frames, plan, report, {}, kind="ros2", reference=reference)

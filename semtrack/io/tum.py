@@ -16,6 +16,7 @@ from __future__ import annotations
 import io as _io
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,7 +47,7 @@ class TumTrajectory:
     positions_xyz: np.ndarray
     quats_xyzw: np.ndarray
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         n = len(self.stamps_s)
         if self.positions_xyz.shape != (n, 3) or self.quats_xyzw.shape != (n, 4):
             raise TumFormatError(
@@ -65,7 +66,8 @@ class TumTrajectory:
         """Summed 3-D step length, metres."""
         return float(np.linalg.norm(np.diff(self.positions_xyz, axis=0), axis=1).sum()) if len(self) > 1 else 0.0
 
-    def subset(self, index: slice | ArrayLike) -> TumTrajectory:
+    def subset(self, index: slice | Sequence[int] | np.ndarray) -> TumTrajectory:
+        """The poses at ``index`` (a slice, integer indices or a boolean mask)."""
         return TumTrajectory(self.stamps_s[index], self.positions_xyz[index], self.quats_xyzw[index])
 
 
@@ -158,10 +160,10 @@ def _clip(s: str, n: int = 80) -> str:
 # ----------------------------------------------------------------------------- rotations
 def quat_xyzw_to_rotmat(q: ArrayLike) -> np.ndarray:
     """(..., 4) quaternions (x, y, z, w) -> (..., 3, 3) rotation matrices."""
-    q = np.asarray(q, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    r = np.empty(q.shape[:-1] + (3, 3))
+    qa = np.asarray(q, dtype=np.float64)
+    qn = qa / np.linalg.norm(qa, axis=-1, keepdims=True)
+    x, y, z, w = qn[..., 0], qn[..., 1], qn[..., 2], qn[..., 3]
+    r = np.empty(qn.shape[:-1] + (3, 3))
     r[..., 0, 0] = 1 - 2 * (y * y + z * z)
     r[..., 0, 1] = 2 * (x * y - z * w)
     r[..., 0, 2] = 2 * (x * z + y * w)
@@ -250,12 +252,12 @@ def project_to_se2(traj: TumTrajectory, up: str | ArrayLike = "auto", forward: s
 
 def se2_to_tum(stamps_s: ArrayLike, poses: ArrayLike, z: float = 0.0) -> TumTrajectory:
     """Planar poses (N, 3) as a TUM trajectory: position (x, y, z), yaw about +z, body x forward."""
-    poses = np.asarray(poses, dtype=np.float64)
-    if poses.ndim != 2 or poses.shape[1] != 3:
-        raise SemtrackError(f"se2_to_tum: poses must be (N, 3), got {poses.shape}")
+    p = np.asarray(poses, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise SemtrackError(f"se2_to_tum: poses must be (N, 3), got {p.shape}")
     stamps = np.asarray(stamps_s, dtype=np.float64)
-    xyz = np.column_stack([poses[:, :2], np.full(len(poses), float(z))])
-    return TumTrajectory(stamps, xyz, yaw_to_quat_xyzw(poses[:, 2]))
+    xyz = np.column_stack([p[:, :2], np.full(len(p), float(z))])
+    return TumTrajectory(stamps, xyz, yaw_to_quat_xyzw(p[:, 2]))
 
 
 def associate(stamps_a: ArrayLike, stamps_b: ArrayLike, max_diff_s: float = 0.02,
