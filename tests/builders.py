@@ -1,10 +1,21 @@
-"""Small synthetic plans for unit tests (shared builders; real data tests use ../shared/data)."""
+"""The one shared place for test builders: small synthetic plans, data paths, recordings and the
+helpers more than one test module uses (real data tests read ../shared/data). Fixtures built from
+these live in conftest.py."""
 
 from __future__ import annotations
 
+import io
+import json
+from functools import lru_cache
 from pathlib import Path
 
-from semtrack.floorplan import Floorplan, Opening, Room, Wall
+import numpy as np
+
+from semtrack.floorplan import Floorplan, Opening, Room, Wall, floorplan_from_dict, floorplan_to_dict
+from semtrack.floorplan.generator import generate_house
+from semtrack.geometry import Grid, compose, heading_bins, wrap_angle
+from semtrack.io.mcap_writer import RecordingWriter
+from semtrack.types import Observation, Odometry
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 DATA = SHARED / "data" / "external"
@@ -50,14 +61,6 @@ def r2v_dev_files(limit: int | None = None) -> list[Path]:
 
 # --------------------------------------------------------------------------- recordings (tests/test_io_*)
 
-import io  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-from semtrack.geometry import compose  # noqa: E402
-from semtrack.io.mcap_writer import RecordingWriter  # noqa: E402
-from semtrack.types import Observation, Odometry  # noqa: E402
-
 
 def random_observation(rng: np.random.Generator, rays: int = 40) -> Observation:
     """Random depths, class and room-type probabilities."""
@@ -94,3 +97,202 @@ def make_recording(num_frames=40, seed=0, plan=None, frames_per_chunk=4, compres
             w.write_frame(stamp, **kwargs)
             truth.append((stamp, odo, obs, pose.copy()))
     return (buf.getvalue() if output is None else output), truth
+
+
+# --------------------------------------------------------------------------- generated houses (generator, viz)
+
+
+@lru_cache(maxsize=None)
+def generated_house(seed: int, symmetric: bool = False) -> Floorplan:
+    """``generate_house(seed, symmetric=symmetric)``, built once per session (plans are immutable)."""
+    return generate_house(seed, symmetric=symmetric)
+
+
+# --------------------------------------------------------------------------- importers (test_floorplan_importers*)
+
+
+def assert_round_trip(plan: Floorplan) -> None:
+    """The plan survives the JSON dict format unchanged."""
+    back = floorplan_from_dict(floorplan_to_dict(plan), max_extent_m=plan.max_extent_m)
+    assert back == plan
+    json.dumps(floorplan_to_dict(plan))  # plain JSON types only
+
+
+def plan_extent(plan: Floorplan) -> tuple[float, float]:
+    """Width and height of the plan between wall centre lines (bounds less half the thickest wall)."""
+    xmin, ymin, xmax, ymax = plan.bounds
+    pad = max(w.thickness for w in plan.walls) / 2
+    return xmax - xmin - 2 * pad, ymax - ymin - 2 * pad
+
+
+def write_text(path: Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` and return the path."""
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+# --------------------------------------------------------------------------- Structured3D annotations (importer, datasets)
+
+
+def s3d_annotation(faces: list[tuple[str, list[tuple[float, float, float]]]],
+                   semantics: list[tuple[str, list[int]]]) -> dict:
+    """An annotation_3d.json from plane faces (type, corner loop in mm) and semantics
+    (type, face indices), with junctions and lines shared between faces."""
+    junctions, lines, line_of = [], [], {}
+    plane_lines = []
+
+    def junction(p):
+        if p not in junctions:
+            junctions.append(p)
+        return junctions.index(p)
+
+    for _, loop in faces:
+        ids = [junction(p) for p in loop]
+        row = set()
+        for a, b in zip(ids, ids[1:] + ids[:1]):
+            key = (min(a, b), max(a, b))
+            if key not in line_of:
+                line_of[key] = len(lines)
+                lines.append(key)
+            row.add(line_of[key])
+        plane_lines.append(row)
+    return {
+        "junctions": [{"ID": k, "coordinate": list(p)} for k, p in enumerate(junctions)],
+        "lines": [{"ID": k, "point": list(junctions[a]),
+                   "direction": [float(q - p) for p, q in zip(junctions[a], junctions[b])]}
+                  for k, (a, b) in enumerate(lines)],
+        "planes": [{"ID": k, "type": t, "normal": [0, 0, 1], "offset": 0} for k, (t, _) in enumerate(faces)],
+        "semantics": [{"ID": k, "type": t, "planeID": ids} for k, (t, ids) in enumerate(semantics)],
+        "planeLineMatrix": [[int(j in row) for j in range(len(lines))] for row in plane_lines],
+        "lineJunctionMatrix": [[int(j in pair) for j in range(len(junctions))] for pair in lines],
+    }
+
+
+def s3d_two_rooms() -> dict:
+    """A 4 x 3 m bedroom and a 2.9 x 3 m study behind a 100 mm wall, a 0.9 m door through that
+    wall (its two faces), a 1 m window in the study's far wall."""
+    def floor(x0, x1):
+        return ("floor", [(x0, 0, 0), (x1, 0, 0), (x1, 3000, 0), (x0, 3000, 0)])
+
+    def vertical(x, y0, y1, z0, z1):
+        return ("wall", [(x, y0, z0), (x, y1, z0), (x, y1, z1), (x, y0, z1)])
+
+    faces = [floor(0, 4000), floor(4100, 7000), vertical(4000, 1000, 1900, 0, 2000),
+             vertical(4100, 1000, 1900, 0, 2000), vertical(7000, 1000, 2000, 900, 1900)]
+    return s3d_annotation(faces, [("bedroom", [0]), ("study", [1]), ("door", [2, 3]), ("window", [4]),
+                                  ("outwall", [])])
+
+
+# --------------------------------------------------------------------------- filters (test_track_*)
+
+
+def make_grid(h: int = 80, w: int = 90, res: float = 0.1) -> Grid:
+    """An ``h`` x ``w`` grid of ``res`` m cells with its corner at the origin."""
+    return Grid((0.0, 0.0), res, (h, w))
+
+
+def inner_support(grid: Grid, margin: int = 2) -> np.ndarray:
+    """A support mask: every cell but a border ``margin`` cells wide."""
+    s = np.zeros(grid.shape, bool)
+    s[margin:-margin, margin:-margin] = True
+    return s
+
+
+def gauss_log_volume(grid: Grid, num_headings: int, pose, sxy=0.3, syaw=0.3, floor=-12.0) -> np.ndarray:
+    """A synthetic (num_headings, H, W) log-likelihood volume peaked at ``pose``, floored at ``floor``."""
+    c = grid.cell_centers()
+    d2 = ((c[..., 0] - pose[0]) ** 2 + (c[..., 1] - pose[1]) ** 2) / sxy ** 2
+    dyaw = wrap_angle(heading_bins(num_headings) - pose[2])
+    ll = -0.5 * (d2[None] + (dyaw ** 2 / syaw ** 2)[:, None, None])
+    return np.maximum(ll, floor).astype(np.float32)
+
+
+def rmse_xy(a: np.ndarray, b: np.ndarray) -> float:
+    """Root-mean-square position error between two (T, 3) trajectories, metres."""
+    return float(np.sqrt(np.mean(np.sum((a[:, :2] - b[:, :2]) ** 2, axis=1))))
+
+
+# --------------------------------------------------------------------------- localisation plans (test_localize*)
+# Synthetic floorplans for the localisation tests and benchmarks (no generator needed).
+
+
+def asymmetric_plan() -> Floorplan:
+    """An 8 m x 6 m flat of three rooms with no symmetry: a living room (x < 5), a kitchen
+    (x > 5, y < 3.5) and a bedroom (x > 5, y > 3.5); doors between them, an entrance door and
+    windows of different widths on the outer walls."""
+    W, H, X, Y = 8.0, 6.0, 5.0, 3.5
+    walls = [
+        Wall((0, 0), (W, 0)),  # 0 bottom
+        Wall((W, 0), (W, H)),  # 1 right
+        Wall((W, H), (0, H)),  # 2 top
+        Wall((0, H), (0, 0)),  # 3 left
+        Wall((X, 0), (X, H)),  # 4 living | east rooms
+        Wall((X, Y), (W, Y)),  # 5 kitchen | bedroom
+    ]
+    openings = [
+        Opening("window", 0, (1.0, 0), (2.6, 0)),
+        Opening("window", 0, (6.2, 0), (7.2, 0)),
+        Opening("window", 3, (0, 3.0), (0, 4.4)),
+        Opening("window", 2, (6.0, H), (7.4, H)),
+        Opening("window", 1, (W, 1.0), (W, 1.6)),
+        Opening("door", 3, (0, 0.6), (0, 1.5), is_open=False),
+        Opening("door", 4, (X, 2.0), (X, 2.9)),
+        Opening("door", 4, (X, 4.6), (X, 5.4)),
+        Opening("door", 5, (6.0, Y), (6.9, Y)),
+    ]
+    rooms = [
+        Room(((0, 0), (X, 0), (X, H), (0, H)), "living_room", "living"),
+        Room(((X, 0), (W, 0), (W, Y), (X, Y)), "kitchen", "kitchen"),
+        Room(((X, Y), (W, Y), (W, H), (X, H)), "bedroom", "bedroom"),
+    ]
+    return Floorplan(walls, openings, rooms, outline=((0, 0), (W, 0), (W, H), (0, H)), name="asymmetric")
+
+
+def tiny_plan() -> Floorplan:
+    """A 3 m x 2 m room with one window and one closed door (brute-force volume tests)."""
+    walls = [Wall((0, 0), (3, 0)), Wall((3, 0), (3, 2)), Wall((3, 2), (0, 2)), Wall((0, 2), (0, 0))]
+    openings = [Opening("window", 0, (0.5, 0), (1.4, 0)), Opening("door", 1, (3, 0.4), (3, 1.2), is_open=False)]
+    rooms = [Room(((0, 0), (3, 0), (3, 2), (0, 2)), "office")]
+    return Floorplan(walls, openings, rooms, outline=((0, 0), (3, 0), (3, 2), (0, 2)), name="tiny")
+
+
+_TYPES = ("living_room", "kitchen", "bedroom", "bathroom", "corridor", "office", "bedroom", "dining_room")
+
+
+def grid_house(size_m: float = 20.0, rooms_per_side: int = 4, seed: int = 0) -> Floorplan:
+    """A ``size_m`` x ``size_m`` home cut into ``rooms_per_side``^2 rooms, each interior wall with a
+    door at a random place, windows at random places on the outer walls (benchmark plan)."""
+    rng = np.random.default_rng(seed)
+    n, s = rooms_per_side, size_m / rooms_per_side
+    walls, openings = [], []
+    outer = [((0, 0), (size_m, 0)), ((size_m, 0), (size_m, size_m)), ((size_m, size_m), (0, size_m)),
+             ((0, size_m), (0, 0))]
+    for a, b in outer:
+        walls.append(Wall(a, b))
+        w = len(walls) - 1
+        for r in range(n):
+            if rng.random() < 0.7:
+                t0 = r * s + rng.uniform(0.4, s - 2.0)
+                width = rng.uniform(0.6, 1.6)
+                pa, pb = np.asarray(a, float), np.asarray(b, float)
+                u = (pb - pa) / size_m
+                openings.append(Opening("window", w, tuple(pa + u * t0), tuple(pa + u * (t0 + width))))
+    for k in range(1, n):
+        for r in range(n):  # vertical wall pieces x = k*s, y in [r*s, (r+1)*s]
+            walls.append(Wall((k * s, r * s), (k * s, (r + 1) * s)))
+            y0 = r * s + rng.uniform(0.3, s - 1.2)
+            if rng.random() < 0.8:
+                openings.append(Opening("door", len(walls) - 1, (k * s, y0), (k * s, y0 + 0.9)))
+            walls.append(Wall((r * s, k * s), ((r + 1) * s, k * s)))
+            x0 = r * s + rng.uniform(0.3, s - 1.2)
+            if rng.random() < 0.8:
+                openings.append(Opening("door", len(walls) - 1, (x0, k * s), (x0 + 0.9, k * s),
+                                        is_open=bool(rng.random() < 0.85)))
+    rooms = []
+    for i in range(n):
+        for j in range(n):
+            x0, y0 = j * s, i * s
+            rooms.append(Room(((x0, y0), (x0 + s, y0), (x0 + s, y0 + s), (x0, y0 + s)),
+                              _TYPES[int(rng.integers(len(_TYPES)))]))
+    return Floorplan(walls, openings, rooms, outline=((0, 0), (size_m, 0), (size_m, size_m), (0, size_m)),
+                     name=f"grid{n}x{n}-{size_m:g}m")

@@ -1,33 +1,14 @@
-"""The plan commands as a user runs them, the README's commands, and one-line errors."""
+"""semtrack.cli.plan: the plan commands as a user runs them (generate-house, import, raybank, cast,
+show) and one-line errors."""
 
 import json
-import re
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from semtrack.cli import build_parser, main
+from semtrack.cli import main
 from semtrack.floorplan.io import load_floorplan
 from semtrack.rays import build_raybank
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def test_readme_commands_are_the_ci_commands():
-    readme = (ROOT / "README.md").read_text()
-    blocks = re.findall(r"```bash\n(.*?)\n```", readme, re.S)
-    ci = (ROOT / ".ci" / "run").read_text().strip().splitlines()[-1]
-    assert ci in blocks, "the README's test command must be exactly what .ci/run runs"
-    assert any("semtrack demo" in b and "pip install" in b for b in blocks)
-
-
-def test_every_command_has_help(capsys):
-    parser = build_parser()
-    sub = next(a for a in parser._actions if a.dest == "command")
-    assert {"generate-house", "import", "raybank", "cast", "show", "demo"} <= set(sub.choices)
-    for name, p in sub.choices.items():
-        assert p.description, f"{name} has no description"
 
 
 def test_generate_cast_raybank_show(tmp_path, capsys, monkeypatch):
@@ -95,18 +76,3 @@ def test_commands_never_overwrite_their_input(tmp_path, capsys):
     assert main(["import", "r2v", str(src), "-o", str(src), "--force"]) == 1
     assert "refusing to overwrite it" in capsys.readouterr().err
     assert src.read_bytes() == before
-
-
-@pytest.mark.slow
-def test_demo_end_to_end(tmp_path, monkeypatch, capsys):
-    """The README's main job: every stage runs and writes its pictures and summary."""
-    monkeypatch.setenv("SEMTRACK_CACHE", str(tmp_path / "cache"))
-    out = tmp_path / "out"
-    assert main(["demo", "-o", str(out), "--frames", "30"]) == 0
-    for name in ("plan.json", "plan.png", "track.png", "summary.json"):
-        assert (out / name).stat().st_size > 0, name
-    summary = json.loads((out / "summary.json").read_text())
-    assert set(summary) >= {"plan", "raybank", "single_frame", "tracking"}
-    assert summary["tracking"]["particle+smoothing"]["ate_rmse_m"] < 1.0
-    text = capsys.readouterr().out
-    assert "5. tracking" in text and "fused+room+refine" in text

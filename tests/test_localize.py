@@ -21,10 +21,7 @@ from semtrack.localize.volume import (CoarseSampler, Fusion, VolumeBuilder, Volu
 from semtrack.rays import build_raybank
 from semtrack.semantics import ROOM_INDEX, ROOM_TYPES, RayClass
 
-try:
-    from .localize_builders import asymmetric_plan, tiny_plan
-except ImportError:  # tests/ is not a package
-    from localize_builders import asymmetric_plan, tiny_plan
+from builders import asymmetric_plan, tiny_plan
 
 
 @pytest.fixture(scope="module")

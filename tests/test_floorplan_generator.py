@@ -1,4 +1,4 @@
-"""Tests of the procedural apartment generator and the plotting helpers.
+"""semtrack.floorplan.generator: procedural apartments and the benchmark grid house.
 
 Every property is checked with an independent computation (shapely geometry, our own graph
 search), never by re-running the generator's own bookkeeping.
@@ -8,28 +8,29 @@ from __future__ import annotations
 
 import json
 import math
-from functools import lru_cache
 
-import numpy as np
 import pytest
 from shapely.geometry import LineString, Point, Polygon
 from shapely.ops import unary_union
 
+from builders import generated_house
 from semtrack.errors import ConfigError
 from semtrack.floorplan import Floorplan, floorplan_from_dict, floorplan_to_dict
 from semtrack.floorplan.generator import generate_house
-from semtrack.semantics import ROOM_TYPES, RayClass
+from semtrack.semantics import ROOM_TYPES
+
 
 SEEDS = range(30)
+
+
 SYMMETRIC_SEEDS = range(100, 115)
+
+
 TOL = 1e-6
+
+
 #: (seed, symmetric) of every plan the per-plan checks run on.
 PLANS = [(s, False) for s in SEEDS] + [(s, True) for s in SYMMETRIC_SEEDS]
-
-
-@lru_cache(maxsize=None)
-def house(seed: int, symmetric: bool = False) -> Floorplan:
-    return generate_house(seed, symmetric=symmetric)
 
 
 def _on_boundary(poly: Polygon, xy) -> bool:
@@ -54,7 +55,7 @@ def _along(wall, p) -> float:
 # ------------------------------------------------------------------ one plan at a time
 @pytest.mark.parametrize("seed,symmetric", PLANS)
 def test_plan_is_valid_and_sized(seed, symmetric):
-    plan = house(seed, symmetric)
+    plan = generated_house(seed, symmetric)
     plan.validate()
     assert 2 <= len(plan.rooms) <= 8
     outline = Polygon(plan.outline)
@@ -79,7 +80,7 @@ def test_plan_is_valid_and_sized(seed, symmetric):
 
 @pytest.mark.parametrize("seed,symmetric", PLANS)
 def test_walls_once_thickness_and_junctions(seed, symmetric):
-    plan = house(seed, symmetric)
+    plan = generated_house(seed, symmetric)
     exterior = _exterior_walls(plan)
     lines = [LineString([w.a, w.b]) for w in plan.walls]
     for i, w in enumerate(plan.walls):
@@ -103,7 +104,7 @@ def test_walls_once_thickness_and_junctions(seed, symmetric):
 
 @pytest.mark.parametrize("seed,symmetric", PLANS)
 def test_doors_connect_every_room(seed, symmetric):
-    plan = house(seed, symmetric)
+    plan = generated_house(seed, symmetric)
     polys = [Polygon(r.polygon) for r in plan.rooms]
     outline = Polygon(plan.outline)
     interior = [d for d in plan.doors if d.is_open]
@@ -134,7 +135,7 @@ def test_doors_connect_every_room(seed, symmetric):
 
 @pytest.mark.parametrize("seed,symmetric", PLANS)
 def test_windows_on_exterior_walls_without_overlaps(seed, symmetric):
-    plan = house(seed, symmetric)
+    plan = generated_house(seed, symmetric)
     outline = Polygon(plan.outline)
     exterior = _exterior_walls(plan)
     for w in plan.windows:
@@ -152,7 +153,7 @@ def test_windows_on_exterior_walls_without_overlaps(seed, symmetric):
 
 @pytest.mark.parametrize("seed,symmetric", PLANS)
 def test_json_round_trip(seed, symmetric):
-    plan = house(seed, symmetric)
+    plan = generated_house(seed, symmetric)
     d = floorplan_to_dict(plan)
     assert floorplan_from_dict(json.loads(json.dumps(d))) == plan
     assert floorplan_from_dict(d) == plan
@@ -168,7 +169,7 @@ def test_same_seed_same_plan_and_json():
 
 
 def test_different_seeds_different_plans():
-    hashes = {house(s).content_hash() for s in SEEDS}
+    hashes = {generated_house(s).content_hash() for s in SEEDS}
     assert len(hashes) == len(SEEDS)
 
 
@@ -184,7 +185,7 @@ def test_num_rooms_honoured(n):
 def test_room_types_are_sensible():
     living_largest = 0
     for seed in SEEDS:
-        plan = house(seed)
+        plan = generated_house(seed)
         areas = {r.name: Polygon(r.polygon).area for r in plan.rooms}
         largest = max(plan.rooms, key=lambda r: areas[r.name])
         living_largest += largest.type == "living_room"
@@ -215,7 +216,7 @@ def _mirror_set(segments, axis_x: float, mirror: bool):
 
 @pytest.mark.parametrize("seed", SYMMETRIC_SEEDS)
 def test_symmetric_plan_mirrors_walls_rooms_doors_not_windows(seed):
-    plan = house(seed, True)
+    plan = generated_house(seed, True)
     xmin, _, xmax, _ = Polygon(plan.outline).bounds
     axis = (xmin + xmax) / 2
     walls = [(w.a, w.b, w.thickness) for w in plan.walls]
@@ -229,32 +230,7 @@ def test_symmetric_plan_mirrors_walls_rooms_doors_not_windows(seed):
     assert _mirror_set(windows, axis, True) != _mirror_set(windows, axis, False)
 
 
-# ------------------------------------------------------------------ plotting
-def test_plot_floorplan_rays_and_save(tmp_path):
-    import matplotlib.image
-
-    from semtrack.viz import plot_floorplan, plot_rays, save_figure
-
-    plan = house(3)
-    ax = plot_floorplan(plan)
-    xmin, ymin, xmax, ymax = plan.bounds
-    pose = ((xmin + xmax) / 2, (ymin + ymax) / 2, 0.3)
-    angles = pose[2] + np.linspace(-np.pi / 3, np.pi / 3, 40)  # world angles
-    depths = np.linspace(1.0, 3.0, 40)
-    depths[-1] = np.inf  # a ray without a hit
-    classes = np.resize([int(c) for c in RayClass], 40)
-    assert plot_rays(ax, pose, angles, depths, classes) is ax
-    fig = ax.figure
-    expected = tuple(int(round(v)) for v in fig.get_size_inches()[::-1] * 120)
-    path = save_figure(fig, tmp_path / "plots" / "house.png")
-    assert path.stat().st_size > 1000
-    assert not list(path.parent.glob(".*.tmp")), "no temporary file is left behind"
-    img = matplotlib.image.imread(path)
-    # Cropped to the drawing (legend included): a little smaller or larger than the figure.
-    assert all(0.5 * e <= got <= 1.3 * e for got, e in zip(img.shape[:2], expected))
-    assert np.ptp(img[..., :3].reshape(-1, 3), axis=0).max() > 0.5, "the picture is not a single colour"
-
-
+# ------------------------------------------------------------------ grid house
 def test_grid_house_is_20m_valid_connected_and_seeded():
     from semtrack.floorplan.generator import generate_grid_house
 

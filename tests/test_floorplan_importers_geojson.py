@@ -1,0 +1,46 @@
+"""semtrack.floorplan.importers.geojson: the ILC mall floor in metres, a local projection, bad input."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+from shapely.geometry import Polygon
+
+from builders import DATA, assert_round_trip, plan_extent, write_text
+from semtrack.errors import FloorplanError
+from semtrack.floorplan.importers.geojson import import_geojson
+
+
+ILC_GEOJSON = DATA / "ilc2020_site1_F1" / "geojson_map.json"
+
+
+def test_geojson_ilc_mall_floor_in_metres():
+    plan = import_geojson(ILC_GEOJSON)
+    width, height = plan_extent(plan)
+    assert width == pytest.approx(239.82, abs=0.5) and height == pytest.approx(176.44, abs=0.5)
+    xmin, ymin, _, _ = plan.bounds
+    assert (xmin, ymin) == pytest.approx((-0.05, -0.05), abs=0.01)  # floor_info frame: [0, W] x [0, H]
+    assert len(plan.rooms) == 172 and {r.type for r in plan.rooms} == {"other"}
+    assert "STARBUCKS COFFEE" in {r.name for r in plan.rooms}
+    assert Polygon(plan.outline).area > 10_000
+    assert min(w.length for w in plan.walls) >= 0.05
+    keys = {tuple(sorted((w.a, w.b))) for w in plan.walls}
+    assert len(keys) == len(plan.walls)  # shared shop edges appear once
+    assert_round_trip(plan)
+
+
+def test_geojson_without_floor_info_uses_a_local_projection(tmp_path):
+    shutil.copy(ILC_GEOJSON, tmp_path / "map.json")
+    plan = import_geojson(tmp_path / "map.json")
+    width, height = plan_extent(plan)
+    assert width == pytest.approx(239.82, abs=1.0) and height == pytest.approx(176.44, abs=1.0)
+    cx, cy = (plan.bounds[0] + plan.bounds[2]) / 2, (plan.bounds[1] + plan.bounds[3]) / 2
+    assert abs(cx) < 1 and abs(cy) < 1  # about the centroid
+
+
+def test_geojson_that_is_not_a_feature_collection(tmp_path):
+    path = write_text(tmp_path / "f.json", json.dumps({"type": "Feature", "features": []}))
+    with pytest.raises(FloorplanError, match=r"^geojson: not a FeatureCollection"):
+        import_geojson(path)
