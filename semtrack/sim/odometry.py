@@ -21,9 +21,13 @@ module's ``__main__``-less helpers for numbers) and fits the parameters.
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TypedDict
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import SemtrackError
 from ..geometry import between, compose, interpolate_poses, wrap_angle
@@ -53,7 +57,7 @@ class DriftConf:
     yaw_noise0: float = 0.001
     yaw_scale_noise: float = 0.01
 
-    def scaled(self, factor: float) -> "DriftConf":
+    def scaled(self, factor: float) -> DriftConf:
         """Every noise parameter multiplied by ``factor`` (0 = perfect odometry)."""
         return DriftConf(*(float(getattr(self, f)) * factor for f in self.__dataclass_fields__))
 
@@ -66,7 +70,7 @@ class DriftModel:
         construction; use one model per walk).
     """
 
-    def __init__(self, conf: DriftConf | dict | None = None, seed: int = 0):
+    def __init__(self, conf: DriftConf | dict[str, object] | None = None, seed: int = 0) -> None:
         from ..config import coerce
 
         self.conf = coerce(DriftConf, conf, "drift")
@@ -74,7 +78,7 @@ class DriftModel:
         self.scale = 1.0 + self.rng.standard_normal() * self.conf.scale_std
         self.bias = self.rng.standard_normal() * self.conf.yaw_bias_std
 
-    def step_cov(self, delta, dt: float) -> np.ndarray:
+    def step_cov(self, delta: Sequence[float] | np.ndarray, dt: float) -> np.ndarray:
         """(3, 3) diagonal covariance of one increment under this model (for the filters)."""
         c = self.conf
         t = float(np.hypot(delta[0], delta[1]))
@@ -84,7 +88,7 @@ class DriftModel:
                 + (c.yaw_scale_noise * delta[2]) ** 2)
         return np.diag([vx, vy, vyaw])
 
-    def corrupt(self, delta, dt: float) -> np.ndarray:
+    def corrupt(self, delta: ArrayLike, dt: float) -> np.ndarray:
         """One noisy increment for a true increment ``delta`` (3,) taking ``dt`` seconds."""
         c, rng = self.conf, self.rng
         d = np.asarray(delta, dtype=np.float64)
@@ -97,24 +101,24 @@ class DriftModel:
         out[2] = wrap_angle(d[2] + self.bias * dt + rng.standard_normal() * syaw)
         return out
 
-    def odometry(self, poses, stamps_s=None, with_cov: bool = True) -> list[Odometry]:
+    def odometry(self, poses: ArrayLike, stamps_s: ArrayLike | None = None, with_cov: bool = True) -> list[Odometry]:
         """Noisy ``Odometry`` increments between consecutive ground-truth poses (T, 3) -> T - 1.
 
         :param stamps_s: (T,) times (default 0.5 s apart), for the bias drift.
         """
-        poses = np.asarray(poses, dtype=np.float64)
-        T = len(poses)
+        p = np.asarray(poses, dtype=np.float64)
+        T = len(p)
         stamps = np.arange(T) * 0.5 if stamps_s is None else np.asarray(stamps_s, dtype=np.float64)
-        out = []
+        out: list[Odometry] = []
         for k in range(1, T):
-            true = between(poses[k - 1], poses[k])
+            true = between(p[k - 1], p[k])
             dt = float(stamps[k] - stamps[k - 1])
             noisy = self.corrupt(true, dt)
             out.append(Odometry(noisy, self.step_cov(true, dt) if with_cov else None))
         return out
 
 
-def integrate(start, increments) -> np.ndarray:
+def integrate(start: ArrayLike, increments: Iterable[Odometry | ArrayLike]) -> np.ndarray:
     """Dead reckoning: poses (T, 3) from a start pose and T - 1 increments (arrays or Odometry)."""
     out = [np.asarray(start, dtype=np.float64)]
     for inc in increments:
@@ -123,20 +127,22 @@ def integrate(start, increments) -> np.ndarray:
     return np.stack(out)
 
 
-def odometry_from_poses(poses, cov=None) -> list[Odometry]:
+def odometry_from_poses(poses: ArrayLike, cov: np.ndarray | None = None) -> list[Odometry]:
     """Exact increments between consecutive SE(2) poses (T, 3) (e.g. a recorded VIO track)."""
-    poses = np.asarray(poses, dtype=np.float64)
-    return [Odometry(between(poses[k - 1], poses[k]), cov) for k in range(1, len(poses))]
+    p = np.asarray(poses, dtype=np.float64)
+    return [Odometry(between(p[k - 1], p[k]), cov) for k in range(1, len(p))]
 
 
-def resample_se2(stamps_s, poses, new_stamps_s) -> np.ndarray:
+def resample_se2(stamps_s: ArrayLike, poses: ArrayLike, new_stamps_s: ArrayLike) -> np.ndarray:
     """SE(2) poses (N, 3) at times ``new_stamps_s`` by linear interpolation (heading unwrapped)."""
-    if len(stamps_s) < 2:
+    stamps = np.asarray(stamps_s, dtype=np.float64)
+    if len(stamps) < 2:
         raise SemtrackError("resample_se2: need at least two poses")
-    return interpolate_poses(np.asarray(stamps_s, dtype=np.float64), poses, np.asarray(new_stamps_s, dtype=np.float64))
+    return interpolate_poses(stamps, poses, np.asarray(new_stamps_s, dtype=np.float64))
 
 
-def odometry_from_tum(path, frame_dt_s: float = 0.5, up="auto", forward="z", body_up="-y",
+def odometry_from_tum(path: str | os.PathLike[str], frame_dt_s: float = 0.5, up: str | ArrayLike = "auto",
+                      forward: str | ArrayLike = "z", body_up: str | ArrayLike = "-y",
                       max_frames: int | None = None) -> tuple[np.ndarray, list[Odometry]]:
     """Odometry every ``frame_dt_s`` from a recorded TUM trajectory, projected on its floor plane.
 
@@ -153,7 +159,17 @@ def odometry_from_tum(path, frame_dt_s: float = 0.5, up="auto", forward="z", bod
 
 
 # ----------------------------------------------------------------------------- calibration
-def relative_errors(gt, est, stamps_s, segment_m: float) -> dict:
+class RelativeErrors(TypedDict):
+    """``relative_errors``' result: the number of segments and an array per error kind."""
+
+    count: int
+    trans_err_pct: np.ndarray
+    yaw_err_deg_per_m: np.ndarray
+    yaw_rate_err_deg_s: np.ndarray
+    scale_err: np.ndarray
+
+
+def relative_errors(gt: ArrayLike, est: ArrayLike, stamps_s: ArrayLike, segment_m: float) -> RelativeErrors:
     """Relative-pose errors of ``est`` against ``gt`` (both (N, 3), associated row by row) over
     segments of ``segment_m`` metres of ground-truth travel (KITTI-style drift metric).
 
@@ -161,17 +177,17 @@ def relative_errors(gt, est, stamps_s, segment_m: float) -> dict:
         %), ``yaw_err_deg_per_m``, ``scale_err`` (|est displacement| / |gt displacement| - 1),
         ``yaw_rate_err_deg_s`` (heading error / segment duration), and ``count``.
     """
-    gt = np.asarray(gt, dtype=np.float64)
-    est = np.asarray(est, dtype=np.float64)
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(gt[:, :2], axis=0), axis=1))])
+    g = np.asarray(gt, dtype=np.float64)
+    e = np.asarray(est, dtype=np.float64)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(g[:, :2], axis=0), axis=1))])
     j = np.searchsorted(s, s + segment_m)
     i = np.flatnonzero(j < len(s))
     # One segment start every ~segment_m / 4 of travel, so segments overlap but are not all alike.
     step = max(1, int(len(i) / max(1.0, 4 * s[-1] / segment_m)))
     i = i[::step]
     j = j[i]
-    rg = between(gt[i], gt[j])
-    re = between(est[i], est[j])
+    rg = between(g[i], g[j])
+    re = between(e[i], e[j])
     err = between(rg, re)
     seg_len = s[j] - s[i]
     disp_g = np.linalg.norm(rg[:, :2], axis=1)
@@ -187,8 +203,9 @@ def relative_errors(gt, est, stamps_s, segment_m: float) -> dict:
     }
 
 
-def calibrate_drift(estimate_tum, groundtruth_tum, segments_m=(0.5, 1.0, 2.0, 4.0), max_diff_s: float = 0.02,
-                    forward: str = "z", body_up: str = "-y") -> dict:
+def calibrate_drift(estimate_tum: str | os.PathLike[str], groundtruth_tum: str | os.PathLike[str],
+                    segments_m: Sequence[float] = (0.5, 1.0, 2.0, 4.0), max_diff_s: float = 0.02,
+                    forward: str = "z", body_up: str = "-y") -> dict[str, object]:
     """Measure an estimator's drift against ground truth and fit ``DriftConf`` to it.
 
     Both TUM files are read, associated by timestamp (``max_diff_s``), projected on their own
@@ -213,14 +230,16 @@ def calibrate_drift(estimate_tum, groundtruth_tum, segments_m=(0.5, 1.0, 2.0, 4.
     _, est = project_to_se2(est3, forward=forward, body_up=body_up)
     stamps, gt = project_to_se2(gt3, forward=forward, body_up=body_up)
     length = float(np.linalg.norm(np.diff(gt[:, :2], axis=0), axis=1).sum())
-    out = {"pairs": int(len(ia)), "duration_s": float(stamps[-1] - stamps[0]), "gt_length_m": length, "segments": {}}
+    segs: dict[float, dict[str, float]] = {}
+    out: dict[str, object] = {"pairs": int(len(ia)), "duration_s": float(stamps[-1] - stamps[0]),
+                              "gt_length_m": length, "segments": segs}
     for d in segments_m:
         if d >= length:
             continue
         r = relative_errors(gt, est, stamps, d)
         if r["count"] < 3:
             continue
-        out["segments"][float(d)] = {
+        segs[float(d)] = {
             "count": r["count"],
             "trans_err_pct_median": float(np.median(r["trans_err_pct"])),
             "trans_err_pct_mean": float(np.mean(r["trans_err_pct"])),
@@ -228,7 +247,6 @@ def calibrate_drift(estimate_tum, groundtruth_tum, segments_m=(0.5, 1.0, 2.0, 4.
             "yaw_rate_err_deg_s_median": float(np.median(r["yaw_rate_err_deg_s"])),
             "scale_err_std": float(np.std(r["scale_err"])) if len(r["scale_err"]) > 2 else float("nan"),
         }
-    segs = out["segments"]
     if segs:
         longest, shortest = segs[max(segs)], segs[min(segs)]
         with_scale = [d for d in sorted(segs) if np.isfinite(segs[d]["scale_err_std"])]
@@ -243,23 +261,24 @@ def calibrate_drift(estimate_tum, groundtruth_tum, segments_m=(0.5, 1.0, 2.0, 4.
     return out
 
 
-def drift_stats(conf: DriftConf | None = None, distances_m=(10.0, 20.0, 50.0), trials: int = 200,
-                step_m: float = 0.6, turn_std_rad: float = 0.15, dt_s: float = 0.5, seed: int = 0) -> dict:
+def drift_stats(conf: DriftConf | dict[str, object] | None = None, distances_m: Sequence[float] = (10.0, 20.0, 50.0),
+                trials: int = 200, step_m: float = 0.6, turn_std_rad: float = 0.15, dt_s: float = 0.5,
+                seed: int = 0) -> dict[float, float]:
     """Median end-point error (% of distance) of ``DriftModel(conf)`` on random walks of
     ``step_m`` steps (walking at ~1.2 m/s, frames every 0.5 s)."""
     from ..config import coerce
 
-    conf = coerce(DriftConf, conf, "drift")
+    c = coerce(DriftConf, conf, "drift")
     rng = np.random.default_rng(seed)
-    out = {}
+    out: dict[float, float] = {}
     for D in distances_m:
         n = int(round(D / step_m))
         errs = []
-        for t in range(trials):
+        for _ in range(trials):
             turns = rng.normal(0, turn_std_rad, n)
             deltas = np.column_stack([np.full(n, step_m), np.zeros(n), turns])
             gt = integrate(np.zeros(3), deltas)
-            model = DriftModel(conf, seed=int(rng.integers(2**31)))
+            model = DriftModel(c, seed=int(rng.integers(2**31)))
             est = integrate(np.zeros(3), [model.corrupt(d, dt_s) for d in deltas])
             errs.append(np.hypot(*(est[-1, :2] - gt[-1, :2])) / D * 100)
         out[float(D)] = float(np.median(errs))

@@ -6,14 +6,13 @@ rays, a renderer and a network for images) turns each frame's ground-truth pose 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..floorplan.model import Floorplan
 from ..maps import PlanMaps
-from ..types import Frame
+from ..types import Frame, Odometry
 from .odometry import DriftConf, DriftModel
 from .walk import WalkConf, simulate_walk
 
@@ -34,13 +33,13 @@ class SimulatedWalk:
 
 
 def walk_frames(plan: Floorplan | PlanMaps, seed: int = 0, num_frames: int = 200,
-                walk: WalkConf | Mapping[str, object] | None = None,
-                drift: DriftConf | Mapping[str, object] | None = None, fps: float | None = None) -> SimulatedWalk:
+                walk: WalkConf | dict[str, object] | None = None,
+                drift: DriftConf | dict[str, object] | None = None, fps: float | None = None) -> SimulatedWalk:
     """A human-like walk of ``num_frames`` (``simulate_walk``) with the drift model's odometry
     (``DriftModel``, same seed), as frames stamped from ``FIRST_STAMP_NS``: at the walk's own
     times, or every ``1 / fps`` seconds when ``fps`` is given. Frame 0 has no odometry."""
     w = simulate_walk(plan, num_frames, seed, walk)
-    odometry = [None] + DriftModel(drift, seed=seed).odometry(w.poses, w.stamps_s)
+    odometry: list[Odometry | None] = [None, *DriftModel(drift, seed=seed).odometry(w.poses, w.stamps_s)]
     stamps = np.asarray(w.stamps_s, dtype=np.float64)
     stamps_ns = np.rint((stamps - stamps[0]) * 1e9).astype(np.int64) + FIRST_STAMP_NS
     if fps:
