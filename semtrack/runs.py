@@ -14,6 +14,7 @@ same output bytes; the output holds no wall-clock time, and its metadata records
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 from collections.abc import Mapping
@@ -35,6 +36,7 @@ from .provenance import provenance, provenance_metadata
 
 if TYPE_CHECKING:
     from .floorplan.model import Floorplan
+    from .localize.sensor import SensorConf
     from .track.tracker import Tracker
     from .types import Frame
 
@@ -76,10 +78,12 @@ def _sections(conf: Config | SemtrackConf | None) -> dict[str, dict[str, object]
 # =========================================================================== record
 
 def record(out_path: str | Path, plan: Floorplan | None = None, seed: int = 0, num_frames: int = 200,
-           sensor: str = "noisy", fps: float | None = None, conf: Config | None = None,
-           frames_per_chunk: int = 10, images: bool = False) -> dict[str, object]:
+           sensor: str | SensorConf = "noisy", fps: float | None = None, conf: Config | None = None,
+           frames_per_chunk: int = 10, images: bool = False, command: str | None = None) -> dict[str, object]:
     """Simulate a walk and write it as a recording. Returns {frames, bytes, plan, path}.
 
+    :param sensor: the simulated sensor: a preset name (``noisy``, ``oracle``) or a ``SensorConf``.
+    :param command: the command line recorded in the provenance (the CLI's; default: this call).
     :param images: also render every frame (``semtrack.render``, settings from the ``render``
         section) and write ``/camera/image`` (JPEG) and ``/camera/calibration``, as a phone
         would record; the rays are still the simulated sensor's.
@@ -97,9 +101,11 @@ def record(out_path: str | Path, plan: Floorplan | None = None, seed: int = 0, n
     walk = walk_frames(maps, seed, num_frames, sections.get("walk"), sections.get("drift"), fps)
     predictor = SimulatedSensor(maps, sensor, seed)
     camera = _FrameCamera(plan, seed, sections.get("render"), walk.pitch_roll) if images else None
-    meta: dict[str, object] = {"frames": len(walk.frames), "seed": seed, "sensor": sensor, "plan": plan.name,
+    meta: dict[str, object] = {"frames": len(walk.frames), "seed": seed,
+                               "sensor": sensor if isinstance(sensor, str) else "custom", "plan": plan.name,
                                "generator": "semtrack record"}
-    meta.update(provenance_metadata(provenance(sections, seed=seed, plan=plan, command="record")))
+    used = {**sections, "sensor": dataclasses.asdict(predictor.conf)}  # the sensor actually simulated
+    meta.update(provenance_metadata(provenance(used, seed=seed, plan=plan, command=command or "semtrack.runs.record()")))
     with RecordingWriter(out_path, plan, frames_per_chunk=frames_per_chunk, metadata=meta) as w:
         for f in walk.frames:
             jpeg = camera.jpeg(f) if camera is not None else None
@@ -182,7 +188,8 @@ def read_input(in_path: str | Path, plan: Floorplan | None = None, conf: InputCo
 
 def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = None, method: str | None = None,
            conf: Config | None = None, seed: int = 0, progress: bool = True, *,
-           recording: Recording | None = None, tum_prefix: str | Path | None = None) -> dict[str, object]:
+           recording: Recording | None = None, tum_prefix: str | Path | None = None,
+           command: str | None = None) -> dict[str, object]:
     """Replay a recording through the tracker and write the output MCAP; returns the metrics dict.
 
     :param plan: Floorplan replacing the recording's attachment (required for ROS 2 bags).
@@ -191,6 +198,7 @@ def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = N
     :param conf: configuration sections (``CONFIG_SECTIONS``): ``tracker``, ``localizer``,
         ``input`` (``InputConf``), ``output`` (``io.sinks.OutputConf``).
     :param recording: an already read input (benchmarks), instead of reading ``in_path``.
+    :param command: the command line recorded in the provenance (the CLI's; default: this call).
     :param tum_prefix: also write TUM trajectories ``<prefix>estimate.tum`` (and
         ``groundtruth.tum`` / ``reference.tum`` when present) for evo and other tools.
     :returns: ``frames`` (replayed), ``skipped`` (by reason), ``frames_skipped``, ``damage`` (what the
@@ -221,7 +229,7 @@ def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = N
         if ros and rec.reference is not None else None
 
     method_name = str(getattr(tracker.conf.method, "value", tracker.conf.method))
-    prov = provenance(sections, seed=seed, plan=plan, command="replay")
+    prov = provenance(sections, seed=seed, plan=plan, command=command or "semtrack.runs.replay()")
     prov["config"] = {**prov["config"], "input": vars(in_conf), "output": vars(out_conf)}  # type: ignore[dict-item]
     input_hash = hashlib.sha256(in_path.read_bytes()).hexdigest() if in_path.exists() else ""
     record_meta = {"input_sha256": input_hash, "method": str(method or "config"), "seed": str(seed),

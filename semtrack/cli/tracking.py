@@ -82,6 +82,7 @@ def register(sub) -> None:
 def _record(args) -> int:
     from . import command_config, command_settings, sensor_choice
     from ..floorplan.io import load_floorplan
+    from ..provenance import command_line
     from ..runs import record
 
     out = Path(args.output)
@@ -91,7 +92,7 @@ def _record(args) -> int:
     _, sensor, _ = sensor_choice(args, command_config(args), settings)
     settings.pop("sensor", None)
     info = record(out, plan=plan, seed=args.seed, num_frames=args.frames, sensor=sensor, fps=args.fps, conf=settings,
-                  images=args.images)
+                  images=args.images, command=command_line(getattr(args, "argv", None)))
     print(f"recorded {info['frames']} frames ({info['bytes']} bytes, plan {info['plan']!r}) -> {out}")
     return 0
 
@@ -99,6 +100,7 @@ def _record(args) -> int:
 def _replay(args) -> int:
     from . import command_settings
     from ..floorplan.io import load_floorplan
+    from ..provenance import command_line
     from ..runs import replay
 
     out = Path(args.output)
@@ -110,7 +112,7 @@ def _replay(args) -> int:
     conf = command_settings(args)  # --config, --set, and the flags: sugar for input.* and output.*
     plan = load_floorplan(args.plan) if args.plan else None
     metrics = replay(args.input, out, plan=plan, method=args.method, conf=conf, seed=args.seed,
-                     progress=not args.no_progress, tum_prefix=args.tum)
+                     progress=not args.no_progress, tum_prefix=args.tum, command=command_line(getattr(args, "argv", None)))
     text = json.dumps(metrics, indent=1, sort_keys=True)
     if args.json:
         from ..atomic import write_atomic
