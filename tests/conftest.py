@@ -15,3 +15,20 @@ def house():
     from semtrack.floorplan.generator import generate_house
 
     return generate_house(3)
+
+
+@pytest.fixture(scope="module")
+def plan():
+    """The asymmetric three-room flat (builders.asymmetric_plan), per module (test_localize_*,
+    test_eval_single). A module that defines its own ``plan`` fixture overrides this one."""
+    from builders import asymmetric_plan
+
+    return asymmetric_plan()
+
+
+@pytest.fixture(scope="module")
+def loc(plan):
+    """A Localizer on the module's ``plan``, without a ray-bank cache on disk."""
+    from semtrack.localize.localizer import Localizer
+
+    return Localizer(plan, cache_dir=False)

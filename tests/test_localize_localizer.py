@@ -1,0 +1,163 @@
+"""localize.localizer: the log-likelihood volume, the room mask, pose recovery (heading and ray
+conventions, refinement), ``score_poses``, observation errors, the strict config, determinism."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from semtrack.config import from_dict
+from semtrack.errors import ConfigError, ObservationError
+from semtrack.geometry import angle_diff
+from semtrack.localize import Observation
+from semtrack.localize.localizer import LocalizerConf
+from semtrack.localize.sensor import SimulatedSensor
+from semtrack.semantics import ROOM_INDEX, ROOM_TYPES
+
+
+@pytest.fixture(scope="module")
+def oracle(plan, loc):
+    return SimulatedSensor(loc.maps, "oracle", seed=0)
+
+
+def test_log_likelihood_is_normalised_and_masked(loc, oracle):
+    obs = oracle.observe([2.0, 2.5, 0.3])
+    lv = loc.log_likelihood(obs, use_room_mask=False)
+    assert lv.shape == (loc.num_headings, *loc.grid.shape) and lv.dtype == np.float32
+    fin = np.isfinite(lv)
+    assert np.array_equal(fin.all(axis=0), loc.bank.inside)
+    assert abs(np.exp(lv[fin].astype(np.float64)).sum() - 1) < 1e-4
+
+
+def test_room_mask(loc, oracle, plan):
+    pose = np.array([6.5, 1.5, 2.0])  # kitchen
+    obs = oracle.observe(pose)
+    assert ROOM_TYPES[int(np.argmax(obs.room_probs))] == "kitchen"
+    res = loc.localize(obs, refine=False)
+    assert res.room == ROOM_INDEX["kitchen"]
+    finite = np.isfinite(res.log_volume).any(axis=0)
+    assert finite.sum() < loc.bank.inside.sum() and np.all(loc.room_masks[res.room][finite])
+    # not confident: no mask
+    room = np.full(len(ROOM_TYPES), 0.3 / (len(ROOM_TYPES) - 1))
+    room[ROOM_INDEX["kitchen"]] = 0.7
+    weak = Observation(obs.depth, obs.sem_probs, room)
+    assert loc.localize(weak, refine=False).room is None
+    # confident about a type the plan does not have: no mask
+    room = np.zeros(len(ROOM_TYPES))
+    room[ROOM_INDEX["garage" if "garage" in ROOM_INDEX else "balcony"]] = 1.0
+    assert loc.localize(Observation(obs.depth, obs.sem_probs, room), refine=False).room is None
+
+
+# ----------------------------------------------------------------------------- conventions
+def test_cell_pose_on_bins_is_recovered_exactly(loc, oracle):
+    """A camera at a cell centre, on a heading bin, seeing doors or windows: the coarse argmax is
+    that cell (or its neighbour: the 9 coarse rays are interpolated) and exactly that bin. This
+    pins the bank heading index (k + o_v) mod O and the left-positive ray order."""
+    g = loc.grid
+    for ij, k in [((25, 20), 3), ((15, 65), 27), ((48, 62), 31), ((15, 65), 9), ((50, 30), 18)]:
+        xy = g.ij_to_xy(np.array(ij))
+        pose = np.array([xy[0], xy[1], np.deg2rad(10 * k)])
+        obs = oracle.observe(pose)
+        assert len(np.unique(obs.sem_labels)) > 1
+        res = loc.localize(obs, refine=False, use_room_mask=False)
+        assert np.max(np.abs(res.pose[:2] - xy)) <= g.resolution + 1e-9, (ij, k, res.pose)
+        assert abs(angle_diff(res.pose[2], pose[2])) < 1e-9, (ij, k, res.pose)
+        # ray v of the camera at bin k reads bank bin (k + o_v) mod O, o_v = +4 .. -4 (left first)
+        rays = loc._coarse(obs, loc.conf)
+        bank_rays = loc.bank.depth[(k + rays.bin_offsets) % loc.num_headings, ij[0], ij[1]]
+        close = np.isclose(rays.depth, bank_rays, rtol=0.03, atol=0.02)
+        assert close.sum() >= 8, (rays.depth, bank_rays)  # one ray may straddle a corner
+        bank_cls = loc.bank.cls[(k + rays.bin_offsets) % loc.num_headings, ij[0], ij[1]]
+        assert (rays.labels == bank_cls).sum() >= 8
+        kf = (k - rays.bin_offsets) % loc.num_headings  # the opposite sign convention
+        flip_d, flip_c = loc.bank.depth[kf, ij[0], ij[1]], loc.bank.cls[kf, ij[0], ij[1]]
+        assert (np.isclose(rays.depth, flip_d, rtol=0.03, atol=0.02) & (rays.labels == flip_c)).sum() < 8
+
+
+def test_off_grid_poses_recovered_with_refinement(loc, oracle):
+    rng = np.random.default_rng(3)
+    poses = [[3.62, 1.14, -2.2], [6.33, 1.92, 2.9], [7.1, 4.6, -0.7], [2.55, 2.48, -1.3], [1.2, 1.3, -0.9],
+             [4.1, 3.3, 2.2], [6.8, 2.6, -1.7], [5.9, 4.3, 1.4]]
+    for pose in poses:
+        pose = np.asarray(pose) + np.r_[rng.uniform(-0.03, 0.03, 2), 0.0]
+        res = loc.localize(oracle.observe(pose))
+        assert np.hypot(*(res.pose[:2] - pose[:2])) < 0.1, (pose, res.pose)
+        assert abs(np.rad2deg(angle_diff(res.pose[2], pose[2]))) < 5.0
+
+
+def test_subcell_refinement_beats_cell_quantisation(loc, oracle, plan):
+    from semtrack.eval.single import pose_errors, sample_poses
+
+    poses = sample_poses(plan, 40, np.random.default_rng(7))
+    coarse, fine = [], []
+    for pose in poses:
+        res = loc.localize(oracle.observe(pose), use_room_mask=False)
+        coarse.append(pose_errors(res.coarse_pose, pose)[0][0])
+        fine.append(pose_errors(res.pose, pose)[0][0])
+    coarse, fine = np.array(coarse), np.array(fine)
+    ok = coarse < 0.5  # where the coarse stage found the place
+    assert ok.mean() > 0.6
+    # cells are 0.1 m: a cell centre is within 0.025 m of a uniform pose ~20 % of the time
+    assert np.mean(fine[ok] < 0.025) > 0.5 > np.mean(coarse[ok] < 0.025)
+    assert np.median(fine[ok]) < 0.5 * np.median(coarse[ok])
+
+
+def test_score_poses_peaks_at_truth(loc, oracle):
+    pose = np.array([3.3, 4.1, 0.6])
+    obs = oracle.observe(pose)
+    rng = np.random.default_rng(0)
+    particles = np.vstack([pose, pose + rng.normal(0, [0.5, 0.5, 0.4], (500, 3))])
+    ll = loc.score_poses(obs, particles)
+    assert ll.shape == (501,)
+    best = particles[np.argmax(ll)]
+    assert np.hypot(*(best[:2] - pose[:2])) < 0.15 and abs(angle_diff(best[2], pose[2])) < np.deg2rad(3)
+    assert ll[0] >= np.quantile(ll, 0.99)
+    out = loc.score_poses(obs, [[-5.0, -5.0, 0.0], [20.0, 1.0, 0.0]])
+    assert np.all(out == -np.inf)
+
+
+# ----------------------------------------------------------------------------- errors
+def test_bad_observations_raise_clear_errors(loc):
+    good = np.full(40, 2.0)
+    probs = np.eye(3)[np.zeros(40, int)]
+    with pytest.raises(ObservationError, match="depth: ray 3"):
+        Observation(np.where(np.arange(40) == 3, np.nan, good), probs)
+    with pytest.raises(ObservationError, match="sem_probs: row 5 sums to"):
+        p = probs.copy()
+        p[5] = [0.5, 0.2, 0.1]
+        Observation(good, p)
+    with pytest.raises(ObservationError, match="room_probs"):
+        Observation(good, probs, np.full(len(ROOM_TYPES), 0.5))
+    with pytest.raises(ObservationError, match="expected 40 rays, got 39"):
+        loc.localize(Observation(good[:39], probs[:39]))
+    with pytest.raises(ObservationError, match="expected 40 rays"):
+        loc.score_poses(Observation(good[:39], probs[:39]), [[1, 1, 0]])
+    with pytest.raises(ObservationError, match="expected an Observation"):
+        loc.localize({"depth": good})
+    obs = Observation(good, probs)
+    object.__setattr__(obs, "depth", np.where(np.arange(40) == 7, np.inf, good))  # corrupted later
+    with pytest.raises(ObservationError, match="depth: ray 7"):
+        loc.log_likelihood(obs)
+    with pytest.raises(ObservationError, match=r"poses must have shape \(N, 3\)"):
+        loc.score_poses(Observation(good, probs), np.zeros((4, 2)))
+
+
+def test_conf_is_strict():
+    with pytest.raises(ConfigError, match="unknown key"):
+        from_dict(LocalizerConf, {"temp_dpeth": 1.0})
+    with pytest.raises(ConfigError):
+        from_dict(LocalizerConf, {"fusion": "average"})
+    with pytest.raises(ConfigError):
+        from_dict(LocalizerConf, {"w_depth": 1.5})
+    conf = from_dict(LocalizerConf, {"refine_xy_steps_m": [0.05], "semantic_score": "mismatch"})
+    assert conf.refine_xy_steps_m == (0.05,) and conf.alpha == conf.w_depth
+
+
+def test_localize_is_deterministic(plan, loc):
+    s1 = SimulatedSensor(loc.maps, "noisy", seed=3)
+    s2 = SimulatedSensor(loc.maps, "noisy", seed=3)
+    for p in [[2.0, 2.0, 0.4], [6.0, 5.0, -2.0]]:
+        r1, r2 = loc.localize(s1.observe(p)), loc.localize(s2.observe(p))
+        assert np.array_equal(r1.pose, r2.pose) and np.array_equal(r1.candidates, r2.candidates)
+        assert set(r1.timings_ms) == {"interpolate", "volume", "topk", "refine", "total"}
+        assert r1.candidates.shape == (5, 3) and np.all(np.diff(r1.candidate_scores) >= 0)

@@ -1,0 +1,130 @@
+"""localize.volume: coarse ray angles, depth interpolation, majority vote, the coarse sampler,
+fast math, likelihood volumes against brute force, per-pose costs and ``coarse_rays``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from semtrack.errors import ConfigError
+from semtrack.localize import Observation, ray_angles
+from semtrack.localize.volume import (CoarseSampler, Fusion, VolumeBuilder, VolumeParams, coarse_angles,
+                                      coarse_rays, exp_f32, interpolate_depth, log1p_unit_f32,
+                                      log_volume_reference, majority_vote, semantic_cost_table)
+from semtrack.rays import build_raybank
+from semtrack.semantics import ROOM_INDEX
+
+from builders import asymmetric_plan, tiny_plan
+
+
+def _obs(depth, labels, room=None):
+    return Observation(np.asarray(depth, float), np.eye(3)[np.asarray(labels)], room)
+
+
+
+# ----------------------------------------------------------------------------- coarse rays
+def test_coarse_angles_left_first_and_on_bins():
+    t = np.rad2deg(coarse_angles(9, 10.0))
+    assert np.allclose(t, [40, 30, 20, 10, 0, -10, -20, -30, -40])
+    a = np.rad2deg(ray_angles())
+    assert a[0] > 39 and a[-1] < -39 and np.all(np.diff(a) < 0)  # ray 0 is the left column
+
+
+def test_interpolate_depth_is_exact_for_linear_profiles_even_beyond_outer_rays():
+    a = ray_angles()
+    t = coarse_angles()
+    depth = 2.0 + 1.5 * a  # linear in angle
+    assert np.allclose(interpolate_depth(depth, a, t), 2.0 + 1.5 * t)
+    # a kink between rays: linear interpolation between the two bracketing rays
+    d = np.where(a > 0, 1.0, 3.0)
+    out = interpolate_depth(d, a, np.array([0.0]))
+    assert 1.0 < out[0] < 3.0
+
+
+def test_majority_vote_cases():
+    a = ray_angles()
+    t = np.array([a[10]])  # nearest ray 10, window rays 9..11
+    lab = np.zeros(40, int)
+    lab[[9, 11]] = 2
+    assert majority_vote(lab, a, t)[0] == 2  # two doors outvote the centre
+    lab[:] = 0
+    lab[9], lab[10], lab[11] = 1, 2, 0
+    assert majority_vote(lab, a, t)[0] == 2  # all differ: the nearest ray's label
+    lab[:] = 1
+    lab[0] = 2
+    assert majority_vote(lab, a, np.deg2rad([40.0]))[0] == 2  # border: rays 0, 1 tie -> nearest
+    with pytest.raises(ConfigError):
+        majority_vote(lab, a, t, window=2)
+
+
+def test_sampler_matches_reference_functions():
+    a, t = ray_angles(), coarse_angles()
+    sampler = CoarseSampler(a, t)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        d, lab = rng.uniform(0.3, 9, 40), rng.integers(0, 3, 40)
+        r = sampler(d, lab)
+        assert np.allclose(r.depth, interpolate_depth(d, a, t))
+        assert np.array_equal(r.labels, majority_vote(lab, a, t))
+    assert np.array_equal(sampler.offsets, [4, 3, 2, 1, 0, -1, -2, -3, -4])
+
+
+def test_fast_math_accuracy():
+    import numba
+
+    x = -np.linspace(0, 87, 20001).astype(np.float32)
+    u = np.linspace(0, 1, 20001).astype(np.float32)
+    e = numba.njit(lambda v: np.array([exp_f32(q) for q in v]))(x)
+    l1p = numba.njit(lambda v: np.array([log1p_unit_f32(q) for q in v]))(u)
+    ref = np.exp(x.astype(np.float64))
+    assert np.max(np.abs(e - ref) / ref) < 5e-6
+    assert np.max(np.abs(l1p - np.log1p(u.astype(np.float64)))) < 3e-7
+
+
+# ----------------------------------------------------------------------------- volumes
+@pytest.mark.parametrize("plan_fn", [tiny_plan, asymmetric_plan])
+@pytest.mark.parametrize("score", ["l1", "mismatch"])
+def test_volume_matches_brute_force(plan_fn, score):
+    p = plan_fn()
+    bank = build_raybank(p, 0.1, 10.0, cache_dir=False)
+    from semtrack.floorplan.raster import room_type_masks
+
+    masks = room_type_masks(p, bank.grid)
+    builder = VolumeBuilder(bank, masks)
+    rng = np.random.default_rng(1)
+    table = semantic_cost_table(score)
+    sampler = CoarseSampler(ray_angles(), coarse_angles())
+    for fusion in Fusion:
+        rays = sampler(rng.uniform(0.3, 4.0, 40), rng.integers(0, 3, 40))
+        params = VolumeParams(fusion, 0.6, 0.7, 0.8, 0.9)
+        room = ROOM_INDEX[p.rooms[0].type]
+        for r in (None, room):
+            res = builder.build(rays, params, table, room=r)
+            mask = bank.inside if r is None else bank.inside & masks[r]
+            ref = log_volume_reference(bank, rays, params, table, mask)
+            fin = np.isfinite(ref)
+            assert np.array_equal(np.isfinite(res.log_volume), fin)
+            assert res.log_volume.dtype == np.float32
+            np.testing.assert_allclose(res.log_volume[fin], ref[fin], atol=2e-5, rtol=1e-5)
+            assert abs(np.exp(ref[fin]).sum() - 1) < 1e-9
+            np.testing.assert_allclose(res.max_xy, np.max(np.where(fin, ref, -np.inf), axis=0), atol=2e-5)
+            assert res.masked_room == r
+
+
+def test_costs_are_sums_over_rays(plan):
+    bank = build_raybank(plan, 0.1, 10.0, cache_dir=False)
+    builder = VolumeBuilder(bank)
+    rays = CoarseSampler(ray_angles(), coarse_angles())(np.full(40, 2.0), np.zeros(40, int))
+    d, s = builder.costs(rays, semantic_cost_table("mismatch"))
+    k, i, j = 7, 20, 30
+    assert bank.inside[i, j]
+    idx = (k + rays.bin_offsets) % 36
+    assert d[k, i, j] == pytest.approx(np.abs(2.0 - bank.depth[idx, i, j]).sum(), rel=1e-5)
+    assert s[k, i, j] == (bank.cls[idx, i, j] != 0).sum()
+
+
+def test_coarse_rays_function_matches_sampler():
+    obs = _obs(np.linspace(1, 3, 40), np.arange(40) % 3)
+    r1 = coarse_rays(obs)
+    r2 = CoarseSampler(obs.angles, coarse_angles())(obs.depth, obs.sem_labels)
+    assert np.allclose(r1.depth, r2.depth) and np.array_equal(r1.labels, r2.labels)
