@@ -23,10 +23,11 @@ import dataclasses
 import enum
 import importlib
 import typing
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import yaml
 
@@ -37,23 +38,35 @@ PRESET_PACKAGE = "semtrack.configs"
 #: Version of the preset files' keys; bumped when a key is renamed or retired.
 PRESET_VERSION = 1
 
-T = TypeVar("T")
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+#: A conf dataclass (what ``coerce`` and ``from_dict`` build).
+T = TypeVar("T", bound="DataclassInstance")
 
 # =========================================================================== errors
 
-def invalid(conf, key: str, detail: str) -> ConfigError:
+class ConfigFieldError(ConfigError):
+    """A ``ConfigError`` about one field of a conf dataclass (``invalid``), carrying the field's
+    name and what is wrong, so that ``coerce`` can name the key in full."""
+
+    def __init__(self, message: str, key: str, detail: str) -> None:
+        super().__init__(message)
+        self.key = key
+        self.detail = detail
+
+
+def invalid(conf: object, key: str, detail: str) -> ConfigFieldError:
     """The ``ConfigError`` a conf dataclass raises from ``__post_init__`` for field ``key``:
     ``LocalizerConf.w_depth: must be in [0, 1], got 1.5`` when built directly; ``coerce``
     rewrites it to the key's full name (``localizer.w_depth: ...``)."""
     name = conf.__name__ if isinstance(conf, type) else type(conf).__name__
-    exc = ConfigError(f"{name}.{key}: {detail}")
-    exc.key, exc.detail = key, detail  # type: ignore[attr-defined]
-    return exc
+    return ConfigFieldError(f"{name}.{key}: {detail}", key, detail)
 
 
 # =========================================================================== coercion
 
-def coerce(cls: type[T], value, where: str | None = None) -> T:
+def coerce(cls: type[T], value: object, where: str | None = None) -> T:
     """``value`` as a ``cls`` dataclass: None gives the defaults, an instance is returned as it
     is, a mapping overrides the defaults (strictly: see ``from_dict``). ``where`` names the
     section in messages (``tracker.particle``)."""
@@ -83,16 +96,14 @@ def from_dict(cls: type[T], data: dict | None, where: str = "", base: T | None =
         f = names[name]
         current = _default(f) if base is None else getattr(base, name)
         if base is not None and dataclasses.is_dataclass(current) and isinstance(value, dict):
-            kwargs[name] = from_dict(type(current), value, f"{where}.{name}", base=current)
+            nested = typing.cast("DataclassInstance", current)  # a conf field's value: an instance
+            kwargs[name] = from_dict(type(nested), value, f"{where}.{name}", base=nested)
         else:
             kwargs[name] = _check(value, hints.get(name), current, f"{where}.{name}")
     try:
         return cls(**kwargs)
-    except ConfigError as exc:
-        key = getattr(exc, "key", None)
-        if key is not None:
-            raise ConfigError(f"{where}.{key}: {exc.detail}") from None  # type: ignore[attr-defined]
-        raise
+    except ConfigFieldError as exc:
+        raise ConfigError(f"{where}.{exc.key}: {exc.detail}") from None
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{where}: {exc}") from None
 
@@ -179,10 +190,12 @@ def _check(value, hint, default, where: str):
     return value
 
 
-def to_dict(conf) -> dict:
+def to_dict(conf: object) -> dict:
     """A conf dataclass as a plain, JSON-able nested dict (enums as their values, tuples as
     lists)."""
-    return _plain(dataclasses.asdict(conf) if dataclasses.is_dataclass(conf) else conf)
+    if dataclasses.is_dataclass(conf):  # (a dataclass *class* goes to asdict too, which raises)
+        return _plain(dataclasses.asdict(typing.cast("DataclassInstance", conf)))
+    return _plain(conf)
 
 
 def _plain(v):
@@ -270,7 +283,7 @@ class SemtrackConf:
         return to_dict(self)
 
 
-def resolve(config) -> SemtrackConf:
+def resolve(config: object) -> SemtrackConf:
     """``config`` (a ``SemtrackConf``, a nested mapping of overrides, or None) as a validated
     ``SemtrackConf``; unknown sections raise."""
     if isinstance(config, SemtrackConf):
@@ -370,7 +383,7 @@ def _deepcopy(d):
     return {k: _deepcopy(v) if isinstance(v, dict) else v for k, v in d.items()}
 
 
-def read_config(name_or_file: str | Path | None = None, overrides=()) -> dict:
+def read_config(name_or_file: str | Path | None = None, overrides: Iterable[str] | None = ()) -> dict:
     """The settings given by a preset / YAML file and ``section.key=value`` overrides, as the
     nested mapping given (only what was set), validated against the schema."""
     data = apply_dotlist(read_preset(name_or_file), list(overrides or ()))
@@ -378,7 +391,7 @@ def read_config(name_or_file: str | Path | None = None, overrides=()) -> dict:
     return data
 
 
-def load_config(name_or_file: str | Path | None = None, overrides=()) -> SemtrackConf:
+def load_config(name_or_file: str | Path | None = None, overrides: Iterable[str] | None = ()) -> SemtrackConf:
     """The validated ``SemtrackConf`` of a preset name or YAML file (None: the defaults) with
     ``section.key=value`` overrides applied."""
     return resolve(apply_dotlist(read_preset(name_or_file), list(overrides or ())))

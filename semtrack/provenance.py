@@ -12,7 +12,8 @@ A low layer: imports only ``errors``, ``config`` and ``floorplan.model`` (for ty
 from __future__ import annotations
 
 import json
-from typing import TYPE_CHECKING
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, TypedDict
 
 from .config import SemtrackConf, resolve, to_dict
 
@@ -21,6 +22,16 @@ if TYPE_CHECKING:
 
 #: Keys of a provenance dict, in order.
 PROVENANCE_KEYS = ("semtrack_version", "command", "seed", "plan_hash", "config")
+
+
+class Provenance(TypedDict):
+    """What ``provenance`` returns (keys ``PROVENANCE_KEYS``, in that order)."""
+
+    semtrack_version: str
+    command: str | None
+    seed: int | None
+    plan_hash: str | None
+    config: dict[str, object]
 
 
 def semtrack_version() -> str:
@@ -36,7 +47,7 @@ def semtrack_version() -> str:
 
 
 def provenance(config: SemtrackConf | dict | None, *, seed: int | None, plan: Floorplan | None,
-               command: str | None = None) -> dict[str, object]:
+               command: str | None = None) -> Provenance:
     """The provenance of an output.
 
     :param config: the root ``SemtrackConf``, a nested mapping of settings (validated and
@@ -57,7 +68,7 @@ def provenance(config: SemtrackConf | dict | None, *, seed: int | None, plan: Fl
     }
 
 
-def provenance_metadata(p: dict) -> dict[str, str]:
+def provenance_metadata(p: Mapping[str, object]) -> dict[str, str]:
     """A provenance dict as MCAP metadata (string values): ``config`` as compact JSON, None as
     the empty string, numbers as decimal text."""
     out: dict[str, str] = {}

@@ -105,7 +105,8 @@ def record(out_path: str | Path, plan: Floorplan | None = None, seed: int = 0, n
                                "sensor": sensor if isinstance(sensor, str) else "custom", "plan": plan.name,
                                "generator": "semtrack record"}
     used = {**sections, "sensor": dataclasses.asdict(predictor.conf)}  # the sensor actually simulated
-    meta.update(provenance_metadata(provenance(used, seed=seed, plan=plan, command=command or "semtrack.runs.record()")))
+    prov = provenance(used, seed=seed, plan=plan, command=command or "semtrack.runs.record()")
+    meta.update(provenance_metadata(prov))
     with RecordingWriter(out_path, plan, frames_per_chunk=frames_per_chunk, metadata=meta) as w:
         for f in walk.frames:
             jpeg = camera.jpeg(f) if camera is not None else None
@@ -137,6 +138,7 @@ class _FrameCamera:
     def jpeg(self, frame: Frame) -> bytes:
         from .render import View
 
+        assert frame.ground_truth is not None  # a simulated walk's frames carry their true poses
         x, y, yaw = (float(v) for v in frame.ground_truth)
         pitch, roll = (float(v) for v in self.pitch_roll_deg[frame.index])
         sample = self.renderer.render(self.scene, View(x, y, yaw, self.height, pitch, roll),
@@ -230,7 +232,7 @@ def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = N
 
     method_name = str(getattr(tracker.conf.method, "value", tracker.conf.method))
     prov = provenance(sections, seed=seed, plan=plan, command=command or "semtrack.runs.replay()")
-    prov["config"] = {**prov["config"], "input": vars(in_conf), "output": vars(out_conf)}  # type: ignore[dict-item]
+    prov["config"] = {**prov["config"], "input": vars(in_conf), "output": vars(out_conf)}
     input_hash = hashlib.sha256(in_path.read_bytes()).hexdigest() if in_path.exists() else ""
     record_meta = {"input_sha256": input_hash, "method": str(method or "config"), "seed": str(seed),
                    "frames": str(len(rec.frames))}
@@ -313,6 +315,7 @@ def _ros_start_pose(rec: Recording) -> np.ndarray | None:
     f0 = rec.frames[0]
     if ref is None:
         return None
+    assert f0.odom_pose is not None  # the ROS 2 reader gives every frame its odometry pose
     odom_t, ref_t = _track_times(rec)
     odom_p = np.array([f.odom_pose for f in rec.frames])
     if len(ref["poses"]):

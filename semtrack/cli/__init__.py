@@ -11,17 +11,25 @@ import argparse
 import importlib
 import logging
 import sys
+from collections.abc import Iterable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from ..config import SemtrackConf
+    from ..floorplan.model import Floorplan
+    from ..localize.sensor import SensorConf
+    from ..provenance import Provenance
 
 #: Modules that register subcommands, in the order ``--help`` lists them.
-COMMAND_MODULES = ("demo", "plan", "eval_cmd", "tracking", "render")
+COMMAND_MODULES = ("demo", "plan", "eval_cmd", "tracking", "render", "nets")
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
     """Shows defaults and keeps the description's line breaks. A flag that sets a configuration
     value (``add_setting``) shows the dataclass default, read only when help is printed."""
 
-    def _get_help_string(self, action):
+    def _get_help_string(self, action: argparse.Action) -> str | None:
         key = getattr(action, "conf_key", None)
         if key is None:
             return super()._get_help_string(action)
@@ -46,12 +54,12 @@ def add_config_options(parser: argparse.ArgumentParser) -> None:
                         "applied after --config; an unknown key is an error)")
 
 
-def add_setting(parser, *flags: str, key: str, help: str, **kwargs) -> argparse.Action:
+def add_setting(parser: argparse.ArgumentParser, *flags: str, key: str, help: str, **kwargs: Any) -> argparse.Action:
     """A flag that is sugar for ``--set key=VALUE`` (e.g. ``--resolution`` for
     ``localizer.resolution``): its default is the dataclass's, never repeated here; given, it is
     applied after the ``--set`` overrides."""
     action = parser.add_argument(*flags, default=None, help=help, **kwargs)
-    action.conf_key = key  # type: ignore[attr-defined]
+    vars(action)["conf_key"] = key  # read by HelpFormatter (an attribute argparse does not declare)
     settings = list(parser.get_default("_settings") or [])
     parser.set_defaults(_settings=settings + [(action.dest, key)])
     return action
@@ -69,7 +77,7 @@ def config_overrides(args: argparse.Namespace) -> list[str]:
     return out
 
 
-def command_config(args: argparse.Namespace):
+def command_config(args: argparse.Namespace) -> SemtrackConf:
     """The command's validated ``SemtrackConf`` (``--config``, ``--set`` and setting flags)."""
     from ..config import load_config
 
@@ -88,14 +96,15 @@ def command_settings(args: argparse.Namespace) -> dict:
 SENSOR_PRESETS = ("noisy", "oracle")
 
 
-def add_sensor_option(parser) -> None:
+def add_sensor_option(parser: argparse.ArgumentParser) -> None:
     """``--sensor noisy|oracle``: the preset the ``sensor`` section starts from."""
     parser.add_argument("--sensor", choices=SENSOR_PRESETS, default=None,
                         help="simulated ray sensor preset; settings of the sensor section (--set sensor.KEY=...) "
                              "apply on top (default: the sensor section, whose defaults are the noisy preset)")
 
 
-def sensor_choice(args: argparse.Namespace, conf, settings: dict):
+def sensor_choice(args: argparse.Namespace, conf: SemtrackConf,
+                  settings: dict) -> tuple[str, str | SensorConf, SemtrackConf]:
     """The simulated sensor of a command with ``--sensor``: ``(name, preset, conf)``, ``name`` the
     preset's (``custom`` when settings change it), ``preset`` what ``SimulatedSensor`` takes (the
     preset name when nothing changes it, else a ``SensorConf``), ``conf`` the ``SemtrackConf``
@@ -115,16 +124,18 @@ def sensor_choice(args: argparse.Namespace, conf, settings: dict):
     return (same[0] if same else "custom"), sensor, conf
 
 
-def command_provenance(args: argparse.Namespace, config=None, plan=None) -> dict:
+def command_provenance(args: argparse.Namespace, config: SemtrackConf | dict | None = None,
+                       plan: Floorplan | None = None) -> Provenance:
     """``semtrack.provenance.provenance`` of this command: its command line, ``--seed`` (if it
     has one), ``plan`` and the resolved ``config`` (default: ``command_config(args)``)."""
     from ..provenance import command_line, provenance
 
     conf = command_config(args) if config is None else config
-    return provenance(conf, seed=getattr(args, "seed", None), plan=plan, command=command_line(getattr(args, "argv", None)))
+    return provenance(conf, seed=getattr(args, "seed", None), plan=plan,
+                      command=command_line(getattr(args, "argv", None)))
 
 
-def check_output(path, force: bool, inputs=()) -> Path:
+def check_output(path: str | Path, force: bool, inputs: Iterable[str | Path | None] = ()) -> Path:
     """The output path of a command, refusing to overwrite one of its ``inputs`` ever, or an
     existing file without ``--force``: nothing the user had is lost."""
     from ..errors import SemtrackError

@@ -26,14 +26,14 @@ def register(sub) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from . import command_config, command_provenance, command_settings, sensor_choice
     from ..atomic import write_atomic
     from ..eval.single import sample_poses
     from ..floorplan.generator import generate_house
     from ..floorplan.io import save_floorplan
-    from ..types import ray_angles
     from ..rays.bank import build_raybank
+    from ..types import ray_angles
     from ..viz import save_plan_figure
+    from . import command_config, command_provenance, command_settings, sensor_choice
 
     args.settings = command_settings(args)
     args.sensor_name, args.sensor_preset, args.conf = sensor_choice(args, command_config(args), args.settings)

@@ -155,7 +155,7 @@ def _cast(args) -> int:
     else:
         print(f"{'angle deg':>10} {'depth m':>8}  class")
         for r in rays:
-            print(f"{np.rad2deg(r['angle']):10.2f} {r['depth']:8.3f}  {RayClass(r['class']).name.lower()}")
+            print(f"{np.rad2deg(r['angle']):10.2f} {r['depth']:8.3f}  {RayClass(int(r['class'])).name.lower()}")
     return 0
 
 

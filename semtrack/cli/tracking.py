@@ -28,7 +28,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the walk, odometry drift and sensor noise")
     p.add_argument("--frames", type=int, default=200, help="number of frames")
     add_sensor_option(p)
-    p.add_argument("--fps", type=float, default=None, help="frame rate of the stamps; without it, the walk's (2 frames/s)")
+    p.add_argument("--fps", type=float, default=None,
+                   help="frame rate of the stamps; without it, the walk's (2 frames/s)")
     p.add_argument("--images", action="store_true",
                    help="also render every frame (semtrack.render, the 'render' section) into /camera/image "
                         "(foxglove.CompressedImage, JPEG) and /camera/calibration, as a phone would record")
@@ -59,18 +60,21 @@ def register(sub) -> None:
     p.add_argument("--plan", default=None, help="plan JSON; without it, the recording's floorplan.json attachment")
     p.add_argument("--json", default=None, help="write the metrics and skip counts to this JSON file")
     p.add_argument("--method", default=None, choices=("histogram", "particle", "hybrid"),
-                   help="tracking method; without it, the config's (histogram), particle for ROS 2 odometry-only")
+                   help="tracking method; without it, the config's (histogram), particle for ROS 2 "
+                        "odometry-only")
     p.add_argument("--seed", type=int, default=0, help="tracker seed")
     add_setting(p, "--odom-topic", key="input.odometry_topic", help="odometry topic; none: /odom")
     add_setting(p, "--reference-topic", key="input.reference_topic",
                 help="ROS 2: reference pose topic the track is compared with and started from")
-    add_setting(p, "--image-topic", key="input.image_topic", help="ROS 2: sensor_msgs/msg/CompressedImage topic, if any")
+    add_setting(p, "--image-topic", key="input.image_topic",
+                help="ROS 2: sensor_msgs/msg/CompressedImage topic, if any")
     p.add_argument("--tum", default=None, metavar="PREFIX",
                    help="also write TUM trajectories PREFIXestimate.tum (+ groundtruth.tum, reference.tum)")
     add_setting(p, "--frame-interval", key="input.frame_interval_s", type=float, metavar="SEC",
                    help="ROS 2 odometry-only: one tracker frame per SEC seconds, odometry in between composed "
                         "(0: a frame per odometry message)")
-    add_setting(p, "--belief-every", key="output.belief_every", type=int, help="publish /belief every N frames (0: never)")
+    add_setting(p, "--belief-every", key="output.belief_every", type=int,
+                help="publish /belief every N frames (0: never)")
     add_setting(p, "--max-particles", key="output.max_particles", type=int,
                 help="particles published per frame (thinned)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -80,10 +84,10 @@ def register(sub) -> None:
 
 
 def _record(args) -> int:
-    from . import command_config, command_settings, sensor_choice
     from ..floorplan.io import load_floorplan
     from ..provenance import command_line
     from ..runs import record
+    from . import command_config, command_settings, sensor_choice
 
     out = Path(args.output)
     check_output(out, args.force, [args.plan])
@@ -98,10 +102,10 @@ def _record(args) -> int:
 
 
 def _replay(args) -> int:
-    from . import command_settings
     from ..floorplan.io import load_floorplan
     from ..provenance import command_line
     from ..runs import replay
+    from . import command_settings
 
     out = Path(args.output)
     check_output(out, args.force, [args.input, args.plan, args.json])
@@ -112,7 +116,8 @@ def _replay(args) -> int:
     conf = command_settings(args)  # --config, --set, and the flags: sugar for input.* and output.*
     plan = load_floorplan(args.plan) if args.plan else None
     metrics = replay(args.input, out, plan=plan, method=args.method, conf=conf, seed=args.seed,
-                     progress=not args.no_progress, tum_prefix=args.tum, command=command_line(getattr(args, "argv", None)))
+                     progress=not args.no_progress, tum_prefix=args.tum,
+                     command=command_line(getattr(args, "argv", None)))
     text = json.dumps(metrics, indent=1, sort_keys=True)
     if args.json:
         from ..atomic import write_atomic

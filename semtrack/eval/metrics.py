@@ -17,8 +17,10 @@ fraction of all frames within 1 m and 30 deg.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..geometry import angle_diff
 
@@ -26,29 +28,30 @@ SUCCESS_THRESHOLDS_M = (1.0, 0.5, 0.3, 0.2)
 LAST_FRAMES = 10
 
 
-def position_errors(est, gt) -> np.ndarray:
+def position_errors(est: ArrayLike, gt: ArrayLike) -> np.ndarray:
     """(T,) Euclidean position errors, metres."""
     est, gt = np.asarray(est, dtype=np.float64), np.asarray(gt, dtype=np.float64)
     return np.hypot(est[:, 0] - gt[:, 0], est[:, 1] - gt[:, 1])
 
 
-def heading_errors_deg(est, gt) -> np.ndarray:
+def heading_errors_deg(est: ArrayLike, gt: ArrayLike) -> np.ndarray:
     """(T,) absolute heading errors, degrees."""
     return np.degrees(np.abs(angle_diff(np.asarray(est)[:, 2], np.asarray(gt)[:, 2])))
 
 
-def converge_frame(err_m: np.ndarray, threshold_m: float = 1.0) -> int:
+def converge_frame(err_m: ArrayLike, threshold_m: float = 1.0) -> int:
     """First frame from which every error is below ``threshold_m`` (len(err) if none)."""
     bad = np.flatnonzero(np.asarray(err_m) >= threshold_m)
     return 0 if len(bad) == 0 else int(bad[-1] + 1)
 
 
-def walk_metrics(est, gt, last: int = LAST_FRAMES, thresholds=SUCCESS_THRESHOLDS_M) -> dict:
+def walk_metrics(est: ArrayLike, gt: ArrayLike, last: int = LAST_FRAMES,
+                 thresholds: Sequence[float] = SUCCESS_THRESHOLDS_M) -> dict[str, bool | int | float]:
     """Metrics of one walk (see the module docstring)."""
     err = position_errors(est, gt)
     herr = heading_errors_deg(est, gt)
     tail = err[-last:]
-    out = {f"success_{_fmt(r)}m": bool(np.all(tail < r)) for r in thresholds}
+    out: dict[str, bool | int | float] = {f"success_{_fmt(r)}m": bool(np.all(tail < r)) for r in thresholds}
     out["rmse_last_m"] = float(np.sqrt(np.mean(tail ** 2)))
     out["ate_rmse_m"] = float(np.sqrt(np.mean(err ** 2)))
     out["converge_frame"] = converge_frame(err)
@@ -57,11 +60,12 @@ def walk_metrics(est, gt, last: int = LAST_FRAMES, thresholds=SUCCESS_THRESHOLDS
     return out
 
 
-def summarize(walks: list[dict], thresholds=SUCCESS_THRESHOLDS_M) -> dict:
+def summarize(walks: list[dict], thresholds: Sequence[float] = SUCCESS_THRESHOLDS_M) -> dict[str, float | None]:
     """Aggregate per-walk metrics into the table row of one method (keys as ``--json`` writes)."""
     if not walks:
         return {}
-    out = {f"success_{_fmt(r)}m": float(np.mean([w[f"success_{_fmt(r)}m"] for w in walks])) for r in thresholds}
+    out: dict[str, float | None] = {f"success_{_fmt(r)}m": float(np.mean([w[f"success_{_fmt(r)}m"] for w in walks]))
+                                    for r in thresholds}
     ok = [w["rmse_last_m"] for w in walks if w["success_1m"]]
     out["rmse_last10_succeeded_m"] = float(np.mean(ok)) if ok else None
     out["rmse_last10_all_m"] = float(np.mean([w["rmse_last_m"] for w in walks]))
@@ -72,7 +76,7 @@ def summarize(walks: list[dict], thresholds=SUCCESS_THRESHOLDS_M) -> dict:
     return out
 
 
-def reconverge_frames(err_m: np.ndarray, kidnap_frame: int, threshold_m: float = 1.0) -> int | None:
+def reconverge_frames(err_m: ArrayLike, kidnap_frame: int, threshold_m: float = 1.0) -> int | None:
     """Frames after a kidnap until the error stays below ``threshold_m`` to the end of the walk
     (None if it never does)."""
     err = np.asarray(err_m)[kidnap_frame:]

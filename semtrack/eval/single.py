@@ -29,10 +29,17 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 if TYPE_CHECKING:
+    from collections.abc import Iterable, Sequence
+
     from ..floorplan.model import Floorplan
+    from ..localize.localizer import Localizer, LocalizerConf
+    from ..localize.sensor import SensorConf
     from ..maps import PlanMaps
+    from ..rays.bank import CacheDir
+    from ..types import Observation
 
 logger = logging.getLogger(__name__)
 
@@ -76,7 +83,7 @@ def pose_errors(est: np.ndarray, gt: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return position_errors(est, gt), heading_errors_deg(est, gt)
 
 
-def recall_metrics(err_m: np.ndarray, err_deg: np.ndarray) -> dict:
+def recall_metrics(err_m: ArrayLike, err_deg: ArrayLike) -> dict[str, float]:
     """The table's columns for one row (recalls as fractions)."""
     err_m, err_deg = np.asarray(err_m), np.asarray(err_deg)
     return {
@@ -94,8 +101,9 @@ def _plan_seed(seed: int, h: int) -> np.random.SeedSequence:
 
 
 # ----------------------------------------------------------------------------- evaluation
-def evaluate_single(plans, poses_per_plan: int, sensor_preset="noisy", seed: int = 0, conf=None,
-                    cache_dir=None, progress: bool = False, rows=ROWS, return_errors: bool = False) -> dict:
+def evaluate_single(plans: Iterable[Floorplan], poses_per_plan: int, sensor_preset: str | SensorConf = "noisy",
+                    seed: int = 0, conf: LocalizerConf | dict[str, object] | None = None, cache_dir: CacheDir = None,
+                    progress: bool = False, rows: Sequence[str] = ROWS, return_errors: bool = False) -> dict:
     """Localise ``poses_per_plan`` simulated observations per plan, every way in ``rows``.
 
     :param plans: Floorplans. :param sensor_preset: ``noisy``, ``oracle`` or a SensorConf.
@@ -110,7 +118,7 @@ def evaluate_single(plans, poses_per_plan: int, sensor_preset="noisy", seed: int
     from ..localize.sensor import SimulatedSensor
 
     plans = list(plans)
-    errors = {r: ([], []) for r in rows}
+    errors: dict[str, tuple[list[float], list[float]]] = {r: ([], []) for r in rows}
     bar = tqdm(total=len(plans) * poses_per_plan, desc="eval single", unit="pose", disable=not progress)
     for h, plan in enumerate(plans):
         pose_ss, sensor_ss = _plan_seed(seed, h).spawn(2)
@@ -127,15 +135,15 @@ def evaluate_single(plans, poses_per_plan: int, sensor_preset="noisy", seed: int
                 errors[r][1].append(float(ed[0]))
             bar.update(1)
     bar.close()
-    out = {r: recall_metrics(*errors[r]) for r in rows}
+    out: dict[str, dict] = {r: recall_metrics(*errors[r]) for r in rows}
     if return_errors:
         out["_errors"] = {r: (np.asarray(errors[r][0]), np.asarray(errors[r][1])) for r in rows}
     return out
 
 
-def _estimates(loc, obs, rows, buf) -> dict:
+def _estimates(loc: Localizer, obs: Observation, rows: Sequence[str], buf: np.ndarray) -> dict[str, np.ndarray]:
     """The pose estimate of each requested row for one observation."""
-    est = {}
+    est: dict[str, np.ndarray] = {}
     if "depth" in rows:
         est["depth"] = loc.localize(obs, buf, fusion="depth", use_room_mask=False, refine=False).pose
     if "semantic" in rows:
@@ -150,8 +158,9 @@ def _estimates(loc, obs, rows, buf) -> dict:
 
 
 # ----------------------------------------------------------------------------- calibration
-def calibrate_temperatures(plans, poses_per_plan: int, sensor_preset="noisy", seed: int = 0, conf=None,
-                           cache_dir=None, progress: bool = False) -> dict:
+def calibrate_temperatures(plans: Iterable[Floorplan], poses_per_plan: int, sensor_preset: str | SensorConf = "noisy",
+                           seed: int = 0, conf: LocalizerConf | dict[str, object] | None = None,
+                           cache_dir: CacheDir = None, progress: bool = False) -> dict:
     """Fit the volume temperatures on simulated validation poses: each maximises the mean
     log-probability of the true cell (nearest cell centre, nearest heading bin) under its own
     normalised distribution. b_d for the depth volume, b_s for the semantic volume, then the
@@ -199,6 +208,7 @@ def calibrate_temperatures(plans, poses_per_plan: int, sensor_preset="noisy", se
     bar.close()
     if not samples:
         raise ValueError("calibrate_temperatures: no samples")
+    assert loc is not None  # the samples came from a plan's localizer
 
     def mean_logp(energy):  # energy(D, S) -> E; mean over samples of log P(true cell)
         tot = 0.0

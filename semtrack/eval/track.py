@@ -35,7 +35,7 @@ import argparse
 import json
 import logging
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -43,13 +43,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import SemtrackError
-from ..types import Frame, Odometry
-from .metrics import reconverge_frames, summarize, walk_metrics, position_errors
+from ..types import Frame, Observation, Odometry
+from .metrics import position_errors, reconverge_frames, summarize, walk_metrics
 
 if TYPE_CHECKING:
     from ..floorplan.model import Floorplan
+    from ..geometry import Grid
     from ..localize.localizer import Localizer
     from ..maps import PlanMaps
+    from ..sim.walk import Walk, WalkConf, WalkPlanner
 
 logger = logging.getLogger(__name__)
 
@@ -61,16 +63,16 @@ KIDNAP_WINDOW = 20
 class WalkRun:
     """Everything about one evaluated walk (for plots and tests)."""
 
-    plan: object
+    plan: Floorplan
     gt: np.ndarray
-    estimates: dict  # method -> (T, 3)
-    beliefs: list | None  # histogram belief_xy per frame
-    grid: object
+    estimates: dict[str, np.ndarray]  # method -> (T, 3)
+    beliefs: list[np.ndarray | None] | None  # histogram belief_xy per frame
+    grid: Grid
     kidnap_frame: int | None
-    metrics: dict  # method -> walk_metrics
+    metrics: dict[str, dict[str, bool | int | float]]  # method -> walk_metrics
 
 
-def twin_house(seed: int, drop_windows: float = 0.5):
+def twin_house(seed: int, drop_windows: float = 0.5) -> Floorplan:
     """A point-symmetric home: ``generate_house(seed)`` and its copy rotated by 180 deg about the
     middle of its right wall, joined by a pair of doors placed symmetrically on the shared wall.
 
@@ -92,7 +94,7 @@ def twin_house(seed: int, drop_windows: float = 0.5):
             continue
         W, h = max(xs), max(ys)
 
-        def rot(p):
+        def rot(p: tuple[float, float], W: float = W, h: float = h) -> tuple[float, float]:
             return (round(2 * W - p[0], 6), round(h - p[1], 6))
 
         on_line = {i for i, w in enumerate(P.walls) if abs(w.a[0] - W) < 1e-6 and abs(w.b[0] - W) < 1e-6}
@@ -134,12 +136,14 @@ def twin_house(seed: int, drop_windows: float = 0.5):
             openings.append(Opening("door", shared, (W, round(c - 0.45, 6)), (W, round(c + 0.45, 6)), True))
         rooms = list(P.rooms) + [Room(tuple(rot(p) for p in r.polygon), r.type, (r.name or r.type) + "-twin")
                                  for r in P.rooms]
-        return Floorplan(walls, openings, rooms, outline=((0, 0), (2 * W, 0), (2 * W, h), (0, h)),
+        return Floorplan(tuple(walls), tuple(openings), tuple(rooms), outline=((0, 0), (2 * W, 0), (2 * W, h), (0, h)),
                          name=f"twin-{seed}", source=f"twin_house({seed}) from {P.source}")
     raise SemtrackError(f"twin_house({seed}): no layout with a free spot for the connecting doors")
 
 
-def make_walk(plan, num_frames: int, seed: int, kidnap: bool = False, walk_conf=None, planner=None):
+def make_walk(plan: Floorplan | PlanMaps, num_frames: int, seed: int, kidnap: bool = False,
+              walk_conf: WalkConf | dict[str, object] | None = None, planner: WalkPlanner | None = None
+              ) -> tuple[np.ndarray, np.ndarray, int | None, Walk]:
     """Ground truth (T, 3), true-motion increments (T - 1, 3) the odometry sees, and the kidnap
     frame (or None). With ``kidnap`` the camera is teleported at T // 2 to a pose of another walk
     at least 3 m away, while the increments continue the first walk (odometry unaware)."""
@@ -166,7 +170,7 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
                       sensor: str = "noisy", seed: int = 0, *, kidnap: bool = False, symmetric: bool | str = False,
                       methods: Sequence[str] = METHODS, conf: Mapping[str, Mapping[str, object]] | None = None,
                       cache_dir: str | Path | None = None, progress: bool = True,
-                      keep_runs: int = 0) -> tuple[dict[str, dict[str, float]], list[WalkRun]]:
+                      keep_runs: int = 0) -> tuple[dict[str, dict[str, float | None]], list[WalkRun]]:
     """Run the evaluation; returns ({method: summary}, the first ``keep_runs`` WalkRuns).
 
     Each walk's frames (ground truth, drifting odometry, the simulated sensor's observations)
@@ -227,11 +231,12 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
             run_est.update(est)
             beliefs = beliefs if b is None else b
         metrics = {}
-        for name, est in run_est.items():
-            metrics[name] = walk_metrics(est, gt)
+        for name, traj in run_est.items():
+            metrics[name] = walk_metrics(traj, gt)
             per_method.setdefault(name, []).append(metrics[name])
             if k_kid is not None:
-                reconv.setdefault(name, []).append(reconverge_frames(position_errors(est, gt), k_kid))
+                reconv.setdefault(name, []).append(reconverge_frames(position_errors(traj, gt), k_kid))
+        assert grid is not None  # variants is never empty
         if len(runs) < keep_runs:
             runs.append(WalkRun(plan, gt, run_est, beliefs, grid, k_kid, metrics))
         if progress and "histogram" in per_method:
@@ -243,7 +248,8 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
         table[m]["kidnap_reconverged_20"] = float(np.mean(ok))
         fr = [x if x is not None else num_frames for x in r]
         table[m]["kidnap_reconverge_frames_median"] = float(np.median(fr))
-    logger.info("evaluate_tracking: %d walks x %d frames in %.1f s", num_walks, num_frames, time.perf_counter() - t_start)
+    logger.info("evaluate_tracking: %d walks x %d frames in %.1f s", num_walks, num_frames,
+                time.perf_counter() - t_start)
     return table, runs
 
 
@@ -270,10 +276,10 @@ def _walk_frames(maps: PlanMaps, num_frames: int, wseed: int, kidnap: bool, sens
     from ..sim.odometry import DriftModel
     from ..sim.walk import WalkConf
 
-    walk_conf = coerce(WalkConf, conf.get("walk"), "walk")
+    walk_conf = coerce(WalkConf, dict(conf.get("walk") or {}), "walk")
     on = maps if walk_conf.resolution == maps.resolution else maps.plan
     gt, motion, k_kid, _ = make_walk(on, num_frames, wseed, kidnap, walk_conf)
-    drift = DriftModel(conf.get("drift"), seed=wseed)
+    drift = DriftModel(dict(conf.get("drift") or {}), seed=wseed)
     odo = [None] + [Odometry(drift.corrupt(m, 0.5), drift.step_cov(m, 0.5)) for m in motion]
     sensor_ = SimulatedSensor(maps, sensor, seed=wseed)
     frames = [Frame(t, int(t * 500_000_000), odo[t], ground_truth=gt[t]) for t in range(num_frames)]
@@ -291,7 +297,7 @@ def _track_walk(plan: Floorplan, loc: Localizer, frames: list[Frame], methods: t
     from ..pipeline import RunContext, run
     from ..track.tracker import Tracker
 
-    obs = [f.observation for f in frames]
+    obs = [_observation(f) for f in frames]
     vols = [loc.log_likelihood(o, use_room_mask=bool(tconf.get("use_room_mask", False))) for o in obs]
     out: dict[str, np.ndarray] = {}
     beliefs = None
@@ -311,6 +317,12 @@ def _track_walk(plan: Floorplan, loc: Localizer, frames: list[Frame], methods: t
     return out, beliefs
 
 
+def _observation(frame: Frame) -> Observation:
+    if frame.observation is None:  # _walk_frames gives every frame the simulated sensor's rays
+        raise SemtrackError(f"eval track: frame {frame.index} has no observation")
+    return frame.observation
+
+
 # ----------------------------------------------------------------------------- output
 COLUMNS = (("success_1m", "S@1m", "{:.2f}"), ("success_0.5m", "S@.5m", "{:.2f}"), ("success_0.3m", "S@.3m", "{:.2f}"),
            ("success_0.2m", "S@.2m", "{:.2f}"), ("rmse_last10_succeeded_m", "RMSE(S)", "{:.3f}"),
@@ -319,7 +331,7 @@ COLUMNS = (("success_1m", "S@1m", "{:.2f}"), ("success_0.5m", "S@.5m", "{:.2f}")
            ("kidnap_reconverged_20", "kid<=20", "{:.2f}"), ("kidnap_reconverge_frames_median", "kid.fr", "{:.1f}"))
 
 
-def format_table(table: dict) -> str:
+def format_table(table: Mapping[str, Mapping[str, float | None]]) -> str:
     cols = [c for c in COLUMNS if any(c[0] in row for row in table.values())]
     w0 = max([len("method")] + [len(m) for m in table])
     lines = ["| " + "method".ljust(w0) + " | " + " | ".join(c[1] for c in cols) + " |",
@@ -333,7 +345,7 @@ def format_table(table: dict) -> str:
     return "\n".join(lines)
 
 
-def plot_walk(run: WalkRun, path, frame_belief: int | None = None) -> None:
+def plot_walk(run: WalkRun, path: str | Path, frame_belief: int | None = None) -> None:
     """PNG of one walk: the plan, ground truth, each method's estimates, and the histogram
     belief (max over heading) at an early frame and at the last frame."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -341,6 +353,7 @@ def plot_walk(run: WalkRun, path, frame_belief: int | None = None) -> None:
 
     from ..floorplan.io import write_atomic
 
+    plot_floorplan: Callable[..., object] | None
     try:
         from ..viz import plot_floorplan
     except ImportError:  # pragma: no cover - viz is optional
@@ -391,9 +404,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g = parser.add_argument_group("data")
     g.add_argument("--walks", type=int, default=20, help="number of walks (one generated home each)")
     g.add_argument("--frames", type=int, default=100, help="frames per walk (0.5 s apart)")
-    g.add_argument("--plans", nargs="+", default=None, metavar="FILE", help="plan JSON files to walk instead of generated homes")
+    g.add_argument("--plans", nargs="+", default=None, metavar="FILE",
+                   help="plan JSON files to walk instead of generated homes")
     g.add_argument("--seed", type=int, default=0, help="seed of homes, walks, odometry and sensor noise")
-    g.add_argument("--kidnap", action="store_true", help="teleport the camera mid-walk (odometry unaware) and report re-convergence")
+    g.add_argument("--kidnap", action="store_true",
+                   help="teleport the camera mid-walk (odometry unaware) and report re-convergence")
     g.add_argument("--symmetric", nargs="?", const="mirror", default=None, choices=("mirror", "rotational"),
                    help="symmetric homes: mirror-symmetric generated ones (default), or point-symmetric twins "
                         "(depth alone truly ambiguous); also runs the trackers with a depth-only likelihood")
@@ -401,7 +416,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS, help="methods to evaluate")
     g.add_argument("--cache-dir", default=None, help="ray-bank cache folder")
     g = parser.add_argument_group("output options")
-    g.add_argument("--json", default=None, metavar="PATH", help="write {method: metrics, ..., provenance: {...}} as JSON")
+    g.add_argument("--json", default=None, metavar="PATH",
+                   help="write {method: metrics, ..., provenance: {...}} as JSON")
     g.add_argument("--plot", default=None, metavar="PATH", help="PNG of the first walk")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
 

@@ -14,9 +14,11 @@ import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
+from typing import Any, cast
 
 import numba
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..config import coerce, invalid
 from ..errors import ObservationError
@@ -25,10 +27,19 @@ from ..geometry import Grid, heading_bins
 from ..maps import PlanMaps
 from ..rays.bank import DEFAULT_HEADING_STEP_DEG, DEFAULT_RESOLUTION, CacheDir, RayBank
 from ..rays.cast import DEFAULT_DOOR_MIN_DIST, DEFAULT_MAX_RANGE
-from .extract import default_stages, refine_candidates, topk_candidates
 from ..types import DEFAULT_NUM_RAYS, Observation
-from .volume import (CoarseRays, CoarseSampler, Fusion, SemanticScore, VolumeBuilder, VolumeParams,
-                     VolumeResult, coarse_angles, semantic_cost_table)
+from .extract import default_stages, refine_candidates, topk_candidates
+from .volume import (
+    CoarseRays,
+    CoarseSampler,
+    Fusion,
+    SemanticScore,
+    VolumeBuilder,
+    VolumeParams,
+    VolumeResult,
+    coarse_angles,
+    semantic_cost_table,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -112,14 +123,14 @@ class LocalizerConf:
     refine: bool = True
     delta_ang_deg: float = 5.0
     delta_max_deg: float = 5.0
-    refine_xy_steps_m: tuple = (0.1, 0.05, 0.025)
-    refine_fine_yaw_deg: tuple = (2.5, 1.25)
-    refine_keep: tuple = (5, 3, 2)
+    refine_xy_steps_m: tuple[float, ...] = (0.1, 0.05, 0.025)
+    refine_fine_yaw_deg: tuple[float, ...] = (2.5, 1.25)
+    refine_keep: tuple[int, ...] = (5, 3, 2)
     refine_polish: int = 3
     refine_alpha: float | None = None
     fine_heading_step_deg: float = 1.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name, kind in (("semantic_score", SemanticScore), ("fusion", Fusion)):
             try:
                 kind(getattr(self, name))
@@ -170,7 +181,7 @@ class LocalizationResult:
     coarse_candidates: np.ndarray
     coarse_log_probs: np.ndarray
     log_volume: np.ndarray
-    timings_ms: dict = field(default_factory=dict)
+    timings_ms: dict[str, float] = field(default_factory=dict)
     room: int | None = None
 
     @property
@@ -180,8 +191,10 @@ class LocalizationResult:
 
 
 @numba.njit(cache=True, fastmath=True)
-def _score_poses_kernel(depth_hwo, cls_hwo, inside, x0, y0, res, step, poses, angles, d_obs, lab, cost,
-                        out_d, out_s, ok):
+def _score_poses_kernel(depth_hwo: np.ndarray, cls_hwo: np.ndarray, inside: np.ndarray, x0: float, y0: float,
+                        res: float, step: float, poses: np.ndarray, angles: np.ndarray, d_obs: np.ndarray,
+                        lab: np.ndarray, cost: np.ndarray, out_d: np.ndarray, out_s: np.ndarray,
+                        ok: np.ndarray) -> None:
     """Summed |depth error| and semantic cost of the rays of each pose, on a cell-major bank
     (H, W, O): nearest cell, depth linear between the two heading bins, class of the nearer bin."""
     h, w, n_o = depth_hwo.shape
@@ -242,7 +255,7 @@ class Localizer:
 
     default_conf = LocalizerConf()
 
-    def __init__(self, plan: Floorplan | PlanMaps, conf: LocalizerConf | dict | None = None,
+    def __init__(self, plan: Floorplan | PlanMaps, conf: LocalizerConf | dict[str, object] | None = None,
                  cache_dir: CacheDir = None) -> None:
         conf = coerce(LocalizerConf, conf, "localizer")
         self.conf = conf
@@ -254,8 +267,8 @@ class Localizer:
         self.room_masks = self.maps.room_type_masks
         self.builder = VolumeBuilder(self.bank, self.room_masks)
         self._fine: tuple[np.ndarray, np.ndarray, RayBank] | None = None
-        self._norm_cache: tuple | None = None
-        self._samplers: dict = {}
+        self._norm_cache: tuple[Observation, tuple[float, float]] | None = None
+        self._samplers: dict[tuple[int, float, int, float, int], CoarseSampler] = {}
         self._coarse(_dummy_observation(conf.num_rays), conf)  # validates the coarse-ray geometry
 
     # ------------------------------------------------------------------ properties
@@ -297,7 +310,8 @@ class Localizer:
             return None
         return t if self.builder.room_spans(t) is not None else None
 
-    def _volume(self, obs: Observation, conf: LocalizerConf, out=None) -> tuple[VolumeResult, CoarseRays, float]:
+    def _volume(self, obs: Observation, conf: LocalizerConf,
+                out: np.ndarray | None = None) -> tuple[VolumeResult, CoarseRays, float]:
         t0 = time.perf_counter()
         rays = self._coarse(obs, conf)
         t1 = time.perf_counter()
@@ -306,7 +320,7 @@ class Localizer:
         return vol, rays, (t1 - t0) * 1e3
 
     # ------------------------------------------------------------------ API
-    def localize(self, obs: Observation, out: np.ndarray | None = None, **overrides) -> LocalizationResult:
+    def localize(self, obs: Observation, out: np.ndarray | None = None, **overrides: object) -> LocalizationResult:
         """Localise one observation.
 
         :param obs: the predicted rays (``conf.num_rays`` of them).
@@ -316,7 +330,8 @@ class Localizer:
         """
         t_start = time.perf_counter()
         self._check(obs)
-        conf = dataclasses.replace(self.conf, **overrides) if overrides else self.conf
+        # (the fields' types cannot be spelt for **overrides; replace() rejects unknown names)
+        conf = dataclasses.replace(self.conf, **cast(dict[str, Any], overrides)) if overrides else self.conf
         t_checked = time.perf_counter()
         vol, rays, t_interp = self._volume(obs, conf, out)
         t_interp += (t_checked - t_start) * 1e3  # validation counts with interpolation
@@ -373,7 +388,7 @@ class Localizer:
         self._norm_cache = (obs, vol.log_norms)
         return vol.log_norms
 
-    def score_poses(self, obs: Observation, poses, normalize: bool = True) -> np.ndarray:
+    def score_poses(self, obs: Observation, poses: ArrayLike, normalize: bool = True) -> np.ndarray:
         """Log-likelihood of each pose (N, 3) with all rays cast at its exact pose (1-degree bank,
         nearest cell, depth interpolated between heading bins): the particle filter's weights.
 

@@ -39,9 +39,10 @@ the true room type with probability 1.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..config import coerce
 from ..errors import ConfigError, ObservationError
@@ -50,6 +51,9 @@ from ..maps import PlanMaps
 from ..rays.cast import DEFAULT_MAX_RANGE
 from ..semantics import NUM_SEMANTIC_CLASSES, ROOM_INDEX, ROOM_TYPES, RayClass
 from ..types import DEFAULT_FOV_DEG, DEFAULT_NUM_RAYS, Observation, ray_angles
+
+if TYPE_CHECKING:
+    from shapely.prepared import PreparedGeometry
 
 
 @dataclass(frozen=True)
@@ -91,7 +95,11 @@ class SensorConf:
     outlier_factor_max: float = 0.9
     #: segment-level semantic errors
     window_as_door: float = 0.15
-    door_as_window: float = 0.10
+    #: Also the per-ray door -> window confusion below. This field used to be declared twice, 0.10
+    #: here (the segment error the module doc describes) and 0.04 with the per-ray confusions; the
+    #: later declaration won, so 0.04 is what every run and table has used for both. Kept at
+    #: 0.04 so that results do not change; separate segment and per-ray fields would change them.
+    door_as_window: float = 0.04
     small_window_rays: int = 2
     small_window_missed: float = 0.5
     boundary_shift: float = 0.3
@@ -101,7 +109,7 @@ class SensorConf:
     window_as_wall: float = 0.06
     window_as_door_ray: float = 0.04
     door_as_wall: float = 0.06
-    door_as_window: float = 0.04
+    # door_as_window (0.04, above) is the per-ray door -> window probability too
     #: probability given to the predicted label, uniform in [min, max]
     label_conf_min: float = 0.55
     label_conf_max: float = 0.95
@@ -122,8 +130,9 @@ PRESETS = {
 }
 
 
-def sensor_conf(preset: str | SensorConf | dict) -> SensorConf:
-    """A preset name (``noisy``, ``oracle``), a SensorConf, or a dict of overrides of ``noisy``."""
+def sensor_conf(preset: str | SensorConf | dict[str, object] | None) -> SensorConf:
+    """A preset name (``noisy``, ``oracle``), a SensorConf, a dict of overrides of ``noisy``, or
+    None (``noisy``)."""
     if preset is None or isinstance(preset, (SensorConf, dict)):
         return coerce(SensorConf, preset, "sensor")
     if preset not in PRESETS:
@@ -149,7 +158,7 @@ class SimulatedSensor:
         self.rng = np.random.default_rng(seed)
         self.caster = self.maps.caster(self.conf.max_range)
         self.angles = ray_angles(self.conf.num_rays, self.conf.fov_deg)
-        self._room_polys = None
+        self._room_polys: list[tuple[PreparedGeometry, int]] | None = None
         self._plan_types = sorted({ROOM_INDEX[r.type] for r in self.plan.rooms})
 
     # ------------------------------------------------------------------ interface
@@ -158,7 +167,7 @@ class SimulatedSensor:
             raise ObservationError("SimulatedSensor.predict: the frame has no ground-truth pose")
         return self.observe(frame.pose)
 
-    def observe(self, pose_xyyaw) -> Observation:
+    def observe(self, pose_xyyaw: ArrayLike) -> Observation:
         """Predicted rays for a camera at pose (x, y, yaw) (metres, radians)."""
         pose = np.asarray(pose_xyyaw, dtype=np.float64)
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
@@ -177,7 +186,7 @@ class SimulatedSensor:
         labels = self._corrupt_labels(labels)
         return Observation(depth, self._soft_probs(labels), self._room_probs(room_true), c.fov_deg)
 
-    def room_type_at(self, xy) -> int:
+    def room_type_at(self, xy: ArrayLike) -> int:
         """Index in ROOM_TYPES of the room polygon containing xy (``other`` if none)."""
         if self._room_polys is None:
             from shapely.geometry import Polygon
@@ -186,6 +195,7 @@ class SimulatedSensor:
             self._room_polys = [(prep(Polygon(r.polygon)), ROOM_INDEX[r.type]) for r in self.plan.rooms]
         from shapely.geometry import Point
 
+        xy = np.asarray(xy)
         p = Point(float(xy[0]), float(xy[1]))
         for poly, t in self._room_polys:
             if poly.contains(p):
@@ -194,7 +204,7 @@ class SimulatedSensor:
 
     # ------------------------------------------------------------------ corruption
     def _corrupt_depth(self, depth: np.ndarray) -> np.ndarray:
-        c, rng, n = self.conf, self.rng, depth.shape[0]
+        c, rng, n = self.conf, self.rng, int(depth.shape[0])
         e = rng.standard_normal(n)
         if c.depth_corr_rays > 0:
             r = int(np.ceil(3 * c.depth_corr_rays))
@@ -237,12 +247,12 @@ class SimulatedSensor:
             [c.window_as_wall, 1 - c.window_as_wall - c.window_as_door_ray, c.window_as_door_ray],
             [c.door_as_wall, c.door_as_window, 1 - c.door_as_wall - c.door_as_window],
         ])
-        u = rng.random(out.shape[0])
+        u = rng.random(int(out.shape[0]))
         cum = np.cumsum(conf[out], axis=1)
         return np.minimum((u[:, None] > cum).sum(axis=1), NUM_SEMANTIC_CLASSES - 1)
 
     def _soft_probs(self, labels: np.ndarray) -> np.ndarray:
-        c, n = self.conf, labels.shape[0]
+        c, n = self.conf, int(labels.shape[0])
         top = self.rng.uniform(c.label_conf_min, c.label_conf_max, n)
         probs = np.repeat(((1 - top) / (NUM_SEMANTIC_CLASSES - 1))[:, None], NUM_SEMANTIC_CLASSES, axis=1)
         probs[np.arange(n), labels] = top
@@ -267,7 +277,7 @@ class SimulatedSensor:
         return probs / probs.sum()
 
 
-def _runs(labels: np.ndarray):
+def _runs(labels: np.ndarray) -> list[tuple[int, int, int]]:
     """(start, end exclusive, label) of each run of equal labels."""
     edges = np.flatnonzero(np.diff(labels)) + 1
     starts = np.r_[0, edges]

@@ -14,13 +14,13 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, Union
+from typing import Literal, TypeAlias
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import SemtrackError
 from ..atomic import write_atomic
+from ..errors import SemtrackError
 from ..floorplan.model import Floorplan
 from ..floorplan.raster import inside_mask, plan_grid
 from ..geometry import Grid, heading_bins
@@ -35,7 +35,7 @@ DEFAULT_RESOLUTION = 0.1
 DEFAULT_HEADING_STEP_DEG = 10.0
 
 #: Where ray banks are cached: a folder, None for ``default_cache_dir()``, False for no cache.
-CacheDir = Union[str, os.PathLike, Literal[False], None]
+CacheDir: TypeAlias = str | os.PathLike | Literal[False] | None
 
 
 def default_cache_dir() -> Path:
@@ -84,7 +84,7 @@ class RayBank:
         write_atomic(path, buf.getvalue())
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "RayBank":
+    def load(cls, path: str | os.PathLike) -> RayBank:
         """Read a bank written by ``save``; another ``BANK_VERSION`` raises."""
         with np.load(path) as z:
             if int(z["version"]) != BANK_VERSION:
@@ -99,10 +99,11 @@ def bank_filename(plan: Floorplan, resolution: float, num_headings: int, max_ran
     return f"raybank-{plan.content_hash()}-g{resolution * 100:g}cm-h{num_headings}-r{max_range:g}m.npz"
 
 
-def build_raybank(plan: Floorplan, resolution: float = DEFAULT_RESOLUTION, heading_step_deg: float = DEFAULT_HEADING_STEP_DEG,
-                  max_range: float = DEFAULT_MAX_RANGE, door_min_dist: float = DEFAULT_DOOR_MIN_DIST,
-                  cache_dir: CacheDir = None, overwrite: bool = False, progress: bool = False,
-                  caster: RayCaster | None = None, inside: np.ndarray | None = None) -> RayBank:
+def build_raybank(plan: Floorplan, resolution: float = DEFAULT_RESOLUTION,
+                  heading_step_deg: float = DEFAULT_HEADING_STEP_DEG, max_range: float = DEFAULT_MAX_RANGE,
+                  door_min_dist: float = DEFAULT_DOOR_MIN_DIST, cache_dir: CacheDir = None, overwrite: bool = False,
+                  progress: bool = False, caster: RayCaster | None = None,
+                  inside: np.ndarray | None = None) -> RayBank:
     """Build the bank of ``plan`` or load it from ``cache_dir`` (default ``default_cache_dir()``;
     pass ``cache_dir=False`` to skip the cache).
 

@@ -21,8 +21,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..floorplan.model import Floorplan
-from ..semantics import RayClass
 from ..floorplan.segments import Segments, plan_segments
+from ..semantics import RayClass
 
 DEFAULT_MAX_RANGE = 15.0
 DEFAULT_DOOR_MIN_DIST = 0.6
@@ -41,7 +41,8 @@ class RayHits:
 
 
 @numba.njit(cache=True, inline="always")
-def _hit_segment(ox, oy, dx, dy, x0, y0, x1, y1):
+def _hit_segment(ox: float, oy: float, dx: float, dy: float, x0: float, y0: float, x1: float,
+                 y1: float) -> float:
     """Distance t along the ray to segment (x0,y0)-(x1,y1), or inf if it misses."""
     ex, ey = x1 - x0, y1 - y0
     den = dx * ey - dy * ex
@@ -56,8 +57,9 @@ def _hit_segment(ox, oy, dx, dy, x0, y0, x1, y1):
 
 
 @numba.njit(cache=True)
-def _cast_one(ox, oy, ang, edges, ecls, doorways, bin_start, bin_items, bx0, by0, bsize, nbx, nby,
-              max_range, door_min):
+def _cast_one(ox: float, oy: float, ang: float, edges: np.ndarray, ecls: np.ndarray, doorways: np.ndarray,
+              bin_start: np.ndarray, bin_items: np.ndarray, bx0: float, by0: float, bsize: float, nbx: int,
+              nby: int, max_range: float, door_min: float) -> tuple[float, int]:
     dx, dy = np.cos(ang), np.sin(ang)
     best, bcls = np.inf, _UNKNOWN
     # Enter the bin grid (slab test), then walk it.
@@ -121,8 +123,10 @@ def _cast_one(ox, oy, ang, edges, ecls, doorways, bin_start, bin_items, bx0, by0
 
 
 @numba.njit(cache=True)
-def _cast_many(ox, oy, ang, edges, ecls, doorways, bin_start, bin_items, bx0, by0, bsize, nbx, nby,
-               max_range, door_min, out_d, out_c):
+def _cast_many(ox: np.ndarray, oy: np.ndarray, ang: np.ndarray, edges: np.ndarray, ecls: np.ndarray,
+               doorways: np.ndarray, bin_start: np.ndarray, bin_items: np.ndarray, bx0: float, by0: float,
+               bsize: float, nbx: int, nby: int, max_range: float, door_min: float, out_d: np.ndarray,
+               out_c: np.ndarray) -> None:
     """Rays from origins (N,) at absolute angles (N, R) into out_d, out_c (N, R)."""
     for i in range(ang.shape[0]):
         for r in range(ang.shape[1]):
@@ -133,8 +137,10 @@ def _cast_many(ox, oy, ang, edges, ecls, doorways, bin_start, bin_items, bx0, by
 
 
 @numba.njit(cache=True)
-def _cast_bank(ox, oy, headings, edges, ecls, doorways, bin_start, bin_items, bx0, by0, bsize, nbx,
-               nby, max_range, door_min, out_d, out_c):
+def _cast_bank(ox: np.ndarray, oy: np.ndarray, headings: np.ndarray, edges: np.ndarray, ecls: np.ndarray,
+               doorways: np.ndarray, bin_start: np.ndarray, bin_items: np.ndarray, bx0: float, by0: float,
+               bsize: float, nbx: int, nby: int, max_range: float, door_min: float, out_d: np.ndarray,
+               out_c: np.ndarray) -> None:
     """Rays from every origin (N,) at every heading (O,) into out_d, out_c (O, N)."""
     for i in range(ox.shape[0]):
         for k in range(headings.shape[0]):
@@ -158,8 +164,8 @@ def _bin_index(edges: np.ndarray, bounds: tuple[float, float, float, float],
         i1 = int(np.clip(np.floor((max(x0, x1) - xmin) / bin_size), 0, nbx - 1))
         j0 = int(np.clip(np.floor((min(y0, y1) - ymin) / bin_size), 0, nby - 1))
         j1 = int(np.clip(np.floor((max(y0, y1) - ymin) / bin_size), 0, nby - 1))
-        ii, jj = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1), indexing="ij")
-        ii, jj = ii.ravel(), jj.ravel()
+        gi, gj = np.meshgrid(np.arange(i0, i1 + 1), np.arange(j0, j1 + 1), indexing="ij")
+        ii, jj = gi.ravel(), gj.ravel()
         cx, cy = xmin + (ii + 0.5) * bin_size, ymin + (jj + 0.5) * bin_size
         # Distance from each bin centre to the segment; keep bins the segment can touch.
         vx, vy = x1 - x0, y1 - y0
@@ -198,7 +204,9 @@ class RayCaster:
         )
         self._index = (start, items, self.bin_origin[0], self.bin_origin[1], self.bin_size, nbx, nby)
 
-    def _args(self) -> tuple:
+    def _args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float, float, int, int,
+                             float, float]:
+        """The kernels' arguments after the angles: segments, bin index, range and door distance."""
         s = self.segments
         return (s.edges, s.edge_class, s.doorways, *self._index, self.max_range, self.door_min_dist)
 
@@ -225,7 +233,7 @@ class RayCaster:
         Returned in increasing angle (right to left as seen by the camera); num_rays = 1 casts
         along the heading. :returns: (angles (R,), RayHits of shape (R,)).
         """
-        x, y, yaw = (float(v) for v in pose)
+        x, y, yaw = (float(v) for v in np.asarray(pose))
         angles = fan_angles(yaw, num_rays, fov_rad)
         hits = self.cast([[x, y]], angles[None])
         return angles, RayHits(hits.depth[0], hits.cls[0])
@@ -252,7 +260,8 @@ def cast_reference(segments: Segments, origin_xy: ArrayLike, angle_rad: float, m
                    door_min_dist: float = DEFAULT_DOOR_MIN_DIST) -> tuple[float, int]:
     """One ray, in plain numpy over all edges: the simple reference the fast caster is tested
     and benchmarked against. Same door rule and tie-break (lower class wins a tie)."""
-    ox, oy = float(origin_xy[0]), float(origin_xy[1])
+    origin = np.asarray(origin_xy)
+    ox, oy = float(origin[0]), float(origin[1])
     dx, dy = np.cos(angle_rad), np.sin(angle_rad)
 
     def hits(seg: np.ndarray) -> np.ndarray:

@@ -304,7 +304,7 @@ def simulate_walk(plan: Floorplan | PlanMaps, num_frames: int, seed: int = 0, co
     k, u = 0, 0.0
     a = math.exp(-dt / c.speed_tau_s)
     prev_head = None
-    for li, path in enumerate(legs):
+    for path in legs:
         seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
         s_path = np.concatenate([[0.0], np.cumsum(seg)])
         tang = np.unwrap(np.arctan2(np.gradient(path[:, 1]), np.gradient(path[:, 0])))

@@ -48,21 +48,23 @@ also updated at every step and ``tracker.smoothed`` holds its poses.
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import TYPE_CHECKING, Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..config import coerce
 from ..errors import TrackingError
 from ..floorplan.model import Floorplan
 from ..geometry import angle_diff, wrap_angle
 from ..maps import PlanMaps
+from ..types import Estimate, Observation, Odometry
 from .histogram import HistogramConf, HistogramFilter
 from .particle import ParticleConf, ParticleFilter
 from .smoother import IncrementalSmoother, SmootherConf, smooth_batch
-from ..types import Estimate, Odometry
 
 if TYPE_CHECKING:
     from ..localize.localizer import Localizer
@@ -116,7 +118,7 @@ class TrackerConf:
     hybrid_disagree_frames: int = 3
     hybrid_min_mass: float = 0.3
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "method", Method(self.method))
 
 
@@ -140,8 +142,9 @@ class Tracker:
 
     default_conf = TrackerConf()
 
-    def __init__(self, plan: PlanMaps | Floorplan, localizer: Localizer, conf: TrackerConf | dict | None = None,
-                 seed: int = 0, hooks: Sequence[Hook] | None = None) -> None:
+    def __init__(self, plan: PlanMaps | Floorplan, localizer: Localizer,
+                 conf: TrackerConf | dict[str, object] | None = None, seed: int = 0,
+                 hooks: Sequence[Hook] | None = None) -> None:
         self.conf = coerce(TrackerConf, conf, "tracker")
         self.maps = _localizer_maps(plan, localizer)
         self.plan = self.maps.plan
@@ -166,14 +169,14 @@ class Tracker:
         self._inc = IncrementalSmoother(self.conf.smoother) if self.conf.smoothing else None
         self._initialized = False
         self._disagree = 0
-        self.timings_ms: list[dict] = []
+        self.timings_ms: list[dict[str, float]] = []
 
     # ------------------------------------------------------------------ helpers
     @property
     def num_frames(self) -> int:
         return len(self.estimates)
 
-    def _volume(self, obs, log_volume):
+    def _volume(self, obs: Observation, log_volume: np.ndarray | None) -> np.ndarray:
         if log_volume is not None:
             return np.asarray(log_volume, dtype=np.float32)
         ll = self.localizer.log_likelihood(obs, use_room_mask=self.conf.use_room_mask)
@@ -189,7 +192,8 @@ class Tracker:
         return Odometry(np.zeros(3), np.diag([c.gap_sigma_xy ** 2, c.gap_sigma_xy ** 2, c.gap_sigma_yaw ** 2]))
 
     # ------------------------------------------------------------------ API
-    def step(self, odometry: Odometry | None, observation=None, log_volume: np.ndarray | None = None) -> Estimate:
+    def step(self, odometry: Odometry | ArrayLike | None, observation: Observation | None = None,
+             log_volume: np.ndarray | None = None) -> Estimate:
         """Advance one frame: motion update by ``odometry``, observation update by
         ``observation`` (see the module docstring). Returns the frame's ``Estimate``.
 
@@ -206,16 +210,6 @@ class Tracker:
         frame = self.num_frames
         if frame > 0:
             self.odometry.append(odometry)
-        vol = None
-        vol_fn = None
-        if observation is not None:
-            cache = {}
-
-            def vol_fn():
-                if "v" not in cache:
-                    cache["v"] = self._volume(observation, log_volume)
-                return cache["v"]
-
         # Motion.
         if self._initialized:
             odo = odometry if odometry is not None else self._gap_odometry()
@@ -226,11 +220,19 @@ class Tracker:
         t1 = time.perf_counter()
         # Observation.
         if observation is not None:
+            obs = observation
+            cache: dict[str, np.ndarray] = {}
+
+            def vol_fn() -> np.ndarray:
+                if "v" not in cache:
+                    cache["v"] = self._volume(obs, log_volume)
+                return cache["v"]
+
             if self.hf is not None:
                 vol = vol_fn()
                 self.hf.update(vol)
             if self.pf is not None:
-                self._update_pf(observation, vol_fn)
+                self._update_pf(self.pf, observation, vol_fn)
             self._initialized = True
         t2 = time.perf_counter()
         est = self._estimate(frame)
@@ -238,25 +240,25 @@ class Tracker:
         self.timings_ms.append({"predict": (t1 - t0) * 1e3, "update": (t2 - t1) * 1e3, "estimate": (t3 - t2) * 1e3})
         self.estimates.append(est)
         if self._inc is not None:
-            self.smoothed.append(self._inc.update(est.pose, est.cov, odometry.delta if (frame > 0 and odometry is not None) else None,
-                                                  odometry.cov if (frame > 0 and odometry is not None) else None))
+            link = odometry if frame > 0 else None
+            self.smoothed.append(self._inc.update(est.pose, est.cov, link.delta if link is not None else None,
+                                                  link.cov if link is not None else None))
         for h in self.hooks:
             h(est)
         return est
 
-    def _update_pf(self, observation, vol_fn) -> None:
-        pf = self.pf
-
-        def loglik(poses):
+    def _update_pf(self, pf: ParticleFilter, observation: Observation, vol_fn: Callable[[], np.ndarray]) -> None:
+        def loglik(poses: np.ndarray) -> np.ndarray:
             return self.localizer.score_poses(observation, poses)
 
-        if self.hf is None:  # pure particle filter: volume for init / recovery
+        hf = self.hf
+        if hf is None:  # pure particle filter: volume for init / recovery
             if not pf.initialized:
                 pf.initialize(vol_fn)
             pf.update(loglik, volume=vol_fn)
             return
         # Hybrid: the histogram posterior seeds and rescues the particles.
-        hf_vol = lambda: self.hf.log_belief  # noqa: E731
+        hf_vol = lambda: hf.log_belief  # noqa: E731
         if not pf.initialized:
             pf.initialize(hf_vol)
         pf.update(loglik, volume=hf_vol, temperature=None)
@@ -270,26 +272,31 @@ class Tracker:
             ext = self.grid.extent_xy
             var = ((ext[2] - ext[0]) ** 2 + (ext[3] - ext[1]) ** 2) / 12
             return Estimate(frame, np.array([xy[0], xy[1], 0.0]), np.diag([var, var, np.pi ** 2 / 3]))
-        h = self.hf.estimate(with_modes=True, with_belief=c.store_belief) if self.hf is not None else None
-        p = self.pf.estimate() if (self.pf is not None and self.pf.initialized) else None
+        hf, pf = self.hf, self.pf
+        h = hf.estimate(with_modes=True, with_belief=c.store_belief) if hf is not None else None
+        p = pf.estimate() if (pf is not None and pf.initialized) else None
+        # Once initialised (an observation or ``start_at``), the method's filters exist and the
+        # particles are initialised: the checks below only narrow the Optionals.
         if c.method is Method.HISTOGRAM:
+            assert h is not None
             return Estimate(frame, h["pose"], h["cov"], h["modes"], h["belief_xy"])
+        assert pf is not None and p is not None
         if c.method is Method.PARTICLE:
-            return Estimate(frame, p["pose"], p["cov"], p["modes"], None, self.pf.poses.copy(), self.pf.weights)
+            return Estimate(frame, p["pose"], p["cov"], p["modes"], None, pf.poses.copy(), pf.weights)
         # Hybrid: particles unless they disagree with a confident histogram for a while.
+        assert hf is not None and h is not None
         d = float(np.hypot(*(p["pose"][:2] - h["pose"][:2])))
         far = d > c.hybrid_disagree_m or abs(float(angle_diff(p["pose"][2], h["pose"][2]))) > np.pi / 4
         self._disagree = self._disagree + 1 if (far and h["mass"] >= c.hybrid_min_mass) else 0
         if self._disagree >= c.hybrid_disagree_frames:
             logger.info("hybrid: particles re-initialised from the histogram posterior at frame %d", frame)
-            self.pf.initialize(self.hf.log_belief)
+            pf.initialize(hf.log_belief)
             self._disagree = 0
-            p = self.pf.estimate()
+            p = pf.estimate()
         use = h if far else p
-        return Estimate(frame, use["pose"], use["cov"], p["modes"], h["belief_xy"], self.pf.poses.copy(),
-                        self.pf.weights)
+        return Estimate(frame, use["pose"], use["cov"], p["modes"], h["belief_xy"], pf.poses.copy(), pf.weights)
 
-    def start_at(self, pose, cov=None) -> None:
+    def start_at(self, pose: ArrayLike, cov: ArrayLike | None = None) -> None:
         """Initialise the filters at a known pose with a Gaussian spread ``cov`` (3 x 3, default
         0.2 m / 0.1 rad): for runs that begin at a known place, or odometry-only replays where no
         observation initialises the filters. The next ``step`` predicts from there."""
@@ -320,7 +327,7 @@ class Tracker:
             self.hf.set_log_belief(logb)
         self._initialized = True
 
-    def smooth(self, conf: SmootherConf | dict | None = None) -> np.ndarray:
+    def smooth(self, conf: SmootherConf | dict[str, object] | None = None) -> np.ndarray:
         """(T, 3) GTSAM batch smoothing (Levenberg-Marquardt) of every frame so far: odometry
         between-factors and robust priors from the estimates (see ``track.smoother``)."""
         if not self.estimates:
