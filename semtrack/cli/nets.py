@@ -1,0 +1,242 @@
+"""Network commands: train (the ray networks), predict (rays of an image), localize (poses of
+images in a plan)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from . import add_config_options
+
+
+def register(sub) -> None:
+    from . import HelpFormatter
+
+    p = sub.add_parser(
+        "train", formatter_class=HelpFormatter, help="train the depth and semantic ray networks",
+        description="Train the ray networks (depth rays, semantic rays, room type) on a dataset made by\n"
+                    "'semtrack dataset make' or on views rendered on the fly. Writes RUN/log.csv,\n"
+                    "RUN/log.jsonl, RUN/last.ckpt (resumable), RUN/best.ckpt and, at the end, RUN/model.ckpt\n"
+                    "with calibrated temperatures (the file 'semtrack predict --model' takes). Network and\n"
+                    "training settings: --set net.KEY=VALUE and --set train.KEY=VALUE (semtrack.nets.config).\n"
+                    "Uses one GPU when torch sees one; several processes with torchrun (DDP, gloo on CPUs).\n\n"
+                    "examples:\n"
+                    "  semtrack train --data data/renders --model small -o runs/small --epochs 30\n"
+                    "  semtrack train --data render --homes 200 --views 20 --model small -o runs/otf\n"
+                    "  torchrun --nproc_per_node 2 --no-python semtrack train --data data/renders -o runs/ddp\n"
+                    "  semtrack train --data data/renders -o runs/small --resume")
+    p.add_argument("--data", required=True, help="dataset folder (semtrack dataset make), or 'render' to render on the fly")
+    p.add_argument("--model", choices=("small", "resnet50"), default="small", help="backbone (net.backbone)")
+    p.add_argument("-o", "--output", required=True, help="run folder")
+    p.add_argument("--epochs", type=int, default=None, help="epochs (train.epochs; default 30)")
+    p.add_argument("--batch-size", type=int, default=None, help="images per step and process (train.batch_size; default 32)")
+    p.add_argument("--seed", type=int, default=None, help="seed of initialisation, order and augmentation (train.seed)")
+    p.add_argument("--resume", action="store_true", help="continue the run in the output folder from last.ckpt")
+    p.add_argument("--pretrained", default=None, help="torchvision ResNet-50 ImageNet weights (.pth) for --model resnet50")
+    p.add_argument("--homes", type=int, default=100, help="with --data render: generated homes (all splits)")
+    p.add_argument("--views", type=int, default=20, help="with --data render: views per home and epoch")
+    p.add_argument("--data-seed", type=int, default=0, help="with --data render: base seed of the homes")
+    p.add_argument("--limit", type=int, default=0, help="use only the first N training views (0: all; for tests)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_config_options(p)
+    p.set_defaults(func=_train)
+
+    p = sub.add_parser(
+        "predict", formatter_class=HelpFormatter, help="predict the rays and room type of images",
+        description="Run the ray networks on images: 40 depth rays (metres, ray 0 = leftmost column), their\n"
+                    "classes with calibrated probabilities (wall, window, door) and the room type.\n"
+                    "--model is a checkpoint of 'semtrack train' (default: the model shipped with semtrack)\n"
+                    "or the paper's published weights as reference:DEPTH.ckpt,SEMANTIC.ckpt (640x360 images).\n\n"
+                    "examples:\n"
+                    "  semtrack predict photo.jpg --json\n"
+                    "  semtrack predict --model reference:depth_net.ckpt,semantic_net.ckpt view.png --json")
+    p.add_argument("images", nargs="+", metavar="IMAGE", help="image files (RGB, the network's field of view)")
+    p.add_argument("--model", default=None, help="checkpoint PATH or reference:DEPTH.ckpt,SEMANTIC.ckpt")
+    p.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH",
+                   help="write JSON (to stdout without PATH)")
+    p.add_argument("--raw", action="store_true", help="also write the raw outputs (logits, depth-bin probabilities)")
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    p.set_defaults(func=_predict)
+
+    p = sub.add_parser(
+        "localize", formatter_class=HelpFormatter, help="localise photos in a floorplan",
+        description="Predict the rays of each image with the networks and localise it in the plan: the best\n"
+                    "poses (x, y metres, heading radians) with their scores, lower is better. With --truth\n"
+                    "(one pose for all images, or one per image) the position and heading errors too.\n\n"
+                    "examples:\n"
+                    "  semtrack localize plan.json photo1.jpg photo2.jpg --top-k 5 --json\n"
+                    "  semtrack localize plan.json view.png --truth 2.0 1.5 0.3 --json out.json")
+    p.add_argument("plan", help="plan JSON")
+    p.add_argument("images", nargs="+", metavar="IMAGE", help="image files")
+    p.add_argument("--model", default=None, help="checkpoint PATH or reference:DEPTH.ckpt,SEMANTIC.ckpt")
+    p.add_argument("--top-k", type=int, default=5, help="poses reported per image")
+    p.add_argument("--truth", nargs=3, type=float, action="append", default=None, metavar=("X", "Y", "THETA"),
+                   help="true pose (repeat once per image, or give one for all)")
+    p.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH", help="write JSON (to stdout without PATH)")
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    add_config_options(p)
+    p.set_defaults(func=_localize)
+
+
+def split_settings(args) -> tuple[dict, dict, list[str]]:
+    """``--set net.*`` and ``--set train.*`` as nested mappings; the other overrides for the
+    root configuration (render.*, ...)."""
+    import yaml
+
+    from ..errors import ConfigError
+
+    net, train, rest = {}, {}, []
+    for item in getattr(args, "set", None) or []:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected SECTION.KEY=VALUE")
+        key, value = item.split("=", 1)
+        section, _, name = key.partition(".")
+        if section in ("net", "train"):
+            if not name:
+                raise ConfigError(f"--set {item!r}: expected {section}.KEY=VALUE")
+            try:
+                parsed = yaml.safe_load(value)
+            except yaml.YAMLError as exc:
+                raise ConfigError(f"--set {key}: cannot parse {value!r} ({exc})") from None
+            (net if section == "net" else train)[name] = parsed
+        else:
+            rest.append(item)
+    return net, train, rest
+
+
+def _train(args) -> int:
+    from ..config import coerce, load_config
+    from ..nets.config import NetConf, TrainConf
+    from ..nets.train import train
+
+    net, tr, rest = split_settings(args)
+    net.setdefault("backbone", args.model)
+    if args.model == "resnet50":
+        net.setdefault("input_width", 320)
+        net.setdefault("input_height", 180)
+        net.setdefault("neck_kernel", 3)
+        net.setdefault("shared_trunk", True)
+    for flag, key in (("epochs", "epochs"), ("batch_size", "batch_size"), ("seed", "seed")):
+        if getattr(args, flag) is not None:
+            tr[key] = getattr(args, flag)
+    net_conf, train_conf = coerce(NetConf, net, "net"), coerce(TrainConf, tr, "train")
+    root = load_config(getattr(args, "config", None), rest)
+    command = "semtrack " + " ".join(getattr(args, "argv", []) or [])
+    summary = train(args.data, args.output, net_conf, train_conf, resume=args.resume, render_conf=root.render,
+                    homes=args.homes, views=args.views, data_seed=args.data_seed, pretrained=args.pretrained,
+                    progress=not args.no_progress, limit=args.limit, command=command)
+    if "model" in summary:
+        print(json.dumps({k: v for k, v in summary.items() if k != "history"}))
+    return 0
+
+
+def _emit(doc: dict, target) -> None:
+    text = json.dumps(doc, indent=None if target == "-" else 1)
+    if target == "-":
+        print(text)
+    else:
+        from ..atomic import write_atomic
+
+        write_atomic(Path(target), (text + "\n").encode())
+
+
+def _prediction_json(obs, raw: dict | None, index: int, image: str) -> dict:
+    from ..semantics import ROOM_TYPES, RayClass
+
+    names = [RayClass(k).name.lower() for k in range(3)]
+    labels = obs.sem_labels
+    rays = [{"index": i, "angle": float(a), "depth": float(d), "class": int(c), "label": names[int(c)],
+             "probs": [float(v) for v in p]}
+            for i, (a, d, c, p) in enumerate(zip(obs.angles, obs.depth, labels, obs.sem_probs))]
+    room = int(obs.room_probs.argmax())
+    doc = {"image": image, "rays": rays, "room_type": ROOM_TYPES[room], "room_prob": float(obs.room_probs[room]),
+           "room_probs": {t: float(v) for t, v in zip(ROOM_TYPES, obs.room_probs)}}
+    if raw is not None:
+        doc["raw"] = {k: v[index].tolist() for k, v in raw.items()}
+    return doc
+
+
+def _predict(args) -> int:
+    import time
+
+    from ..nets.predictor import NetworkPredictor, read_image
+    from ..provenance import command_line, provenance
+
+    pred = NetworkPredictor.load(args.model, threads=args.threads)
+    images = [read_image(p) for p in args.images]
+    t0 = time.perf_counter()
+    raw = pred.run(images)
+    ms = (time.perf_counter() - t0) * 1e3 / len(images)
+    obs = pred.observations(raw)
+    items = [_prediction_json(o, raw if args.raw else None, i, p) for i, (o, p) in enumerate(zip(obs, args.images))]
+    if args.json is not None:
+        _emit({"format": "semtrack.predict", "version": 1, "model": pred.describe(), "ms_per_image": round(ms, 2),
+               "images": items, "provenance": provenance(None, seed=None, plan=None,
+                                                         command=command_line(getattr(args, "argv", None)))},
+              args.json)
+        if args.json != "-":
+            print(f"wrote {args.json}: {len(items)} image(s)")
+        return 0
+    for it in items:
+        d = [r["depth"] for r in it["rays"]]
+        cls = "".join("WID"[r["class"]] for r in it["rays"])
+        print(f"{it['image']}: depth {min(d):.2f}-{max(d):.2f} m (median {sorted(d)[len(d) // 2]:.2f}), "
+              f"rays {cls}, room {it['room_type']} ({it['room_prob']:.2f})")
+    return 0
+
+
+def _localize(args) -> int:
+    import numpy as np
+
+    from . import command_config, command_provenance
+    from ..errors import SemtrackError
+    from ..floorplan.io import load_floorplan
+    from ..geometry import wrap_angle
+    from ..localize.localizer import Localizer
+    from ..nets.predictor import NetworkPredictor, read_image
+
+    if args.top_k < 1:
+        raise SemtrackError(f"--top-k must be at least 1, got {args.top_k}")
+    truths = args.truth or []
+    if truths and len(truths) not in (1, len(args.images)):
+        raise SemtrackError(f"--truth given {len(truths)} times for {len(args.images)} images (give it once or per image)")
+    conf = command_config(args)
+    loc_conf = conf.localizer
+    if args.top_k > loc_conf.top_k:
+        import dataclasses
+
+        loc_conf = dataclasses.replace(loc_conf, top_k=args.top_k)
+        conf = dataclasses.replace(conf, localizer=loc_conf)
+    plan = load_floorplan(args.plan)
+    pred = NetworkPredictor.load(args.model, threads=args.threads)
+    loc = Localizer(plan, loc_conf)
+    items = []
+    for k, path in enumerate(args.images):
+        obs = pred.predict_image(read_image(path))
+        res = loc.localize(obs)
+        n = min(args.top_k, len(res.candidates))
+        poses = [{"rank": i + 1, "x": float(c[0]), "y": float(c[1]), "theta": float(c[2]),
+                  "score": float(res.candidate_scores[i])} for i, c in enumerate(res.candidates[:n])]
+        item = {"image": path, "poses": poses, "room_mask": None if res.room is None else int(res.room),
+                "timings_ms": {key: round(float(v), 2) for key, v in res.timings_ms.items()}}
+        if truths:
+            t = np.asarray(truths[0] if len(truths) == 1 else truths[k], float)
+            best = res.pose
+            item["truth"] = {"x": t[0], "y": t[1], "theta": t[2]}
+            item["error"] = {"position_m": float(np.hypot(best[0] - t[0], best[1] - t[1])),
+                             "heading_deg": float(abs(np.degrees(wrap_angle(best[2] - t[2]))))}
+            errs = [float(np.hypot(p["x"] - t[0], p["y"] - t[1])) for p in poses]
+            item["error"]["best_of_top_k_m"] = min(errs)
+        items.append(item)
+    doc = {"format": "semtrack.localize", "version": 1, "plan": args.plan, "model": pred.describe(), "images": items,
+           "provenance": command_provenance(args, conf, plan)}
+    if args.json is not None:
+        _emit(doc, args.json)
+        if args.json != "-":
+            print(f"wrote {args.json}: {len(items)} image(s)")
+        return 0
+    for it in items:
+        b = it["poses"][0]
+        err = f", error {it['error']['position_m']:.2f} m {it['error']['heading_deg']:.0f} deg" if "error" in it else ""
+        print(f"{it['image']}: x {b['x']:.2f} y {b['y']:.2f} theta {b['theta']:.2f} (score {b['score']:.3f}){err}")
+    return 0

@@ -1,0 +1,196 @@
+"""The learned ray predictor: images -> ``Observation`` (the ``RayPredictor`` interface).
+
+    pred = NetworkPredictor.load()                      # the model shipped in semtrack/models/
+    pred = NetworkPredictor.load("runs/small/model.ckpt")
+    pred = NetworkPredictor.load("reference:depth.ckpt,semantic.ckpt")   # the paper's weights
+    obs = pred.predict(SensorFrame(image=rgb_uint8))    # Observation (40 rays, probabilities)
+    obs = pred.predict_image(rgb_uint8); outs = pred.run([img1, img2])  # raw network outputs
+
+Images are (H, W, 3) uint8 RGB (or float in [0, 1]) with the network's field of view and
+aspect ratio; they are resized to the network's input size (area interpolation) unless they
+already have it (the reference networks take 640 x 360 images as they are).
+
+Probabilities are calibrated: the ray-class and room-type logits are divided by temperatures
+fitted on the validation split after training (``train.calibrate``; stored in the
+checkpoint). A 4-class network's UNKNOWN probability goes to WALL (the localizer reads no-hit
+rays as walls); a room head over Structured3D's 16 types (the reference) is summed into
+``ROOM_TYPES`` through ``S3D_ROOM_MAP``.
+"""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..localize.sensor import SensorFrame
+from ..semantics import NUM_SEMANTIC_CLASSES, ROOM_INDEX, ROOM_TYPES, S3D_ROOM_MAP
+from ..types import Observation
+from .config import NetConf, NetError
+
+MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
+DEFAULT_MODEL = MODELS_DIR / "small.ckpt"
+
+
+def default_model_path() -> Path:
+    """The model semtrack ships (``semtrack/models/small.ckpt``)."""
+    if not DEFAULT_MODEL.exists():
+        raise NetError(f"no shipped model at {DEFAULT_MODEL}; pass --model PATH (a checkpoint of semtrack train)")
+    return DEFAULT_MODEL
+
+
+class NetworkPredictor:
+    """A ``RayPredictor`` over a ``RayNet``.
+
+    :param model: the network (eval mode).
+    :param conf: its NetConf.
+    :param calibration: ``ray_temperature`` and ``room_temperature`` (1.0 when absent).
+    :param room_order: names of the room head's outputs when they are not ``ROOM_TYPES``
+        (Structured3D's types for the reference).
+    :param source: what was loaded (for messages and JSON).
+    :param threads: torch threads for inference (None: leave torch's setting).
+    """
+
+    def __init__(self, model, conf: NetConf, calibration: dict | None = None, room_order=None, source: str = "",
+                 threads: int | None = None, device: str = "cpu"):
+        self.model = model.eval()
+        self.conf = conf
+        cal = calibration or {}
+        self.ray_temperature = float(cal.get("ray_temperature", 1.0))
+        self.room_temperature = float(cal.get("room_temperature", 1.0))
+        self.source = source
+        self.device = torch.device(device)
+        self.threads = threads
+        self._lock = threading.Lock()
+        self.room_matrix = _room_matrix(conf.num_room_types, room_order)
+
+    # ------------------------------------------------------------------ loading
+    @classmethod
+    def load(cls, spec: str | Path | None = None, threads: int | None = None, device: str = "cpu") -> NetworkPredictor:
+        """``spec``: a semtrack checkpoint path, ``reference:DEPTH.ckpt,SEMANTIC.ckpt``, or None
+        (the shipped model)."""
+        if spec is not None and str(spec).startswith("reference:"):
+            from .reference import load_reference, parse_reference_spec
+
+            d, s = parse_reference_spec(str(spec))
+            model, conf, info = load_reference(d, s, device)
+            return cls(model, conf, None, info["room_order"], str(spec), threads, device)
+        from .checkpoint import load_model
+
+        path = default_model_path() if spec is None else Path(spec)
+        model, conf, doc = load_model(path, device)
+        return cls(model, conf, doc.get("calibration"), None, str(path), threads, device)
+
+    # ------------------------------------------------------------------ inference
+    def to_batch(self, images) -> torch.Tensor:
+        """(N, 3, h, w) float32 in [0, 1] at the network's input size from a list of images."""
+        from .data import to_input
+
+        c = self.conf
+        out = []
+        for k, img in enumerate(images):
+            a = np.asarray(img)
+            if a.ndim != 3 or a.shape[2] != 3:
+                raise NetError(f"image {k}: expected an (H, W, 3) RGB image, got shape {a.shape}")
+            h, w = a.shape[:2]
+            if abs(w / h - c.input_width / c.input_height) > 0.02 * c.input_width / c.input_height:
+                raise NetError(f"image {k}: size {w}x{h}; the network takes {c.input_width}x{c.input_height} "
+                               f"images (aspect {c.input_width / c.input_height:.3f}, {c.hfov_deg:g} deg field of view)")
+            if a.dtype != np.uint8:
+                if not np.issubdtype(a.dtype, np.floating):
+                    raise NetError(f"image {k}: expected uint8 or float in [0, 1], got {a.dtype}")
+                a = np.clip(a.astype(np.float32), 0, 1)
+                if (w, h) != (c.input_width, c.input_height):
+                    import cv2
+
+                    a = cv2.resize(a, (c.input_width, c.input_height), interpolation=cv2.INTER_AREA)
+                out.append(torch.from_numpy(np.ascontiguousarray(a.transpose(2, 0, 1))))
+            else:
+                a = to_input(a, c)
+                out.append(torch.from_numpy(np.ascontiguousarray(a.transpose(2, 0, 1))).float().div_(255.0))
+        if not out:
+            raise NetError("no images")
+        return torch.stack(out)
+
+    @torch.no_grad()
+    def run(self, images) -> dict[str, np.ndarray]:
+        """Raw outputs for a list of images: ``depth`` (N, R), ``depth_prob`` (N, R, B),
+        ``ray_logits`` (N, R, C), ``room_logits`` (N, T)."""
+        x = self.to_batch(images).to(self.device)
+        with self._lock:
+            old = torch.get_num_threads()
+            if self.threads:
+                torch.set_num_threads(self.threads)
+            try:
+                out = self.model(x)
+            finally:
+                if self.threads:
+                    torch.set_num_threads(old)
+        return {k: v.float().cpu().numpy() for k, v in out.items()}
+
+    def observations(self, out: dict[str, np.ndarray]) -> list[Observation]:
+        """Calibrated observations from raw outputs (``run``)."""
+        ray = _softmax(out["ray_logits"].astype(np.float64) / self.ray_temperature)
+        if ray.shape[-1] > NUM_SEMANTIC_CLASSES:  # UNKNOWN (no hit) is read as WALL
+            ray = np.concatenate([ray[..., :1] + ray[..., 3:].sum(-1, keepdims=True), ray[..., 1:3]], axis=-1)
+        room = _softmax(out["room_logits"].astype(np.float64) / self.room_temperature) @ self.room_matrix
+        depth = np.maximum(out["depth"].astype(np.float64), 0.0)
+        return [Observation(depth[i], ray[i] / ray[i].sum(-1, keepdims=True), room[i] / room[i].sum(), self.conf.hfov_deg)
+                for i in range(depth.shape[0])]
+
+    def predict_many(self, images) -> list[Observation]:
+        return self.observations(self.run(images))
+
+    def predict_image(self, image) -> Observation:
+        return self.predict_many([image])[0]
+
+    def predict(self, frame: SensorFrame) -> Observation:
+        """``RayPredictor.predict``: the frame's image -> Observation."""
+        if frame.image is None:
+            from ..errors import ObservationError
+
+            raise ObservationError("NetworkPredictor.predict: the frame has no image")
+        return self.predict_image(frame.image)
+
+    def describe(self) -> dict:
+        from ..config import to_dict
+
+        return {"source": self.source, "net": to_dict(self.conf), "ray_temperature": self.ray_temperature,
+                "room_temperature": self.room_temperature,
+                "parameters": sum(p.numel() for p in self.model.parameters())}
+
+
+def read_image(path) -> np.ndarray:
+    """An image file as (H, W, 3) uint8 RGB."""
+    import cv2
+
+    p = Path(path)
+    if not p.exists():
+        raise NetError(f"image {p}: no such file")
+    img = cv2.imread(str(p), cv2.IMREAD_COLOR)
+    if img is None:
+        raise NetError(f"image {p}: cannot decode it (not an image file?)")
+    return np.ascontiguousarray(img[..., ::-1])
+
+
+def _softmax(x: np.ndarray) -> np.ndarray:
+    e = np.exp(x - x.max(axis=-1, keepdims=True))
+    return e / e.sum(axis=-1, keepdims=True)
+
+
+def _room_matrix(n: int, order) -> np.ndarray:
+    """(n, len(ROOM_TYPES)) 0/1 matrix summing the head's outputs into ROOM_TYPES."""
+    m = np.zeros((n, len(ROOM_TYPES)))
+    if order is None:
+        if n != len(ROOM_TYPES):
+            raise NetError(f"room head has {n} outputs; semtrack's ROOM_TYPES has {len(ROOM_TYPES)} "
+                           "(give the head's room order)")
+        return np.eye(n)
+    if len(order) != n:
+        raise NetError(f"room order names {len(order)} types for a head of {n} outputs")
+    for i, name in enumerate(order):
+        target = S3D_ROOM_MAP.get(name, name)
+        m[i, ROOM_INDEX.get(target, ROOM_INDEX["other"])] = 1.0
+    return m
