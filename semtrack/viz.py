@@ -11,11 +11,21 @@ import io
 import math
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .atomic import write_atomic
 from .semantics import RayClass
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from .floorplan.model import Floorplan, Opening
 
 #: Light fill colour per room type (unlisted types get ``_OTHER_FILL``).
 ROOM_COLOURS = {
@@ -50,7 +60,7 @@ WALL_POINTS_PER_M = 20.0
 DPI = 120
 
 
-def new_figure(size_inches: tuple[float, float] = (8.0, 6.0)):
+def new_figure(size_inches: tuple[float, float] = (8.0, 6.0)) -> tuple[Figure, Axes]:
     """A Figure on an Agg canvas with one Axes; returns (fig, ax)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -60,7 +70,7 @@ def new_figure(size_inches: tuple[float, float] = (8.0, 6.0)):
     return fig, fig.add_subplot(1, 1, 1)
 
 
-def plot_floorplan(plan, ax=None, show_labels: bool = True):
+def plot_floorplan(plan: Floorplan, ax: Axes | None = None, show_labels: bool = True) -> Axes:
     """Draw rooms (filled per type, labelled), walls, windows and doors; returns the Axes.
 
     Without ``ax`` a new figure sized to the plan's aspect ratio is made (``ax.figure``).
@@ -118,13 +128,14 @@ def plot_floorplan(plan, ax=None, show_labels: bool = True):
     return ax
 
 
-def _opening_key(o) -> str:
+def _opening_key(o: Opening) -> str:
     if o.kind == "window":
         return "window"
     return "open_door" if o.is_open else "closed_door"
 
 
-def plot_rays(ax, pose_xyyaw, angles_rad, depths_m, classes, arrow_length_m: float = 0.5):
+def plot_rays(ax: Axes, pose_xyyaw: Sequence[float] | np.ndarray, angles_rad: ArrayLike, depths_m: ArrayLike,
+              classes: ArrayLike, arrow_length_m: float = 0.5) -> Axes:
     """Draw a fan of rays from a pose, coloured by RayClass, and the pose as an arrow.
 
     :param pose_xyyaw: (x, y, yaw) of the camera, metres and radians.
@@ -161,7 +172,8 @@ def plot_rays(ax, pose_xyyaw, angles_rad, depths_m, classes, arrow_length_m: flo
     return ax
 
 
-def save_plan_figure(plan, path, pose=None, angles_rad=None, title: str | None = None) -> Path:
+def save_plan_figure(plan: Floorplan, path: str | Path, pose: Sequence[float] | np.ndarray | None = None,
+                     angles_rad: ArrayLike | None = None, title: str | None = None) -> Path:
     """Draw a plan and, with ``pose`` (x, y, yaw), the rays cast from it at the absolute
     ``angles_rad`` (R,), then save it as PNG (atomically)."""
     ax = plot_floorplan(plan)
@@ -169,14 +181,16 @@ def save_plan_figure(plan, path, pose=None, angles_rad=None, title: str | None =
         from .rays.cast import RayCaster
 
         angles = np.asarray(angles_rad, dtype=np.float64)
-        hits = RayCaster(plan).cast([pose[:2]], angles[None])
+        hits = RayCaster(plan).cast(np.asarray(pose, dtype=np.float64)[None, :2], angles[None])
         plot_rays(ax, pose, angles, hits.depth[0], hits.cls[0])
     if title:
         ax.set_title(title)
-    return save_figure(ax.figure, path)
+    fig = ax.get_figure(root=True)
+    assert fig is not None  # plot_floorplan's axes are on a figure
+    return save_figure(fig, path)
 
 
-def save_figure(fig, path, dpi: int = DPI) -> Path:
+def save_figure(fig: Figure, path: str | Path, dpi: int = DPI) -> Path:
     """Save a figure as PNG atomically (temporary file in the same folder + rename), then close it."""
     path = Path(path)
     buf = io.BytesIO()
@@ -188,7 +202,7 @@ def save_figure(fig, path, dpi: int = DPI) -> Path:
     return path
 
 
-def _close(fig) -> None:
+def _close(fig: Figure) -> None:
     """Release a figure: pyplot keeps a reference to its own figures, ours are freed with the object."""
     pyplot = sys.modules.get("matplotlib.pyplot")
     if pyplot is not None:

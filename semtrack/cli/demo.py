@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ..floorplan.model import Floorplan
+
+#: A demo stage after the plan and its bank: (plan, args, output folder, summary) -> None.
+Stage = Callable[["Floorplan", argparse.Namespace, Path, dict], None]
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     from . import HelpFormatter, add_config_options
 
     p = sub.add_parser(
@@ -23,7 +32,7 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..atomic import write_atomic
@@ -65,7 +74,7 @@ def run(args) -> int:
     return 0
 
 
-def _localize_stage(plan, args, out, summary) -> None:
+def _localize_stage(plan: Floorplan, args: argparse.Namespace, out: Path, summary: dict) -> None:
     """Single-frame localisation of random poses with the noisy simulated sensor."""
     from ..eval.single import evaluate_single, format_table
 
@@ -76,7 +85,7 @@ def _localize_stage(plan, args, out, summary) -> None:
     print("   " + format_table(table, args.sensor_name).replace("\n", "\n   "))
 
 
-def _track_stage(plan, args, out, summary) -> None:
+def _track_stage(plan: Floorplan, args: argparse.Namespace, out: Path, summary: dict) -> None:
     """Track one simulated walk with every method and plot it."""
     from ..eval.track import evaluate_tracking, format_table, plot_walk
 
@@ -89,6 +98,6 @@ def _track_stage(plan, args, out, summary) -> None:
     print(f"   plot -> {out / 'track.png'}")
 
 
-def _later_stages():
+def _later_stages() -> list[Stage]:
     """Demo stages after the plan and its bank: localisation, then tracking."""
     return [_localize_stage, _track_stage]

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import argparse
 import functools
 import importlib
+from types import ModuleType
 
 #: eval subcommand -> module providing ``add_arguments(parser)`` and ``run(args)``.
 EVALUATIONS = {
@@ -12,7 +14,7 @@ EVALUATIONS = {
 }
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     from . import HelpFormatter, add_config_options, add_sensor_option
 
     p = sub.add_parser("eval", help="evaluate single-frame localisation or tracking",
@@ -33,7 +35,7 @@ def register(sub) -> None:
         q.set_defaults(func=functools.partial(_run, module))
 
 
-def _run(module, args) -> int:
+def _run(module: ModuleType, args: argparse.Namespace) -> int:
     """Resolve the configuration for the evaluation (the eval modules never import the CLI):
     ``args.conf`` (``SemtrackConf``), ``args.settings`` (what was given), ``args.sensor_name``,
     ``args.sensor_preset`` (what ``SimulatedSensor`` takes) and ``args.provenance``."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import time
 from pathlib import Path
@@ -11,7 +12,7 @@ from . import add_config_options, add_setting, check_output, command_config, com
 IMPORT_KINDS = ("r2v", "geojson", "zind", "s3d", "rosmap")
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     from . import HelpFormatter
 
     p = sub.add_parser(
@@ -92,7 +93,7 @@ def register(sub) -> None:
     p.set_defaults(func=_show)
 
 
-def _generate(args) -> int:
+def _generate(args: argparse.Namespace) -> int:
     from ..floorplan.generator import generate_house
     from ..floorplan.io import save_floorplan
 
@@ -105,7 +106,7 @@ def _generate(args) -> int:
     return 0
 
 
-def _import(args) -> int:
+def _import(args: argparse.Namespace) -> int:
     from ..floorplan.importers import import_plan
     from ..floorplan.io import save_floorplan
 
@@ -118,7 +119,7 @@ def _import(args) -> int:
     return 0
 
 
-def _raybank(args) -> int:
+def _raybank(args: argparse.Namespace) -> int:
     from ..floorplan.io import load_floorplan
     from ..rays.bank import bank_filename, build_raybank, default_cache_dir
 
@@ -138,7 +139,7 @@ def _raybank(args) -> int:
     return 0
 
 
-def _cast(args) -> int:
+def _cast(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..floorplan.io import load_floorplan
@@ -159,7 +160,7 @@ def _cast(args) -> int:
     return 0
 
 
-def _show(args) -> int:
+def _show(args: argparse.Namespace) -> int:
     import numpy as np
 
     from ..floorplan.io import load_floorplan

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
@@ -9,7 +10,7 @@ from pathlib import Path
 from . import add_config_options, add_sensor_option, add_setting, check_output
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction) -> None:
     from . import HelpFormatter
 
     p = sub.add_parser(
@@ -83,7 +84,7 @@ def register(sub) -> None:
     p.set_defaults(func=_replay)
 
 
-def _record(args) -> int:
+def _record(args: argparse.Namespace) -> int:
     from ..floorplan.io import load_floorplan
     from ..provenance import command_line
     from ..runs import record
@@ -101,7 +102,7 @@ def _record(args) -> int:
     return 0
 
 
-def _replay(args) -> int:
+def _replay(args: argparse.Namespace) -> int:
     from ..floorplan.io import load_floorplan
     from ..provenance import command_line
     from ..runs import replay

@@ -104,7 +104,7 @@ _NB = np.array([(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1
 
 
 @numba.njit(cache=True)
-def _astar(cost, start, goal):
+def _astar(cost: np.ndarray, start: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """A* on an 8-connected grid; ``cost`` (H, W) is the per-metre cost of a cell (inf = blocked).
     Returns the path as (P, 2) cell indices from start to goal, or an empty array."""
     H, W = cost.shape
@@ -174,7 +174,7 @@ class WalkPlanner:
     :param conf: ``WalkConf``, a dict of overrides, or None.
     """
 
-    def __init__(self, plan: Floorplan | PlanMaps, conf: WalkConf | dict | None = None) -> None:
+    def __init__(self, plan: Floorplan | PlanMaps, conf: WalkConf | dict[str, object] | None = None) -> None:
         from ..config import coerce
 
         self.conf = coerce(WalkConf, conf, "walk")
@@ -280,7 +280,8 @@ def _on_mask(planner: WalkPlanner, xy: np.ndarray, mask: np.ndarray) -> np.ndarr
 
 
 # ----------------------------------------------------------------------------- timing
-def simulate_walk(plan: Floorplan | PlanMaps, num_frames: int, seed: int = 0, conf: WalkConf | dict | None = None,
+def simulate_walk(plan: Floorplan | PlanMaps, num_frames: int, seed: int = 0,
+                  conf: WalkConf | dict[str, object] | None = None,
                   planner: WalkPlanner | None = None) -> Walk:
     """A human-like walk of ``num_frames`` frames through ``plan`` (see the module docstring).
 
