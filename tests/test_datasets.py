@@ -35,7 +35,8 @@ def s3d_annotation(faces, semantics) -> dict:
             row.add(line_of[key])
         plane_lines.append(row)
     return {"junctions": [{"ID": k, "coordinate": list(p)} for k, p in enumerate(junctions)],
-            "lines": [{"ID": k, "point": list(junctions[a]), "direction": [float(q - p) for p, q in zip(junctions[a], junctions[b])]}
+            "lines": [{"ID": k, "point": list(junctions[a]),
+                       "direction": [float(q - p) for p, q in zip(junctions[a], junctions[b])]}
                       for k, (a, b) in enumerate(lines)],
             "planes": [{"ID": k, "type": t, "normal": [0, 0, 1], "offset": 0} for k, (t, _) in enumerate(faces)],
             "semantics": [{"ID": k, "type": t, "planeID": ids} for k, (t, ids) in enumerate(semantics)],

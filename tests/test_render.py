@@ -12,7 +12,7 @@ import pytest
 from semtrack.config import ConfigError, coerce
 from semtrack.floorplan import Floorplan, Opening, Room, Wall
 from semtrack.floorplan.generator import generate_house
-from semtrack.render import CameraConf, RenderConf, RenderError, Renderer, View, build_scene, rotation
+from semtrack.render import CameraConf, RenderConf, Renderer, RenderError, View, build_scene, rotation
 from semtrack.render import kernels as K
 from semtrack.render.reference import render_reference
 from semtrack.render.views import ViewSampler
@@ -131,7 +131,8 @@ def test_open_doorway_pixels_are_deeper_than_the_doorway():
     assert inside.sum() > 500
     assert np.all(s.depth_map[inside] > dist_face[inside] + 0.05)
     # above the door: the lintel, at the doorway
-    above = (np.abs(x_at_face - 5.0) < 0.4) & (z_at_face > scene.door_height + 0.05) & (z_at_face < scene.ceiling - 0.05)
+    above = ((np.abs(x_at_face - 5.0) < 0.4) & (z_at_face > scene.door_height + 0.05)
+             & (z_at_face < scene.ceiling - 0.05))
     assert above.sum() > 50 and np.allclose(s.depth_map[above], dist_face[above], rtol=1e-3)
     # the rays through the doorway are DOOR with the depth of the far wall (the door rule)
     assert s.classes[20] == 2 and s.depth[20] > 6.0

@@ -7,8 +7,16 @@ import json
 import numpy as np
 import pytest
 
-from semtrack.render.dataset import (DatasetError, dataset_stats, decode_jpeg, load_shard, make_dataset,
-                                     read_manifest, split_of, split_shards)
+from semtrack.render.dataset import (
+    DatasetError,
+    dataset_stats,
+    decode_jpeg,
+    load_shard,
+    make_dataset,
+    read_manifest,
+    split_of,
+    split_shards,
+)
 
 
 @pytest.fixture(scope="module")

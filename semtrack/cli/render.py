@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import re
 from pathlib import Path
@@ -10,15 +11,13 @@ from . import add_config_options, add_setting, check_output
 
 
 def _size(text: str) -> tuple[int, int]:
-    import argparse
-
     m = re.fullmatch(r"(\d+)[xX](\d+)", text.strip())
     if not m:
         raise argparse.ArgumentTypeError(f"size must look like 320x180, got {text!r}")
     return int(m.group(1)), int(m.group(2))
 
 
-def register(sub) -> None:
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     from . import HelpFormatter
 
     p = sub.add_parser(
@@ -75,42 +74,52 @@ def register(sub) -> None:
     s.add_argument("--split", default="train", choices=("train", "val", "test", "all"))
     s.add_argument("--json", default=None, help="write the statistics here")
     s.set_defaults(func=_dataset_stats)
-    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+    dataset_parser = p
+
+    def dataset_help(args: argparse.Namespace) -> int:  # "semtrack dataset" without an action
+        dataset_parser.print_help()
+        return 2
+
+    p.set_defaults(func=dataset_help)
 
 
-def _render(args) -> int:
+def _render(args: argparse.Namespace) -> int:
+    import dataclasses
+
     import cv2
     import numpy as np
 
-    import dataclasses
-
-    from . import command_config, command_provenance
     from ..floorplan.io import load_floorplan
     from ..render import Renderer, View, build_scene
     from ..render.config import RenderError
+    from . import command_config, command_provenance
 
     out = check_output(args.output, args.force, inputs=[args.plan])
-    if not out.suffix.lower() in (".png", ".jpg", ".jpeg"):
+    if out.suffix.lower() not in (".png", ".jpg", ".jpeg"):
         raise RenderError(f"output {out}: expected a .png or .jpg file name")
     outs = [check_output(p, args.force, inputs=[args.plan]) for p in (args.json, args.depth) if p]
     plan = load_floorplan(args.plan)
     settings = command_config(args)
     conf = settings.render
     if args.size:
-        conf = dataclasses.replace(conf, camera=dataclasses.replace(conf.camera, width=args.size[0], height=args.size[1]))
+        width, height = args.size
+        conf = dataclasses.replace(conf, camera=dataclasses.replace(conf.camera, width=width, height=height))
     if args.no_furniture:
         conf = dataclasses.replace(conf, furniture=False)
     settings = dataclasses.replace(settings, render=conf)
     scene = build_scene(plan, args.seed, conf)
-    view = View(*args.pose, height=args.height, pitch_deg=args.pitch, roll_deg=args.roll)
+    x, y, theta = args.pose
+    view = View(x, y, theta, height=args.height, pitch_deg=args.pitch, roll_deg=args.roll)
     sample = Renderer(conf).render(scene, view, seed=args.seed, effects=not args.no_effects,
                                    depth_map=bool(args.depth))
     from ..atomic import write_atomic
 
+    assert sample.jpeg is not None  # rendered with jpeg=True
     if out.suffix.lower() in (".jpg", ".jpeg"):
         write_atomic(out, sample.jpeg)
     else:
         img = cv2.imdecode(np.frombuffer(sample.jpeg, np.uint8), cv2.IMREAD_COLOR)
+        assert img is not None  # the renderer's own JPEG
         write_atomic(out, cv2.imencode(".png", img)[1].tobytes())
     if args.json:
         doc = sample.to_json()
@@ -121,6 +130,7 @@ def _render(args) -> int:
     if args.depth:
         import io
 
+        assert sample.depth_map is not None  # rendered with depth_map=True
         buf = io.BytesIO()
         np.save(buf, sample.depth_map)
         write_atomic(Path(args.depth), buf.getvalue())
@@ -130,7 +140,7 @@ def _render(args) -> int:
     return 0
 
 
-def _dataset_make(args) -> int:
+def _dataset_make(args: argparse.Namespace) -> int:
     from ..render.dataset import make_dataset
 
     summary = make_dataset(args.output, homes=args.homes, views=args.views, seed=args.seed, plans=args.plans,
@@ -138,15 +148,15 @@ def _dataset_make(args) -> int:
                            progress=True)
     print(json.dumps(summary))
     if args.stats:
-        from ..render.dataset import dataset_stats
         from ..atomic import write_atomic
+        from ..render.dataset import dataset_stats
 
         stats = dataset_stats(args.output, "train")
         write_atomic(Path(args.stats), (json.dumps(stats, indent=1) + "\n").encode())
     return 0
 
 
-def _dataset_stats(args) -> int:
+def _dataset_stats(args: argparse.Namespace) -> int:
     from ..render.dataset import dataset_stats
 
     stats = dataset_stats(args.root, args.split)

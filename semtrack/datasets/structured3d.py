@@ -15,7 +15,10 @@ project's convention; Structured3D's own depth maps are planar).
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,10 +26,13 @@ from ..floorplan.importers.s3d import import_s3d
 from ..rays.cast import DEFAULT_MAX_RANGE, RayCaster
 from .common import RealDataError, ground_truth_sample
 
+if TYPE_CHECKING:
+    from ..render.renderer import Sample
+
 IMAGE_NAMES = ("rgb_rawlight.png", "rgb_coldlight.png", "rgb_warmlight.png")
 
 
-def read_s3d_camera_pose(path) -> dict:
+def read_s3d_camera_pose(path: str | os.PathLike[str]) -> dict[str, float]:
     """The camera of one ``camera_pose.txt``: x, y, z (metres), yaw (rad), pitch, roll (deg),
     hfov_deg, vfov_deg."""
     path = Path(path)
@@ -35,7 +41,8 @@ def read_s3d_camera_pose(path) -> dict:
     except (OSError, ValueError) as exc:
         raise RealDataError(f"s3d: {path}: cannot read 12 numbers ({exc})") from None
     if len(vals) < 11:
-        raise RealDataError(f"s3d: {path}: expected 'vx vy vz tx ty tz ux uy uz xfov yfov 1', got {len(vals)} numbers")
+        raise RealDataError(f"s3d: {path}: expected 'vx vy vz tx ty tz ux uy uz xfov yfov 1', "
+                            f"got {len(vals)} numbers")
     if not all(math.isfinite(v) for v in vals):
         raise RealDataError(f"s3d: {path}: values must be finite")
     pos = np.array(vals[0:3]) / 1000.0
@@ -56,7 +63,8 @@ def read_s3d_camera_pose(path) -> dict:
             "hfov_deg": math.degrees(2 * xfov), "vfov_deg": math.degrees(2 * yfov)}
 
 
-def structured3d_views(scene_dir, num_rays: int = 40, max_range: float = DEFAULT_MAX_RANGE):
+def structured3d_views(scene_dir: str | os.PathLike[str], num_rays: int = 40,
+                       max_range: float = DEFAULT_MAX_RANGE) -> Iterator[Sample]:
     """Yield a ``render.Sample`` per perspective view of one Structured3D scene, in sorted
     order of room and position folders.
 

@@ -15,7 +15,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
+from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,10 +27,13 @@ from ..floorplan.model import Floorplan, Opening, Room, Wall
 from ..rays.cast import DEFAULT_MAX_RANGE, RayCaster
 from .common import RealDataError, ground_truth_sample
 
+if TYPE_CHECKING:
+    from ..render.renderer import Sample
+
 
 def flip_plan_y(plan: Floorplan) -> Floorplan:
     """The plan mirrored about the x axis (y -> -y): ZInD's frame made right-handed."""
-    def f(p):
+    def f(p: Sequence[float]) -> tuple[float, float]:
         return (float(p[0]), -float(p[1]))
 
     return Floorplan(tuple(Wall(f(w.a), f(w.b), w.thickness) for w in plan.walls),
@@ -59,8 +65,9 @@ def pano_to_perspective(pano: np.ndarray, yaw_offset_rad: float, width: int, hei
                      borderMode=cv2.BORDER_WRAP)
 
 
-def zind_views(home_dir, floor: str | int | None = None, headings: int = 8, width: int = 320, height: int = 180,
-               hfov_deg: float = 80.0, num_rays: int = 40, max_range: float = DEFAULT_MAX_RANGE):
+def zind_views(home_dir: str | os.PathLike[str], floor: str | int | None = None, headings: int = 8, width: int = 320,
+               height: int = 180, hfov_deg: float = 80.0, num_rays: int = 40,
+               max_range: float = DEFAULT_MAX_RANGE) -> Iterator[Sample]:
     """Yield a ``render.Sample`` for each panorama of a ZInD home at ``headings`` headings (the
     first the panorama's centre column, then every 360/headings degrees counter-clockwise).
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TypedDict
 
 from ..config import coerce, invalid
 from ..errors import SemtrackError
@@ -22,7 +23,20 @@ class RenderError(SemtrackError):
     """Bad input to the renderer (pose outside the plan, impossible camera, bad settings)."""
 
 
-def _check_range(conf, key: str, lo_min: float = -math.inf, hi_max: float = math.inf) -> None:
+class CameraIntrinsics(TypedDict):
+    """A pinhole camera as ``Sample.camera`` and the JSON files hold it (OpenCV convention)."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    hfov_deg: float
+    model: str
+
+
+def _check_range(conf: object, key: str, lo_min: float = -math.inf, hi_max: float = math.inf) -> None:
     r = getattr(conf, key)
     if len(r) != 2 or not all(math.isfinite(v) for v in r) or r[0] > r[1]:
         raise invalid(conf, key, f"expected (low, high) with low <= high, got {r!r}")
@@ -43,7 +57,7 @@ class CameraConf:
     height: int = 180
     hfov_deg: float = 80.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if not 8 <= self.width <= 8192:
             raise invalid(self, "width", f"must be in 8..8192 pixels, got {self.width}")
         if not 8 <= self.height <= 8192:
@@ -57,7 +71,7 @@ class CameraConf:
         return (self.width / 2) / math.tan(math.radians(self.hfov_deg) / 2)
 
     @property
-    def intrinsics(self) -> dict:
+    def intrinsics(self) -> CameraIntrinsics:
         """OpenCV convention: pixel centres at integer coordinates, so cx = (W - 1) / 2."""
         f = self.focal
         return {"width": self.width, "height": self.height, "fx": f, "fy": f,
@@ -131,7 +145,7 @@ class RenderConf:
     vignetting: tuple[float, float] = (0.0, 0.35)
     max_range: float = DEFAULT_MAX_RANGE
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         object.__setattr__(self, "camera", coerce(CameraConf, self.camera, "camera"))
         for key in ("ceiling_height", "wide_ceiling"):
             _check_range(self, key, 1.5, 10.0)

@@ -26,12 +26,17 @@ import json
 import logging
 import os
 import time
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, TypedDict, cast
 
 import numpy as np
 
 from ..errors import SemtrackError
 from ..semantics import ROOM_INDEX, ROOM_TYPES
+
+if TYPE_CHECKING:
+    from .config import CameraIntrinsics, RenderConf
 
 logger = logging.getLogger(__name__)
 FORMAT = "semtrack.render.dataset"
@@ -45,33 +50,83 @@ class DatasetError(SemtrackError):
     """A dataset folder is missing, damaged or was made with other settings."""
 
 
+class _HomeRequired(TypedDict):
+    index: int
+    seed: int
+    name: str
+    plan: str | None
+    split: str
+    shard: str
+
+
+class HomeEntry(_HomeRequired, total=False):
+    """One home of ``manifest.json``; ``plan_hash`` for given plans only."""
+
+    plan_hash: str
+
+
+class _ManifestRequired(TypedDict):
+    format: str
+    version: int
+    renderer_version: int
+    generator: str
+    generator_source_hash: str
+    seed: int
+    views_per_home: int
+    depth_maps: bool
+    camera: CameraIntrinsics
+    render: dict[str, object]
+    split_rule: str
+    home_seed_rule: str
+    homes: list[HomeEntry]
+    complete: bool
+
+
+class Manifest(_ManifestRequired, total=False):
+    """``manifest.json``; ``views`` (per split) once the dataset is complete."""
+
+    views: dict[str, int]
+
+
+#: A dataset's path as the functions here take it.
+PathArg = str | os.PathLike[str]
+#: The work of one worker: dataset folder, home, views, settings, depth maps.
+_Job = tuple[str, HomeEntry, int, "RenderConf", bool]
+
+
 def split_of(key: str) -> str:
     """The split of a home named by ``key`` (its seed as text, or its plan hash): 8/1/1."""
     h = int(hashlib.sha256(key.encode()).hexdigest()[:8], 16) % 10
     return "train" if h < 8 else "val" if h == 8 else "test"
 
 
-def _homes(homes, plans, seed):
+def _shard_name(index: int) -> str:
+    return f"shard-{index:05d}.npz"
+
+
+def _homes(homes: int | None, plans: Sequence[PathArg] | None, seed: int) -> list[HomeEntry]:
     if plans:
         from ..floorplan.io import load_floorplan
 
-        out = []
+        out: list[HomeEntry] = []
         for k, p in enumerate(plans):
             plan = load_floorplan(p)
             key = plan.content_hash()
             out.append({"index": k, "seed": seed * HOME_STRIDE + k, "name": Path(p).stem, "plan": str(p),
-                        "plan_hash": key, "split": split_of(key)})
+                        "plan_hash": key, "split": split_of(key), "shard": _shard_name(k)})
         return out[:homes] if homes else out
     n = 10 if homes is None else homes
     if n < 1:
         raise DatasetError(f"--homes must be at least 1, got {n}")
     return [{"index": k, "seed": seed * HOME_STRIDE + k, "name": f"house-{seed * HOME_STRIDE + k}",
-             "plan": None, "split": split_of(str(seed * HOME_STRIDE + k))} for k in range(n)]
+             "plan": None, "split": split_of(str(seed * HOME_STRIDE + k)), "shard": _shard_name(k)}
+            for k in range(n)]
 
 
-def make_dataset(out, homes: int | None = None, views: int = 50, seed: int = 0, plans=None, workers: int = 1,
-                 size=(320, 180), fov: float = 80.0, depth_maps: bool = False, conf=None,
-                 progress: bool = False) -> dict:
+def make_dataset(out: PathArg, homes: int | None = None, views: int = 50, seed: int = 0,
+                 plans: Sequence[PathArg] | None = None, workers: int = 1, size: tuple[int, int] = (320, 180),
+                 fov: float = 80.0, depth_maps: bool = False, conf: RenderConf | dict[str, object] | None = None,
+                 progress: bool = False) -> dict[str, object]:
     """Render a dataset into folder ``out`` (see the module docstring); returns a summary.
 
     :raises DatasetError: ``out`` holds a dataset made with other settings, or bad arguments.
@@ -87,19 +142,18 @@ def make_dataset(out, homes: int | None = None, views: int = 50, seed: int = 0, 
     if seed < 0:
         raise DatasetError(f"--seed must be non-negative, got {seed}")
     base = coerce(RenderConf, conf, "render")
-    conf = RenderConf(**{**{f: getattr(base, f) for f in base.__dataclass_fields__},
-                         "camera": CameraConf(int(size[0]), int(size[1]), float(fov))})
+    rconf = RenderConf(**{**{f: getattr(base, f) for f in base.__dataclass_fields__},
+                          "camera": CameraConf(int(size[0]), int(size[1]), float(fov))})
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     home_list = _homes(homes, plans, seed)
-    for h in home_list:
-        h["shard"] = f"shard-{h['index']:05d}.npz"
-    settings = {"format": FORMAT, "version": VERSION, "renderer_version": RENDERER_VERSION,
-                "generator": "semtrack.floorplan.generator.generate_house" if not plans else "plans",
-                "generator_source_hash": _source_hash(generator.__file__), "seed": seed,
-                "views_per_home": views, "depth_maps": depth_maps, "camera": conf.camera.intrinsics,
-                "render": to_dict(conf), "split_rule": "sha256(home seed or plan hash) % 10: 0-7 train, 8 val, 9 test",
-                "home_seed_rule": f"seed * {HOME_STRIDE} + index"}
+    settings: dict[str, object] = {
+        "format": FORMAT, "version": VERSION, "renderer_version": RENDERER_VERSION,
+        "generator": "semtrack.floorplan.generator.generate_house" if not plans else "plans",
+        "generator_source_hash": _source_hash(generator.__file__), "seed": seed,
+        "views_per_home": views, "depth_maps": depth_maps, "camera": rconf.camera.intrinsics,
+        "render": to_dict(rconf), "split_rule": "sha256(home seed or plan hash) % 10: 0-7 train, 8 val, 9 test",
+        "home_seed_rule": f"seed * {HOME_STRIDE} + index"}
     mpath = root / "manifest.json"
     if mpath.exists():
         old = json.loads(mpath.read_text())
@@ -116,7 +170,7 @@ def make_dataset(out, homes: int | None = None, views: int = 50, seed: int = 0, 
     _write_manifest(mpath, {**settings, "homes": home_list, "complete": False})
     todo = [h for h in home_list if not _shard_ok(root / h["shard"])]
     t0 = time.perf_counter()
-    jobs = [(str(root), h, views, conf, depth_maps) for h in todo]
+    jobs: list[_Job] = [(str(root), h, views, rconf, depth_maps) for h in todo]
     done = 0
     if workers == 1 or len(jobs) <= 1:
         for j in jobs:
@@ -136,20 +190,20 @@ def make_dataset(out, homes: int | None = None, views: int = 50, seed: int = 0, 
     elapsed = time.perf_counter() - t0
     counts = {s: sum(views for h in home_list if h["split"] == s) for s in SPLITS}
     _write_manifest(mpath, {**settings, "homes": home_list, "complete": True, "views": counts})
-    return {"dataset": str(root), "homes": len(home_list), "rendered_homes": len(todo), "kept_homes": len(home_list) - len(todo),
-            "views": counts, "seconds": round(elapsed, 2), "workers": workers,
+    return {"dataset": str(root), "homes": len(home_list), "rendered_homes": len(todo),
+            "kept_homes": len(home_list) - len(todo), "views": counts, "seconds": round(elapsed, 2), "workers": workers,
             "views_per_s": round(len(todo) * views / elapsed, 1) if todo and elapsed > 0 else None}
 
 
-def _init_worker():
+def _init_worker() -> None:
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 
-def _source_hash(path) -> str:
+def _source_hash(path: PathArg) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
 
 
-def _write_manifest(path: Path, doc: dict) -> None:
+def _write_manifest(path: Path, doc: Mapping[str, object]) -> None:
     from ..atomic import write_atomic
 
     write_atomic(path, (json.dumps(doc, indent=1) + "\n").encode())
@@ -165,7 +219,7 @@ def _shard_ok(path: Path) -> bool:
         return False
 
 
-def _render_home(job) -> str:
+def _render_home(job: _Job) -> str:
     root, home, views, conf, depth_maps = job
     from ..atomic import write_atomic
     from ..floorplan.generator import generate_house
@@ -181,11 +235,20 @@ def _render_home(job) -> str:
     rng = np.random.default_rng([home["seed"], 0x71E3])
     names = [s for s, _ in STRATEGIES]
     W, H = conf.camera.width, conf.camera.height
-    blobs, depth, classes, occl, room, pose, cam, strat = [], [], [], [], [], [], [], []
-    dmaps, cmaps = [], []
+    blobs: list[np.ndarray] = []
+    depth: list[np.ndarray] = []
+    classes: list[np.ndarray] = []
+    occl: list[np.ndarray] = []
+    room: list[int] = []
+    pose: list[tuple[float, float, float]] = []
+    cam: list[tuple[float, float, float, float]] = []
+    strat: list[int] = []
+    dmaps: list[np.ndarray] = []
+    cmaps: list[np.ndarray] = []
     for i in range(views):
         v, name = sampler.sample(rng)
         s = renderer.render(scene, v, seed=int(home["seed"]) * 7919 + i, depth_map=depth_maps, class_map=depth_maps)
+        assert s.jpeg is not None  # rendered with jpeg=True
         blobs.append(np.frombuffer(s.jpeg, np.uint8))
         depth.append(s.depth)
         classes.append(s.classes)
@@ -195,6 +258,7 @@ def _render_home(job) -> str:
         cam.append((v.height, v.pitch_deg, v.roll_deg, scene.ceiling))
         strat.append(names.index(name))
         if depth_maps:
+            assert s.depth_map is not None and s.class_map is not None  # asked for
             dmaps.append(s.depth_map.astype(np.float16))
             cmaps.append(s.class_map)
     offsets = np.zeros(views + 1, np.int64)
@@ -211,13 +275,14 @@ def _render_home(job) -> str:
         arrays["class_map"] = np.stack(cmaps)
     out = Path(root) / home["shard"]
     buf = io.BytesIO()
-    np.savez(buf, **arrays)
+    np.savez(buf, allow_pickle=False, **arrays)  # plain arrays (np.load refuses pickles anyway)
     write_atomic(out, buf.getvalue())
     return str(out)
 
 
 # ---------------------------------------------------------------------------- reading
-def read_manifest(root) -> dict:
+def read_manifest(root: PathArg) -> Manifest:
+    """A dataset's ``manifest.json`` (format and version checked)."""
     path = Path(root) / "manifest.json"
     if not path.exists():
         raise DatasetError(f"{root}: no manifest.json (not a dataset made by semtrack dataset make)")
@@ -225,14 +290,16 @@ def read_manifest(root) -> dict:
         doc = json.loads(path.read_text())
     except json.JSONDecodeError as exc:
         raise DatasetError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(doc, dict):
+        raise DatasetError(f"{path}: expected a JSON object, got {type(doc).__name__}")
     if doc.get("format") != FORMAT:
         raise DatasetError(f"{path}: format {doc.get('format')!r}, expected {FORMAT!r}")
     if doc.get("version") != VERSION:
         raise DatasetError(f"{path}: version {doc.get('version')!r}; this semtrack reads version {VERSION}")
-    return doc
+    return cast(Manifest, doc)  # the fields of this format and version
 
 
-def split_shards(root, split: str = "train") -> list[Path]:
+def split_shards(root: PathArg, split: str = "train") -> list[Path]:
     """The existing shard files of a split ("train", "val", "test" or "all"), in home order."""
     if split not in SPLITS + ("all",):
         raise DatasetError(f"split must be one of {', '.join(SPLITS + ('all',))}, got {split!r}")
@@ -241,7 +308,7 @@ def split_shards(root, split: str = "train") -> list[Path]:
             if (split == "all" or h["split"] == split) and (Path(root) / h["shard"]).exists()]
 
 
-def load_shard(path) -> dict:
+def load_shard(path: PathArg) -> dict[str, np.ndarray]:
     """A shard's arrays (see the module docstring)."""
     try:
         with np.load(path) as z:
@@ -250,16 +317,21 @@ def load_shard(path) -> dict:
         raise DatasetError(f"{path}: cannot read shard ({exc})") from None
 
 
-def decode_jpeg(shard: dict, i: int) -> np.ndarray:
-    """View ``i`` of a loaded shard as (H, W, 3) uint8 RGB."""
+def decode_jpeg(shard: Mapping[str, np.ndarray], i: int) -> np.ndarray:
+    """View ``i`` of a loaded shard as (H, W, 3) uint8 RGB.
+
+    :raises DatasetError: the view's bytes are not a JPEG.
+    """
     import cv2
 
     o = shard["offsets"]
     img = cv2.imdecode(shard["jpeg"][o[i]:o[i + 1]], cv2.IMREAD_COLOR)
-    return img[..., ::-1]
+    if img is None:
+        raise DatasetError(f"view {i}: its bytes ({o[i]}..{o[i + 1]}) are not a JPEG image")
+    return np.asarray(img)[..., ::-1]
 
 
-def dataset_stats(root, split: str = "train") -> dict:
+def dataset_stats(root: PathArg, split: str = "train") -> dict[str, object]:
     """Class frequencies per ray, depth histogram, room types, fraction of rays hidden by
     furniture, view strategies and camera heights, over a split."""
     from .views import STRATEGIES
@@ -267,17 +339,13 @@ def dataset_stats(root, split: str = "train") -> dict:
     shards = split_shards(root, split)
     if not shards:
         raise DatasetError(f"{root}: no shards in split {split!r}")
-    depth, classes, occl, room, cam, strat = [], [], [], [], [], []
+    keys = ("depth", "classes", "occluded", "room", "camera", "strategy")
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in keys}
     for p in shards:
         s = load_shard(p)
-        depth.append(s["depth"])
-        classes.append(s["classes"])
-        occl.append(s["occluded"])
-        room.append(s["room"])
-        cam.append(s["camera"])
-        strat.append(s["strategy"])
-    depth, classes, occl = np.concatenate(depth), np.concatenate(classes), np.concatenate(occl)
-    room, cam, strat = np.concatenate(room), np.concatenate(cam), np.concatenate(strat)
+        for k in keys:
+            parts[k].append(s[k])
+    depth, classes, occl, room, cam, strat = (np.concatenate(parts[k]) for k in keys)
     n = depth.shape[0]
     names = ("wall", "window", "door", "unknown")
     per_ray = {c: [round(float(v), 4) for v in (classes == k).mean(axis=0)] for k, c in enumerate(names)}

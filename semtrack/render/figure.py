@@ -7,15 +7,22 @@ furniture hides).
 
 from __future__ import annotations
 
+import os
 import sys
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .renderer import Sample
 
 CLASS_COLOURS = ("#8c8c8c", "#3d7fd9", "#d9483d", "#000000")
 CLASS_NAMES = ("wall", "window", "door", "unknown")
 
 
-def save_render_figure(path, homes=(11, 23, 42), views_per_home: int = 4, seed: int = 0) -> None:
+def save_render_figure(path: str | os.PathLike[str], homes: Sequence[int] = (11, 23, 42), views_per_home: int = 4,
+                       seed: int = 0) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -28,13 +35,13 @@ def save_render_figure(path, homes=(11, 23, 42), views_per_home: int = 4, seed: 
     from .views import ViewSampler
 
     renderer = Renderer()
-    samples = []
+    samples: list[tuple[Sample, str]] = []
     for h in homes:
         scene = build_scene(generate_house(h), h)
         sampler = ViewSampler(scene)
         rng = np.random.default_rng([seed, h])
         wanted = ["room", "wall", "doorway", "room"]
-        got = []
+        got: list[tuple[Sample, str]] = []
         while len(got) < views_per_home:
             v, name = sampler.sample(rng)
             if name == wanted[len(got) % len(wanted)]:
@@ -49,7 +56,8 @@ def save_render_figure(path, homes=(11, 23, 42), views_per_home: int = 4, seed: 
     for k, (s, name) in enumerate(samples):
         r, c = divmod(k, cols)
         ax = fig.add_subplot(grid[2 * r, c])
-        img = cv2.imdecode(np.frombuffer(s.jpeg, np.uint8), cv2.IMREAD_COLOR)[..., ::-1]
+        assert s.jpeg is not None  # rendered with jpeg=True
+        img = np.asarray(cv2.imdecode(np.frombuffer(s.jpeg, np.uint8), cv2.IMREAD_COLOR))[..., ::-1]
         ax.imshow(img)
         ax.set_xticks([])
         ax.set_yticks([])

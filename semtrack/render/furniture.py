@@ -17,10 +17,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from shapely.geometry import Polygon, box as shapely_box
+from shapely.geometry import Polygon
 from shapely.geometry.polygon import orient
 from shapely.ops import unary_union
-from shapely.affinity import rotate, translate
+
+from ..floorplan.model import Floorplan
 
 #: Column layout of the box array.
 BOX_FIELDS = ("cx", "cy", "ux", "uy", "hx", "hy", "z0", "z1", "material", "room")
@@ -32,24 +33,24 @@ M = {name: i for i, name in enumerate(MATERIALS)}
 Part = tuple[float, float, float, float, float, float, str]  # x0, y0, x1, y1, z0, z1, material
 
 
-def _legs(w, d, z_top, mat, t=0.045, inset=0.03) -> list[Part]:
+def _legs(w: float, d: float, z_top: float, mat: str, t: float = 0.045, inset: float = 0.03) -> list[Part]:
     xs = (-w / 2 + inset, w / 2 - inset - t)
     ys = (inset, d - inset - t)
     return [(x, y, x + t, y + t, 0.0, z_top, mat) for x in xs for y in ys]
 
 
-def _table(rng, w, d, z_top, mat) -> list[Part]:
+def _table(rng: np.random.Generator, w: float, d: float, z_top: float, mat: str) -> list[Part]:
     return [(-w / 2, 0, w / 2, d, z_top - 0.04, z_top, mat)] + _legs(w, d, z_top - 0.04, mat)
 
 
-def _chair(rng, mat) -> list[Part]:
+def _chair(rng: np.random.Generator, mat: str) -> list[Part]:
     w = rng.uniform(0.42, 0.5)
     seat = rng.uniform(0.43, 0.48)
     return ([(-w / 2, 0, w / 2, w, seat - 0.04, seat, mat)] + _legs(w, w, seat - 0.04, mat, t=0.035, inset=0.01)
             + [(-w / 2, 0, w / 2, 0.04, seat, seat + rng.uniform(0.35, 0.5), mat)])
 
 
-def _sofa(rng, w, d, mat) -> list[Part]:
+def _sofa(rng: np.random.Generator, w: float, d: float, mat: str) -> list[Part]:
     arm = rng.uniform(0.1, 0.22)
     return [(-w / 2, 0, w / 2, d, 0.05, rng.uniform(0.4, 0.46), mat),
             (-w / 2, 0, w / 2, 0.22, 0.05, rng.uniform(0.78, 0.9), mat),
@@ -57,7 +58,7 @@ def _sofa(rng, w, d, mat) -> list[Part]:
             (-w / 2 + 0.05, 0.05, w / 2 - 0.05, d - 0.05, 0.0, 0.05, "dark")]
 
 
-def _bed(rng, w, d, frame, bedding) -> list[Part]:
+def _bed(rng: np.random.Generator, w: float, d: float, frame: str, bedding: str) -> list[Part]:
     top = rng.uniform(0.45, 0.6)
     return [(-w / 2, 0, w / 2, d, 0.0, top - 0.2, frame),
             (-w / 2 + 0.03, 0.05, w / 2 - 0.03, d - 0.03, top - 0.2, top, bedding),
@@ -65,32 +66,32 @@ def _bed(rng, w, d, frame, bedding) -> list[Part]:
             (-w / 2 + 0.1, 0.1, w / 2 - 0.1, 0.45, top, top + 0.12, bedding)]
 
 
-def _box(w, d, z0, z1, mat) -> list[Part]:
+def _box(w: float, d: float, z0: float, z1: float, mat: str) -> list[Part]:
     return [(-w / 2, 0, w / 2, d, z0, z1, mat)]
 
 
-def _plant(rng, w) -> list[Part]:
+def _plant(rng: np.random.Generator, w: float) -> list[Part]:
     pot = rng.uniform(0.25, 0.4)
     return [(-w / 2 + 0.05, 0.05, w / 2 - 0.05, w - 0.05, 0.0, pot, "dark"),
             (-w / 2, 0, w / 2, w, pot, pot + rng.uniform(0.5, 1.2), "plant")]
 
 
-def _tv_stand(rng, w, d, wood) -> list[Part]:
+def _tv_stand(rng: np.random.Generator, w: float, d: float, wood: str) -> list[Part]:
     tv_w = min(w * 0.85, rng.uniform(0.9, 1.5))
     z = rng.uniform(0.45, 0.55)
     return [(-w / 2, 0, w / 2, d, 0.0, z, wood),
             (-tv_w / 2, 0.1, tv_w / 2, 0.16, z + 0.05, z + 0.05 + tv_w * 0.58, "dark")]
 
 
-def _toilet(rng) -> list[Part]:
+def _toilet(rng: np.random.Generator) -> list[Part]:
     return [(-0.19, 0.0, 0.19, 0.2, 0.0, 0.8, "ceramic"), (-0.18, 0.2, 0.18, 0.68, 0.0, 0.42, "ceramic")]
 
 
-def _kitchen_run(rng, length, upper_z1, with_upper) -> list[Part]:
+def _kitchen_run(rng: np.random.Generator, length: float, upper_z1: float, with_upper: bool) -> list[Part]:
     d = 0.62
-    parts = [(-length / 2, 0, length / 2, d - 0.02, 0.1, 0.88, "white" if rng.random() < 0.6 else "wood"),
-             (-length / 2, 0, length / 2, d - 0.06, 0.0, 0.1, "dark"),
-             (-length / 2, 0, length / 2, d, 0.88, 0.92, "stone")]
+    parts: list[Part] = [(-length / 2, 0, length / 2, d - 0.02, 0.1, 0.88, "white" if rng.random() < 0.6 else "wood"),
+                         (-length / 2, 0, length / 2, d - 0.06, 0.0, 0.1, "dark"),
+                         (-length / 2, 0, length / 2, d, 0.88, 0.92, "stone")]
     if with_upper:
         parts.append((-length / 2, 0, length / 2, 0.35, 1.45, upper_z1, "white" if rng.random() < 0.7 else "wood"))
     return parts
@@ -111,7 +112,7 @@ def _item(parts: list[Part]) -> _Item:
     return _Item(parts, x1 - x0, y1, max(p[5] for p in parts))
 
 
-def _catalogue(rng, room_type: str, ceiling: float) -> tuple[list[_Item], list[str]]:
+def _catalogue(rng: np.random.Generator, room_type: str, ceiling: float) -> tuple[list[_Item], list[str]]:
     """Items against walls for a room of this type, and the centre pieces wanted."""
     u = rng.uniform
     wood = "wood" if rng.random() < 0.5 else "wood2"
@@ -137,7 +138,8 @@ def _catalogue(rng, room_type: str, ceiling: float) -> tuple[list[_Item], list[s
     elif room_type == "kitchen":
         wall.append(_item(_kitchen_run(rng, u(1.6, 3.4), min(ceiling - 0.05, u(2.1, 2.35)), rng.random() < 0.8)))
         wall.append(_item(_kitchen_run(rng, u(1.0, 2.4), min(ceiling - 0.05, u(2.1, 2.35)), rng.random() < 0.5)))
-        wall.append(_item(_box(u(0.6, 0.75), u(0.62, 0.72), 0.0, u(1.7, 1.95), "metal" if rng.random() < 0.5 else "white")))
+        wall.append(_item(_box(u(0.6, 0.75), u(0.62, 0.72), 0.0, u(1.7, 1.95),
+                               "metal" if rng.random() < 0.5 else "white")))  # fridge
         centre += ["dining_table"]
     elif room_type == "dining_room":
         wall.append(_item(_box(u(1.2, 1.8), u(0.4, 0.5), 0.0, u(0.8, 0.95), wood)))  # sideboard
@@ -173,16 +175,16 @@ def _catalogue(rng, room_type: str, ceiling: float) -> tuple[list[_Item], list[s
     return wall, centre
 
 
-def _footprint(cx, cy, ux, uy, hx, hy) -> Polygon:
+def _footprint(cx: float, cy: float, ux: float, uy: float, hx: float, hy: float) -> Polygon:
     vx, vy = -uy, ux
     pts = [(cx + sx * hx * ux + sy * hy * vx, cy + sx * hx * uy + sy * hy * vy)
            for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
     return Polygon(pts)
 
 
-def _place_parts(parts: list[Part], origin, u, n, room: int) -> list[list[float]]:
+def _place_parts(parts: list[Part], origin: np.ndarray, u: np.ndarray, n: np.ndarray, room: int) -> list[list[float]]:
     """Boxes of an item whose frame is at ``origin`` with x along ``u`` and y along ``n``."""
-    out = []
+    out: list[list[float]] = []
     for x0, y0, x1, y1, z0, z1, mat in parts:
         xc, yc = (x0 + x1) / 2, (y0 + y1) / 2
         c = origin + u * xc + n * yc
@@ -191,7 +193,7 @@ def _place_parts(parts: list[Part], origin, u, n, room: int) -> list[list[float]
     return out
 
 
-def _item_footprint(item: _Item, origin, u, n) -> Polygon:
+def _item_footprint(item: _Item, origin: np.ndarray, u: np.ndarray, n: np.ndarray) -> Polygon:
     x0 = min(p[0] for p in item.parts)
     x1 = max(p[2] for p in item.parts)
     y0 = min(p[1] for p in item.parts)
@@ -200,23 +202,25 @@ def _item_footprint(item: _Item, origin, u, n) -> Polygon:
     return _footprint(c[0], c[1], u[0], u[1], (x1 - x0) / 2, (y1 - y0) / 2)
 
 
-def place_furniture(plan, rng, ceiling: float, sill: float, door_height: float, density: float = 0.7,
-                    open_leaf_prob: float = 0.7, room_walls_half=None):
+def place_furniture(plan: Floorplan, rng: np.random.Generator, ceiling: float, sill: float, door_height: float,
+                    density: float = 0.7, open_leaf_prob: float = 0.7) -> tuple[np.ndarray, list[Polygon]]:
     """Boxes (N, 10) of furniture and open door leaves for a plan, and their footprints.
 
     :returns: (boxes float64 (N, len(BOX_FIELDS)), list of shapely footprints of whole items).
     """
     wall_lines = np.array([[*w.a, *w.b, w.thickness] for w in plan.walls], dtype=np.float64)
-    door_zones, window_zones, leaves = [], [], []
+    door_zones: list[Polygon] = []
+    window_zones: list[Polygon] = []
+    leaves: list[Polygon] = []
     boxes: list[list[float]] = []
     for o in plan.openings:
-        w = plan.walls[o.wall]
+        wall = plan.walls[o.wall]
         a, b = np.asarray(o.a, float), np.asarray(o.b, float)
         u = (b - a) / max(np.linalg.norm(b - a), 1e-9)
         n = np.array([-u[1], u[0]])
         mid = (a + b) / 2
         if o.kind == "door":
-            zone = _footprint(mid[0], mid[1], u[0], u[1], o.width / 2 + 0.15, w.thickness / 2 + 1.0)
+            zone = _footprint(mid[0], mid[1], u[0], u[1], o.width / 2 + 0.15, wall.thickness / 2 + 1.0)
             door_zones.append(zone)
             if o.is_open and rng.random() < open_leaf_prob:
                 hinge_end = a if rng.random() < 0.5 else b
@@ -226,14 +230,14 @@ def place_furniture(plan, rng, ceiling: float, sill: float, door_height: float, 
                 # the leaf turns from the doorway line (toward) by ang into the side of n
                 nn = n * side
                 lu = toward * math.cos(ang) + nn * math.sin(ang)
-                hinge = hinge_end + nn * (w.thickness / 2)
+                hinge = hinge_end + nn * (wall.thickness / 2)
                 length = o.width - 0.03
                 c = hinge + lu * (length / 2)
                 t = 0.02
                 boxes.append([c[0], c[1], lu[0], lu[1], length / 2, t, 0.0, door_height - 0.01, M["door_leaf"], -1])
                 leaves.append(_footprint(c[0], c[1], lu[0], lu[1], length / 2, t))
         else:
-            window_zones.append(_footprint(mid[0], mid[1], u[0], u[1], o.width / 2 + 0.1, w.thickness / 2 + 0.45))
+            window_zones.append(_footprint(mid[0], mid[1], u[0], u[1], o.width / 2 + 0.1, wall.thickness / 2 + 0.45))
     forbidden_all = unary_union(door_zones) if door_zones else Polygon()
     windows_all = unary_union(window_zones) if window_zones else Polygon()
     footprints: list[Polygon] = list(leaves)
@@ -247,7 +251,7 @@ def place_furniture(plan, rng, ceiling: float, sill: float, door_height: float, 
         wall_items, centre = _catalogue(rng, room.type, ceiling)
         coords = np.asarray(poly.exterior.coords)[:-1]
         edges = [(coords[k], coords[(k + 1) % len(coords)]) for k in range(len(coords))]
-        placed_front = {}
+        placed_front: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, _Item]] = {}
         for idx, item in enumerate(wall_items):
             if rng.random() > density:
                 continue
@@ -279,7 +283,7 @@ def place_furniture(plan, rng, ceiling: float, sill: float, door_height: float, 
             n = np.array([-u[1], u[0]])
             if what == "rug":
                 w, d = rng.uniform(1.4, 2.6), rng.uniform(1.0, 1.8)
-                parts = [(-w / 2, 0, w / 2, d, 0.0, 0.012, "fabric2")]
+                parts: list[Part] = [(-w / 2, 0, w / 2, d, 0.0, 0.012, "fabric2")]
                 item = _item(parts)
                 origin = c - n * d / 2
                 fp = _item_footprint(item, origin, u, n)
@@ -287,11 +291,11 @@ def place_furniture(plan, rng, ceiling: float, sill: float, door_height: float, 
                     boxes.extend(_place_parts(parts, origin, u, n, ri))  # rugs may lie under furniture
                 continue
             if what == "coffee_table" and 0 in placed_front:
-                o, su, sn, sofa = placed_front[0]
+                so, su, sn, sofa = placed_front[0]
                 w, d = rng.uniform(0.8, 1.2), rng.uniform(0.5, 0.7)
                 parts = _table(rng, w, d, rng.uniform(0.38, 0.46), "wood")
-                origin, u, n = o + sn * (sofa.depth + rng.uniform(0.35, 0.55)), su, sn
-                groups = [(parts, origin, u, n)]
+                origin, u, n = so + sn * (sofa.depth + rng.uniform(0.35, 0.55)), su, sn
+                groups: list[tuple[list[Part], np.ndarray, np.ndarray, np.ndarray]] = [(parts, origin, u, n)]
             elif what == "dining_table":
                 w, d = rng.uniform(1.1, 1.8), rng.uniform(0.75, 1.0)
                 origin = c - n * d / 2
@@ -309,11 +313,11 @@ def place_furniture(plan, rng, ceiling: float, sill: float, door_height: float, 
                 groups = [(_chair(rng, "dark"), c, u, n)]
             else:
                 continue
-            fps = [_item_footprint(_item(p), o, uu, nn) for p, o, uu, nn in groups]
+            fps = [_item_footprint(_item(p), go, uu, nn) for p, go, uu, nn in groups]
             if all(inner.contains(fp) and not fp.intersects(forbidden_all) and not fp.intersects(taken)
                    for fp in fps):
-                for (p, o, uu, nn), fp in zip(groups, fps):
-                    boxes.extend(_place_parts(p, o, uu, nn, ri))
+                for (p, go, uu, nn), fp in zip(groups, fps):
+                    boxes.extend(_place_parts(p, go, uu, nn, ri))
                     footprints.append(fp)
                     taken = taken.union(fp)
     arr = np.asarray(boxes, dtype=np.float64).reshape(-1, len(BOX_FIELDS))

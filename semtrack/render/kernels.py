@@ -28,8 +28,11 @@ _WALL, _WINDOW, _DOOR, _UNKNOWN = 0, 1, 2, 3
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def column_pass(ox, oy, ang, depth, edges, edge_cls, edge_info, doorways, boxes, box_ids,
-                surf, nrm, along, op_idx, op_s, jamb, t_lint, nf, f_tin, f_tout, f_box, f_nrm):
+def column_pass(ox: float, oy: float, ang: np.ndarray, depth: np.ndarray, edges: np.ndarray, edge_cls: np.ndarray,
+                edge_info: np.ndarray, doorways: np.ndarray, boxes: np.ndarray, box_ids: np.ndarray, surf: np.ndarray,
+                nrm: np.ndarray, along: np.ndarray, op_idx: np.ndarray, op_s: np.ndarray, jamb: np.ndarray,
+                t_lint: np.ndarray, nf: np.ndarray, f_tin: np.ndarray, f_tout: np.ndarray, f_box: np.ndarray,
+                f_nrm: np.ndarray) -> None:
     K = ang.shape[0]
     E = edges.shape[0]
     for k in range(K):
@@ -143,7 +146,7 @@ def column_pass(ox, oy, ang, depth, edges, edge_cls, edge_info, doorways, boxes,
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _tex(textures, scale, t, u, v):
+def _tex(textures: np.ndarray, scale: np.ndarray, t: int, u: float, v: float) -> tuple[float, float, float]:
     S = textures.shape[1]
     sc = scale[t]
     iu = int(math.floor(u * sc)) % S
@@ -152,7 +155,7 @@ def _tex(textures, scale, t, u, v):
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _room_of(room_map, x0, y0, res, x, y, R):
+def _room_of(room_map: np.ndarray, x0: float, y0: float, res: float, x: float, y: float, R: int) -> int:
     c = int(math.floor((x - x0) / res))
     r = int(math.floor((y - y0) / res))
     if r < 0 or c < 0 or r >= room_map.shape[0] or c >= room_map.shape[1]:
@@ -162,7 +165,9 @@ def _room_of(room_map, x0, y0, res, x, y, R):
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _irradiance(px, py, pz, nx, ny, nz, room, lights, light_start, room_params, lz_shift, amb):
+def _irradiance(px: float, py: float, pz: float, nx: float, ny: float, nz: float, room: int, lights: np.ndarray,
+                light_start: np.ndarray, room_params: np.ndarray, lz_shift: float,
+                amb: float) -> tuple[float, float, float]:
     er, eg, eb = room_params[room, 10] * amb, room_params[room, 11] * amb, room_params[room, 12] * amb
     for l in range(light_start[room], light_start[room + 1]):
         lx, ly, lz = lights[l, 0] - px, lights[l, 1] - py, lights[l, 2] - lz_shift - pz
@@ -184,10 +189,14 @@ def _irradiance(px, py, pz, nx, ny, nz, room, lights, light_start, room_params, 
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def pixel_pass(cam, rot, fx, cx, cy, k0, dk, dirs, depth, surf, nrm, along, op_idx, t_lint,
-               jamb, nf, f_tin, f_tout, f_box, f_nrm, openings, doorway_h, home, room_params,
-               room_map, rm_x0, rm_y0, rm_res, lights, light_start, textures, tex_scale, boxes,
-               box_look, op_room, out_lin, out_depth, out_cls):
+def pixel_pass(cam: np.ndarray, rot: np.ndarray, fx: float, cx: float, cy: float, k0: float, dk: float,
+               dirs: np.ndarray, depth: np.ndarray, surf: np.ndarray, nrm: np.ndarray, along: np.ndarray,
+               op_idx: np.ndarray, t_lint: np.ndarray, jamb: np.ndarray, nf: np.ndarray, f_tin: np.ndarray,
+               f_tout: np.ndarray, f_box: np.ndarray, f_nrm: np.ndarray, openings: np.ndarray, doorway_h: float,
+               home: np.ndarray, room_params: np.ndarray, room_map: np.ndarray, rm_x0: float, rm_y0: float,
+               rm_res: float, lights: np.ndarray, light_start: np.ndarray, textures: np.ndarray,
+               tex_scale: np.ndarray, boxes: np.ndarray, box_look: np.ndarray, op_room: np.ndarray,
+               out_lin: np.ndarray, out_depth: np.ndarray, out_cls: np.ndarray) -> None:
     """Fill out_lin (H, W, 3) linear radiance, out_depth (H, W) Euclidean metres and out_cls
     (H, W) pixel classes. ``cam`` = (x, y, height, ceiling); ``rot`` camera -> level frame."""
     H, W = out_cls.shape
@@ -293,7 +302,8 @@ def pixel_pass(cam, rot, fx, cx, cy, k0, dk, dirs, depth, surf, nrm, along, op_i
                         for o in range(openings.shape[0]):
                             if openings[o, 5] != 0.0 or op_room[o] != room:
                                 continue
-                            ax, ay, ux, uy, w = openings[o, 0], openings[o, 1], openings[o, 2], openings[o, 3], openings[o, 4]
+                            ax, ay, ux, uy = openings[o, 0], openings[o, 1], openings[o, 2], openings[o, 3]
+                            w = openings[o, 4]
                             wnx, wny = -uy, ux
                             den = sun_x * wnx + sun_y * wny
                             if abs(den) < 1e-9:
@@ -357,7 +367,8 @@ def pixel_pass(cam, rot, fx, cx, cy, k0, dk, dirs, depth, surf, nrm, along, op_i
                         pcls = PIX_WINDOW
                         fw = 0.05
                         cf, bf = openings[o, 6], openings[o, 7]
-                        if ss < fw or ss > w - fw or pz < sill + fw or pz > top - fw or (w > 1.1 and abs(ss - w / 2) < fw / 2):
+                        if (ss < fw or ss > w - fw or pz < sill + fw or pz > top - fw
+                                or (w > 1.1 and abs(ss - w / 2) < fw / 2)):
                             cr, cg, cb = home[11], home[12], home[13]
                         elif cf > 0.0 and (ss < cf * w or ss > (1.0 - cf) * w):
                             fold = 0.8 + 0.2 * math.sin(ss * 52.0)
@@ -383,7 +394,8 @@ def pixel_pass(cam, rot, fx, cx, cy, k0, dk, dirs, depth, surf, nrm, along, op_i
                 elif sc == _DOOR and o >= 0:
                     if pz <= door_h:
                         pcls = PIX_DOOR
-                        ax, ay, ux, uy, w = openings[o, 0], openings[o, 1], openings[o, 2], openings[o, 3], openings[o, 4]
+                        ax, ay, ux, uy = openings[o, 0], openings[o, 1], openings[o, 2], openings[o, 3]
+                        w = openings[o, 4]
                         ss = (px - ax) * ux + (py - ay) * uy
                         fw = 0.06
                         if ss < fw or ss > w - fw or pz > door_h - fw:
@@ -450,7 +462,8 @@ def pixel_pass(cam, rot, fx, cx, cy, k0, dk, dirs, depth, surf, nrm, along, op_i
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def mean_luminance(lin, clip):
+def mean_luminance(lin: np.ndarray, clip: float) -> float:
+    """Mean luminance of every third pixel of every third row, each clipped at ``clip``."""
     H, W = lin.shape[0], lin.shape[1]
     acc, n = 0.0, 0
     for v in range(0, H, 3):
@@ -462,7 +475,8 @@ def mean_luminance(lin, clip):
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def tone_pass(lin, gain, read_std, shot, vignette, seed, lut, out):
+def tone_pass(lin: np.ndarray, gain: np.ndarray, read_std: float, shot: float, vignette: float, seed: int,
+              lut: np.ndarray, out: np.ndarray) -> None:
     """out (H, W, 3) uint8 = sRGB(gain * lin * vignetting + noise), noise from a hash of
     (seed, pixel index): the same seed gives the same bytes."""
     H, W = lin.shape[0], lin.shape[1]

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from numpy.typing import ArrayLike
 
 TEX_SIZE = 256
 
 
-def _noise(rng, size: int, cells: int) -> np.ndarray:
+def _noise(rng: np.random.Generator, size: int, cells: int) -> np.ndarray:
     """Smooth tileable noise in [-1, 1]: random values on a coarse periodic lattice, upsampled."""
     small = rng.uniform(-1, 1, (cells, cells)).astype(np.float32)
     tiled = np.tile(small, (3, 3))
@@ -22,17 +23,17 @@ def _noise(rng, size: int, cells: int) -> np.ndarray:
     return np.clip(big[size:2 * size, size:2 * size], -1.5, 1.5)
 
 
-def _srgb_to_linear(c) -> np.ndarray:
+def _srgb_to_linear(c: ArrayLike) -> np.ndarray:
     return np.power(np.asarray(c, dtype=np.float32), 2.2)
 
 
-def paint(rng, size: int = TEX_SIZE) -> np.ndarray:
+def paint(rng: np.random.Generator, size: int = TEX_SIZE) -> np.ndarray:
     """Painted plaster: a near-white map with faint low-frequency variation and roller noise."""
     n = 0.025 * _noise(rng, size, 8) + 0.012 * _noise(rng, size, 64)
     return np.repeat((1.0 + n)[..., None], 3, axis=2).astype(np.float32)
 
 
-def wallpaper(rng, size: int = TEX_SIZE) -> np.ndarray:
+def wallpaper(rng: np.random.Generator, size: int = TEX_SIZE) -> np.ndarray:
     """Stripes or a dotted pattern, two tones (multiplied by the tint)."""
     u = np.arange(size, dtype=np.float32) / size
     kind = rng.integers(3)
@@ -40,7 +41,7 @@ def wallpaper(rng, size: int = TEX_SIZE) -> np.ndarray:
     if kind == 0:  # vertical stripes
         stripes = int(rng.integers(6, 20))
         band = (np.floor(u * stripes * 2) % 2)[None, :].repeat(size, 0)
-        m = 1.0 - contrast * band
+        m: np.ndarray = 1.0 - contrast * band
     elif kind == 1:  # pinstripes
         stripes = int(rng.integers(10, 30))
         band = (np.modf(u * stripes)[0] < 0.12).astype(np.float32)[None, :].repeat(size, 0)
@@ -55,7 +56,8 @@ def wallpaper(rng, size: int = TEX_SIZE) -> np.ndarray:
     return (m[..., None] * tone[None, None, :]).astype(np.float32)
 
 
-def wood_planks(rng, size: int = TEX_SIZE, base=None, planks: int | None = None) -> np.ndarray:
+def wood_planks(rng: np.random.Generator, size: int = TEX_SIZE, base: np.ndarray | None = None,
+                planks: int | None = None) -> np.ndarray:
     """Wooden floor planks along the texture's u axis with staggered ends and grain."""
     if base is None:
         base = _srgb_to_linear(rng.choice(_WOOD_TONES) * rng.uniform(0.85, 1.1))
@@ -77,7 +79,7 @@ def wood_planks(rng, size: int = TEX_SIZE, base=None, planks: int | None = None)
     return out
 
 
-def tiles(rng, size: int = TEX_SIZE, base=None, n: int = 4) -> np.ndarray:
+def tiles(rng: np.random.Generator, size: int = TEX_SIZE, base: np.ndarray | None = None, n: int = 4) -> np.ndarray:
     """``n`` x ``n`` square ceramic tiles with grout lines; each tile slightly different."""
     if base is None:
         base = _srgb_to_linear(rng.choice(_TILE_TONES) * rng.uniform(0.9, 1.05))
@@ -94,7 +96,7 @@ def tiles(rng, size: int = TEX_SIZE, base=None, n: int = 4) -> np.ndarray:
     return out.astype(np.float32)
 
 
-def carpet(rng, size: int = TEX_SIZE, base=None) -> np.ndarray:
+def carpet(rng: np.random.Generator, size: int = TEX_SIZE, base: np.ndarray | None = None) -> np.ndarray:
     """Carpet: fine fibre noise over a soft mottle."""
     if base is None:
         base = _srgb_to_linear(rng.choice(_CARPET_TONES) * rng.uniform(0.85, 1.1))
@@ -102,7 +104,7 @@ def carpet(rng, size: int = TEX_SIZE, base=None) -> np.ndarray:
     return (m[..., None] * base[None, None, :]).astype(np.float32)
 
 
-def fabric(rng, size: int = TEX_SIZE, base=None) -> np.ndarray:
+def fabric(rng: np.random.Generator, size: int = TEX_SIZE, base: np.ndarray | None = None) -> np.ndarray:
     """Upholstery: a weave pattern and mottle over a colour."""
     if base is None:
         base = _srgb_to_linear(rng.choice(_FABRIC_TONES) * rng.uniform(0.8, 1.1))
@@ -112,7 +114,8 @@ def fabric(rng, size: int = TEX_SIZE, base=None) -> np.ndarray:
     return (m[..., None] * base[None, None, :]).astype(np.float32)
 
 
-def plain(rng, size: int = TEX_SIZE, base=(0.8, 0.8, 0.8), variation: float = 0.02) -> np.ndarray:
+def plain(rng: np.random.Generator, size: int = TEX_SIZE, base: ArrayLike = (0.8, 0.8, 0.8),
+          variation: float = 0.02) -> np.ndarray:
     """A flat colour with faint variation (laminate, metal, ceramic)."""
     m = 1.0 + variation * _noise(rng, size, 16)
     return (m[..., None] * _srgb_to_linear(base)[None, None, :]).astype(np.float32)
@@ -135,5 +138,5 @@ WALL_PAINT_P = np.array([18, 12, 14, 8, 8, 8, 6, 4, 4, 4, 3, 11], dtype=np.float
 WALL_PAINT_P /= WALL_PAINT_P.sum()
 
 
-def srgb_to_linear(c) -> np.ndarray:
+def srgb_to_linear(c: ArrayLike) -> np.ndarray:
     return _srgb_to_linear(c)

@@ -14,14 +14,18 @@ import numpy as np
 from ..rays.cast import cast_reference
 from ..types import ray_angles
 from . import kernels as K
+from .config import CameraConf
 from .renderer import View, _azimuth_table, rotation
 from .scene import Scene
+
+#: ``render_reference``'s image, depth map, class map, ground-truth depth and classes, JPEG bytes.
+ReferenceRender = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bytes | None]
 
 _FLAT = np.array([[200, 200, 195], [235, 245, 255], [150, 110, 80], [5, 5, 5], [140, 110, 80], [230, 230, 230],
                   [90, 90, 90]], np.float64)
 
 
-def render_reference(scene: Scene, view: View, camera=None, jpeg: bool = True):
+def render_reference(scene: Scene, view: View, camera: CameraConf | None = None, jpeg: bool = True) -> ReferenceRender:
     """(image uint8 (H, W, 3), depth map (H, W), class map (H, W), GT depth (40,), GT classes
     (40,), JPEG bytes or None) for ``view``, furniture ignored."""
     cam = camera or scene.conf.camera
@@ -88,7 +92,7 @@ def render_reference(scene: Scene, view: View, camera=None, jpeg: bool = True):
     img = np.clip(_FLAT[cls] * shade[..., None], 0, 255).astype(np.uint8)
     rel = ray_angles(40, cam.hfov_deg)
     gt = [cast_reference(seg, (view.x, view.y), view.yaw + r, scene.caster.max_range) for r in rel]
-    data = None
+    data: bytes | None = None
     if jpeg:
         data = cv2.imencode(".jpg", img[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes()
     return img, depth, cls, np.array([g[0] for g in gt]), np.array([g[1] for g in gt]), data

@@ -26,7 +26,7 @@ import numpy as np
 from ..semantics import ROOM_INDEX
 from ..types import DEFAULT_NUM_RAYS, ray_angles
 from . import kernels as K
-from .config import CameraConf, RenderConf, RenderError
+from .config import CameraConf, CameraIntrinsics, RenderConf, RenderError
 from .scene import ROOM_RASTER_RES, Scene
 
 _LUT = np.clip(np.round(255 * np.where(np.linspace(0, 1, 4096) <= 0.0031308, 12.92 * np.linspace(0, 1, 4096),
@@ -45,7 +45,7 @@ class View:
     pitch_deg: float = 0.0
     roll_deg: float = 0.0
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, float]:
         return {k: float(v) for k, v in asdict(self).items()}
 
 
@@ -72,13 +72,13 @@ class Sample:
     angles: np.ndarray
     room_type: str
     view: View
-    camera: dict
+    camera: CameraIntrinsics
     occluded: np.ndarray
-    effects: dict = field(default_factory=dict)
+    effects: dict[str, object] = field(default_factory=dict)
     depth_map: np.ndarray | None = None
     class_map: np.ndarray | None = None
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, object]:
         """The ground truth as the ``semtrack render --json`` file holds it."""
         return {"format": "semtrack.render", "version": 1,
                 "rays": [{"index": i, "angle": float(a), "depth": float(d), "class": int(c), "occluded": int(o)}
@@ -104,7 +104,7 @@ class Renderer:
     :param conf: RenderConf (or a mapping); its ``camera`` is the default camera.
     """
 
-    def __init__(self, conf: RenderConf | dict | None = None):
+    def __init__(self, conf: RenderConf | dict[str, object] | None = None) -> None:
         from ..config import coerce
 
         self.conf = coerce(RenderConf, conf, "render")
@@ -142,9 +142,9 @@ class Renderer:
                      scene.boxes, scene.box_look, scene.op_room, lin, dmap, cmap)
         rng = np.random.default_rng([int(seed), 0xE77EC7])
         image, fx_params, quality = self._develop(lin, rng, effects)
-        data = None
+        data: bytes | None = None
         if jpeg:
-            ok, buf = cv2.imencode(".jpg", image[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+            _, buf = cv2.imencode(".jpg", image[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
             data = buf.tobytes()
         # ground truth: the localizer's caster at the plan pose
         rel = ray_angles(num_rays, cam.hfov_deg)
@@ -175,7 +175,8 @@ class Renderer:
             raise RenderError(f"view: position ({view.x:.3f}, {view.y:.3f}) is {d:.3f} m from a wall edge "
                               "(inside or touching a wall)")
 
-    def _develop(self, lin, rng, effects: bool):
+    def _develop(self, lin: np.ndarray, rng: np.random.Generator,
+                 effects: bool) -> tuple[np.ndarray, dict[str, object], int]:
         c = self.conf
         u = rng.uniform
         mean = K.mean_luminance(lin, 3.0)
@@ -191,7 +192,7 @@ class Renderer:
         else:
             ev, wb, read, shot, vig, sigma, motion, quality, noise_seed = 0.0, np.ones(3), 0.0, 0.0, 0.0, 0.0, 0, 95, 0
         gain = (key * 2.0 ** ev / max(mean, 1e-4)) * wb
-        out = np.empty(lin.shape, np.uint8)
+        out: np.ndarray = np.empty(lin.shape, np.uint8)
         K.tone_pass(lin, gain.astype(np.float64), read, shot, vig, noise_seed, _LUT, out)
         if sigma > 0.3:
             out = cv2.GaussianBlur(out, (0, 0), sigma)
@@ -209,7 +210,7 @@ class Renderer:
         return out, params, quality
 
 
-def _azimuth_table(rot, W, H, f, cx, cy):
+def _azimuth_table(rot: np.ndarray, W: int, H: int, f: float, cx: float, cy: float) -> tuple[float, float, int]:
     """(k0, dk, K): the horizontal image coordinate x' = cx + f * tan(azimuth) of table entry k
     is k0 + dk * k. A level camera gets one entry per column (x' = u exactly); a tilted one a
     table at half-pixel spacing covering every pixel's azimuth."""
@@ -241,12 +242,13 @@ def _cull(scene: Scene, view: View, ang: np.ndarray, reach: float) -> np.ndarray
     return np.flatnonzero(ok).astype(np.int64)
 
 
-def _columns(scene: Scene, view: View, ang: np.ndarray, depth: np.ndarray) -> dict:
+def _columns(scene: Scene, view: View, ang: np.ndarray, depth: np.ndarray) -> dict[str, np.ndarray]:
     n = ang.shape[0]
-    c = {"surf": np.empty(n, np.int8), "nrm": np.empty((n, 2)), "along": np.empty(n), "op_idx": np.empty(n, np.int64),
-         "op_s": np.empty(n), "jamb": np.empty(n, np.int8), "t_lint": np.empty(n), "nf": np.empty(n, np.int64),
-         "f_tin": np.empty((n, K.MAXF)), "f_tout": np.empty((n, K.MAXF)), "f_box": np.empty((n, K.MAXF), np.int64),
-         "f_nrm": np.empty((n, K.MAXF, 2))}
+    c: dict[str, np.ndarray] = {
+        "surf": np.empty(n, np.int8), "nrm": np.empty((n, 2)), "along": np.empty(n), "op_idx": np.empty(n, np.int64),
+        "op_s": np.empty(n), "jamb": np.empty(n, np.int8), "t_lint": np.empty(n), "nf": np.empty(n, np.int64),
+        "f_tin": np.empty((n, K.MAXF)), "f_tout": np.empty((n, K.MAXF)), "f_box": np.empty((n, K.MAXF), np.int64),
+        "f_nrm": np.empty((n, K.MAXF, 2))}
     ids = _cull(scene, view, ang, float(depth.max()))
     K.column_pass(float(view.x), float(view.y), np.ascontiguousarray(ang), depth, scene.edges, scene.edge_cls,
                   scene.edge_info, scene.doorways, scene.boxes, ids, c["surf"], c["nrm"], c["along"], c["op_idx"],

@@ -10,6 +10,7 @@ and lights, textures, furniture boxes.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import cv2
@@ -17,8 +18,9 @@ import numpy as np
 from shapely.geometry import Polygon
 
 from ..floorplan.model import Floorplan
+from ..floorplan.segments import Segments
 from ..rays.cast import RayCaster
-from ..semantics import ROOM_TYPES, RayClass
+from ..semantics import RayClass
 from . import materials as mat
 from .config import RenderConf, RenderError
 from .furniture import MATERIALS, place_furniture
@@ -41,31 +43,32 @@ class Scene:
     door_height: float
     sill: float
     window_top: float
+    # Set by build_scene:
     # obstacle edges (the caster's) with their unit normals, class, opening index (-1 wall), jamb flag
-    edges: np.ndarray = field(repr=False, default=None)
-    edge_cls: np.ndarray = field(repr=False, default=None)
-    edge_info: np.ndarray = field(repr=False, default=None)  # (E, 4): nx, ny, opening, jamb
-    openings: np.ndarray = field(repr=False, default=None)  # (O, 12) see _opening_table
-    doorways: np.ndarray = field(repr=False, default=None)  # (D, 8): ax, ay, ux, uy, nx, ny, width, half
-    room_map: np.ndarray = field(repr=False, default=None)  # int16 (H, W), -1 outside rooms
-    room_map_origin: tuple = (0.0, 0.0)
-    room_types: tuple = ()
-    room_params: np.ndarray = field(repr=False, default=None)  # (R + 1, 16), last row = outside
-    lights: np.ndarray = field(repr=False, default=None)  # (L, 11): x, y, z, r, g, b, dx, dy, dz, room, fixture
-    light_start: np.ndarray = field(repr=False, default=None)  # (R + 2,) CSR by room (row R: outside)
-    home_params: np.ndarray = field(repr=False, default=None)  # (24,) see build_scene
-    textures: np.ndarray = field(repr=False, default=None)  # (T, S, S, 3) float32
-    tex_scale: np.ndarray = field(repr=False, default=None)  # (T,) texels per metre
-    boxes: np.ndarray = field(repr=False, default=None)  # (B, 10) furniture.BOX_FIELDS
-    box_look: np.ndarray = field(repr=False, default=None)  # (B, 4): texture, r, g, b tint
-    footprints: list = field(repr=False, default_factory=list)
-    op_room: np.ndarray = field(repr=False, default=None)  # (O,) room on a window's inner side
+    edges: np.ndarray = field(init=False, repr=False)
+    edge_cls: np.ndarray = field(init=False, repr=False)
+    edge_info: np.ndarray = field(init=False, repr=False)  # (E, 4): nx, ny, opening, jamb
+    openings: np.ndarray = field(init=False, repr=False)  # (O, 12) see _opening_table
+    doorways: np.ndarray = field(init=False, repr=False)  # (D, 8): ax, ay, ux, uy, nx, ny, width, half
+    room_map: np.ndarray = field(init=False, repr=False)  # int16 (H, W), -1 outside rooms
+    room_map_origin: tuple[float, float] = (0.0, 0.0)
+    room_types: tuple[str, ...] = ()
+    room_params: np.ndarray = field(init=False, repr=False)  # (R + 1, 16), last row = outside
+    lights: np.ndarray = field(init=False, repr=False)  # (L, 11): x, y, z, r, g, b, dx, dy, dz, room, fixture
+    light_start: np.ndarray = field(init=False, repr=False)  # (R + 2,) CSR by room (row R: outside)
+    home_params: np.ndarray = field(init=False, repr=False)  # (24,) see build_scene
+    textures: np.ndarray = field(init=False, repr=False)  # (T, S, S, 3) float32
+    tex_scale: np.ndarray = field(init=False, repr=False)  # (T,) texels per metre
+    boxes: np.ndarray = field(init=False, repr=False)  # (B, 10) furniture.BOX_FIELDS
+    box_look: np.ndarray = field(init=False, repr=False)  # (B, 4): texture, r, g, b tint
+    footprints: list[Polygon] = field(repr=False, default_factory=list)
+    op_room: np.ndarray = field(init=False, repr=False)  # (O,) room on a window's inner side
 
     @property
     def num_rooms(self) -> int:
         return len(self.room_types)
 
-    def room_at(self, xy) -> int:
+    def room_at(self, xy: Sequence[float] | np.ndarray) -> int:
         """Index of the room containing point ``xy`` (raster lookup), or -1."""
         c = int(math.floor((xy[0] - self.room_map_origin[0]) / ROOM_RASTER_RES))
         r = int(math.floor((xy[1] - self.room_map_origin[1]) / ROOM_RASTER_RES))
@@ -73,7 +76,7 @@ class Scene:
             return int(self.room_map[r, c])
         return -1
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, int | float]:
         """The per-home values a dataset manifest records."""
         return {"seed": self.seed, "ceiling_m": round(self.ceiling, 4), "door_height_m": round(self.door_height, 4),
                 "window_sill_m": round(self.sill, 4), "window_top_m": round(self.window_top, 4),
@@ -128,7 +131,7 @@ def build_scene(plan: Floorplan, seed: int, conf: RenderConf | None = None) -> S
     textures: list[np.ndarray] = []
     scales: list[float] = []
 
-    def add(tex, metres_per_tile):
+    def add(tex: np.ndarray, metres_per_tile: float) -> int:
         textures.append(tex.astype(np.float32))
         scales.append(tex.shape[0] / metres_per_tile)
         return len(textures) - 1
@@ -145,7 +148,10 @@ def build_scene(plan: Floorplan, seed: int, conf: RenderConf | None = None) -> S
     params = np.zeros((len(plan.rooms) + 1, len(RP)), np.float64)
     for ri, room in enumerate(list(plan.rooms) + [None]):
         rtype = room.type if room is not None else "other"
-        paint = base_paint if rng.random() < 0.65 else mat.WALL_PAINTS[rng.choice(len(mat.WALL_PAINTS), p=mat.WALL_PAINT_P)]
+        if rng.random() < 0.65:
+            paint = base_paint
+        else:
+            paint = mat.WALL_PAINTS[rng.choice(len(mat.WALL_PAINTS), p=mat.WALL_PAINT_P)]
         paint = mat.srgb_to_linear(np.clip(paint * u(0.93, 1.03), 0, 1))
         wall_t = paint_tex
         if rtype in ("bedroom", "living_room", "office", "dining_room", "corridor") and rng.random() < 0.12:
@@ -173,8 +179,9 @@ def build_scene(plan: Floorplan, seed: int, conf: RenderConf | None = None) -> S
     scene.room_params = params
 
     # furniture textures: one per material
-    wood_tone = rng.uniform(0.3, 0.9)
-    fur_tex, fur_tint = [], []
+    rng.uniform(0.3, 0.9)  # a wood tone never used; drawn still, so that seeds give the same homes
+    fur_tex: list[int] = []
+    fur_tint: list[np.ndarray] = []
     for name in MATERIALS:
         tint = np.ones(3)
         if name in ("wood", "wood2"):
@@ -227,7 +234,8 @@ def build_scene(plan: Floorplan, seed: int, conf: RenderConf | None = None) -> S
     hp[HP["daylight"]] = daylight
     if rng.random() < conf.sunny_prob * daylight:
         az, el = u(0, 2 * np.pi), math.radians(u(20, 55))
-        hp[HP["sun_x"]], hp[HP["sun_y"]], hp[HP["sun_z"]] = math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)
+        hp[HP["sun_x"]], hp[HP["sun_y"]] = math.cos(el) * math.cos(az), math.cos(el) * math.sin(az)
+        hp[HP["sun_z"]] = math.sin(el)
         hp[HP["sun_i"]] = u(2.0, 5.0) * daylight
     hp[HP["fixture_i"]] = u(2.0, 6.0)
     scene.home_params = hp
@@ -254,7 +262,7 @@ def build_scene(plan: Floorplan, seed: int, conf: RenderConf | None = None) -> S
     return scene
 
 
-def _opening_table(plan: Floorplan, rng) -> np.ndarray:
+def _opening_table(plan: Floorplan, rng: np.random.Generator) -> np.ndarray:
     """Windows and closed doors, in plan order (index = position in plan.openings): direction,
     width, kind, window dressing (curtain fraction, blind fraction, curtain colour), horizon."""
     t = np.zeros((len(plan.openings), len(OPF)), np.float64)
@@ -267,13 +275,13 @@ def _opening_table(plan: Floorplan, rng) -> np.ndarray:
             r = rng.random()
             t[k, OPF["curtain"]] = rng.uniform(0.08, 0.3) if r < 0.45 else 0.0
             t[k, OPF["blind"]] = rng.uniform(0.1, 0.6) if 0.45 <= r < 0.7 else 0.0
-            t[k, OPF["cur_r"]:OPF["cur_b"] + 1] = mat.srgb_to_linear(
-                rng.choice([[0.92, 0.9, 0.85], [0.8, 0.75, 0.65], [0.6, 0.62, 0.66], [0.85, 0.85, 0.85], [0.5, 0.42, 0.35]]))
+            t[k, OPF["cur_r"]:OPF["cur_b"] + 1] = mat.srgb_to_linear(rng.choice(
+                [[0.92, 0.9, 0.85], [0.8, 0.75, 0.65], [0.6, 0.62, 0.66], [0.85, 0.85, 0.85], [0.5, 0.42, 0.35]]))
             t[k, OPF["horizon"]] = rng.uniform(-0.25, 0.05)
     return t
 
 
-def _edge_table(plan: Floorplan, seg) -> np.ndarray:
+def _edge_table(plan: Floorplan, seg: Segments) -> np.ndarray:
     """(E, 4): unit normal (nx, ny) of each obstacle edge, the opening it belongs to (-1 for a
     wall piece) and 1 where the edge is the end face of a wall at an open doorway (a jamb)."""
     e = seg.edges
@@ -302,12 +310,13 @@ def _edge_table(plan: Floorplan, seg) -> np.ndarray:
 
 
 def _doorway_table(plan: Floorplan) -> np.ndarray:
-    rows = []
+    rows: list[list[float]] = []
     for o in plan.openings:
         if o.kind == "door" and o.is_open:
             a, b = np.asarray(o.a, float), np.asarray(o.b, float)
             u = (b - a) / np.linalg.norm(b - a)
-            rows.append([a[0], a[1], u[0], u[1], -u[1], u[0], np.linalg.norm(b - a), plan.walls[o.wall].thickness / 2])
+            rows.append([a[0], a[1], u[0], u[1], -u[1], u[0], float(np.linalg.norm(b - a)),
+                         plan.walls[o.wall].thickness / 2])
     return np.asarray(rows, np.float64).reshape(-1, 8)
 
 
@@ -342,7 +351,7 @@ def _opening_rooms(scene: Scene) -> np.ndarray:
     return out
 
 
-def _lights(scene: Scene, rng, daylight: float) -> None:
+def _lights(scene: Scene, rng: np.random.Generator, daylight: float) -> None:
     """Ceiling lights in each room (some off by day), a soft light inside each window, and the
     ambient term of each room."""
     plan, u = scene.plan, rng.uniform
@@ -357,7 +366,7 @@ def _lights(scene: Scene, rng, daylight: float) -> None:
         n = 1 if area < 9 else 2 if area < 20 else int(rng.integers(3, 5))
         on = night or rng.random() < 0.55
         minx, miny, maxx, maxy = poly.bounds
-        pts = []
+        pts: list[tuple[float, float]] = []
         for _ in range(60):
             if len(pts) >= n:
                 break
@@ -373,21 +382,23 @@ def _lights(scene: Scene, rng, daylight: float) -> None:
             i = (u(1.2, 2.6) if on else 0.0) * (1 + 0.03 * area / len(pts))
             per_room[ri].append([p[0], p[1], scene.ceiling - 0.03, *(warm * i), 0.0, 0.0, 0.0, ri, 1.0 if on else 0.5])
     # window light: a directional soft source just inside each window
-    for k, o in enumerate(plan.openings):
+    for o in plan.openings:
         if o.kind != "window":
             continue
         a, b = np.asarray(o.a, float), np.asarray(o.b, float)
         uu = (b - a) / np.linalg.norm(b - a)
-        n = np.array([-uu[1], uu[0]])
+        nrm = np.array([-uu[1], uu[0]])
         mid = (a + b) / 2
         for side in (1.0, -1.0):
-            p = mid + n * side * 0.45
-            ri = scene.room_at(p)
+            q = mid + nrm * side * 0.45
+            ri = scene.room_at(q)
             if ri < 0:
                 continue
             i = daylight * o.width * u(1.0, 2.0) * (scene.window_top - scene.sill) / 1.2
-            per_room[ri].append([p[0], p[1], (scene.sill + scene.window_top) / 2, *(sky * i), *(n * side), 0.0, ri, 0.0])
-    rows, start = [], [0]
+            per_room[ri].append([q[0], q[1], (scene.sill + scene.window_top) / 2, *(sky * i), *(nrm * side), 0.0, ri,
+                                 0.0])
+    rows: list[list[float]] = []
+    start = [0]
     for ri in range(R + 1):
         rows += per_room[ri]
         start.append(len(rows))

@@ -13,14 +13,16 @@ Each item is a dict of tensors: ``image`` (3, H, W) float32 in [0, 1], ``depth``
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 import torch
 from torch.utils.data import IterableDataset, get_worker_info
 
-from .dataset import decode_jpeg, load_shard, read_manifest, split_shards
+from .dataset import PathArg, decode_jpeg, load_shard, read_manifest, split_shards
 
 
-class RenderedViews(IterableDataset):
+class RenderedViews(IterableDataset[dict[str, torch.Tensor]]):
     """The views of one split of a dataset made by ``semtrack dataset make``.
 
     :param root: dataset folder.
@@ -29,7 +31,7 @@ class RenderedViews(IterableDataset):
     :param seed: seed of the permutations.
     """
 
-    def __init__(self, root, split: str = "train", shuffle: bool = False, seed: int = 0):
+    def __init__(self, root: PathArg, split: str = "train", shuffle: bool = False, seed: int = 0) -> None:
         self.root = root
         self.split = split
         self.shards = split_shards(root, split)
@@ -44,7 +46,7 @@ class RenderedViews(IterableDataset):
     def __len__(self) -> int:
         return len(self.shards) * self.views_per_home
 
-    def __iter__(self):
+    def __iter__(self) -> Iterator[dict[str, torch.Tensor]]:
         info = get_worker_info()
         wid, nw = (info.id, info.num_workers) if info is not None else (0, 1)
         order = np.arange(len(self.shards))

@@ -17,9 +17,11 @@ prior).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from shapely.geometry import Point, Polygon
+from shapely.ops import unary_union
 from shapely.prepared import prep
 
 from .config import RenderConf, RenderError
@@ -29,9 +31,11 @@ from .scene import Scene
 #: Mixture weights of the sampling strategies.
 STRATEGIES = (("room", 0.45), ("wall", 0.27), ("doorway", 0.13), ("small", 0.15))
 SMALL_ROOMS = ("storage", "toilet", "bathroom", "corridor", "laundry", "entrance")
+#: A drawn camera position: x, y (metres), yaw (radians), the clearance it needs (metres).
+_Pose = tuple[float, float, float, float]
 
 
-def camera_pose_params(rng, conf: RenderConf, ceiling: float) -> tuple[float, float, float]:
+def camera_pose_params(rng: np.random.Generator, conf: RenderConf, ceiling: float) -> tuple[float, float, float]:
     """(height, pitch_deg, roll_deg) of one view."""
     if rng.random() < conf.wide_height_prob:
         h = rng.uniform(*conf.wide_height)
@@ -46,7 +50,7 @@ def camera_pose_params(rng, conf: RenderConf, ceiling: float) -> tuple[float, fl
 class ViewSampler:
     """Draws views of one scene. ``sample(rng)`` returns (View, strategy name)."""
 
-    def __init__(self, scene: Scene, conf: RenderConf | None = None):
+    def __init__(self, scene: Scene, conf: RenderConf | None = None) -> None:
         self.scene = scene
         self.conf = conf or scene.conf
         plan = scene.plan
@@ -60,8 +64,7 @@ class ViewSampler:
         self.small = small or [int(np.argmin(areas))]
         self.doors = [o for o in plan.openings if o.kind == "door"]
         fps = scene.footprints
-        self.furniture = prep(__import__("shapely.ops", fromlist=["unary_union"]).unary_union(fps).buffer(0.05)) \
-            if fps else None
+        self.furniture = prep(unary_union(fps).buffer(0.05)) if fps else None
 
     def _ok(self, x: float, y: float, clearance: float) -> bool:
         if self.scene.room_at((x, y)) < 0 and not any(p.distance(Point(x, y)) < 0.15 for p in self.rooms):
@@ -72,7 +75,7 @@ class ViewSampler:
             return False
         return True
 
-    def _in_room(self, rng, i: int) -> tuple[float, float]:
+    def _in_room(self, rng: np.random.Generator, i: int) -> tuple[float, float]:
         x0, y0, x1, y1 = self.rooms[i].bounds
         for _ in range(50):
             x, y = rng.uniform(x0, x1), rng.uniform(y0, y1)
@@ -81,34 +84,41 @@ class ViewSampler:
         c = self.rooms[i].representative_point()
         return c.x, c.y
 
-    def sample(self, rng) -> tuple[View, str]:
+    def sample(self, rng: np.random.Generator) -> tuple[View, str]:
+        """A view and the name of the strategy that drew it.
+
+        :raises RenderError: no valid position in 200 draws.
+        """
         names = [s for s, _ in STRATEGIES]
         p = np.array([w for _, w in STRATEGIES])
         if not self.doors:
             p[names.index("doorway")] = 0
         p = p / p.sum()
+        draws: dict[str, Callable[[np.random.Generator], _Pose | None]] = {
+            "room": self._room, "wall": self._wall, "doorway": self._doorway, "small": self._small}
         for _ in range(200):
             strategy = names[int(rng.choice(len(names), p=p))]
-            pose = getattr(self, f"_{strategy}")(rng)
+            pose = draws[strategy](rng)
             if pose is None:
                 continue
             x, y, yaw, clearance = pose
             if self._ok(x, y, clearance):
                 h, pitch, roll = camera_pose_params(rng, self.conf, self.scene.ceiling)
-                return View(float(x), float(y), float((yaw + math.pi) % (2 * math.pi) - math.pi), h, pitch, roll), strategy
+                yaw = float((yaw + math.pi) % (2 * math.pi) - math.pi)
+                return View(float(x), float(y), yaw, h, pitch, roll), strategy
         raise RenderError(f"no valid camera position found in {self.scene.plan.name or 'the plan'} after 200 draws")
 
-    def _room(self, rng):
+    def _room(self, rng: np.random.Generator) -> _Pose | None:
         i = int(rng.choice(len(self.rooms), p=self.room_p))
         x, y = self._in_room(rng, i)
         return x, y, rng.uniform(-math.pi, math.pi), 0.25
 
-    def _small(self, rng):
+    def _small(self, rng: np.random.Generator) -> _Pose | None:
         i = int(self.small[int(rng.integers(len(self.small)))])
         x, y = self._in_room(rng, i)
         return x, y, rng.uniform(-math.pi, math.pi), 0.1
 
-    def _wall(self, rng):
+    def _wall(self, rng: np.random.Generator) -> _Pose | None:
         i = int(rng.choice(len(self.rooms), p=self.room_p))
         ring = np.asarray(self.rooms[i].exterior.coords)
         if self.rooms[i].exterior.is_ccw is False:
@@ -129,7 +139,7 @@ class ViewSampler:
             yaw = rng.uniform(-math.pi, math.pi)
         return p[0], p[1], yaw, 0.1
 
-    def _doorway(self, rng):
+    def _doorway(self, rng: np.random.Generator) -> _Pose | None:
         o = self.doors[int(rng.integers(len(self.doors)))]
         a, b = np.asarray(o.a, float), np.asarray(o.b, float)
         u = (b - a) / np.linalg.norm(b - a)
