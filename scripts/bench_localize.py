@@ -24,7 +24,6 @@ usage:  python scripts/bench_localize.py [--runs 60] [--baseline-runs 5]
 
 from __future__ import annotations
 
-
 from benchcommon import benchmark_plan, pin_one_core  # noqa: E402
 
 pin_one_core()
@@ -45,8 +44,13 @@ def baseline_localize(loc, obs):
     """The same steps written plainly (what the reference implementation does, in numpy/Python)."""
     from semtrack.geometry import wrap_angle
     from semtrack.localize.extract import default_stages
-    from semtrack.localize.volume import CoarseRays, coarse_angles, heading_offsets, log_volume_reference
-    from semtrack.localize.volume import semantic_cost_table
+    from semtrack.localize.volume import (
+        CoarseRays,
+        coarse_angles,
+        heading_offsets,
+        log_volume_reference,
+        semantic_cost_table,
+    )
     from semtrack.rays import cast_reference
 
     conf = loc.conf
@@ -72,8 +76,11 @@ def baseline_localize(loc, obs):
         for r in range(max(0, nearest - 1), min(len(angles), nearest + 2)):
             counts[int(labels[r])] = counts.get(int(labels[r]), 0) + 1
         top = max(counts.values())
-        cl.append(int(labels[nearest]) if counts.get(int(labels[nearest])) == top
-                  else min(c for c, v in counts.items() if v == top))
+        cl.append(
+            int(labels[nearest])
+            if counts.get(int(labels[nearest])) == top
+            else min(c for c, v in counts.items() if v == top)
+        )
     rays = CoarseRays(target, np.array(cd), np.array(cl), heading_offsets(target, loc.bank.heading_step_rad))
     t1 = time.perf_counter()
     vol = log_volume_reference(loc.bank, rays, conf.volume_params, semantic_cost_table(conf.semantic_score))
@@ -87,7 +94,7 @@ def baseline_localize(loc, obs):
         i, j = divmod(int(idx), w_cols)
         if not np.isfinite(mx[i, j]):
             break
-        win = mx[max(0, i - r): i + r + 1, max(0, j - r): j + r + 1]
+        win = mx[max(0, i - r) : i + r + 1, max(0, j - r) : j + r + 1]
         if mx[i, j] < win.max():
             continue
         if all(max(abs(i - a), abs(j - b)) > r for a, b in chosen):
@@ -109,8 +116,7 @@ def baseline_localize(loc, obs):
             d[q], c[q] = cast_reference(seg, pose[:2], pose[2] + a, conf.max_range, conf.door_min_dist)
         return conf.alpha * np.mean(np.abs(d - depth)) + (1 - conf.alpha) * np.mean(c != labels)
 
-    stages = default_stages(conf.delta_ang_deg, conf.delta_max_deg, conf.refine_xy_steps_m,
-                            conf.refine_fine_yaw_deg)
+    stages = default_stages(conf.delta_ang_deg, conf.delta_max_deg, conf.refine_xy_steps_m, conf.refine_fine_yaw_deg)
     poses = [np.array(c, float) for c in cand]
     best = [np.inf] * len(poses)
     active = list(range(len(poses)))
@@ -133,8 +139,13 @@ def baseline_localize(loc, obs):
     out = np.array([poses[q] for q in order])
     out[:, 2] = wrap_angle(out[:, 2])
     t4 = time.perf_counter()
-    ms = {"interpolate": (t1 - t0) * 1e3, "volume": (t2 - t1) * 1e3, "topk": (t3 - t2) * 1e3,
-          "refine": (t4 - t3) * 1e3, "total": (t4 - t0) * 1e3}
+    ms = {
+        "interpolate": (t1 - t0) * 1e3,
+        "volume": (t2 - t1) * 1e3,
+        "topk": (t3 - t2) * 1e3,
+        "refine": (t4 - t3) * 1e3,
+        "total": (t4 - t0) * 1e3,
+    }
     return out, vol, ms
 
 
@@ -148,7 +159,7 @@ def _cpu_name() -> str:
     return platform.processor() or platform.machine()
 
 
-def copy_bandwidth_gbps(nbytes: int = 256 * 2 ** 20, reps: int = 5) -> float:
+def copy_bandwidth_gbps(nbytes: int = 256 * 2**20, reps: int = 5) -> float:
     src = np.ones(nbytes // 4, np.float32)
     dst = np.empty_like(src)
     np.copyto(dst, src)
@@ -215,19 +226,29 @@ def main() -> None:
     out = {
         "bench": "localize",
         "plan": f"{plan.name}: {len(plan.rooms)} rooms, 20 m x 20 m",
-        "grid_hw": list(loc.grid.shape), "headings": o, "inside_cells": n_cells, "top_k": loc.conf.top_k,
-        "rays": loc.conf.num_rays, "coarse_rays": loc.conf.num_coarse_rays, "fusion": loc.conf.fusion,
-        "room_mask": False, "threads": 1, "runs": args.runs,
+        "grid_hw": list(loc.grid.shape),
+        "headings": o,
+        "inside_cells": n_cells,
+        "top_k": loc.conf.top_k,
+        "rays": loc.conf.num_rays,
+        "coarse_rays": loc.conf.num_coarse_rays,
+        "fusion": loc.conf.fusion,
+        "room_mask": False,
+        "threads": 1,
+        "runs": args.runs,
         "median_ms": {k: round(v, 3) for k, v in median.items()},
         "p90_total_ms": round(float(np.percentile(timings["total"], 90)), 3),
         "baseline_runs": args.baseline_runs,
         "baseline_median_ms": {k: round(v, 2) for k, v in base_median.items()},
         "speedup": {k: round(base_median[k] / median[k], 1) for k in stages},
-        "results_agree": agree, "max_volume_abs_err": max_vol_err,
+        "results_agree": agree,
+        "max_volume_abs_err": max_vol_err,
         "coarse_bytes_moved_mb": round(bytes_moved / 1e6, 2),
-        "coarse_bandwidth_gbps": round(bw, 2), "copy_bandwidth_gbps": round(copy_bw, 2),
+        "coarse_bandwidth_gbps": round(bw, 2),
+        "copy_bandwidth_gbps": round(copy_bw, 2),
         "bandwidth_fraction": round(bw / copy_bw, 3),
-        "cpu": _cpu_name(), "numba": numba.__version__,
+        "cpu": _cpu_name(),
+        "numba": numba.__version__,
     }
     print(json.dumps(out))
 

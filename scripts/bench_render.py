@@ -54,12 +54,21 @@ def main() -> None:
             ref.append(time.perf_counter() - t0)
     fast_ms = 1e3 * statistics.median(fast)
     ref_ms = 1e3 * statistics.median(ref)
-    out = {"benchmark": "render", "size": "320x180", "threads": 1, "homes": args.homes,
-           "images": len(fast), "median_ms_per_image": round(fast_ms, 3),
-           "images_per_s": round(1e3 / fast_ms, 1), "p90_ms": round(1e3 * float(np.percentile(fast, 90)), 3),
-           "includes": "geometry+furniture+lighting+effects+ground truth+JPEG",
-           "reference_median_ms": round(ref_ms, 2), "speedup_vs_reference": round(ref_ms / fast_ms, 1),
-           "scene_build_ms": round(1e3 * statistics.median(build), 1), "target_images_per_s": 100}
+    out = {
+        "benchmark": "render",
+        "size": "320x180",
+        "threads": 1,
+        "homes": args.homes,
+        "images": len(fast),
+        "median_ms_per_image": round(fast_ms, 3),
+        "images_per_s": round(1e3 / fast_ms, 1),
+        "p90_ms": round(1e3 * float(np.percentile(fast, 90)), 3),
+        "includes": "geometry+furniture+lighting+effects+ground truth+JPEG",
+        "reference_median_ms": round(ref_ms, 2),
+        "speedup_vs_reference": round(ref_ms / fast_ms, 1),
+        "scene_build_ms": round(1e3 * statistics.median(build), 1),
+        "target_images_per_s": 100,
+    }
     print(json.dumps(out))
 
 

@@ -71,13 +71,19 @@ def main() -> int:
                 tr.step(f.odometry, f.observation)
             track_s.append(time.perf_counter() - t0)
         result = {
-            "benchmark": "replay", "method": args.method, "frames": frames, "cores": 1,
-            "replay_fps": round(statistics.median(loop_fps), 1), "replay_fps_runs": [round(v, 1) for v in loop_fps],
+            "benchmark": "replay",
+            "method": args.method,
+            "frames": frames,
+            "cores": 1,
+            "replay_fps": round(statistics.median(loop_fps), 1),
+            "replay_fps_runs": [round(v, 1) for v in loop_fps],
             "end_to_end_fps": round(statistics.median(e2e_fps), 1),
             "tracker_only_fps": round(frames / statistics.median(track_s), 1),
             "reader_fps": round(frames / statistics.median(read_s), 1),
             "reader_ms": round(1e3 * statistics.median(read_s), 2),
-            "recording_bytes": src.stat().st_size, "output_bytes": out_bytes, "target_fps": 50,
+            "recording_bytes": src.stat().st_size,
+            "output_bytes": out_bytes,
+            "target_fps": 50,
             "meets_target": statistics.median(loop_fps) >= 50,
         }
     print(json.dumps(result))

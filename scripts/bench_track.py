@@ -74,9 +74,13 @@ def bench_histogram(loc, plan, obs, true_pose, repeats):
         return a
 
     ref_ms = median_ms(ref_step, max(3, repeats // 10))
-    return {"histogram_step_ms": round(step_ms, 3), "histogram_estimate_ms": round(est_ms, 3),
-            "histogram_grid": [loc.num_headings, *grid.shape],
-            "histogram_reference_ms": round(ref_ms, 1), "histogram_speedup": round(ref_ms / step_ms, 1)}
+    return {
+        "histogram_step_ms": round(step_ms, 3),
+        "histogram_estimate_ms": round(est_ms, 3),
+        "histogram_grid": [loc.num_headings, *grid.shape],
+        "histogram_reference_ms": round(ref_ms, 1),
+        "histogram_speedup": round(ref_ms / step_ms, 1),
+    }
 
 
 def bench_particle(loc, plan, obs, true_pose, repeats):
@@ -86,8 +90,13 @@ def bench_particle(loc, plan, obs, true_pose, repeats):
     from semtrack.track.particle import ParticleFilter
 
     n = 2000
-    pf = ParticleFilter(loc.grid, free_space_mask(plan, loc.grid, 0.1), loc.num_headings,
-                        conf={"min_particles": n, "max_particles": n, "resample_ess": 1.01}, seed=0)
+    pf = ParticleFilter(
+        loc.grid,
+        free_space_mask(plan, loc.grid, 0.1),
+        loc.num_headings,
+        conf={"min_particles": n, "max_particles": n, "resample_ess": 1.01},
+        seed=0,
+    )
     rng = np.random.default_rng(0)
     start = true_pose + rng.normal(0, [0.3, 0.3, 0.1], (n, 3))
     delta = np.array([0.6, 0.05, 0.12])
@@ -121,9 +130,11 @@ def bench_particle(loc, plan, obs, true_pose, repeats):
             t = trans + rng.normal() * st
             r2 = rot2 + rng.normal() * s2
             x, y, th = poses[i]
-            poses[i] = (x + t * np.cos(th + r1) + rng.normal() * conf.min_sigma_xy,
-                        y + t * np.sin(th + r1) + rng.normal() * conf.min_sigma_xy,
-                        wrap_angle(th + r1 + r2 + rng.normal() * conf.min_sigma_yaw))
+            poses[i] = (
+                x + t * np.cos(th + r1) + rng.normal() * conf.min_sigma_xy,
+                y + t * np.sin(th + r1) + rng.normal() * conf.min_sigma_xy,
+                wrap_angle(th + r1 + r2 + rng.normal() * conf.min_sigma_yaw),
+            )
             logw[i] = loc.score_poses(obs, poses[i])[0]
         w = np.exp(logw - logw.max())
         w /= w.sum()
@@ -139,8 +150,13 @@ def bench_particle(loc, plan, obs, true_pose, repeats):
         return poses[idx].mean(axis=0)
 
     ref_ms = median_ms(ref_step, 3)
-    return {"particle_step_ms": round(step_ms, 3), "particle_score_poses_ms": round(score_ms, 3), "particles": n,
-            "particle_reference_ms": round(ref_ms, 1), "particle_speedup": round(ref_ms / step_ms, 1)}
+    return {
+        "particle_step_ms": round(step_ms, 3),
+        "particle_score_poses_ms": round(score_ms, 3),
+        "particles": n,
+        "particle_reference_ms": round(ref_ms, 1),
+        "particle_speedup": round(ref_ms / step_ms, 1),
+    }
 
 
 def bench_smoother(repeats):
@@ -157,7 +173,7 @@ def bench_smoother(repeats):
     odo = [between(gt[i - 1], gt[i]) + rng.normal(0, [0.01, 0.01, 0.005]) for i in range(1, T)]
     est = gt + rng.normal(0, [0.1, 0.1, 0.05], (T, 3))
     est[:15] += rng.normal(0, 3, (15, 3))  # unconverged start
-    covs = np.tile(np.diag([0.1 ** 2, 0.1 ** 2, 0.05 ** 2]), (T, 1, 1))
+    covs = np.tile(np.diag([0.1**2, 0.1**2, 0.05**2]), (T, 1, 1))
     smooth_batch(est, covs, odo)
     times = []
     for _ in range(max(1, repeats // 10)):
@@ -183,14 +199,18 @@ def bench_smoother(repeats):
 
     sparsity = lil_matrix((3 * T + 3 * (T - 1), 3 * T), dtype=int)
     for i in range(T):
-        sparsity[3 * i:3 * i + 3, 3 * i:3 * i + 3] = 1
+        sparsity[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = 1
     for i in range(T - 1):
-        sparsity[3 * T + 3 * i:3 * T + 3 * i + 3, 3 * i:3 * i + 6] = 1
+        sparsity[3 * T + 3 * i : 3 * T + 3 * i + 3, 3 * i : 3 * i + 6] = 1
     t0 = time.perf_counter()
     least_squares(residuals, est.ravel(), loss="cauchy", jac_sparsity=sparsity, max_nfev=100)
     ref_s = time.perf_counter() - t0
-    return {"smooth_500_s": round(s, 4), "smooth_500_rmse_m": round(rmse, 4),
-            "smooth_reference_s": round(ref_s, 2), "smooth_speedup": round(ref_s / s, 1)}
+    return {
+        "smooth_500_s": round(s, 4),
+        "smooth_500_rmse_m": round(rmse, 4),
+        "smooth_reference_s": round(ref_s, 2),
+        "smooth_speedup": round(ref_s / s, 1),
+    }
 
 
 def main() -> int:

@@ -63,8 +63,9 @@ def run(files: list[Path], progress: bool = True) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__.splitlines()[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter
+    )
     parser.add_argument("--dev-only", action="store_true", help="only folders 00-07")
     parser.add_argument("--root", type=Path, default=R2V_DIR, help="the floorplan_representation folder")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")

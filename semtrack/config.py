@@ -46,6 +46,7 @@ T = TypeVar("T", bound="DataclassInstance")
 
 # =========================================================================== errors
 
+
 class ConfigFieldError(ConfigError):
     """A ``ConfigError`` about one field of a conf dataclass (``invalid``), carrying the field's
     name and what is wrong, so that ``coerce`` can name the key in full."""
@@ -65,6 +66,7 @@ def invalid(conf: object, key: str, detail: str) -> ConfigFieldError:
 
 
 # =========================================================================== coercion
+
 
 def coerce(cls: type[T], value: object, where: str | None = None) -> T:
     """``value`` as a ``cls`` dataclass: None gives the defaults, an instance is returned as it
@@ -184,8 +186,10 @@ def _check(value, hint, default, where: str):
         if len(item_types) > 1 and len(value) != len(item_types):
             raise ConfigError(f"{where}: expected a list of {len(item_types)} values, got {value!r}")
         if item_types:
-            value = [_check(v, item_types[i if len(item_types) > 1 else 0], dataclasses.MISSING, f"{where}[{i}]")
-                     for i, v in enumerate(value)]
+            value = [
+                _check(v, item_types[i if len(item_types) > 1 else 0], dataclasses.MISSING, f"{where}[{i}]")
+                for i, v in enumerate(value)
+            ]
         return tuple(value) if issubclass(kind, tuple) else list(value)
     return value
 
@@ -312,6 +316,7 @@ def default(key: str):
 
 # =========================================================================== presets and files
 
+
 def preset_names() -> list[str]:
     """Names of the presets shipped in ``semtrack/configs/`` (file stems)."""
     try:
@@ -343,8 +348,9 @@ def read_preset(name_or_file: str | Path | None) -> dict:
     elif str(name_or_file) in preset_names():
         where, text = f"preset {name_or_file}", preset_text(str(name_or_file))
     else:
-        raise ConfigError(f"no config file or preset {str(name_or_file)!r}; presets: "
-                          f"{', '.join(preset_names()) or 'none'}")
+        raise ConfigError(
+            f"no config file or preset {str(name_or_file)!r}; presets: {', '.join(preset_names()) or 'none'}"
+        )
     try:
         data = yaml.safe_load(text) or {}
     except yaml.YAMLError as exc:

@@ -51,9 +51,7 @@ def between(pose_a: ArrayLike, pose_b: ArrayLike) -> np.ndarray:
     b = np.asarray(pose_b, dtype=np.float64)
     c, s = np.cos(a[..., 2]), np.sin(a[..., 2])
     dx, dy = b[..., 0] - a[..., 0], b[..., 1] - a[..., 1]
-    return np.stack(
-        [c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[..., 2] - a[..., 2])], axis=-1
-    )
+    return np.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[..., 2] - a[..., 2])], axis=-1)
 
 
 def inverse(pose: ArrayLike) -> np.ndarray:
@@ -76,8 +74,7 @@ def interpolate_poses(stamps: ArrayLike, poses: ArrayLike, query: ArrayLike) -> 
     tr = (t - t[0]).astype(np.float64)
     qr = (q - t[0]).astype(np.float64)
     yaw = np.unwrap(p[:, 2])
-    return np.column_stack([np.interp(qr, tr, p[:, 0]), np.interp(qr, tr, p[:, 1]),
-                            wrap_angle(np.interp(qr, tr, yaw))])
+    return np.column_stack([np.interp(qr, tr, p[:, 0]), np.interp(qr, tr, p[:, 1]), wrap_angle(np.interp(qr, tr, yaw))])
 
 
 class GridDict(TypedDict):
@@ -146,9 +143,7 @@ class Grid:
 
     def contains_ij(self, ij: ArrayLike) -> np.ndarray:
         a = np.asarray(ij)
-        return (a[..., 0] >= 0) & (a[..., 0] < self.shape[0]) & (a[..., 1] >= 0) & (
-            a[..., 1] < self.shape[1]
-        )
+        return (a[..., 0] >= 0) & (a[..., 0] < self.shape[0]) & (a[..., 1] >= 0) & (a[..., 1] < self.shape[1])
 
     def cell_centers(self) -> np.ndarray:
         """World (x, y) of every cell centre, shape (H, W, 2)."""

@@ -95,8 +95,7 @@ class PlanMaps:
         self._banks: dict[tuple[float, float, float], RayBank] = {}
 
     @classmethod
-    def of(cls, source: Floorplan | PlanMaps, resolution: float | None = None,
-           cache_dir: CacheDir = None) -> PlanMaps:
+    def of(cls, source: Floorplan | PlanMaps, resolution: float | None = None, cache_dir: CacheDir = None) -> PlanMaps:
         """The maps a component works on: ``source`` itself when it is a ``PlanMaps``, new maps
         of ``source`` when it is a ``Floorplan``.
 
@@ -109,11 +108,14 @@ class PlanMaps:
         """
         if isinstance(source, PlanMaps):
             if resolution is not None and float(resolution) != source.resolution:
-                raise ConfigError(f"maps of plan {source.plan.name!r} are at {source.resolution} m, "
-                                  f"but {resolution} m cells are asked for")
+                raise ConfigError(
+                    f"maps of plan {source.plan.name!r} are at {source.resolution} m, "
+                    f"but {resolution} m cells are asked for"
+                )
             if cache_dir is not None and _cache_key(cache_dir) != _cache_key(source.cache_dir):
-                raise ConfigError(f"maps of plan {source.plan.name!r} cache their banks in "
-                                  f"{source.cache_dir!r}, not {cache_dir!r}")
+                raise ConfigError(
+                    f"maps of plan {source.plan.name!r} cache their banks in {source.cache_dir!r}, not {cache_dir!r}"
+                )
             return source
         return cls(source, DEFAULT_RESOLUTION if resolution is None else resolution, cache_dir)
 
@@ -190,8 +192,13 @@ class PlanMaps:
             self._casters[key] = RayCaster(self.segments, max_range=key[0], door_min_dist=key[1])
         return self._casters[key]
 
-    def bank(self, heading_step_deg: float = DEFAULT_HEADING_STEP_DEG, max_range: float = DEFAULT_MAX_RANGE,
-             door_min_dist: float = DEFAULT_DOOR_MIN_DIST, progress: bool = False) -> RayBank:
+    def bank(
+        self,
+        heading_step_deg: float = DEFAULT_HEADING_STEP_DEG,
+        max_range: float = DEFAULT_MAX_RANGE,
+        door_min_dist: float = DEFAULT_DOOR_MIN_DIST,
+        progress: bool = False,
+    ) -> RayBank:
         """The ray bank on ``grid`` with this heading step (10 degrees: the coarse bank, 1: the
         fine bank of particle scoring), loaded from or saved to ``cache_dir`` like
         ``build_raybank``; built with the shared ``caster`` and ``inside`` mask, once per key.
@@ -200,11 +207,22 @@ class PlanMaps:
         """
         key = (float(heading_step_deg), float(max_range), float(door_min_dist))
         if key not in self._banks:
-            bank = build_raybank(self.plan, self.resolution, key[0], key[1], key[2], cache_dir=self.cache_dir,
-                                 progress=progress, caster=self.caster(key[1], key[2]), inside=self.inside)
+            bank = build_raybank(
+                self.plan,
+                self.resolution,
+                key[0],
+                key[1],
+                key[2],
+                cache_dir=self.cache_dir,
+                progress=progress,
+                caster=self.caster(key[1], key[2]),
+                inside=self.inside,
+            )
             if bank.grid != self.grid:
-                raise SemtrackError(f"ray bank of plan {self.plan.name!r} is on {bank.grid}, not on the maps' "
-                                    f"{self.grid}: a stale cache file? rebuild it (semtrack raybank --rebuild)")
+                raise SemtrackError(
+                    f"ray bank of plan {self.plan.name!r} is on {bank.grid}, not on the maps' "
+                    f"{self.grid}: a stale cache file? rebuild it (semtrack raybank --rebuild)"
+                )
             self._banks[key] = bank
         return self._banks[key]
 

@@ -46,8 +46,9 @@ def semtrack_version() -> str:
         return __version__
 
 
-def provenance(config: SemtrackConf | dict | None, *, seed: int | None, plan: Floorplan | None,
-               command: str | None = None) -> Provenance:
+def provenance(
+    config: SemtrackConf | dict | None, *, seed: int | None, plan: Floorplan | None, command: str | None = None
+) -> Provenance:
     """The provenance of an output.
 
     :param config: the root ``SemtrackConf``, a nested mapping of settings (validated and

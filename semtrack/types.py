@@ -101,7 +101,6 @@ def _check_distribution(p: np.ndarray, name: str, tol: float = 1e-3) -> None:
         raise ObservationError(f"{name}: {where}sums to {sums[bad[0]]:.4f}, not 1")
 
 
-
 @dataclass(frozen=True)
 class Odometry:
     """Relative SE(2) motion between two frames, in the earlier frame's camera frame.

@@ -89,15 +89,29 @@ def plot_floorplan(plan: Floorplan, ax: Axes | None = None, show_labels: bool = 
         fig, ax = new_figure((width, height))
         fig.subplots_adjust(left=0.08, right=0.84, bottom=0.1, top=0.93)  # room for the legend on the right
     for room in plan.rooms:
-        ax.add_patch(PolygonPatch(room.polygon, closed=True, facecolor=ROOM_COLOURS.get(room.type, _OTHER_FILL),
-                                  edgecolor="none", zorder=1))
+        ax.add_patch(
+            PolygonPatch(
+                room.polygon,
+                closed=True,
+                facecolor=ROOM_COLOURS.get(room.type, _OTHER_FILL),
+                edgecolor="none",
+                zorder=1,
+            )
+        )
         if show_labels:
             p = Polygon(room.polygon).representative_point()
-            ax.text(p.x, p.y, room.type.replace("_", " "), ha="center", va="center", fontsize=8,
-                    color="#333333", zorder=5)
-    ax.add_collection(LineCollection([(w.a, w.b) for w in plan.walls], colors=WALL_COLOUR,
-                                     linewidths=[w.thickness * WALL_POINTS_PER_M for w in plan.walls],
-                                     capstyle="projecting", zorder=2))
+            ax.text(
+                p.x, p.y, room.type.replace("_", " "), ha="center", va="center", fontsize=8, color="#333333", zorder=5
+            )
+    ax.add_collection(
+        LineCollection(
+            [(w.a, w.b) for w in plan.walls],
+            colors=WALL_COLOUR,
+            linewidths=[w.thickness * WALL_POINTS_PER_M for w in plan.walls],
+            capstyle="projecting",
+            zorder=2,
+        )
+    )
     # Openings are drawn over their walls, a little thinner so the wall still frames them.
     styles = {
         "window": dict(colors=WINDOW_COLOUR, linestyles="solid"),
@@ -108,8 +122,9 @@ def plot_floorplan(plan: Floorplan, ax: Axes | None = None, show_labels: bool = 
         ops = [o for o in plan.openings if _opening_key(o) == key]
         if ops:
             widths = [max(plan.walls[o.wall].thickness * WALL_POINTS_PER_M * 0.8, 1.5) for o in ops]
-            ax.add_collection(LineCollection([(o.a, o.b) for o in ops], linewidths=widths, capstyle="butt",
-                                             zorder=3, **style))
+            ax.add_collection(
+                LineCollection([(o.a, o.b) for o in ops], linewidths=widths, capstyle="butt", zorder=3, **style)
+            )
     pad = 0.3
     ax.set_xlim(xmin - pad, xmax + pad)
     ax.set_ylim(ymin - pad, ymax + pad)
@@ -134,8 +149,14 @@ def _opening_key(o: Opening) -> str:
     return "open_door" if o.is_open else "closed_door"
 
 
-def plot_rays(ax: Axes, pose_xyyaw: Sequence[float] | np.ndarray, angles_rad: ArrayLike, depths_m: ArrayLike,
-              classes: ArrayLike, arrow_length_m: float = 0.5) -> Axes:
+def plot_rays(
+    ax: Axes,
+    pose_xyyaw: Sequence[float] | np.ndarray,
+    angles_rad: ArrayLike,
+    depths_m: ArrayLike,
+    classes: ArrayLike,
+    arrow_length_m: float = 0.5,
+) -> Axes:
     """Draw a fan of rays from a pose, coloured by RayClass, and the pose as an arrow.
 
     :param pose_xyyaw: (x, y, yaw) of the camera, metres and radians.
@@ -152,8 +173,10 @@ def plot_rays(ax: Axes, pose_xyyaw: Sequence[float] | np.ndarray, angles_rad: Ar
     depths = np.asarray(depths_m, dtype=np.float64).ravel()
     cls = np.asarray(classes).astype(np.int64).ravel()
     if not (angles.shape == depths.shape == cls.shape):
-        raise ValueError(f"angles, depths and classes must have one entry per ray, got shapes "
-                         f"{angles.shape}, {depths.shape}, {cls.shape}")
+        raise ValueError(
+            f"angles, depths and classes must have one entry per ray, got shapes "
+            f"{angles.shape}, {depths.shape}, {cls.shape}"
+        )
     finite = np.isfinite(depths)
     fallback = float(depths[finite].max()) if finite.any() else 1.0
     lengths = np.where(finite, depths, fallback)
@@ -164,16 +187,25 @@ def plot_rays(ax: Axes, pose_xyyaw: Sequence[float] | np.ndarray, angles_rad: Ar
     ax.add_collection(LineCollection(segments, colors=colours, linewidths=0.8, alpha=0.9, zorder=6))
     hit = cls != int(RayClass.UNKNOWN)
     if hit.any():
-        ax.scatter(ends[hit, 0], ends[hit, 1], s=6, c=[colours[i] for i in np.flatnonzero(hit)], zorder=7,
-                   linewidths=0)
-    ax.annotate("", xy=(x + arrow_length_m * math.cos(yaw), y + arrow_length_m * math.sin(yaw)), xytext=(x, y),
-                arrowprops=dict(arrowstyle="-|>", color="#000000", lw=1.8, mutation_scale=14), zorder=8)
+        ax.scatter(ends[hit, 0], ends[hit, 1], s=6, c=[colours[i] for i in np.flatnonzero(hit)], zorder=7, linewidths=0)
+    ax.annotate(
+        "",
+        xy=(x + arrow_length_m * math.cos(yaw), y + arrow_length_m * math.sin(yaw)),
+        xytext=(x, y),
+        arrowprops=dict(arrowstyle="-|>", color="#000000", lw=1.8, mutation_scale=14),
+        zorder=8,
+    )
     ax.plot([x], [y], marker="o", color="#000000", markersize=4, zorder=8)
     return ax
 
 
-def save_plan_figure(plan: Floorplan, path: str | Path, pose: Sequence[float] | np.ndarray | None = None,
-                     angles_rad: ArrayLike | None = None, title: str | None = None) -> Path:
+def save_plan_figure(
+    plan: Floorplan,
+    path: str | Path,
+    pose: Sequence[float] | np.ndarray | None = None,
+    angles_rad: ArrayLike | None = None,
+    title: str | None = None,
+) -> Path:
     """Draw a plan and, with ``pose`` (x, y, yaw), the rays cast from it at the absolute
     ``angles_rad`` (R,), then save it as PNG (atomically)."""
     ax = plot_floorplan(plan)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import io
 import json
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import numpy as np
@@ -27,8 +27,12 @@ R2V_DEV_FOLDERS = ("00", "01", "02", "03", "04", "05", "06", "07")
 def box_floorplan(width: float = 4.0, height: float = 3.0, thickness: float = 0.1) -> Floorplan:
     """One rectangular room with an open door in the bottom wall and a window in the right wall."""
     w, h = width, height
-    walls = [Wall((0, 0), (w, 0), thickness), Wall((w, 0), (w, h), thickness),
-             Wall((w, h), (0, h), thickness), Wall((0, h), (0, 0), thickness)]
+    walls = [
+        Wall((0, 0), (w, 0), thickness),
+        Wall((w, 0), (w, h), thickness),
+        Wall((w, h), (0, h), thickness),
+        Wall((0, h), (0, 0), thickness),
+    ]
     openings = [Opening("door", 0, (1.0, 0.0), (1.8, 0.0), True), Opening("window", 1, (w, 1.0), (w, 2.0))]
     rooms = [Room(((0, 0), (w, 0), (w, h), (0, h)), "bedroom")]
     return Floorplan(walls, openings, rooms, outline=((0, 0), (w, 0), (w, h), (0, h)), name="box")
@@ -38,8 +42,11 @@ def two_room_floorplan() -> Floorplan:
     """An asymmetric two-room plan: a 6 x 4 m living room and a 3 x 4 m kitchen to its right,
     joined by an open door; a closed entrance, and windows on outer walls."""
     walls = [
-        Wall((0, 0), (9, 0), 0.2), Wall((9, 0), (9, 4), 0.2), Wall((9, 4), (0, 4), 0.2),
-        Wall((0, 4), (0, 0), 0.2), Wall((6, 0), (6, 4), 0.1),
+        Wall((0, 0), (9, 0), 0.2),
+        Wall((9, 0), (9, 4), 0.2),
+        Wall((9, 4), (0, 4), 0.2),
+        Wall((0, 4), (0, 0), 0.2),
+        Wall((6, 0), (6, 4), 0.1),
     ]
     openings = [
         Opening("door", 4, (6, 1.0), (6, 1.9), True),
@@ -48,8 +55,10 @@ def two_room_floorplan() -> Floorplan:
         Opening("window", 1, (9, 2.5), (9, 3.3)),
         Opening("window", 3, (0, 1.0), (0, 2.0)),
     ]
-    rooms = [Room(((0, 0), (6, 0), (6, 4), (0, 4)), "living_room", "living"),
-             Room(((6, 0), (9, 0), (9, 4), (6, 4)), "kitchen", "kitchen")]
+    rooms = [
+        Room(((0, 0), (6, 0), (6, 4), (0, 4)), "living_room", "living"),
+        Room(((6, 0), (9, 0), (9, 4), (6, 4)), "kitchen", "kitchen"),
+    ]
     return Floorplan(walls, openings, rooms, outline=((0, 0), (9, 0), (9, 4), (0, 4)), name="two-room")
 
 
@@ -70,8 +79,9 @@ def random_observation(rng: np.random.Generator, rays: int = 40) -> Observation:
     return Observation(rng.random(rays) * 5 + 0.2, s, room / room.sum())
 
 
-def make_recording(num_frames=40, seed=0, plan=None, frames_per_chunk=4, compression="zstd", images=False,
-                   hook=None, output=None):
+def make_recording(
+    num_frames=40, seed=0, plan=None, frames_per_chunk=4, compression="zstd", images=False, hook=None, output=None
+):
     """A synthetic recording: a camera walking a gentle arc with random rays. Returns (bytes or
     path, list of (stamp, odometry, observation, ground truth))."""
     rng = np.random.default_rng(seed)
@@ -79,8 +89,9 @@ def make_recording(num_frames=40, seed=0, plan=None, frames_per_chunk=4, compres
     buf = output if output is not None else io.BytesIO()
     truth = []
     pose = np.array([1.0, 1.0, 0.3])
-    with RecordingWriter(buf, plan, frames_per_chunk=frames_per_chunk, compression=compression,
-                         metadata={"frames": num_frames}) as w:
+    with RecordingWriter(
+        buf, plan, frames_per_chunk=frames_per_chunk, compression=compression, metadata={"frames": num_frames}
+    ) as w:
         for k in range(num_frames):
             odo = None
             if k:
@@ -102,7 +113,7 @@ def make_recording(num_frames=40, seed=0, plan=None, frames_per_chunk=4, compres
 # --------------------------------------------------------------------------- generated houses (generator, viz)
 
 
-@lru_cache(maxsize=None)
+@cache
 def generated_house(seed: int, symmetric: bool = False) -> Floorplan:
     """``generate_house(seed, symmetric=symmetric)``, built once per session (plans are immutable)."""
     return generate_house(seed, symmetric=symmetric)
@@ -131,11 +142,12 @@ def write_text(path: Path, text: str) -> Path:
     return path
 
 
-# --------------------------------------------------------------------------- Structured3D annotations (importer, datasets)
+# ----------------------------------------------------------------- Structured3D annotations (importer, datasets)
 
 
-def s3d_annotation(faces: list[tuple[str, list[tuple[float, float, float]]]],
-                   semantics: list[tuple[str, list[int]]]) -> dict:
+def s3d_annotation(
+    faces: list[tuple[str, list[tuple[float, float, float]]]], semantics: list[tuple[str, list[int]]]
+) -> dict:
     """An annotation_3d.json from plane faces (type, corner loop in mm) and semantics
     (type, face indices), with junctions and lines shared between faces."""
     junctions, lines, line_of = [], [], {}
@@ -158,9 +170,14 @@ def s3d_annotation(faces: list[tuple[str, list[tuple[float, float, float]]]],
         plane_lines.append(row)
     return {
         "junctions": [{"ID": k, "coordinate": list(p)} for k, p in enumerate(junctions)],
-        "lines": [{"ID": k, "point": list(junctions[a]),
-                   "direction": [float(q - p) for p, q in zip(junctions[a], junctions[b])]}
-                  for k, (a, b) in enumerate(lines)],
+        "lines": [
+            {
+                "ID": k,
+                "point": list(junctions[a]),
+                "direction": [float(q - p) for p, q in zip(junctions[a], junctions[b])],
+            }
+            for k, (a, b) in enumerate(lines)
+        ],
         "planes": [{"ID": k, "type": t, "normal": [0, 0, 1], "offset": 0} for k, (t, _) in enumerate(faces)],
         "semantics": [{"ID": k, "type": t, "planeID": ids} for k, (t, ids) in enumerate(semantics)],
         "planeLineMatrix": [[int(j in row) for j in range(len(lines))] for row in plane_lines],
@@ -171,16 +188,21 @@ def s3d_annotation(faces: list[tuple[str, list[tuple[float, float, float]]]],
 def s3d_two_rooms() -> dict:
     """A 4 x 3 m bedroom and a 2.9 x 3 m study behind a 100 mm wall, a 0.9 m door through that
     wall (its two faces), a 1 m window in the study's far wall."""
+
     def floor(x0, x1):
         return ("floor", [(x0, 0, 0), (x1, 0, 0), (x1, 3000, 0), (x0, 3000, 0)])
 
     def vertical(x, y0, y1, z0, z1):
         return ("wall", [(x, y0, z0), (x, y1, z0), (x, y1, z1), (x, y0, z1)])
 
-    faces = [floor(0, 4000), floor(4100, 7000), vertical(4000, 1000, 1900, 0, 2000),
-             vertical(4100, 1000, 1900, 0, 2000), vertical(7000, 1000, 2000, 900, 1900)]
-    return s3d_annotation(faces, [("bedroom", [0]), ("study", [1]), ("door", [2, 3]), ("window", [4]),
-                                  ("outwall", [])])
+    faces = [
+        floor(0, 4000),
+        floor(4100, 7000),
+        vertical(4000, 1000, 1900, 0, 2000),
+        vertical(4100, 1000, 1900, 0, 2000),
+        vertical(7000, 1000, 2000, 900, 1900),
+    ]
+    return s3d_annotation(faces, [("bedroom", [0]), ("study", [1]), ("door", [2, 3]), ("window", [4]), ("outwall", [])])
 
 
 # --------------------------------------------------------------------------- filters (test_track_*)
@@ -201,9 +223,9 @@ def inner_support(grid: Grid, margin: int = 2) -> np.ndarray:
 def gauss_log_volume(grid: Grid, num_headings: int, pose, sxy=0.3, syaw=0.3, floor=-12.0) -> np.ndarray:
     """A synthetic (num_headings, H, W) log-likelihood volume peaked at ``pose``, floored at ``floor``."""
     c = grid.cell_centers()
-    d2 = ((c[..., 0] - pose[0]) ** 2 + (c[..., 1] - pose[1]) ** 2) / sxy ** 2
+    d2 = ((c[..., 0] - pose[0]) ** 2 + (c[..., 1] - pose[1]) ** 2) / sxy**2
     dyaw = wrap_angle(heading_bins(num_headings) - pose[2])
-    ll = -0.5 * (d2[None] + (dyaw ** 2 / syaw ** 2)[:, None, None])
+    ll = -0.5 * (d2[None] + (dyaw**2 / syaw**2)[:, None, None])
     return np.maximum(ll, floor).astype(np.float32)
 
 
@@ -265,8 +287,12 @@ def grid_house(size_m: float = 20.0, rooms_per_side: int = 4, seed: int = 0) -> 
     rng = np.random.default_rng(seed)
     n, s = rooms_per_side, size_m / rooms_per_side
     walls, openings = [], []
-    outer = [((0, 0), (size_m, 0)), ((size_m, 0), (size_m, size_m)), ((size_m, size_m), (0, size_m)),
-             ((0, size_m), (0, 0))]
+    outer = [
+        ((0, 0), (size_m, 0)),
+        ((size_m, 0), (size_m, size_m)),
+        ((size_m, size_m), (0, size_m)),
+        ((0, size_m), (0, 0)),
+    ]
     for a, b in outer:
         walls.append(Wall(a, b))
         w = len(walls) - 1
@@ -286,13 +312,20 @@ def grid_house(size_m: float = 20.0, rooms_per_side: int = 4, seed: int = 0) -> 
             walls.append(Wall((r * s, k * s), ((r + 1) * s, k * s)))
             x0 = r * s + rng.uniform(0.3, s - 1.2)
             if rng.random() < 0.8:
-                openings.append(Opening("door", len(walls) - 1, (x0, k * s), (x0 + 0.9, k * s),
-                                        is_open=bool(rng.random() < 0.85)))
+                openings.append(
+                    Opening("door", len(walls) - 1, (x0, k * s), (x0 + 0.9, k * s), is_open=bool(rng.random() < 0.85))
+                )
     rooms = []
     for i in range(n):
         for j in range(n):
             x0, y0 = j * s, i * s
-            rooms.append(Room(((x0, y0), (x0 + s, y0), (x0 + s, y0 + s), (x0, y0 + s)),
-                              _TYPES[int(rng.integers(len(_TYPES)))]))
-    return Floorplan(walls, openings, rooms, outline=((0, 0), (size_m, 0), (size_m, size_m), (0, size_m)),
-                     name=f"grid{n}x{n}-{size_m:g}m")
+            rooms.append(
+                Room(((x0, y0), (x0 + s, y0), (x0 + s, y0 + s), (x0, y0 + s)), _TYPES[int(rng.integers(len(_TYPES)))])
+            )
+    return Floorplan(
+        walls,
+        openings,
+        rooms,
+        outline=((0, 0), (size_m, 0), (size_m, size_m), (0, size_m)),
+        name=f"grid{n}x{n}-{size_m:g}m",
+    )

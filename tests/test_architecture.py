@@ -53,9 +53,12 @@ def _imports(path: Path) -> set[str]:
             if mod.split(".")[0] != "semtrack":
                 continue
             out.add(mod)
-            out |= {f"{mod}.{a.name}" for a in node.names
-                    if (PACKAGE.parent / f"{mod}.{a.name}".replace(".", "/")).with_suffix(".py").exists()
-                    or (PACKAGE.parent / f"{mod}.{a.name}".replace(".", "/")).is_dir()}
+            out |= {
+                f"{mod}.{a.name}"
+                for a in node.names
+                if (PACKAGE.parent / f"{mod}.{a.name}".replace(".", "/")).with_suffix(".py").exists()
+                or (PACKAGE.parent / f"{mod}.{a.name}".replace(".", "/")).is_dir()
+            }
     return out
 
 
@@ -70,10 +73,10 @@ def _graph() -> dict[str, set[str]]:
 
 def test_the_reader_sees_relative_lazy_and_type_only_imports(tmp_path):
     graph = _graph()
-    assert "semtrack.floorplan.model" in graph["semtrack.floorplan.io"]          # from .model import
-    assert "semtrack.localize.sensor" in graph["semtrack.pipeline.run"]          # lazy, in a function
-    assert "semtrack.track.tracker" in graph["semtrack.pipeline.run"]            # TYPE_CHECKING block
-    assert "semtrack.types" in graph["semtrack.localize.localizer"]              # from ..types import
+    assert "semtrack.floorplan.model" in graph["semtrack.floorplan.io"]  # from .model import
+    assert "semtrack.localize.sensor" in graph["semtrack.pipeline.run"]  # lazy, in a function
+    assert "semtrack.track.tracker" in graph["semtrack.pipeline.run"]  # TYPE_CHECKING block
+    assert "semtrack.types" in graph["semtrack.localize.localizer"]  # from ..types import
 
 
 @pytest.mark.parametrize("layer", sorted(RULES))
@@ -91,8 +94,12 @@ def test_lower_layers_never_import_higher_ones(layer):
 
 
 def test_nothing_imports_the_cli():
-    bad = [f"{m} imports {t}" for m, ts in _graph().items() for t in ts
-           if _component(t) == "cli" and _component(m) not in ("cli", "__main__")]
+    bad = [
+        f"{m} imports {t}"
+        for m, ts in _graph().items()
+        for t in ts
+        if _component(t) == "cli" and _component(m) not in ("cli", "__main__")
+    ]
     assert not bad, "\n".join(bad)
 
 
@@ -112,7 +119,7 @@ def test_no_import_cycles_between_components():
         path.append(node)
         for nxt in sorted(edges.get(node, ())):
             if state.get(nxt) == 1:
-                return path[path.index(nxt):] + [nxt]
+                return path[path.index(nxt) :] + [nxt]
             if nxt not in state and (cycle := visit(nxt)):
                 return cycle
         state[node] = 2
@@ -131,8 +138,9 @@ def test_one_logger_naming_convention():
     for path in sorted(PACKAGE.rglob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             call = node.value if isinstance(node, ast.Assign) else None
-            if not (isinstance(call, ast.Call) and isinstance(call.func, ast.Attribute)
-                    and call.func.attr == "getLogger"):
+            if not (
+                isinstance(call, ast.Call) and isinstance(call.func, ast.Attribute) and call.func.attr == "getLogger"
+            ):
                 continue
             names = [t.id for t in node.targets if isinstance(t, ast.Name)]
             arg = call.args[0].id if call.args and isinstance(call.args[0], ast.Name) else None

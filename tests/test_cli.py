@@ -14,9 +14,10 @@ def test_readme_commands_are_the_ci_commands():
     lines = [ln for ln in (ROOT / ".ci" / "run").read_text().splitlines() if ln and not ln.startswith("#")]
     tests = [ln for ln in lines if "pytest" in ln]
     assert len(tests) == 1 and tests[0] in blocks, "the README's test command must be exactly what .ci/run runs"
-    after = lines[lines.index(tests[0]) + 1:]
-    assert after == [".venv/bin/ruff check .", ".venv/bin/ruff format --check .", ".venv/bin/mypy"], \
+    after = lines[lines.index(tests[0]) + 1 :]
+    assert after == [".venv/bin/ruff check .", ".venv/bin/ruff format --check .", ".venv/bin/mypy"], (
         "lint and type checks run after the tests"
+    )
     assert any("semtrack demo" in b and "pip install" in b for b in blocks)
 
 

@@ -5,8 +5,8 @@ import pytest
 from builders import two_room_floorplan
 from semtrack.config import apply_dotlist, from_dict, load_config, preset_names, read_config
 from semtrack.errors import ConfigError
-from semtrack.runs import make_tracker
 from semtrack.localize import LocalizerConf, SimulatedSensor
+from semtrack.runs import make_tracker
 
 
 @pytest.mark.parametrize("name", preset_names())

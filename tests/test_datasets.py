@@ -34,27 +34,40 @@ def s3d_annotation(faces, semantics) -> dict:
                 lines.append(key)
             row.add(line_of[key])
         plane_lines.append(row)
-    return {"junctions": [{"ID": k, "coordinate": list(p)} for k, p in enumerate(junctions)],
-            "lines": [{"ID": k, "point": list(junctions[a]),
-                       "direction": [float(q - p) for p, q in zip(junctions[a], junctions[b])]}
-                      for k, (a, b) in enumerate(lines)],
-            "planes": [{"ID": k, "type": t, "normal": [0, 0, 1], "offset": 0} for k, (t, _) in enumerate(faces)],
-            "semantics": [{"ID": k, "type": t, "planeID": ids} for k, (t, ids) in enumerate(semantics)],
-            "planeLineMatrix": [[int(j in row) for j in range(len(lines))] for row in plane_lines],
-            "lineJunctionMatrix": [[int(j in pair) for j in range(len(junctions))] for pair in lines]}
+    return {
+        "junctions": [{"ID": k, "coordinate": list(p)} for k, p in enumerate(junctions)],
+        "lines": [
+            {
+                "ID": k,
+                "point": list(junctions[a]),
+                "direction": [float(q - p) for p, q in zip(junctions[a], junctions[b])],
+            }
+            for k, (a, b) in enumerate(lines)
+        ],
+        "planes": [{"ID": k, "type": t, "normal": [0, 0, 1], "offset": 0} for k, (t, _) in enumerate(faces)],
+        "semantics": [{"ID": k, "type": t, "planeID": ids} for k, (t, ids) in enumerate(semantics)],
+        "planeLineMatrix": [[int(j in row) for j in range(len(lines))] for row in plane_lines],
+        "lineJunctionMatrix": [[int(j in pair) for j in range(len(junctions))] for pair in lines],
+    }
 
 
 def s3d_scene(root, pose_line: str):
     """A 4 x 3 m bedroom and a study behind a 100 mm wall with a 0.9 m door at x = 4 m, one
     perspective view with the given camera_pose.txt line and a 128 x 72 image."""
+
     def floor(x0, x1):
         return ("floor", [(x0, 0, 0), (x1, 0, 0), (x1, 3000, 0), (x0, 3000, 0)])
 
     def vertical(x, y0, y1, z0, z1):
         return ("wall", [(x, y0, z0), (x, y1, z0), (x, y1, z1), (x, y0, z1)])
 
-    faces = [floor(0, 4000), floor(4100, 7000), vertical(4000, 1000, 1900, 0, 2000),
-             vertical(4100, 1000, 1900, 0, 2000), vertical(7000, 1000, 2000, 900, 1900)]
+    faces = [
+        floor(0, 4000),
+        floor(4100, 7000),
+        vertical(4000, 1000, 1900, 0, 2000),
+        vertical(4100, 1000, 1900, 0, 2000),
+        vertical(7000, 1000, 2000, 900, 1900),
+    ]
     ann = s3d_annotation(faces, [("bedroom", [0]), ("study", [1]), ("door", [2, 3]), ("window", [4]), ("outwall", [])])
     (root / "annotation_3d.json").write_text(json.dumps(ann))
     view = root / "2D_rendering" / "123" / "perspective" / "full" / "0"
@@ -123,18 +136,24 @@ def zind_home(root):
 
     verts = local([[-3, -3], [3, -3], [3, 3], [-3, 3]])
     door = local([[hit_x - 0.45, 3], [hit_x + 0.45, 3], [hit_x, 3]])
-    pano = {"label": "Bedroom", "is_primary": True, "image_path": "panos/floor_01_partial_room_01_pano_1.jpg",
-            "camera_height": 1.0,
-            "floor_plan_transformation": {"rotation": ROTATION, "scale": 1.0, "translation": [0.0, 0.0]},
-            "layout_complete": {"vertices": verts, "doors": door, "windows": [], "openings": []}}
-    data = {"scale_meters_per_coordinate": {"floor_01": 1.0},
-            "merger": {"floor_01": {"complete_room_01": {"partial_room_01": {"pano_1": pano}}}}}
+    pano = {
+        "label": "Bedroom",
+        "is_primary": True,
+        "image_path": "panos/floor_01_partial_room_01_pano_1.jpg",
+        "camera_height": 1.0,
+        "floor_plan_transformation": {"rotation": ROTATION, "scale": 1.0, "translation": [0.0, 0.0]},
+        "layout_complete": {"vertices": verts, "doors": door, "windows": [], "openings": []},
+    }
+    data = {
+        "scale_meters_per_coordinate": {"floor_01": 1.0},
+        "merger": {"floor_01": {"complete_room_01": {"partial_room_01": {"pano_1": pano}}}},
+    }
     (root / "zind_data.json").write_text(json.dumps(data))
     # the panorama: grey, with a red stripe 47 deg left of the centre column
     Wp, Hp = 720, 360
     img = np.full((Hp, Wp, 3), 128, np.uint8)
     col = Wp / 2 - DOOR_LEFT / 360 * Wp
-    img[:, int(col) - 4:int(col) + 5] = (0, 0, 255)  # BGR red
+    img[:, int(col) - 4 : int(col) + 5] = (0, 0, 255)  # BGR red
     (root / "panos").mkdir()
     cv2.imwrite(str(root / "panos" / "floor_01_partial_room_01_pano_1.jpg"), img, [cv2.IMWRITE_JPEG_QUALITY, 98])
     return root

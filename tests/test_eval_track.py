@@ -12,13 +12,42 @@ def test_eval_track_json_keys(tmp_path):
     from semtrack.cli import main
 
     path = tmp_path / "t.json"
-    assert main(["eval", "track", "--walks", "1", "--frames", "12", "--seed", "3", "--no-progress",
-                 "--json", str(path), "--plot", str(tmp_path / "t.png"), "--cache-dir", str(tmp_path / "c")]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                "track",
+                "--walks",
+                "1",
+                "--frames",
+                "12",
+                "--seed",
+                "3",
+                "--no-progress",
+                "--json",
+                str(path),
+                "--plot",
+                str(tmp_path / "t.png"),
+                "--cache-dir",
+                str(tmp_path / "c"),
+            ]
+        )
+        == 0
+    )
     table = json.loads(path.read_text())
     assert table.pop("provenance")["seed"] == 3
     assert list(table) == ["single", "histogram", "particle", "particle+smoothing"]
-    keys = ["success_1m", "success_0.5m", "success_0.3m", "success_0.2m", "rmse_last10_succeeded_m",
-            "rmse_last10_all_m", "ate_rmse_m", "converge_frames_median", "frames_within_1m_30deg"]
+    keys = [
+        "success_1m",
+        "success_0.5m",
+        "success_0.3m",
+        "success_0.2m",
+        "rmse_last10_succeeded_m",
+        "rmse_last10_all_m",
+        "ate_rmse_m",
+        "converge_frames_median",
+        "frames_within_1m_30deg",
+    ]
     for row in table.values():
         assert list(row) == keys
     assert (tmp_path / "t.png").stat().st_size > 10_000

@@ -19,7 +19,6 @@ from semtrack.floorplan import Floorplan, floorplan_from_dict, floorplan_to_dict
 from semtrack.floorplan.generator import generate_house
 from semtrack.semantics import ROOM_TYPES
 
-
 SEEDS = range(30)
 
 
@@ -146,8 +145,7 @@ def test_windows_on_exterior_walls_without_overlaps(seed, symmetric):
             a, b = plan.openings[i], plan.openings[j]
             gap = LineString([a.a, a.b]).distance(LineString([b.a, b.b]))
             assert gap > 0.1, f"openings {i} and {j} overlap or touch"
-    rooms_with_windows = sum(
-        any(_on_boundary(Polygon(r.polygon), _mid(w)) for w in plan.windows) for r in plan.rooms)
+    rooms_with_windows = sum(any(_on_boundary(Polygon(r.polygon), _mid(w)) for w in plan.windows) for r in plan.rooms)
     assert rooms_with_windows >= 1
 
 
@@ -195,8 +193,10 @@ def test_room_types_are_sensible():
     assert living_largest >= 0.8 * len(SEEDS)
 
 
-@pytest.mark.parametrize("bad", [dict(seed=-1), dict(seed=1.5), dict(seed=0, num_rooms=1),
-                                 dict(seed=0, num_rooms=9), dict(seed=0, num_rooms=3.0)])
+@pytest.mark.parametrize(
+    "bad",
+    [dict(seed=-1), dict(seed=1.5), dict(seed=0, num_rooms=1), dict(seed=0, num_rooms=9), dict(seed=0, num_rooms=3.0)],
+)
 def test_bad_arguments(bad):
     with pytest.raises(ConfigError):
         generate_house(**bad)

@@ -12,7 +12,6 @@ from builders import DATA, assert_round_trip, plan_extent, write_text
 from semtrack.errors import FloorplanError
 from semtrack.floorplan.importers.geojson import import_geojson
 
-
 ILC_GEOJSON = DATA / "ilc2020_site1_F1" / "geojson_map.json"
 
 

@@ -16,7 +16,6 @@ from builders import R2V_DEV_FOLDERS, R2V_DIR, assert_round_trip, plan_extent, w
 from semtrack.errors import FloorplanError
 from semtrack.floorplan.importers.r2v import DEFAULT_SCALE_M_PER_PX, import_r2v, import_r2v_with_report
 
-
 R2V_SAMPLE = R2V_DIR / "00" / "bb" / "76fddc7b2adfd0c15c13c79d9571" / "0001.txt"
 
 
@@ -76,9 +75,16 @@ def test_r2v_default_scale_gives_apartment_sized_homes():
 
 def r2v_box(extra_rows: str = "") -> str:
     """A 200 x 100 px two-room box with a door in the middle wall and a bedroom label."""
-    rows = ["0\t0\t200\t0\twall\t1\t1", "200\t0\t200\t100\twall\t1\t1", "200\t100\t0\t100\twall\t1\t1",
-            "0\t100\t0\t0\twall\t1\t1", "100\t0\t100\t102\twall\t1\t1",  # overshoots by 2 px
-            "100\t30\t100\t75\tdoor\t1\t1", "20\t40\t60\t60\tbedroom\t1\t1", "120\t40\t160\t60\ttoilet\t1\t1"]
+    rows = [
+        "0\t0\t200\t0\twall\t1\t1",
+        "200\t0\t200\t100\twall\t1\t1",
+        "200\t100\t0\t100\twall\t1\t1",
+        "0\t100\t0\t0\twall\t1\t1",
+        "100\t0\t100\t102\twall\t1\t1",  # overshoots by 2 px
+        "100\t30\t100\t75\tdoor\t1\t1",
+        "20\t40\t60\t60\tbedroom\t1\t1",
+        "120\t40\t160\t60\ttoilet\t1\t1",
+    ]
     return "\n".join(rows) + "\n" + extra_rows
 
 

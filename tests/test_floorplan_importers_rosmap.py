@@ -11,7 +11,6 @@ from builders import DATA, assert_round_trip, plan_extent, write_text
 from semtrack.errors import FloorplanError
 from semtrack.floorplan.importers.rosmap import import_rosmap
 
-
 DEPOT_YAML = DATA / "nav2_turtlebot_depot" / "depot.yaml"
 
 
@@ -27,8 +26,9 @@ def test_rosmap_depot_bounds_walls_and_free_room():
 
 def test_rosmap_yaml_is_never_executed(tmp_path):
     shutil.copy(DEPOT_YAML.with_suffix(".pgm"), tmp_path / "depot.pgm")
-    path = write_text(tmp_path / "evil.yaml",
-                      "image: depot.pgm\nresolution: !!python/object/apply:os.system ['true']\n")
+    path = write_text(
+        tmp_path / "evil.yaml", "image: depot.pgm\nresolution: !!python/object/apply:os.system ['true']\n"
+    )
     with pytest.raises(FloorplanError, match=r"^rosmap: invalid YAML: .*evil\.yaml"):
         import_rosmap(path)
 

@@ -33,8 +33,9 @@ def test_s3d_semantic_with_a_missing_plane(tmp_path):
     data = s3d_two_rooms()
     data["semantics"][1]["planeID"] = [99]
     path = write_text(tmp_path / "annotation_3d.json", json.dumps(data))
-    with pytest.raises(FloorplanError,
-                       match=r"^s3d: missing plane: .*semantics\[1\] \(ID 1, type 'study'\) refers to plane 99"):
+    with pytest.raises(
+        FloorplanError, match=r"^s3d: missing plane: .*semantics\[1\] \(ID 1, type 'study'\) refers to plane 99"
+    ):
         import_s3d(path)
 
 

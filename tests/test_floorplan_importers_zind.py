@@ -26,7 +26,8 @@ from semtrack.floorplan.importers.zind import import_zind
 # * scale + translation, i.e. (x, y) -> 0.5 * (-y, x) + (1, 0.75) here.
 def zind_data(**overrides) -> dict:
     kitchen = {
-        "label": "Kitchen", "is_primary": True,
+        "label": "Kitchen",
+        "is_primary": True,
         "floor_plan_transformation": {"rotation": 90.0, "scale": 0.5, "translation": [1.0, 0.75]},
         "layout_complete": {
             "vertices": [[-1.5, 2.0], [-1.5, -2.0], [1.5, -2.0], [1.5, 2.0]],
@@ -36,16 +37,26 @@ def zind_data(**overrides) -> dict:
         },
     }
     identity = {"rotation": 0.0, "scale": 1.0, "translation": [0.0, 0.0]}
-    living_secondary = {"label": "Living Room", "is_primary": False, "floor_plan_transformation": identity,
-                        "layout_complete": {"vertices": [[9, 9], [10, 9], [10, 10]], "doors": [], "windows": []}}
-    living = {"label": "Living Room", "is_primary": True, "floor_plan_transformation": identity,
-              "layout_complete": {"vertices": [[2, 0], [3.5, 0], [3.5, 1.5], [2, 1.5]], "doors": [], "windows": []}}
+    living_secondary = {
+        "label": "Living Room",
+        "is_primary": False,
+        "floor_plan_transformation": identity,
+        "layout_complete": {"vertices": [[9, 9], [10, 9], [10, 10]], "doors": [], "windows": []},
+    }
+    living = {
+        "label": "Living Room",
+        "is_primary": True,
+        "floor_plan_transformation": identity,
+        "layout_complete": {"vertices": [[2, 0], [3.5, 0], [3.5, 1.5], [2, 1.5]], "doors": [], "windows": []},
+    }
     data = {
         "scale_meters_per_coordinate": {"floor_01": 2.0},
-        "merger": {"floor_01": {
-            "complete_room_01": {"partial_room_01": {"pano_01": kitchen}},
-            "complete_room_02": {"partial_room_02": {"pano_02": living_secondary, "pano_03": living}},
-        }},
+        "merger": {
+            "floor_01": {
+                "complete_room_01": {"partial_room_01": {"pano_01": kitchen}},
+                "complete_room_02": {"partial_room_02": {"pano_02": living_secondary, "pano_03": living}},
+            }
+        },
     }
     data.update(overrides)
     return data
@@ -70,8 +81,9 @@ def test_zind_two_rooms_door_and_window_in_metres(tmp_path):
 
 
 def test_zind_without_scale_is_rejected(tmp_path):
-    path = write_text(tmp_path / "zind_data.json",
-                      json.dumps(zind_data(scale_meters_per_coordinate={"floor_01": None})))
+    path = write_text(
+        tmp_path / "zind_data.json", json.dumps(zind_data(scale_meters_per_coordinate={"floor_01": None}))
+    )
     with pytest.raises(FloorplanError, match=r"^zind: no scale: .*scale_meters_per_coordinate\['floor_01'\]"):
         import_zind(path)
     assert len(import_zind(path, scale=1.0).rooms) == 2  # an explicit scale imports it anyway
@@ -80,7 +92,10 @@ def test_zind_without_scale_is_rejected(tmp_path):
 def test_zind_door_on_no_wall_is_rejected(tmp_path):
     data = zind_data()
     data["merger"]["floor_01"]["complete_room_01"]["partial_room_01"]["pano_01"]["layout_complete"]["doors"] = [
-        [0.0, 0.0], [0.5, 0.0], [0.0, 1.0]]  # in the middle of the kitchen
+        [0.0, 0.0],
+        [0.5, 0.0],
+        [0.0, 1.0],
+    ]  # in the middle of the kitchen
     path = write_text(tmp_path / "zind_data.json", json.dumps(data))
     with pytest.raises(FloorplanError, match=r"^zind: door on no wall: .*complete_room_01.*doors\[0\]"):
         import_zind(path)
@@ -93,6 +108,7 @@ def test_zind_unknown_floor_and_missing_field(tmp_path):
     data = zind_data()
     del data["merger"]["floor_01"]["complete_room_01"]["partial_room_01"]["pano_01"]["floor_plan_transformation"]
     path = write_text(tmp_path / "zind_data.json", json.dumps(data))
-    with pytest.raises(FloorplanError,
-                       match=r"^zind: missing field: .*pano_01 has no field 'floor_plan_transformation'"):
+    with pytest.raises(
+        FloorplanError, match=r"^zind: missing field: .*pano_01 has no field 'floor_plan_transformation'"
+    ):
         import_zind(path)

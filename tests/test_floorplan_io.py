@@ -46,8 +46,10 @@ def _mutate(change):
         (lambda d: d["walls"][2].update(b=[1e400, 0.0]), "walls[2].b[0] (x): not finite"),
         (lambda d: d["walls"][0].pop("b"), "walls[0] is missing field 'b'"),
         (lambda d: d["walls"][0].update(thickness=-1), "walls[0].thickness: must be >= 0.0"),
-        (lambda d: d["rooms"][0].update(polygon=[[0, 0], [6, 4], [6, 0], [0, 4]]),
-         "rooms[0].polygon: invalid polygon (Self-intersection"),
+        (
+            lambda d: d["rooms"][0].update(polygon=[[0, 0], [6, 4], [6, 0], [0, 4]]),
+            "rooms[0].polygon: invalid polygon (Self-intersection",
+        ),
         (lambda d: d["rooms"][1].update(type="ballroom"), "rooms[1].type: unknown room type 'ballroom'"),
         (lambda d: d["openings"][2].update(a=[4.5, 3.0], b=[2.5, 3.0]), "openings[2].a: window end"),
         (lambda d: d["openings"][0].update(wall=42), "openings[0].wall: no wall with index 42"),

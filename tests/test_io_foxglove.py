@@ -14,9 +14,17 @@ from semtrack.io import foxglove as fx
 
 
 def test_schema_names_are_foxglove_names():
-    for name in ("foxglove.CompressedImage", "foxglove.CameraCalibration", "foxglove.PoseInFrame",
-                 "foxglove.PosesInFrame", "foxglove.FrameTransform", "foxglove.Grid", "foxglove.SceneUpdate",
-                 "semtrack.Odometry", "semtrack.RayObservation"):
+    for name in (
+        "foxglove.CompressedImage",
+        "foxglove.CameraCalibration",
+        "foxglove.PoseInFrame",
+        "foxglove.PosesInFrame",
+        "foxglove.FrameTransform",
+        "foxglove.Grid",
+        "foxglove.SceneUpdate",
+        "semtrack.Odometry",
+        "semtrack.RayObservation",
+    ):
         assert fx.SCHEMAS[name]["title"] == name
         json.loads(fx.schema_bytes(name))
 
@@ -32,8 +40,9 @@ def test_builders_validate_against_their_schemas():
         "foxglove.PosesInFrame": fx.poses_in_frame(5, "map", rng.random((7, 3))),
         "foxglove.FrameTransform": fx.frame_transform(5, "map", "odom", (1, 2, 3)),
         "foxglove.Grid": fx.grid_msg(5, "map", rng.random((16, 36)), grid),
-        "foxglove.SceneUpdate": fx.scene_update([fx.floorplan_entity(5, plan),
-                                                 fx.rays_entity(5, (1, 1, 0), obs.depth, obs.angles, obs.sem_labels)]),
+        "foxglove.SceneUpdate": fx.scene_update(
+            [fx.floorplan_entity(5, plan), fx.rays_entity(5, (1, 1, 0), obs.depth, obs.angles, obs.sem_labels)]
+        ),
         "foxglove.CompressedImage": fx.compressed_image(5, "camera_optical", b"\xff\xd8abc"),
         "foxglove.CameraCalibration": fx.camera_calibration(5, "camera_optical", 640, 480, 80.0),
         "semtrack.Odometry": fx.odometry_msg(5, (0.1, 0, 0.2), np.eye(3), (1, 2, 3), 4),
@@ -72,4 +81,3 @@ def test_grid_message_cells_and_origin():
 
 def test_encode_writes_null_for_nan():
     assert json.loads(fx.encode(fx.odometry_msg(0, (math.nan, 0, 0))))["delta"]["x"] is None
-

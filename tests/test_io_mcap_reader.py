@@ -147,7 +147,9 @@ def test_fuzz_reader_never_raises_unhandled():
                 bad[int(rng.integers(0, len(bad)))] ^= int(rng.integers(1, 256))
         elif kind == 2:
             a = int(rng.integers(0, len(bad)))
-            bad[a:a + int(rng.integers(1, 64))] = bytes(rng.integers(0, 256, 64, dtype=np.uint8))[: len(bad[a:a + 64])]
+            bad[a : a + int(rng.integers(1, 64))] = bytes(rng.integers(0, 256, 64, dtype=np.uint8))[
+                : len(bad[a : a + 64])
+            ]
         else:
             bad = bad[: int(rng.integers(len(data) // 2, len(data)))]
             bad[int(rng.integers(0, len(bad)))] ^= 0xFF
@@ -164,7 +166,6 @@ def test_fuzz_reader_never_raises_unhandled():
     assert outcomes["ok"] > 100
 
 
-
 SAMPLE = Path(__file__).resolve().parent.parent / "logs" / "sample_walk.mcap"
 
 
@@ -176,4 +177,3 @@ def test_sample_recording_in_logs():
     assert rec.plan is not None and rec.has_ground_truth
     assert rec.metadata["generator"] == "semtrack record" and rec.metadata["seed"] == "3"
     assert all(f.observation is not None and f.observation.num_rays == 40 for f in rec.frames)
-

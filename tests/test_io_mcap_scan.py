@@ -35,7 +35,7 @@ def test_crc_mismatch_skips_only_that_chunk(compression):
     chunks = []
     pos = 8
     while pos < len(data):
-        op, length = data[pos], int.from_bytes(data[pos + 1:pos + 9], "little")
+        op, length = data[pos], int.from_bytes(data[pos + 1 : pos + 9], "little")
         if op == 0x06:
             chunks.append((pos, length))
         if op == 0x02:
@@ -61,7 +61,7 @@ def test_damaged_record_length_resynchronises(small):
     # corrupt the length field of the 3rd chunk: the reader must find the 4th one
     pos, chunks = 8, []
     while True:
-        op, length = data[pos], int.from_bytes(data[pos + 1:pos + 9], "little")
+        op, length = data[pos], int.from_bytes(data[pos + 1 : pos + 9], "little")
         if op == 0x06:
             chunks.append(pos)
         if op == 0x02 or len(chunks) > 3:
@@ -73,4 +73,3 @@ def test_damaged_record_length_resynchronises(small):
     assert scan.report["chunks_damaged"] == 0
     assert rec.report["scan"]["chunks_damaged"] >= 1
     assert len(rec.frames) == len(truth) - 4
-

@@ -27,8 +27,7 @@ def test_file_opens_with_mcap_reader(small):
     r = make_reader(io.BytesIO(data))
     summary = r.get_summary()
     names = {s.name for s in summary.schemas.values()}
-    assert {"semtrack.Odometry", "semtrack.RayObservation", "foxglove.PoseInFrame",
-            "foxglove.FrameTransform"} <= names
+    assert {"semtrack.Odometry", "semtrack.RayObservation", "foxglove.PoseInFrame", "foxglove.FrameTransform"} <= names
     assert all(s.encoding == "jsonschema" for s in summary.schemas.values())
     topics = {c.topic for c in summary.channels.values()}
     assert {"/odom", "/rays", "/ground_truth", "/tf"} <= topics
@@ -66,4 +65,3 @@ def test_writer_is_atomic(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["walk.mcap"]
     make_recording(num_frames=3, output=target)
     assert len(read_recording(target).frames) == 3
-

@@ -74,7 +74,7 @@ def test_fuzz_ros2_cdr_decoding_without_crcs():
     data = out.getvalue()
     rng = np.random.default_rng(11)
     ok = 0
-    for i in range(10):
+    for _ in range(10):
         bad = bytearray(data)
         for _ in range(int(rng.integers(1, 100))):
             bad[int(rng.integers(0, len(bad)))] ^= int(rng.integers(1, 256))
@@ -86,4 +86,3 @@ def test_fuzz_ros2_cdr_decoding_without_crcs():
         for f in rec.frames:
             assert f.odometry is None or np.all(np.isfinite(f.odometry.delta))
     assert ok >= 5
-

@@ -6,12 +6,21 @@ import os
 
 import numpy as np
 import pytest
-from builders import DATA
 
+from builders import DATA
 from semtrack.errors import SemtrackError
 from semtrack.geometry import between
-from semtrack.io.tum import (TumFormatError, TumTrajectory, associate, parse_tum, project_to_se2, quat_xyzw_to_rotmat,
-                             read_tum, se2_to_tum, write_tum)
+from semtrack.io.tum import (
+    TumFormatError,
+    TumTrajectory,
+    associate,
+    parse_tum,
+    project_to_se2,
+    quat_xyzw_to_rotmat,
+    read_tum,
+    se2_to_tum,
+    write_tum,
+)
 
 TUM_RGBD = DATA / "tum_rgbd_trajectories"
 
@@ -41,14 +50,17 @@ def test_comments_blank_lines_and_sorting():
     assert parse_tum(text, sort=False).stamps_s.tolist() == [2.0, 1.0]
 
 
-@pytest.mark.parametrize("row, words", [
-    ("1.0 0 0 0 0 0 1", ["line 2", "expected 8 values", "found 7"]),
-    ("1.0 0 0 0 0 0 0 1 5", ["line 2", "found 9"]),
-    ("1.0 0 zero 0 0 0 0 1", ["line 2", "ty is not a number", "'zero'"]),
-    ("1.0 0 0 nan 0 0 0 1", ["line 2", "tz is nan"]),
-    ("1.0 0 0 0 0 0 0 inf", ["line 2", "qw is inf"]),
-    ("1.0 0 0 0 0 0 0 0", ["line 2", "unit quaternion"]),
-])
+@pytest.mark.parametrize(
+    "row, words",
+    [
+        ("1.0 0 0 0 0 0 1", ["line 2", "expected 8 values", "found 7"]),
+        ("1.0 0 0 0 0 0 0 1 5", ["line 2", "found 9"]),
+        ("1.0 0 zero 0 0 0 0 1", ["line 2", "ty is not a number", "'zero'"]),
+        ("1.0 0 0 nan 0 0 0 1", ["line 2", "tz is nan"]),
+        ("1.0 0 0 0 0 0 0 inf", ["line 2", "qw is inf"]),
+        ("1.0 0 0 0 0 0 0 0", ["line 2", "unit quaternion"]),
+    ],
+)
 def test_malformed_rows_name_file_and_line(tmp_path, row, words):
     path = tmp_path / "bad.txt"
     path.write_text("0.5 0 0 0 0 0 0 1\n" + row + "\n")
@@ -112,13 +124,14 @@ def test_projection_recovers_planar_motion_in_a_tilted_world():
     # Camera optical frame -> planar body: forward z_cam = x_body, right x_cam = -y_body, down y_cam = -z_body.
     cam_to_body = np.array([[0, 0, 1], [-1, 0, 0], [0, -1, 0]], float)
     pos, quats = [], []
-    for (x, y, th) in poses2:
+    for x, y, th in poses2:
         R_body = _rot([0, 0, 1], th)
         pos.append(tilt @ np.array([x, y, 1.4]))
         quats.append(_mat_to_quat(tilt @ R_body @ cam_to_body))
     traj = TumTrajectory(np.arange(n) * 0.1, np.array(pos), np.array(quats))
-    np.testing.assert_allclose(quat_xyzw_to_rotmat(traj.quats_xyzw[0]), tilt @ _rot([0, 0, 1], yaw[0]) @ cam_to_body,
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        quat_xyzw_to_rotmat(traj.quats_xyzw[0]), tilt @ _rot([0, 0, 1], yaw[0]) @ cam_to_body, atol=1e-9
+    )
     _, p = project_to_se2(traj)
     np.testing.assert_allclose(between(p[:-1], p[1:]), between(poses2[:-1], poses2[1:]), atol=1e-9)
 

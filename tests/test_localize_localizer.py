@@ -76,8 +76,16 @@ def test_cell_pose_on_bins_is_recovered_exactly(loc, oracle):
 
 def test_off_grid_poses_recovered_with_refinement(loc, oracle):
     rng = np.random.default_rng(3)
-    poses = [[3.62, 1.14, -2.2], [6.33, 1.92, 2.9], [7.1, 4.6, -0.7], [2.55, 2.48, -1.3], [1.2, 1.3, -0.9],
-             [4.1, 3.3, 2.2], [6.8, 2.6, -1.7], [5.9, 4.3, 1.4]]
+    poses = [
+        [3.62, 1.14, -2.2],
+        [6.33, 1.92, 2.9],
+        [7.1, 4.6, -0.7],
+        [2.55, 2.48, -1.3],
+        [1.2, 1.3, -0.9],
+        [4.1, 3.3, 2.2],
+        [6.8, 2.6, -1.7],
+        [5.9, 4.3, 1.4],
+    ]
     for pose in poses:
         pose = np.asarray(pose) + np.r_[rng.uniform(-0.03, 0.03, 2), 0.0]
         res = loc.localize(oracle.observe(pose))

@@ -6,20 +6,29 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from builders import asymmetric_plan, tiny_plan
 from semtrack.errors import ConfigError
 from semtrack.localize import Observation, ray_angles
-from semtrack.localize.volume import (CoarseSampler, Fusion, VolumeBuilder, VolumeParams, coarse_angles,
-                                      coarse_rays, exp_f32, interpolate_depth, log1p_unit_f32,
-                                      log_volume_reference, majority_vote, semantic_cost_table)
+from semtrack.localize.volume import (
+    CoarseSampler,
+    Fusion,
+    VolumeBuilder,
+    VolumeParams,
+    coarse_angles,
+    coarse_rays,
+    exp_f32,
+    interpolate_depth,
+    log1p_unit_f32,
+    log_volume_reference,
+    majority_vote,
+    semantic_cost_table,
+)
 from semtrack.rays import build_raybank
 from semtrack.semantics import ROOM_INDEX
-
-from builders import asymmetric_plan, tiny_plan
 
 
 def _obs(depth, labels, room=None):
     return Observation(np.asarray(depth, float), np.eye(3)[np.asarray(labels)], room)
-
 
 
 # ----------------------------------------------------------------------------- coarse rays

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from builders import two_room_floorplan
 
+from builders import two_room_floorplan
 from semtrack.errors import ConfigError, TrackingError
 from semtrack.floorplan import raster
 from semtrack.floorplan.generator import generate_house
@@ -27,11 +27,26 @@ from semtrack.rays.bank import bank_filename
 SAMPLE = Path(__file__).resolve().parent.parent / "logs" / "sample_walk.mcap"
 #: The rasterising functions of semtrack.floorplan.raster (plan_grid, with_clearance and
 #: rooms_by_type compute from rasters or bounds, they draw nothing).
-RASTERS = ("rasterize_semantics", "inside_mask", "room_masks", "room_type_masks", "polygon_mask",
-           "free_space_mask", "obstacle_distance")
+RASTERS = (
+    "rasterize_semantics",
+    "inside_mask",
+    "room_masks",
+    "room_type_masks",
+    "polygon_mask",
+    "free_space_mask",
+    "obstacle_distance",
+)
 #: Modules that use the raster functions (imported before patching, so their bindings are seen).
-USERS = ("semtrack.maps", "semtrack.rays.bank", "semtrack.rays.cast", "semtrack.localize.localizer",
-         "semtrack.localize.sensor", "semtrack.track.tracker", "semtrack.sim.walk", "semtrack.eval.single")
+USERS = (
+    "semtrack.maps",
+    "semtrack.rays.bank",
+    "semtrack.rays.cast",
+    "semtrack.localize.localizer",
+    "semtrack.localize.sensor",
+    "semtrack.track.tracker",
+    "semtrack.sim.walk",
+    "semtrack.eval.single",
+)
 
 
 def _replay_function():
@@ -103,8 +118,15 @@ def test_free_space_without_clearance_needs_no_distance_transform(calls, house):
 # ----------------------------------------------------------------------------- sharing
 def test_the_same_objects_are_returned_and_arrays_are_read_only(house, tmp_path):
     maps = PlanMaps(house, 0.1, cache_dir=tmp_path)
-    for name in ("segments", "semantics", "inside", "obstacle_distance", "room_masks", "room_type_masks",
-                 "room_type_index"):
+    for name in (
+        "segments",
+        "semantics",
+        "inside",
+        "obstacle_distance",
+        "room_masks",
+        "room_type_masks",
+        "room_type_index",
+    ):
         assert getattr(maps, name) is getattr(maps, name), name
     assert maps.free_space(0.2) is maps.free_space(0.2) and maps.free_space(0.0) is maps.free_space(-1.0)
     assert maps.free_space(0.2) is not maps.free_space(0.3)
@@ -130,8 +152,9 @@ def test_localizer_tracker_sensor_and_walk_planner_share_one_maps(calls, house):
     assert SimulatedSensor(maps).caster is loc.caster
     planner = WalkPlanner(maps)
     assert planner.maps is maps and planner.dist_m is maps.obstacle_distance
-    assert calls == Counter(plan_segments=1, rasterize_semantics=1, inside_mask=1, obstacle_distance=1,
-                            room_masks=1, RayCaster=1)
+    assert calls == Counter(
+        plan_segments=1, rasterize_semantics=1, inside_mask=1, obstacle_distance=1, room_masks=1, RayCaster=1
+    )
     # A Localizer given a bare plan builds its own maps, which its tracker then uses.
     loc2 = Localizer(house, cache_dir=False)
     assert loc2.maps is not maps and Tracker(house, loc2).maps is loc2.maps
@@ -174,8 +197,9 @@ def test_maps_equal_the_direct_raster_functions(house, resolution):
     np.testing.assert_array_equal(maps.inside, raster.inside_mask(house, grid))
     for clearance in (0.0, 0.1, 0.3):
         np.testing.assert_array_equal(maps.free_space(clearance), raster.free_space_mask(house, grid, clearance))
-    np.testing.assert_array_equal(maps.obstacle_distance,
-                                  raster.obstacle_distance(raster.free_space_mask(house, grid), grid))
+    np.testing.assert_array_equal(
+        maps.obstacle_distance, raster.obstacle_distance(raster.free_space_mask(house, grid), grid)
+    )
     np.testing.assert_array_equal(maps.room_type_masks, raster.room_type_masks(house, grid))
     assert maps.room_masks.shape == (len(house.rooms), *grid.shape)
     for mask, room in zip(maps.room_masks, house.rooms):
@@ -183,7 +207,7 @@ def test_maps_equal_the_direct_raster_functions(house, resolution):
     idx = maps.room_type_index
     np.testing.assert_array_equal(idx >= 0, maps.room_type_masks.any(axis=0))
     inside_rooms = idx >= 0
-    assert maps.room_type_masks[idx[inside_rooms], *np.nonzero(inside_rooms)].all()
+    assert maps.room_type_masks[(idx[inside_rooms], *np.nonzero(inside_rooms))].all()
 
 
 def test_casters_and_banks_equal_direct_ones(tmp_path):
@@ -214,8 +238,9 @@ def test_components_give_the_same_results_from_a_plan_or_its_maps(house):
     a = sample_poses(house, 20, np.random.default_rng(4))
     b = sample_poses(PlanMaps(house, 0.05), 20, np.random.default_rng(4))
     np.testing.assert_array_equal(a, b)
-    np.testing.assert_array_equal(simulate_walk(house, 30, seed=2).poses,
-                                  simulate_walk(PlanMaps(house, 0.1), 30, seed=2).poses)
+    np.testing.assert_array_equal(
+        simulate_walk(house, 30, seed=2).poses, simulate_walk(PlanMaps(house, 0.1), 30, seed=2).poses
+    )
 
 
 # ----------------------------------------------------------------------------- a real run
@@ -225,9 +250,11 @@ def test_a_replay_rasterises_each_mask_kind_once(calls, tmp_path, monkeypatch):
     bank from an empty cache, free space at the support clearance, room masks, room lookup)."""
     monkeypatch.setenv("SEMTRACK_CACHE", str(tmp_path / "cache"))
     replay = _replay_function()
-    metrics = replay(SAMPLE, tmp_path / "out.mcap", conf={"tracker": {"method": "hybrid", "room_weight": 0.5}},
-                     progress=False)
+    metrics = replay(
+        SAMPLE, tmp_path / "out.mcap", conf={"tracker": {"method": "hybrid", "room_weight": 0.5}}, progress=False
+    )
     assert metrics["frames"] == 200
-    assert calls == Counter(plan_segments=1, rasterize_semantics=1, inside_mask=1, obstacle_distance=1,
-                            room_masks=1, RayCaster=1)
+    assert calls == Counter(
+        plan_segments=1, rasterize_semantics=1, inside_mask=1, obstacle_distance=1, room_masks=1, RayCaster=1
+    )
     assert len(list((tmp_path / "cache").glob("raybank-*.npz"))) == 2  # coarse and fine, built

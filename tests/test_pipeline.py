@@ -7,7 +7,7 @@ import pytest
 
 from semtrack.errors import ReplayError
 from semtrack.pipeline import RunContext, Sink, Step, observation_of, run
-from semtrack.types import Frame, Observation, Odometry
+from semtrack.types import Frame, Observation
 
 
 class Log:

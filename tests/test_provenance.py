@@ -34,8 +34,9 @@ def test_no_plan_no_seed_no_command():
 def test_config_may_be_the_root_dataclass_or_a_mapping():
     conf = load_config("particle", ["tracker.particle.max_particles=900"])
     from_conf = provenance(conf, seed=0, plan=None)["config"]
-    from_dict = provenance({"tracker": {"method": "particle", "smoothing": True, "particle": {"max_particles": 900}}},
-                           seed=0, plan=None)["config"]
+    from_dict = provenance(
+        {"tracker": {"method": "particle", "smoothing": True, "particle": {"max_particles": 900}}}, seed=0, plan=None
+    )["config"]
     assert from_conf == from_dict
     assert from_conf["tracker"]["method"] == "particle" and from_conf["tracker"]["particle"]["max_particles"] == 900
     assert from_conf["localizer"]["refine_xy_steps_m"] == [0.1, 0.05, 0.025]  # tuples as lists
@@ -64,7 +65,9 @@ def test_version_falls_back_to_the_package_attribute(monkeypatch):
 
 
 def test_command_line_quotes_its_arguments():
-    assert command_line(["cast", "my plan.json", "--pose", "1", "2", "0"]) == "semtrack cast 'my plan.json' --pose 1 2 0"
+    assert (
+        command_line(["cast", "my plan.json", "--pose", "1", "2", "0"]) == "semtrack cast 'my plan.json' --pose 1 2 0"
+    )
 
 
 def test_the_cli_json_outputs_carry_it(tmp_path, capsys, monkeypatch):
@@ -80,9 +83,30 @@ def test_the_cli_json_outputs_carry_it(tmp_path, capsys, monkeypatch):
     assert p["plan_hash"] == plan.content_hash() and p["command"].startswith("semtrack cast ")
     assert p["config"]["localizer"]["fusion"] == "linear" and p["semtrack_version"] == semtrack_version()
     js = tmp_path / "t.json"
-    assert main(["eval", "track", "--walks", "1", "--frames", "4", "--seed", "2", "--methods", "histogram",
-                 "--no-progress", "--json", str(js), "--cache-dir", str(tmp_path / "c"),
-                 "--set", "tracker.histogram.temperature=0.5"]) == 0
+    assert (
+        main(
+            [
+                "eval",
+                "track",
+                "--walks",
+                "1",
+                "--frames",
+                "4",
+                "--seed",
+                "2",
+                "--methods",
+                "histogram",
+                "--no-progress",
+                "--json",
+                str(js),
+                "--cache-dir",
+                str(tmp_path / "c"),
+                "--set",
+                "tracker.histogram.temperature=0.5",
+            ]
+        )
+        == 0
+    )
     p = json.loads(js.read_text())["provenance"]
     assert p["seed"] == 2 and p["plan_hash"] is None and p["config"]["tracker"]["histogram"]["temperature"] == 0.5
     assert "--set tracker.histogram.temperature=0.5" in p["command"]

@@ -54,8 +54,9 @@ def _random_rays(plan, n, rng):
     return xy, rng.uniform(-np.pi, np.pi, size=n)
 
 
-@pytest.mark.parametrize("plan", [box_floorplan(), two_room_floorplan(), box_floorplan(thickness=0.0)],
-                         ids=["box", "two-room", "thin-walls"])
+@pytest.mark.parametrize(
+    "plan", [box_floorplan(), two_room_floorplan(), box_floorplan(thickness=0.0)], ids=["box", "two-room", "thin-walls"]
+)
 def test_fast_caster_matches_the_reference(plan):
     rng = np.random.default_rng(0)
     caster = RayCaster(plan, bin_size=0.37)

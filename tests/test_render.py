@@ -28,8 +28,10 @@ def room(openings=(), size=10.0, inner_wall=None):
     rooms = [Room(((0, 0), (s, 0), (s, s), (0, s)), "living_room")]
     if inner_wall is not None:
         walls.append(Wall((0, inner_wall), (s, inner_wall), T))
-        rooms = [Room(((0, 0), (s, 0), (s, inner_wall), (0, inner_wall)), "kitchen"),
-                 Room(((0, inner_wall), (s, inner_wall), (s, s), (0, s)), "living_room")]
+        rooms = [
+            Room(((0, 0), (s, 0), (s, inner_wall), (0, inner_wall)), "kitchen"),
+            Room(((0, inner_wall), (s, inner_wall), (s, s), (0, s)), "living_room"),
+        ]
     return Floorplan(walls, list(openings), rooms, outline=((0, 0), (s, 0), (s, s), (0, s)), name="test-room")
 
 
@@ -123,7 +125,7 @@ def test_open_doorway_pixels_are_deeper_than_the_doorway():
     cam = EMPTY.camera
     f, cx, cy = cam.focal, (cam.width - 1) / 2, (cam.height - 1) / 2
     face = d - T / 2  # the near face of the doorway
-    vs, us = np.mgrid[0:cam.height, 0:cam.width]
+    vs, us = np.mgrid[0 : cam.height, 0 : cam.width]
     x_at_face = 5.0 + (us - cx) / f * face  # where the pixel's ray crosses the doorway's plane
     z_at_face = h - (vs - cy) / f * face
     inside = (np.abs(x_at_face - 5.0) < 0.45) & (z_at_face > 0.05) & (z_at_face < scene.door_height - 0.05)
@@ -131,8 +133,9 @@ def test_open_doorway_pixels_are_deeper_than_the_doorway():
     assert inside.sum() > 500
     assert np.all(s.depth_map[inside] > dist_face[inside] + 0.05)
     # above the door: the lintel, at the doorway
-    above = ((np.abs(x_at_face - 5.0) < 0.4) & (z_at_face > scene.door_height + 0.05)
-             & (z_at_face < scene.ceiling - 0.05))
+    above = (
+        (np.abs(x_at_face - 5.0) < 0.4) & (z_at_face > scene.door_height + 0.05) & (z_at_face < scene.ceiling - 0.05)
+    )
     assert above.sum() > 50 and np.allclose(s.depth_map[above], dist_face[above], rtol=1e-3)
     # the rays through the doorway are DOOR with the depth of the far wall (the door rule)
     assert s.classes[20] == 2 and s.depth[20] > 6.0
@@ -266,8 +269,29 @@ def test_render_command(tmp_path):
     plan_path = tmp_path / "plan.json"
     save_floorplan(room([Opening("window", 0, (4.0, 0.0), (6.0, 0.0))]), plan_path)
     out, js = tmp_path / "view.png", tmp_path / "rays.json"
-    assert main([ "render", str(plan_path), "--pose", "5", "3", str(-math.pi / 2), "--height", "1.5",
-                 "--size", "160x90", "--seed", "2", "-o", str(out), "--json", str(js)]) == 0
+    assert (
+        main(
+            [
+                "render",
+                str(plan_path),
+                "--pose",
+                "5",
+                "3",
+                str(-math.pi / 2),
+                "--height",
+                "1.5",
+                "--size",
+                "160x90",
+                "--seed",
+                "2",
+                "-o",
+                str(out),
+                "--json",
+                str(js),
+            ]
+        )
+        == 0
+    )
     import cv2
 
     img = cv2.imread(str(out))

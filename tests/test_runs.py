@@ -93,10 +93,14 @@ def test_output_topics_schemas_and_determinism(tmp_path, walk_file):
         r = make_reader(f)
         s = r.get_summary()
         topics = {ch.topic: s.schemas[ch.schema_id].name for ch in s.channels.values()}
-        assert topics == {"/estimate": "foxglove.PoseInFrame", "/particles": "foxglove.PosesInFrame",
-                          "/scene": "foxglove.SceneUpdate", "/floorplan": "foxglove.SceneUpdate",
-                          "/tf": "foxglove.FrameTransform",
-                          "/ground_truth": "foxglove.PoseInFrame"}
+        assert topics == {
+            "/estimate": "foxglove.PoseInFrame",
+            "/particles": "foxglove.PosesInFrame",
+            "/scene": "foxglove.SceneUpdate",
+            "/floorplan": "foxglove.SceneUpdate",
+            "/tf": "foxglove.FrameTransform",
+            "/ground_truth": "foxglove.PoseInFrame",
+        }
         seen = set()
         for schema, ch, msg in r.iter_messages():
             if ch.topic not in seen:
@@ -184,8 +188,24 @@ def test_cli_record_and_replay(tmp_path, capsys):
     rec, out, js = tmp_path / "w.mcap", tmp_path / "w.replay.mcap", tmp_path / "m.json"
     assert main(["record", "--seed", str(SEED), "--frames", "20", "-o", str(rec)]) == 0
     assert main(["record", "--seed", str(SEED), "--frames", "20", "-o", str(rec)]) == 1  # exists
-    assert main(["replay", str(rec), "-o", str(out), "--json", str(js), "--method", "particle",
-                 "--no-progress", "--tum", str(tmp_path / "t_")]) == 0
+    assert (
+        main(
+            [
+                "replay",
+                str(rec),
+                "-o",
+                str(out),
+                "--json",
+                str(js),
+                "--method",
+                "particle",
+                "--no-progress",
+                "--tum",
+                str(tmp_path / "t_"),
+            ]
+        )
+        == 0
+    )
     m = json.loads(js.read_text())
     assert m["frames"] == 20 and m["skipped"] == {} and "sequential" in m
     assert (tmp_path / "t_estimate.tum").exists() and (tmp_path / "t_groundtruth.tum").exists()
@@ -212,8 +232,9 @@ def test_nav2_rosmap_odometry_replay_end_to_end(tmp_path):
 
     plan = import_rosmap(NAV2_DIR / "depot.yaml")
     out = tmp_path / "nav2.replay.mcap"
-    m = replay(NAV2_DIR / "nav2_turtlebot.mcap", out, plan=plan, conf={"input": {"frame_interval_s": 0.5}},
-               progress=False)
+    m = replay(
+        NAV2_DIR / "nav2_turtlebot.mcap", out, plan=plan, conf={"input": {"frame_interval_s": 0.5}}, progress=False
+    )
     assert m["kind"] == "ros2" and m["method"] == "particle"
     assert m["odometry"]["messages"] == 2639
     assert abs(m["odometry"]["distance_m"] - 34.3) < 0.1 and abs(m["odometry"]["duration_s"] - 97.4) < 0.1
@@ -273,7 +294,7 @@ def test_record_with_images_writes_jpeg_and_calibration(tmp_path, plan):
     assert msgs["/camera/image"][0][1]["format"] == "jpeg"
     cal = msgs["/camera/calibration"][0][1]
     assert (cal["width"], cal["height"]) == (320, 180)
-    assert abs(cal["K"][0] - 160 / np.tan(np.radians(40))) < 0.5   # fx of an 80 deg HFOV
+    assert abs(cal["K"][0] - 160 / np.tan(np.radians(40))) < 0.5  # fx of an 80 deg HFOV
     rec = read_recording(a)
     assert len(rec.frames) == 6 and all(f.image is not None and f.image.shape == (180, 320, 3) for f in rec.frames)
     # consecutive frames of a walk differ (the camera moves), and images are not blank

@@ -6,8 +6,15 @@ from __future__ import annotations
 import numpy as np
 
 from builders import DATA
-from semtrack.sim.odometry import (DriftConf, DriftModel, calibrate_drift, drift_stats, integrate, odometry_from_tum,
-                                   relative_errors)
+from semtrack.sim.odometry import (
+    DriftConf,
+    DriftModel,
+    calibrate_drift,
+    drift_stats,
+    integrate,
+    odometry_from_tum,
+    relative_errors,
+)
 from semtrack.sim.walk import simulate_walk
 
 
@@ -48,8 +55,9 @@ def test_calibrate_drift_on_real_pairs():
 
 
 def test_odometry_from_a_recorded_walk():
-    stamps, odo = odometry_from_tum(DATA / "tumvi_walks" / "tum_corridor1_512_16_okvis.txt", frame_dt_s=0.5,
-                                    up="z", forward="x", max_frames=200)
+    stamps, odo = odometry_from_tum(
+        DATA / "tumvi_walks" / "tum_corridor1_512_16_okvis.txt", frame_dt_s=0.5, up="z", forward="x", max_frames=200
+    )
     assert len(odo) == 199 and np.allclose(np.diff(stamps), 0.5)
     step = np.array([np.hypot(*o.delta[:2]) for o in odo])
     assert 0.2 < np.median(step) < 1.0  # a person walking, frames 0.5 s apart

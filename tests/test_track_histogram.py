@@ -14,9 +14,11 @@ from semtrack.geometry import compose, heading_bins, wrap_angle
 from semtrack.track.histogram import HistogramFilter, gaussian_taps, predict_reference, shift_blur_taps
 from semtrack.types import Odometry
 
-
-NO_DIFFUSION = {"diffusion": dict(sigma_xy0=0, sigma_yaw0=0, k_trans=0, k_rot_xy=0, k_yaw_rot=0, k_yaw_trans=0,
-                                  bin_spread=False), "mix_uniform": 0.0, "mix_uniform_lost": 0.0}
+NO_DIFFUSION = {
+    "diffusion": dict(sigma_xy0=0, sigma_yaw0=0, k_trans=0, k_rot_xy=0, k_yaw_rot=0, k_yaw_trans=0, bin_spread=False),
+    "mix_uniform": 0.0,
+    "mix_uniform_lost": 0.0,
+}
 
 
 def _belief_moments(hf):
@@ -42,7 +44,7 @@ def test_shift_blur_taps_moments():
             np.testing.assert_allclose(mean, shift, atol=1e-9)
             f = shift - math.floor(shift + 0.5)
             var_min = abs(f) * (1 - abs(f))
-            np.testing.assert_allclose(w @ (q - mean) ** 2, max(sigma ** 2, var_min), rtol=0.02, atol=1e-9)
+            np.testing.assert_allclose(w @ (q - mean) ** 2, max(sigma**2, var_min), rtol=0.02, atol=1e-9)
     g = gaussian_taps(4.0)
     assert abs(g @ (np.arange(len(g)) - (len(g) - 1) / 2) ** 2 - 4.0) < 0.01
 
@@ -88,7 +90,7 @@ def test_diffusion_variance_is_as_configured():
     hf.set_log_belief(lb)
     hf.predict(np.array([0.33, 0.0, 0.0]))
     _, _, _, vx = _belief_moments(hf)
-    np.testing.assert_allclose(vx, 0.25 ** 2, rtol=0.03)
+    np.testing.assert_allclose(vx, 0.25**2, rtol=0.03)
 
 
 def test_log_space_safety():

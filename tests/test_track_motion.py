@@ -14,8 +14,9 @@ from semtrack.track.motion import MotionConf, compose_motion, decompose, diffusi
 def test_decompose_compose_round_trip():
     rng = np.random.default_rng(0)
     d = np.column_stack([rng.normal(0, 1, 50), rng.normal(0, 1, 50), rng.uniform(-3, 3, 50)])
-    np.testing.assert_allclose(compose_motion(*decompose(d)), np.column_stack([d[:, :2], wrap_angle(d[:, 2])]),
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        compose_motion(*decompose(d)), np.column_stack([d[:, :2], wrap_angle(d[:, 2])]), atol=1e-12
+    )
 
 
 def test_amcl_motion_statistics():

@@ -25,10 +25,13 @@ def test_systematic_resample_is_filterpys_algorithm():
         ref = fp(w)
 
         class FixedU:
-            def random(self):
-                return u
+            def __init__(self, u: float) -> None:
+                self.u = u
 
-        np.testing.assert_array_equal(systematic_resample(w, FixedU()), ref)
+            def random(self):
+                return self.u
+
+        np.testing.assert_array_equal(systematic_resample(w, FixedU(u)), ref)
 
 
 def test_resampling_pitfalls_are_guarded():
@@ -49,8 +52,9 @@ def test_resampling_pitfalls_are_guarded():
 def test_kld_count():
     assert kld_count(1, 0.01, 2.326) == kld_count(2, 0.01, 2.326)
     assert kld_count(100, 0.01, 2.326) > kld_count(10, 0.01, 2.326) > 0
-    np.testing.assert_array_equal(kld_count(np.array([5, 50]), 0.01, 2.326),
-                                  [kld_count(5, 0.01, 2.326), kld_count(50, 0.01, 2.326)])
+    np.testing.assert_array_equal(
+        kld_count(np.array([5, 50]), 0.01, 2.326), [kld_count(5, 0.01, 2.326), kld_count(50, 0.01, 2.326)]
+    )
 
 
 def _pf(seed=0, **conf):
@@ -61,8 +65,9 @@ def _pf(seed=0, **conf):
 
 def _gauss_loglik(true, sxy=0.3, syaw=0.3):
     def fn(poses):
-        d2 = ((poses[:, 0] - true[0]) ** 2 + (poses[:, 1] - true[1]) ** 2) / sxy ** 2
-        return -0.5 * (d2 + wrap_angle(poses[:, 2] - true[2]) ** 2 / syaw ** 2)
+        d2 = ((poses[:, 0] - true[0]) ** 2 + (poses[:, 1] - true[1]) ** 2) / sxy**2
+        return -0.5 * (d2 + wrap_angle(poses[:, 2] - true[2]) ** 2 / syaw**2)
+
     return fn
 
 

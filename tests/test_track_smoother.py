@@ -20,7 +20,7 @@ def _synthetic_run(T=150, seed=0, outliers=15):
     odo = [between(gt[i - 1], gt[i]) + rng.normal(0, [0.01, 0.01, 0.005]) for i in range(1, T)]
     est = gt + rng.normal(0, [0.15, 0.15, 0.05], (T, 3))
     est[rng.choice(T, outliers, replace=False), :2] += rng.normal(0, 4, (outliers, 2))
-    covs = np.tile(np.diag([0.15 ** 2, 0.15 ** 2, 0.05 ** 2]), (T, 1, 1))
+    covs = np.tile(np.diag([0.15**2, 0.15**2, 0.05**2]), (T, 1, 1))
     return gt, est, covs, odo
 
 

@@ -40,8 +40,11 @@ def test_wheel_installs_and_replays_with_a_shipped_preset(tmp_path):
         shutil.copy2(ROOT / name, src / name)
     shutil.copytree(ROOT / "semtrack", src / "semtrack", ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     dist = tmp_path / "dist"
-    _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", dist, src],
-         cwd=tmp_path, env=env)
+    _run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", dist, src],
+        cwd=tmp_path,
+        env=env,
+    )
     (wheel,) = dist.glob("semtrack-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     for preset in ("paper", "particle", "hybrid"):
@@ -58,18 +61,36 @@ def test_wheel_installs_and_replays_with_a_shipped_preset(tmp_path):
 
     work = tmp_path / "elsewhere"
     work.mkdir()
-    where = _run([py, "-c", "import semtrack.config as c; print(c.__file__); print(','.join(c.preset_names()))"],
-                 work, env).split()
+    where = _run(
+        [py, "-c", "import semtrack.config as c; print(c.__file__); print(','.join(c.preset_names()))"], work, env
+    ).split()
     assert Path(where[0]).is_relative_to(venv), f"semtrack imported from {where[0]}, not the wheel"
     assert where[1] == "hybrid,paper,particle"
 
     shutil.copy2(ROOT / "logs" / "sample_walk.mcap", work / "walk.mcap")
     exe = venv / ("Scripts/semtrack.exe" if os.name == "nt" else "bin/semtrack")
-    out = _run([exe, "replay", "walk.mcap", "--config", "paper", "-o", "walk.replay.mcap", "--json", "m.json",
-                "--no-progress"], work, env, timeout=600)
+    out = _run(
+        [
+            exe,
+            "replay",
+            "walk.mcap",
+            "--config",
+            "paper",
+            "-o",
+            "walk.replay.mcap",
+            "--json",
+            "m.json",
+            "--no-progress",
+        ],
+        work,
+        env,
+        timeout=600,
+    )
     assert "frames replayed" in out
     metrics = json.loads((work / "m.json").read_text())
     assert metrics["frames"] > 0 and (work / "walk.replay.mcap").stat().st_size > 0
     prov = metrics["provenance"]
-    assert prov["semtrack_version"] == _run([py, "-c", "import semtrack; print(semtrack.__version__)"], work, env).strip()
+    assert (
+        prov["semtrack_version"] == _run([py, "-c", "import semtrack; print(semtrack.__version__)"], work, env).strip()
+    )
     assert prov["config"]["localizer"]["fusion"] == "linear"  # the paper preset, read from the wheel

@@ -42,16 +42,27 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
 
 # =========================================================================== configuration options
 
+
 def add_config_options(parser: argparse.ArgumentParser) -> None:
     """``--config NAME|FILE`` and ``--set section.key=value`` (repeatable): every command that
     reads settings takes these two, spelt the same (``semtrack.config``)."""
     g = parser.add_argument_group("configuration")
-    g.add_argument("--config", default=None, metavar="NAME|FILE",
-                   help="a preset shipped with semtrack (paper, particle, hybrid) or a YAML file "
-                        "(e.g. configs/mine.yaml); without it, the defaults")
-    g.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE", dest="set",
-                   help="override one setting, e.g. --set tracker.particle.max_particles=1000 (repeatable; "
-                        "applied after --config; an unknown key is an error)")
+    g.add_argument(
+        "--config",
+        default=None,
+        metavar="NAME|FILE",
+        help="a preset shipped with semtrack (paper, particle, hybrid) or a YAML file "
+        "(e.g. configs/mine.yaml); without it, the defaults",
+    )
+    g.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        dest="set",
+        help="override one setting, e.g. --set tracker.particle.max_particles=1000 (repeatable; "
+        "applied after --config; an unknown key is an error)",
+    )
 
 
 def add_setting(parser: argparse.ArgumentParser, *flags: str, key: str, help: str, **kwargs: Any) -> argparse.Action:
@@ -98,13 +109,18 @@ SENSOR_PRESETS = ("noisy", "oracle")
 
 def add_sensor_option(parser: argparse.ArgumentParser) -> None:
     """``--sensor noisy|oracle``: the preset the ``sensor`` section starts from."""
-    parser.add_argument("--sensor", choices=SENSOR_PRESETS, default=None,
-                        help="simulated ray sensor preset; settings of the sensor section (--set sensor.KEY=...) "
-                             "apply on top (default: the sensor section, whose defaults are the noisy preset)")
+    parser.add_argument(
+        "--sensor",
+        choices=SENSOR_PRESETS,
+        default=None,
+        help="simulated ray sensor preset; settings of the sensor section (--set sensor.KEY=...) "
+        "apply on top (default: the sensor section, whose defaults are the noisy preset)",
+    )
 
 
-def sensor_choice(args: argparse.Namespace, conf: SemtrackConf,
-                  settings: dict) -> tuple[str, str | SensorConf, SemtrackConf]:
+def sensor_choice(
+    args: argparse.Namespace, conf: SemtrackConf, settings: dict
+) -> tuple[str, str | SensorConf, SemtrackConf]:
     """The simulated sensor of a command with ``--sensor``: ``(name, preset, conf)``, ``name`` the
     preset's (``custom`` when settings change it), ``preset`` what ``SimulatedSensor`` takes (the
     preset name when nothing changes it, else a ``SensorConf``), ``conf`` the ``SemtrackConf``
@@ -124,15 +140,17 @@ def sensor_choice(args: argparse.Namespace, conf: SemtrackConf,
     return (same[0] if same else "custom"), sensor, conf
 
 
-def command_provenance(args: argparse.Namespace, config: SemtrackConf | dict | None = None,
-                       plan: Floorplan | None = None) -> Provenance:
+def command_provenance(
+    args: argparse.Namespace, config: SemtrackConf | dict | None = None, plan: Floorplan | None = None
+) -> Provenance:
     """``semtrack.provenance.provenance`` of this command: its command line, ``--seed`` (if it
     has one), ``plan`` and the resolved ``config`` (default: ``command_config(args)``)."""
     from ..provenance import command_line, provenance
 
     conf = command_config(args) if config is None else config
-    return provenance(conf, seed=getattr(args, "seed", None), plan=plan,
-                      command=command_line(getattr(args, "argv", None)))
+    return provenance(
+        conf, seed=getattr(args, "seed", None), plan=plan, command=command_line(getattr(args, "argv", None))
+    )
 
 
 def check_output(path: str | Path, force: bool, inputs: Iterable[str | Path | None] = ()) -> Path:
@@ -151,9 +169,10 @@ def check_output(path: str | Path, force: bool, inputs: Iterable[str | Path | No
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="semtrack", formatter_class=HelpFormatter,
+        prog="semtrack",
+        formatter_class=HelpFormatter,
         description="Localise and track a walking camera in a floorplan from depth and semantic rays.\n\n"
-                    "Start with:  semtrack demo -o out/   (generates a house, localises and tracks a walk)",
+        "Start with:  semtrack demo -o out/   (generates a house, localises and tracks a walk)",
     )
     parser.add_argument("--verbose", "-v", action="store_true", help="log progress information")
     parser.add_argument("--debug", action="store_true", help="log everything and show tracebacks")

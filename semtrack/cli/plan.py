@@ -16,45 +16,62 @@ def register(sub: argparse._SubParsersAction) -> None:
     from . import HelpFormatter
 
     p = sub.add_parser(
-        "generate-house", formatter_class=HelpFormatter, help="generate a procedural apartment",
+        "generate-house",
+        formatter_class=HelpFormatter,
+        help="generate a procedural apartment",
         description="Generate an apartment of 2-8 typed rooms (40-250 m2) with interior doors, an\n"
-                    "entrance and windows on outer walls. The same seed gives the same plan.\n\n"
-                    "example:  semtrack generate-house --seed 3 -o house.json")
+        "entrance and windows on outer walls. The same seed gives the same plan.\n\n"
+        "example:  semtrack generate-house --seed 3 -o house.json",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--rooms", type=int, default=None, help="number of rooms (default: random 2-8)")
-    p.add_argument("--symmetric", action="store_true",
-                   help="mirror-symmetric walls and doors (windows differ): depth alone is ambiguous")
+    p.add_argument(
+        "--symmetric",
+        action="store_true",
+        help="mirror-symmetric walls and doors (windows differ): depth alone is ambiguous",
+    )
     p.add_argument("-o", "--output", required=True, help="output plan JSON")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.set_defaults(func=_generate)
 
     p = sub.add_parser(
-        "import", formatter_class=HelpFormatter, help="convert a floorplan from another format",
+        "import",
+        formatter_class=HelpFormatter,
+        help="convert a floorplan from another format",
         description="Import a floorplan into semtrack's JSON format (metres).\n\n"
-                    "kinds:  r2v      Raster-to-Vector annotation .txt (pixels; --scale m/px)\n"
-                    "        geojson  GeoJSON floor (lon/lat; floor_info.json beside it gives metres)\n"
-                    "        zind     ZInD zind_data.json\n"
-                    "        s3d      Structured3D annotation_3d.json\n"
-                    "        rosmap   ROS map_server map .yaml (+ .pgm): occupied cells become walls\n\n"
-                    "example:  semtrack import r2v 0001.txt -o plan.json")
+        "kinds:  r2v      Raster-to-Vector annotation .txt (pixels; --scale m/px)\n"
+        "        geojson  GeoJSON floor (lon/lat; floor_info.json beside it gives metres)\n"
+        "        zind     ZInD zind_data.json\n"
+        "        s3d      Structured3D annotation_3d.json\n"
+        "        rosmap   ROS map_server map .yaml (+ .pgm): occupied cells become walls\n\n"
+        "example:  semtrack import r2v 0001.txt -o plan.json",
+    )
     p.add_argument("kind", choices=IMPORT_KINDS, help="input format")
     p.add_argument("input", help="input file")
     p.add_argument("-o", "--output", required=True, help="output plan JSON")
-    p.add_argument("--scale", type=float, default=None,
-                   help="metres per input unit (default: the importer's own, e.g. R2V ~0.8 m doors)")
+    p.add_argument(
+        "--scale",
+        type=float,
+        default=None,
+        help="metres per input unit (default: the importer's own, e.g. R2V ~0.8 m doors)",
+    )
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.set_defaults(func=_import)
 
     p = sub.add_parser(
-        "raybank", formatter_class=HelpFormatter, help="build (or reuse) the cached ray bank of a plan",
+        "raybank",
+        formatter_class=HelpFormatter,
+        help="build (or reuse) the cached ray bank of a plan",
         description="Cast a ray from every cell centre at every heading and cache the result, keyed\n"
-                    "by the plan's content and the parameters (the localizer section's: the bank a\n"
-                    "Localizer with the same configuration uses). Prints the bank's size and build time.\n\n"
-                    "example:  semtrack raybank plan.json --resolution 0.1 --heading-step 10")
+        "by the plan's content and the parameters (the localizer section's: the bank a\n"
+        "Localizer with the same configuration uses). Prints the bank's size and build time.\n\n"
+        "example:  semtrack raybank plan.json --resolution 0.1 --heading-step 10",
+    )
     p.add_argument("plan", help="plan JSON")
     add_setting(p, "--resolution", key="localizer.resolution", type=float, help="cell size, metres")
-    add_setting(p, "--heading-step", key="localizer.heading_step_deg", type=float,
-                help="degrees between headings (divides 360)")
+    add_setting(
+        p, "--heading-step", key="localizer.heading_step_deg", type=float, help="degrees between headings (divides 360)"
+    )
     add_setting(p, "--max-range", key="localizer.max_range", type=float, help="maximum ray length, metres")
     p.add_argument("--cache-dir", default=None, help="cache folder (default: $SEMTRACK_CACHE or ~/.cache/semtrack)")
     p.add_argument("--rebuild", action="store_true", help="rebuild even if a cached bank exists")
@@ -62,31 +79,50 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_raybank)
 
     p = sub.add_parser(
-        "cast", formatter_class=HelpFormatter, help="cast rays from a pose (the plan as a camera sees it)",
+        "cast",
+        formatter_class=HelpFormatter,
+        help="cast rays from a pose (the plan as a camera sees it)",
         description="Cast N rays spread evenly over FOV degrees centred on THETA (N = 1 casts along\n"
-                    "THETA) and print depth and class of each. Classes: 0 wall, 1 window, 2 door,\n"
-                    "3 unknown (no hit within range).\n\n"
-                    "example:  semtrack cast plan.json --pose 2.0 1.5 0.0 --rays 9 --fov 80 --json")
+        "THETA) and print depth and class of each. Classes: 0 wall, 1 window, 2 door,\n"
+        "3 unknown (no hit within range).\n\n"
+        "example:  semtrack cast plan.json --pose 2.0 1.5 0.0 --rays 9 --fov 80 --json",
+    )
     p.add_argument("plan", help="plan JSON")
-    p.add_argument("--pose", nargs=3, type=float, required=True, metavar=("X", "Y", "THETA"),
-                   help="camera position in metres and heading in radians (CCW from +x)")
+    p.add_argument(
+        "--pose",
+        nargs=3,
+        type=float,
+        required=True,
+        metavar=("X", "Y", "THETA"),
+        help="camera position in metres and heading in radians (CCW from +x)",
+    )
     p.add_argument("--rays", type=int, default=1, help="number of rays")
     add_setting(p, "--fov", key="sensor.fov_deg", type=float, help="field of view, degrees")
     add_setting(p, "--max-range", key="localizer.max_range", type=float, help="maximum ray length, metres")
-    p.add_argument("--json", action="store_true",
-                   help='print JSON instead of a table: {"rays": [...], "provenance": {...}}')
+    p.add_argument(
+        "--json", action="store_true", help='print JSON instead of a table: {"rays": [...], "provenance": {...}}'
+    )
     add_config_options(p)
     p.set_defaults(func=_cast)
 
     p = sub.add_parser(
-        "show", formatter_class=HelpFormatter, help="draw a plan (walls, windows, doors, rooms) as PNG",
+        "show",
+        formatter_class=HelpFormatter,
+        help="draw a plan (walls, windows, doors, rooms) as PNG",
         description="Draw a plan: rooms coloured and labelled by type, walls, windows (blue), doors\n"
-                    "(red; dashed when open). With --pose, also a fan of cast rays.\n\n"
-                    "example:  semtrack show plan.json -o plan.png --pose 2 1.5 0")
+        "(red; dashed when open). With --pose, also a fan of cast rays.\n\n"
+        "example:  semtrack show plan.json -o plan.png --pose 2 1.5 0",
+    )
     p.add_argument("plan", help="plan JSON")
     p.add_argument("-o", "--output", required=True, help="output PNG")
-    p.add_argument("--pose", nargs=3, type=float, default=None, metavar=("X", "Y", "THETA"),
-                   help="also draw rays cast from this pose")
+    p.add_argument(
+        "--pose",
+        nargs=3,
+        type=float,
+        default=None,
+        metavar=("X", "Y", "THETA"),
+        help="also draw rays cast from this pose",
+    )
     add_setting(p, "--rays", key="sensor.num_rays", type=int, help="number of rays with --pose")
     add_setting(p, "--fov", key="sensor.fov_deg", type=float, help="field of view with --pose, degrees")
     add_config_options(p)
@@ -101,8 +137,10 @@ def _generate(args: argparse.Namespace) -> int:
     plan = generate_house(args.seed, num_rooms=args.rooms, symmetric=args.symmetric)
     save_floorplan(plan, out)
     area = plan.outline_polygon().area
-    print(f"wrote {out}: {len(plan.rooms)} rooms, {area:.0f} m2, {len(plan.walls)} walls, "
-          f"{len(plan.doors)} doors, {len(plan.windows)} windows")
+    print(
+        f"wrote {out}: {len(plan.rooms)} rooms, {area:.0f} m2, {len(plan.walls)} walls, "
+        f"{len(plan.doors)} doors, {len(plan.windows)} windows"
+    )
     return 0
 
 
@@ -114,8 +152,10 @@ def _import(args: argparse.Namespace) -> int:
     plan = import_plan(args.kind, args.input, scale=args.scale)
     save_floorplan(plan, out)
     x0, y0, x1, y1 = plan.bounds
-    print(f"wrote {out}: {len(plan.walls)} walls, {len(plan.doors)} doors, {len(plan.windows)} windows, "
-          f"{len(plan.rooms)} rooms, {x1 - x0:.1f} x {y1 - y0:.1f} m")
+    print(
+        f"wrote {out}: {len(plan.walls)} walls, {len(plan.doors)} doors, {len(plan.windows)} windows, "
+        f"{len(plan.rooms)} rooms, {x1 - x0:.1f} x {y1 - y0:.1f} m"
+    )
     return 0
 
 
@@ -130,12 +170,22 @@ def _raybank(args: argparse.Namespace) -> int:
     path = cache / bank_filename(plan, c.resolution, num, c.max_range)
     cached = path.exists() and not args.rebuild
     t0 = time.perf_counter()
-    bank = build_raybank(plan, c.resolution, c.heading_step_deg, c.max_range, c.door_min_dist, cache_dir=cache,
-                         overwrite=args.rebuild, progress=True)
+    bank = build_raybank(
+        plan,
+        c.resolution,
+        c.heading_step_deg,
+        c.max_range,
+        c.door_min_dist,
+        cache_dir=cache,
+        overwrite=args.rebuild,
+        progress=True,
+    )
     dt = time.perf_counter() - t0
     h, w = bank.grid.shape
-    print(f"{'loaded' if cached else 'built'} {path} in {dt:.2f} s: {h} x {w} cells "
-          f"({int(bank.inside.sum())} inside) x {bank.num_headings} headings, {bank.nbytes / 1e6:.1f} MB")
+    print(
+        f"{'loaded' if cached else 'built'} {path} in {dt:.2f} s: {h} x {w} cells "
+        f"({int(bank.inside.sum())} inside) x {bank.num_headings} headings, {bank.nbytes / 1e6:.1f} MB"
+    )
     return 0
 
 

@@ -21,20 +21,33 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     from . import HelpFormatter
 
     p = sub.add_parser(
-        "render", formatter_class=HelpFormatter, help="render a camera image of a plan with its ground-truth rays",
+        "render",
+        formatter_class=HelpFormatter,
+        help="render a camera image of a plan with its ground-truth rays",
         description="Render a perspective image of a floorplan (walls to a per-home ceiling height, doors,\n"
-                    "windows, materials, furniture, lights, camera effects) from a pose. The JSON holds the\n"
-                    "40 ground-truth rays (ray 0 = leftmost column), the room type and the camera.\n"
-                    "The seed draws the home's materials and furniture and the camera effects.\n\n"
-                    "example:  semtrack render plan.json --pose 2.0 1.5 0.3 --height 1.5 -o view.png --json rays.json")
+        "windows, materials, furniture, lights, camera effects) from a pose. The JSON holds the\n"
+        "40 ground-truth rays (ray 0 = leftmost column), the room type and the camera.\n"
+        "The seed draws the home's materials and furniture and the camera effects.\n\n"
+        "example:  semtrack render plan.json --pose 2.0 1.5 0.3 --height 1.5 -o view.png --json rays.json",
+    )
     p.add_argument("plan", help="plan JSON")
-    p.add_argument("--pose", nargs=3, type=float, required=True, metavar=("X", "Y", "THETA"),
-                   help="camera position in metres and heading in radians (CCW from +x)")
+    p.add_argument(
+        "--pose",
+        nargs=3,
+        type=float,
+        required=True,
+        metavar=("X", "Y", "THETA"),
+        help="camera position in metres and heading in radians (CCW from +x)",
+    )
     p.add_argument("--height", type=float, default=1.55, help="camera height above the floor, metres")
     p.add_argument("--pitch", type=float, default=0.0, help="pitch, degrees (positive looks up)")
     p.add_argument("--roll", type=float, default=0.0, help="roll, degrees (positive: right side down)")
-    p.add_argument("--size", type=_size, default=None,
-                   help="image size WxH, pixels (default: render.camera.width x render.camera.height, 320x180)")
+    p.add_argument(
+        "--size",
+        type=_size,
+        default=None,
+        help="image size WxH, pixels (default: render.camera.width x render.camera.height, 320x180)",
+    )
     add_setting(p, "--fov", key="render.camera.hfov_deg", type=float, help="horizontal field of view, degrees")
     p.add_argument("--seed", type=int, default=0, help="seed of the home's look and of the camera effects")
     p.add_argument("--no-effects", action="store_true", help="no noise, blur, white-balance or exposure jitter")
@@ -46,16 +59,23 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     add_config_options(p)
     p.set_defaults(func=_render)
 
-    p = sub.add_parser("dataset", formatter_class=HelpFormatter, help="make image datasets from floorplans",
-                       description="Image datasets rendered from generated or given floorplans.")
+    p = sub.add_parser(
+        "dataset",
+        formatter_class=HelpFormatter,
+        help="make image datasets from floorplans",
+        description="Image datasets rendered from generated or given floorplans.",
+    )
     dsub = p.add_subparsers(dest="dataset_command", metavar="ACTION")
     m = dsub.add_parser(
-        "make", formatter_class=HelpFormatter, help="render a sharded dataset (resumable)",
+        "make",
+        formatter_class=HelpFormatter,
+        help="render a sharded dataset (resumable)",
         description="Render M views of each of N homes (generated from seeds, or the given plans) into\n"
-                    "one shard per home, with a manifest (versions, seeds, camera, split). The split is\n"
-                    "fixed by home: a home's split depends only on its seed. Rerunning the same\n"
-                    "command resumes: finished shards are kept.\n\n"
-                    "example:  semtrack dataset make --homes 100 --views 50 -o data/renders --workers 2")
+        "one shard per home, with a manifest (versions, seeds, camera, split). The split is\n"
+        "fixed by home: a home's split depends only on its seed. Rerunning the same\n"
+        "command resumes: finished shards are kept.\n\n"
+        "example:  semtrack dataset make --homes 100 --views 50 -o data/renders --workers 2",
+    )
     m.add_argument("--homes", type=int, default=None, help="number of generated homes (default: 10, or the plans)")
     m.add_argument("--views", type=int, default=50, help="views per home")
     m.add_argument("-o", "--output", required=True, help="output folder")
@@ -67,9 +87,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     m.add_argument("--depth-maps", action="store_true", help="also store per-pixel depth (float16) and class maps")
     m.add_argument("--stats", default=None, help="write dataset statistics (JSON) here when done")
     m.set_defaults(func=_dataset_make)
-    s = dsub.add_parser("stats", formatter_class=HelpFormatter, help="statistics of a dataset split",
-                        description="Class frequencies per ray, depth histogram, room types, furniture occlusion.\n\n"
-                                    "example:  semtrack dataset stats data/renders --split train")
+    s = dsub.add_parser(
+        "stats",
+        formatter_class=HelpFormatter,
+        help="statistics of a dataset split",
+        description="Class frequencies per ray, depth histogram, room types, furniture occlusion.\n\n"
+        "example:  semtrack dataset stats data/renders --split train",
+    )
     s.add_argument("root", help="dataset folder")
     s.add_argument("--split", default="train", choices=("train", "val", "test", "all"))
     s.add_argument("--json", default=None, help="write the statistics here")
@@ -110,8 +134,7 @@ def _render(args: argparse.Namespace) -> int:
     scene = build_scene(plan, args.seed, conf)
     x, y, theta = args.pose
     view = View(x, y, theta, height=args.height, pitch_deg=args.pitch, roll_deg=args.roll)
-    sample = Renderer(conf).render(scene, view, seed=args.seed, effects=not args.no_effects,
-                                   depth_map=bool(args.depth))
+    sample = Renderer(conf).render(scene, view, seed=args.seed, effects=not args.no_effects, depth_map=bool(args.depth))
     from ..atomic import write_atomic
 
     assert sample.jpeg is not None  # rendered with jpeg=True
@@ -134,18 +157,28 @@ def _render(args: argparse.Namespace) -> int:
         buf = io.BytesIO()
         np.save(buf, sample.depth_map)
         write_atomic(Path(args.depth), buf.getvalue())
-    print(f"wrote {out}: {conf.camera.width}x{conf.camera.height}, room {sample.room_type}, "
-          f"rays {float(sample.depth.min()):.2f}-{float(sample.depth.max()):.2f} m"
-          + "".join(f", {p}" for p in outs))
+    print(
+        f"wrote {out}: {conf.camera.width}x{conf.camera.height}, room {sample.room_type}, "
+        f"rays {float(sample.depth.min()):.2f}-{float(sample.depth.max()):.2f} m" + "".join(f", {p}" for p in outs)
+    )
     return 0
 
 
 def _dataset_make(args: argparse.Namespace) -> int:
     from ..render.dataset import make_dataset
 
-    summary = make_dataset(args.output, homes=args.homes, views=args.views, seed=args.seed, plans=args.plans,
-                           workers=args.workers, size=args.size, fov=args.fov, depth_maps=args.depth_maps,
-                           progress=True)
+    summary = make_dataset(
+        args.output,
+        homes=args.homes,
+        views=args.views,
+        seed=args.seed,
+        plans=args.plans,
+        workers=args.workers,
+        size=args.size,
+        fov=args.fov,
+        depth_maps=args.depth_maps,
+        progress=True,
+    )
     print(json.dumps(summary))
     if args.stats:
         from ..atomic import write_atomic

@@ -20,8 +20,9 @@ class RealDataError(SemtrackError):
     """A real dataset's file is missing or malformed; the message names the file and field."""
 
 
-def ground_truth_sample(plan: Floorplan, caster: RayCaster, image: np.ndarray, view: View, hfov_deg: float,
-                        source: str, num_rays: int = 40) -> Sample:
+def ground_truth_sample(
+    plan: Floorplan, caster: RayCaster, image: np.ndarray, view: View, hfov_deg: float, source: str, num_rays: int = 40
+) -> Sample:
     """A ``render.Sample`` for a real image at ``view``: rays cast from the plan, room type."""
     from shapely.geometry import Point, Polygon
 
@@ -40,7 +41,25 @@ def ground_truth_sample(plan: Floorplan, caster: RayCaster, image: np.ndarray, v
                 break
     H, W = image.shape[:2]
     f = (W / 2) / np.tan(np.radians(hfov_deg) / 2)
-    camera: CameraIntrinsics = {"width": W, "height": H, "fx": f, "fy": f, "cx": (W - 1) / 2, "cy": (H - 1) / 2,
-                                "hfov_deg": hfov_deg, "model": "pinhole"}
-    return Sample(image, None, hits.depth[0].astype(np.float32), hits.cls[0].astype(np.int8), rel, room_type,
-                  view, camera, np.zeros(num_rays, np.int8), {"source": source})
+    camera: CameraIntrinsics = {
+        "width": W,
+        "height": H,
+        "fx": f,
+        "fy": f,
+        "cx": (W - 1) / 2,
+        "cy": (H - 1) / 2,
+        "hfov_deg": hfov_deg,
+        "model": "pinhole",
+    }
+    return Sample(
+        image,
+        None,
+        hits.depth[0].astype(np.float32),
+        hits.cls[0].astype(np.int8),
+        rel,
+        room_type,
+        view,
+        camera,
+        np.zeros(num_rays, np.int8),
+        {"source": source},
+    )

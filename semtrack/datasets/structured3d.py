@@ -41,8 +41,7 @@ def read_s3d_camera_pose(path: str | os.PathLike[str]) -> dict[str, float]:
     except (OSError, ValueError) as exc:
         raise RealDataError(f"s3d: {path}: cannot read 12 numbers ({exc})") from None
     if len(vals) < 11:
-        raise RealDataError(f"s3d: {path}: expected 'vx vy vz tx ty tz ux uy uz xfov yfov 1', "
-                            f"got {len(vals)} numbers")
+        raise RealDataError(f"s3d: {path}: expected 'vx vy vz tx ty tz ux uy uz xfov yfov 1', got {len(vals)} numbers")
     if not all(math.isfinite(v) for v in vals):
         raise RealDataError(f"s3d: {path}: values must be finite")
     pos = np.array(vals[0:3]) / 1000.0
@@ -57,14 +56,21 @@ def read_s3d_camera_pose(path: str | os.PathLike[str]) -> dict[str, float]:
     xfov, yfov = vals[9], vals[10]
     if not (0 < xfov < math.pi / 2 and 0 < yfov < math.pi / 2):
         raise RealDataError(f"s3d: {path}: half fields of view must be in (0, pi/2) rad, got {xfov}, {yfov}")
-    return {"x": pos[0], "y": pos[1], "z": pos[2], "yaw": math.atan2(t[1], t[0]),
-            "pitch_deg": math.degrees(math.atan2(t[2], math.hypot(t[0], t[1]))),
-            "roll_deg": math.degrees(math.asin(max(-1.0, min(1.0, -right[2])))),
-            "hfov_deg": math.degrees(2 * xfov), "vfov_deg": math.degrees(2 * yfov)}
+    return {
+        "x": pos[0],
+        "y": pos[1],
+        "z": pos[2],
+        "yaw": math.atan2(t[1], t[0]),
+        "pitch_deg": math.degrees(math.atan2(t[2], math.hypot(t[0], t[1]))),
+        "roll_deg": math.degrees(math.asin(max(-1.0, min(1.0, -right[2])))),
+        "hfov_deg": math.degrees(2 * xfov),
+        "vfov_deg": math.degrees(2 * yfov),
+    }
 
 
-def structured3d_views(scene_dir: str | os.PathLike[str], num_rays: int = 40,
-                       max_range: float = DEFAULT_MAX_RANGE) -> Iterator[Sample]:
+def structured3d_views(
+    scene_dir: str | os.PathLike[str], num_rays: int = 40, max_range: float = DEFAULT_MAX_RANGE
+) -> Iterator[Sample]:
     """Yield a ``render.Sample`` per perspective view of one Structured3D scene, in sorted
     order of room and position folders.
 
@@ -93,8 +99,15 @@ def structured3d_views(scene_dir: str | os.PathLike[str], num_rays: int = 40,
         if bgr is None:
             raise RealDataError(f"s3d: {image_file}: not a readable image")
         view = View(cam["x"], cam["y"], cam["yaw"], cam["z"] - floor_z, cam["pitch_deg"], cam["roll_deg"])
-        yield ground_truth_sample(plan, caster, bgr[..., ::-1].copy(), view, cam["hfov_deg"],
-                                  f"s3d:{image_file.relative_to(scene_dir)}", num_rays)
+        yield ground_truth_sample(
+            plan,
+            caster,
+            bgr[..., ::-1].copy(),
+            view,
+            cam["hfov_deg"],
+            f"s3d:{image_file.relative_to(scene_dir)}",
+            num_rays,
+        )
 
 
 def _floor_height(ann: Path) -> float:

@@ -33,18 +33,24 @@ if TYPE_CHECKING:
 
 def flip_plan_y(plan: Floorplan) -> Floorplan:
     """The plan mirrored about the x axis (y -> -y): ZInD's frame made right-handed."""
+
     def f(p: Sequence[float]) -> tuple[float, float]:
         return (float(p[0]), -float(p[1]))
 
-    return Floorplan(tuple(Wall(f(w.a), f(w.b), w.thickness) for w in plan.walls),
-                     tuple(Opening(o.kind, o.wall, f(o.a), f(o.b), o.is_open) for o in plan.openings),
-                     tuple(Room(tuple(f(p) for p in r.polygon[::-1]), r.type, r.name) for r in plan.rooms),
-                     tuple(f(p) for p in plan.outline[::-1]), name=plan.name, source=plan.source + "#y-flipped",
-                     max_extent_m=plan.max_extent_m)
+    return Floorplan(
+        tuple(Wall(f(w.a), f(w.b), w.thickness) for w in plan.walls),
+        tuple(Opening(o.kind, o.wall, f(o.a), f(o.b), o.is_open) for o in plan.openings),
+        tuple(Room(tuple(f(p) for p in r.polygon[::-1]), r.type, r.name) for r in plan.rooms),
+        tuple(f(p) for p in plan.outline[::-1]),
+        name=plan.name,
+        source=plan.source + "#y-flipped",
+        max_extent_m=plan.max_extent_m,
+    )
 
 
-def pano_to_perspective(pano: np.ndarray, yaw_offset_rad: float, width: int, height: int, hfov_deg: float,
-                        pitch_deg: float = 0.0) -> np.ndarray:
+def pano_to_perspective(
+    pano: np.ndarray, yaw_offset_rad: float, width: int, height: int, hfov_deg: float, pitch_deg: float = 0.0
+) -> np.ndarray:
     """A pinhole view of an equirectangular panorama (H, W, 3): centre column turned
     ``yaw_offset_rad`` counter-clockwise (to the left) from the panorama's centre column."""
     import cv2
@@ -61,13 +67,21 @@ def pano_to_perspective(pano: np.ndarray, yaw_offset_rad: float, width: int, hei
     # panorama column: centre column Wp/2 looks at the pano's heading; right = clockwise
     col = (Wp / 2 - 0.5) + (az_right - yaw_offset_rad) / (2 * math.pi) * Wp
     row = (0.5 - el / math.pi) * Hp - 0.5
-    return cv2.remap(pano, (col % Wp).astype(np.float32), row.astype(np.float32), cv2.INTER_LINEAR,
-                     borderMode=cv2.BORDER_WRAP)
+    return cv2.remap(
+        pano, (col % Wp).astype(np.float32), row.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP
+    )
 
 
-def zind_views(home_dir: str | os.PathLike[str], floor: str | int | None = None, headings: int = 8, width: int = 320,
-               height: int = 180, hfov_deg: float = 80.0, num_rays: int = 40,
-               max_range: float = DEFAULT_MAX_RANGE) -> Iterator[Sample]:
+def zind_views(
+    home_dir: str | os.PathLike[str],
+    floor: str | int | None = None,
+    headings: int = 8,
+    width: int = 320,
+    height: int = 180,
+    hfov_deg: float = 80.0,
+    num_rays: int = 40,
+    max_range: float = DEFAULT_MAX_RANGE,
+) -> Iterator[Sample]:
     """Yield a ``render.Sample`` for each panorama of a ZInD home at ``headings`` headings (the
     first the panorama's centre column, then every 360/headings degrees counter-clockwise).
 
@@ -108,5 +122,6 @@ def zind_views(home_dir: str | os.PathLike[str], floor: str | int | None = None,
                     off = 2 * math.pi * k / headings
                     yaw = (centre + off + math.pi) % (2 * math.pi) - math.pi
                     img = pano_to_perspective(bgr, off, width, height, hfov_deg)[..., ::-1].copy()
-                    yield ground_truth_sample(plan, caster, img, View(x, y, yaw, 1.0), hfov_deg,
-                                              f"zind:{rel}#heading{k}", num_rays)
+                    yield ground_truth_sample(
+                        plan, caster, img, View(x, y, yaw, 1.0), hfov_deg, f"zind:{rel}#heading{k}", num_rays
+                    )

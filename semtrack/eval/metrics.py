@@ -45,15 +45,16 @@ def converge_frame(err_m: ArrayLike, threshold_m: float = 1.0) -> int:
     return 0 if len(bad) == 0 else int(bad[-1] + 1)
 
 
-def walk_metrics(est: ArrayLike, gt: ArrayLike, last: int = LAST_FRAMES,
-                 thresholds: Sequence[float] = SUCCESS_THRESHOLDS_M) -> dict[str, bool | int | float]:
+def walk_metrics(
+    est: ArrayLike, gt: ArrayLike, last: int = LAST_FRAMES, thresholds: Sequence[float] = SUCCESS_THRESHOLDS_M
+) -> dict[str, bool | int | float]:
     """Metrics of one walk (see the module docstring)."""
     err = position_errors(est, gt)
     herr = heading_errors_deg(est, gt)
     tail = err[-last:]
     out: dict[str, bool | int | float] = {f"success_{_fmt(r)}m": bool(np.all(tail < r)) for r in thresholds}
-    out["rmse_last_m"] = float(np.sqrt(np.mean(tail ** 2)))
-    out["ate_rmse_m"] = float(np.sqrt(np.mean(err ** 2)))
+    out["rmse_last_m"] = float(np.sqrt(np.mean(tail**2)))
+    out["ate_rmse_m"] = float(np.sqrt(np.mean(err**2)))
     out["converge_frame"] = converge_frame(err)
     out["within_1m_30deg"] = float(np.mean((err < 1.0) & (herr < 30.0)))
     out["num_frames"] = int(len(err))
@@ -64,8 +65,9 @@ def summarize(walks: list[dict], thresholds: Sequence[float] = SUCCESS_THRESHOLD
     """Aggregate per-walk metrics into the table row of one method (keys as ``--json`` writes)."""
     if not walks:
         return {}
-    out: dict[str, float | None] = {f"success_{_fmt(r)}m": float(np.mean([w[f"success_{_fmt(r)}m"] for w in walks]))
-                                    for r in thresholds}
+    out: dict[str, float | None] = {
+        f"success_{_fmt(r)}m": float(np.mean([w[f"success_{_fmt(r)}m"] for w in walks])) for r in thresholds
+    }
     ok = [w["rmse_last_m"] for w in walks if w["success_1m"]]
     out["rmse_last10_succeeded_m"] = float(np.mean(ok)) if ok else None
     out["rmse_last10_all_m"] = float(np.mean([w["rmse_last_m"] for w in walks]))

@@ -3,5 +3,13 @@
 from .io import floorplan_from_dict, floorplan_to_dict, load_floorplan, save_floorplan
 from .model import Floorplan, Opening, Room, Wall
 
-__all__ = ["Floorplan", "Opening", "Room", "Wall", "load_floorplan", "save_floorplan",
-           "floorplan_from_dict", "floorplan_to_dict"]
+__all__ = [
+    "Floorplan",
+    "Opening",
+    "Room",
+    "Wall",
+    "load_floorplan",
+    "save_floorplan",
+    "floorplan_from_dict",
+    "floorplan_to_dict",
+]

@@ -64,8 +64,14 @@ _SERVICE_ROOMS = frozenset({"bathroom", "toilet", "storage"})
 #: Rooms that people walk through; doors to them are preferred when connecting the plan.
 _HUB_ROOMS = frozenset({"corridor", "living_room"})
 #: Extra rooms beyond the core programme, with their probabilities.
-_EXTRA_ROOMS = (("bedroom", 0.45), ("office", 0.15), ("dining_room", 0.12), ("toilet", 0.10),
-                ("storage", 0.10), ("bathroom", 0.08))
+_EXTRA_ROOMS = (
+    ("bedroom", 0.45),
+    ("office", 0.15),
+    ("dining_room", 0.12),
+    ("toilet", 0.10),
+    ("storage", 0.10),
+    ("bathroom", 0.08),
+)
 _AT_MOST_ONE = frozenset({"toilet", "storage", "dining_room", "office"})
 #: (min, max) window count and (min, max) window width in dm, per room type.
 _WINDOWS = {
@@ -80,8 +86,17 @@ _WINDOWS = {
     "corridor": ((0, 1), (6, 10)),
 }
 #: Where the front door goes, best first.
-_ENTRANCE_PREFERENCE = ("corridor", "living_room", "dining_room", "kitchen", "office", "bedroom",
-                        "storage", "toilet", "bathroom")
+_ENTRANCE_PREFERENCE = (
+    "corridor",
+    "living_room",
+    "dining_room",
+    "kitchen",
+    "office",
+    "bedroom",
+    "storage",
+    "toilet",
+    "bathroom",
+)
 
 
 @dataclass
@@ -142,8 +157,11 @@ def generate_house(seed: int, num_rooms: int | None = None, symmetric: bool = Fa
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
-    if num_rooms is not None and (isinstance(num_rooms, bool) or not isinstance(num_rooms, (int, np.integer))
-                                  or not MIN_ROOMS <= num_rooms <= MAX_ROOMS):
+    if num_rooms is not None and (
+        isinstance(num_rooms, bool)
+        or not isinstance(num_rooms, (int, np.integer))
+        or not MIN_ROOMS <= num_rooms <= MAX_ROOMS
+    ):
         raise ConfigError(f"num_rooms must be an integer in {MIN_ROOMS}..{MAX_ROOMS} or None, got {num_rooms!r}")
     rng = np.random.default_rng(int(seed))
     n = int(num_rooms) if num_rooms is not None else int(rng.integers(MIN_ROOMS, MAX_ROOMS + 1))
@@ -180,8 +198,9 @@ def _programme(rng: np.random.Generator, n: int) -> list[str]:
     return types
 
 
-def _room_areas(rng: np.random.Generator, types: list[str], copies: list[int] | None = None,
-                fixed_m2: float = 0.0) -> list[float]:
+def _room_areas(
+    rng: np.random.Generator, types: list[str], copies: list[int] | None = None, fixed_m2: float = 0.0
+) -> list[float]:
     """Target areas (dm²) per room, living spaces rescaled so the plan's total fits the range.
 
     :param copies: how often each room occurs in the plan (2 for a room and its mirror image).
@@ -219,8 +238,9 @@ def _draw_layout(rng: np.random.Generator, n: int, symmetric: bool) -> _Layout |
     return _transform(layout, *flips)
 
 
-def _footprint(rng: np.random.Generator, area_dm2: float,
-               aspect_range: tuple[float, float] = (1.0, 1.7)) -> tuple[int, int]:
+def _footprint(
+    rng: np.random.Generator, area_dm2: float, aspect_range: tuple[float, float] = (1.0, 1.7)
+) -> tuple[int, int]:
     """(width, height) in dm of a rectangle of about ``area_dm2``, width >= height."""
     aspect = rng.uniform(*aspect_range)
     w = max(1, round(math.sqrt(area_dm2 * aspect)))
@@ -312,8 +332,11 @@ def _symmetric_layout(rng: np.random.Generator, n: int) -> _Layout | None:
     """
     central_n = 1 if n % 2 else 2
     k = (n - central_n) // 2
-    central = ["living_room"] if central_n == 1 else [
-        ["kitchen", "dining_room", "corridor"][int(rng.integers(3))], "living_room"]
+    central = (
+        ["living_room"]
+        if central_n == 1
+        else [["kitchen", "dining_room", "corridor"][int(rng.integers(3))], "living_room"]
+    )
     # Each half gets a bedroom, then mostly a bathroom, then one more room: twin-suite flats.
     pool = ["bathroom", "office", "kitchen", "storage", "bedroom", "toilet"]
     extra = [pool[int(i)] for i in rng.choice(len(pool), size=2, replace=False, p=[0.5, 0.15, 0.1, 0.1, 0.1, 0.05])]
@@ -344,8 +367,9 @@ def _symmetric_layout(rng: np.random.Generator, n: int) -> _Layout | None:
     return _Layout(parts + left + right, central + side + side, [(0, 0), (w, 0), (w, h), (0, h)], w, h, mirror)
 
 
-def _symmetric_height(h_wanted: float, central: list[str], c_areas: list[float], half_area: float,
-                      k: int) -> int | None:
+def _symmetric_height(
+    h_wanted: float, central: list[str], c_areas: list[float], half_area: float, k: int
+) -> int | None:
     """The plan's height (dm) nearest h_wanted at which the central rooms and the halves fit.
 
     Every room of the strip and a single-room half spans the full height or width, so the
@@ -388,8 +412,9 @@ def _row_cuts(start: int, span: int, weights: list[float]) -> list[int]:
     return [start + round(c * span / cum[-1]) for c in cum]
 
 
-def _split_into_rooms(rng: np.random.Generator, rect: Rect, items: list[tuple[int, float]],
-                      n: int) -> list[list[Rect] | None] | None:
+def _split_into_rooms(
+    rng: np.random.Generator, rect: Rect, items: list[tuple[int, float]], n: int
+) -> list[list[Rect] | None] | None:
     """Give each (room index, target area) of items a part of rect by recursive two-way splits.
 
     Returns n entries (None for rooms not in items), each room's list of rectangles, or None
@@ -438,8 +463,15 @@ def _split(rng: np.random.Generator, rect: Rect, items: list[tuple[int, float]],
     return False
 
 
-def _split_at(rng: np.random.Generator, rect: Rect, items: list[tuple[int, float]], out: list[list[Rect] | None],
-              k: int, vertical: bool, cut: int) -> bool:
+def _split_at(
+    rng: np.random.Generator,
+    rect: Rect,
+    items: list[tuple[int, float]],
+    out: list[list[Rect] | None],
+    k: int,
+    vertical: bool,
+    cut: int,
+) -> bool:
     """Cut rect at ``cut`` dm from its low side, items[:k] on the low side, and recurse."""
     x0, y0, x1, y1 = rect
     span = (x1 - x0) if vertical else (y1 - y0)
@@ -610,8 +642,9 @@ def _centred_width(length: int, widths: Iterable[int]) -> int | None:
     return fits[0] if fits else None
 
 
-def _place_entrance(rng: np.random.Generator, layout: _Layout, walls: list[_WallPiece],
-                    mirror_wall: list[int] | None) -> _Hole | None:
+def _place_entrance(
+    rng: np.random.Generator, layout: _Layout, walls: list[_WallPiece], mirror_wall: list[int] | None
+) -> _Hole | None:
     """The closed front door: on an exterior wall of the best-placed room (hall, living...)."""
     by_room: dict[int, list[int]] = {}
     for i, p in enumerate(walls):
@@ -657,8 +690,9 @@ def _door_on(rng: np.random.Generator, i: int, walls: list[_WallPiece], mirror_w
     return _Hole("door", i, lo, lo + width)
 
 
-def _place_interior_doors(rng: np.random.Generator, layout: _Layout, walls: list[_WallPiece],
-                          mirror_wall: list[int] | None) -> list[_Hole] | None:
+def _place_interior_doors(
+    rng: np.random.Generator, layout: _Layout, walls: list[_WallPiece], mirror_wall: list[int] | None
+) -> list[_Hole] | None:
     """Doors on shared walls along a random spanning tree of the rooms, plus a few extra ones.
 
     Kruskal over shuffled walls: walls between hubs (corridor, living room) first, then walls
@@ -686,8 +720,9 @@ def _place_interior_doors(rng: np.random.Generator, layout: _Layout, walls: list
         hubs = (types[a] in _HUB_ROOMS) + (types[b] in _HUB_ROOMS)
         return (3 if service else 2 - hubs, -hubs)  # hall-living first, bedroom-bedroom last
 
-    candidates = [i for i, p in enumerate(walls)
-                  if not p.exterior and p.length >= min(DOOR_WIDTHS) + 2 * DOOR_END_CLEARANCE]
+    candidates = [
+        i for i, p in enumerate(walls) if not p.exterior and p.length >= min(DOOR_WIDTHS) + 2 * DOOR_END_CLEARANCE
+    ]
     order = [candidates[k] for k in rng.permutation(len(candidates))]
     order.sort(key=priority)  # stable: random within each priority class
     doors: list[_Hole] = []
@@ -723,12 +758,21 @@ def _place_interior_doors(rng: np.random.Generator, layout: _Layout, walls: list
 def _free_offsets(length: int, width: int, taken: list[tuple[int, int]]) -> list[int]:
     """Offsets lo where a window [lo, lo+width] keeps its clearances on a wall of this length."""
     lo_min, lo_max = WINDOW_END_CLEARANCE, length - width - WINDOW_END_CLEARANCE
-    return [lo for lo in range(lo_min, lo_max + 1)
-            if all(lo + width + OPENING_GAP <= a or b + OPENING_GAP <= lo for a, b in taken)]
+    return [
+        lo
+        for lo in range(lo_min, lo_max + 1)
+        if all(lo + width + OPENING_GAP <= a or b + OPENING_GAP <= lo for a, b in taken)
+    ]
 
 
-def _window_on_room(rng: np.random.Generator, room: int, layout: _Layout, walls: list[_WallPiece],
-                    taken: dict[int, list[tuple[int, int]]], exclude_centred: bool = False) -> _Hole | None:
+def _window_on_room(
+    rng: np.random.Generator,
+    room: int,
+    layout: _Layout,
+    walls: list[_WallPiece],
+    taken: dict[int, list[tuple[int, int]]],
+    exclude_centred: bool = False,
+) -> _Hole | None:
     """One window on a random exterior wall of room, clear of the wall's other openings."""
     options = [i for i, p in enumerate(walls) if p.exterior and p.rooms[0] == room]
     (_, _), (w_min, w_max) = _WINDOWS[layout.types[room]]
@@ -747,8 +791,9 @@ def _window_on_room(rng: np.random.Generator, room: int, layout: _Layout, walls:
     return None
 
 
-def _place_windows(rng: np.random.Generator, layout: _Layout, walls: list[_WallPiece],
-                   holes: list[_Hole]) -> list[_Hole]:
+def _place_windows(
+    rng: np.random.Generator, layout: _Layout, walls: list[_WallPiece], holes: list[_Hole]
+) -> list[_Hole]:
     """Windows on exterior walls only, per room type; in symmetric plans the right half gets fewer."""
     taken: dict[int, list[tuple[int, int]]] = {}
     for h in holes:
@@ -767,9 +812,16 @@ def _place_windows(rng: np.random.Generator, layout: _Layout, walls: list[_WallP
     return windows
 
 
-def _break_window_symmetry(rng: np.random.Generator, layout: _Layout, walls: list[_WallPiece], holes: list[_Hole],
-                           windows: list[_Hole], mirror_wall: list[int]) -> list[_Hole] | None:
+def _break_window_symmetry(
+    rng: np.random.Generator,
+    layout: _Layout,
+    walls: list[_WallPiece],
+    holes: list[_Hole],
+    windows: list[_Hole],
+    mirror_wall: list[int],
+) -> list[_Hole] | None:
     """Make sure the windows are not mirror-symmetric (the right half's draw could match the left)."""
+
     def key(hs: Iterable[_Hole]) -> set[tuple[int, int, int]]:
         return {(h.wall, h.lo, h.hi) for h in hs}
 
@@ -811,10 +863,10 @@ def _to_floorplan(layout: _Layout, walls: list[_WallPiece], holes: list[_Hole], 
     def along(p: _WallPiece, t: int) -> tuple[float, float]:
         return m((p.a[0] + t, p.a[1]) if p.horizontal else (p.a[0], p.a[1] + t))
 
-    out_walls = tuple(Wall(m(p.a), m(p.b), EXTERIOR_THICKNESS if p.exterior else INTERIOR_THICKNESS)
-                      for p in walls)
-    openings = tuple(Opening(h.kind, h.wall, along(walls[h.wall], h.lo), along(walls[h.wall], h.hi), h.is_open)
-                     for h in holes)
+    out_walls = tuple(Wall(m(p.a), m(p.b), EXTERIOR_THICKNESS if p.exterior else INTERIOR_THICKNESS) for p in walls)
+    openings = tuple(
+        Opening(h.kind, h.wall, along(walls[h.wall], h.lo), along(walls[h.wall], h.hi), h.is_open) for h in holes
+    )
     counts: dict[str, int] = {}
     rooms: list[Room] = []
     for room, t in zip(layout.parts, layout.types):
@@ -872,8 +924,14 @@ def generate_grid_house(seed: int = 0, size_m: float = 20.0, rooms_per_side: int
     for i in range(n):
         for j in range(n):
             x0, y0 = j * s, i * s
-            rooms.append(Room(((x0, y0), (x0 + s, y0), (x0 + s, y0 + s), (x0, y0 + s)),
-                              kinds[int(rng.integers(len(kinds)))]))
-    return Floorplan(tuple(walls), tuple(openings), tuple(rooms), outline=tuple(corners),
-                     name=f"grid{n}x{n}-{size_m:g}m-{seed}",
-                     source=f"generate_grid_house(seed={seed}, size_m={size_m}, rooms_per_side={n})")
+            rooms.append(
+                Room(((x0, y0), (x0 + s, y0), (x0 + s, y0 + s), (x0, y0 + s)), kinds[int(rng.integers(len(kinds)))])
+            )
+    return Floorplan(
+        tuple(walls),
+        tuple(openings),
+        tuple(rooms),
+        outline=tuple(corners),
+        name=f"grid{n}x{n}-{size_m:g}m-{seed}",
+        source=f"generate_grid_house(seed={seed}, size_m={size_m}, rooms_per_side={n})",
+    )

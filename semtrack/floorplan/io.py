@@ -75,8 +75,11 @@ def floorplan_from_dict(d: object, where: str = "floorplan", max_extent_m: float
 
     try:
         walls = [
-            Wall(point(need(e, "walls", i, "a"), f"walls[{i}].a"), point(need(e, "walls", i, "b"), f"walls[{i}].b"),
-                 e.get("thickness", 0.1))
+            Wall(
+                point(need(e, "walls", i, "a"), f"walls[{i}].a"),
+                point(need(e, "walls", i, "b"), f"walls[{i}].b"),
+                e.get("thickness", 0.1),
+            )
             for i, e in enumerate(items("walls"))
         ]
         openings: list[Opening] = []
@@ -85,20 +88,36 @@ def floorplan_from_dict(d: object, where: str = "floorplan", max_extent_m: float
             if not isinstance(is_open, bool):
                 raise FloorplanError(f"{where}: openings[{i}].open must be true or false, got {is_open!r}")
             openings.append(
-                Opening(need(e, "openings", i, "kind"), need(e, "openings", i, "wall"),
-                        point(need(e, "openings", i, "a"), f"openings[{i}].a"),
-                        point(need(e, "openings", i, "b"), f"openings[{i}].b"), is_open)
+                Opening(
+                    need(e, "openings", i, "kind"),
+                    need(e, "openings", i, "wall"),
+                    point(need(e, "openings", i, "a"), f"openings[{i}].a"),
+                    point(need(e, "openings", i, "b"), f"openings[{i}].b"),
+                    is_open,
+                )
             )
         rooms: list[Room] = []
         for i, e in enumerate(items("rooms")):
             poly = need(e, "rooms", i, "polygon")
             if not isinstance(poly, list):
                 raise FloorplanError(f"{where}: rooms[{i}].polygon must be a list of points")
-            rooms.append(Room(tuple(point(p, f"rooms[{i}].polygon[{k}]") for k, p in enumerate(poly)),
-                              need(e, "rooms", i, "type"), str(e.get("name", ""))))
+            rooms.append(
+                Room(
+                    tuple(point(p, f"rooms[{i}].polygon[{k}]") for k, p in enumerate(poly)),
+                    need(e, "rooms", i, "type"),
+                    str(e.get("name", "")),
+                )
+            )
         outline = tuple(point(p, f"outline[{k}]") for k, p in enumerate(items("outline")))
-        return Floorplan(tuple(walls), tuple(openings), tuple(rooms), outline, str(d.get("name", "")),
-                         str(d.get("source", "")), max_extent_m=max_extent_m)
+        return Floorplan(
+            tuple(walls),
+            tuple(openings),
+            tuple(rooms),
+            outline,
+            str(d.get("name", "")),
+            str(d.get("source", "")),
+            max_extent_m=max_extent_m,
+        )
     except FloorplanError as exc:
         if str(exc).startswith(where):
             raise

@@ -63,8 +63,9 @@ def max_step(dt_ns: int | None) -> float:
     return MAX_STEP_M + MAX_SPEED_MPS * dt
 
 
-def check_topic_schema(scan: ScanResult, topic: str, expected: tuple[str, ...], encodings: tuple[str, ...],
-                       where: str) -> RawChannel | None:
+def check_topic_schema(
+    scan: ScanResult, topic: str, expected: tuple[str, ...], encodings: tuple[str, ...], where: str
+) -> RawChannel | None:
     """The channel of ``topic`` (None if absent); ReplayError if its schema is not one of ``expected``."""
     ch = scan.topic_channels().get(topic)
     if ch is None:
@@ -72,11 +73,14 @@ def check_topic_schema(scan: ScanResult, topic: str, expected: tuple[str, ...], 
     s = scan.schemas.get(ch.schema_id)
     name = s.name if s else f"<schema id {ch.schema_id} missing>"
     if s is None or name not in expected:
-        raise ReplayError(f"{where}: topic {topic!r} has unknown schema {name!r}; semtrack reads "
-                          f"{' or '.join(expected)} there")
+        raise ReplayError(
+            f"{where}: topic {topic!r} has unknown schema {name!r}; semtrack reads {' or '.join(expected)} there"
+        )
     if ch.message_encoding not in encodings:
-        raise ReplayError(f"{where}: topic {topic!r} uses message encoding {ch.message_encoding!r}; "
-                          f"semtrack reads {' or '.join(encodings)}")
+        raise ReplayError(
+            f"{where}: topic {topic!r} uses message encoding {ch.message_encoding!r}; "
+            f"semtrack reads {' or '.join(encodings)}"
+        )
     return ch
 
 
@@ -85,10 +89,17 @@ def source_name(source: Source) -> str:
     return "<bytes>" if isinstance(source, (bytes, bytearray, memoryview)) else str(source)
 
 
-def read_recording(source: Source, topics: Mapping[str, str] | None = None, plan: Floorplan | None = None, *,
-                   require: Collection[str] = ("odometry",), decode_images: bool = True,
-                   validate_crcs: bool = True, scan: ScanResult | None = None,
-                   max_frames: int | None = None) -> Recording:
+def read_recording(
+    source: Source,
+    topics: Mapping[str, str] | None = None,
+    plan: Floorplan | None = None,
+    *,
+    require: Collection[str] = ("odometry",),
+    decode_images: bool = True,
+    validate_crcs: bool = True,
+    scan: ScanResult | None = None,
+    max_frames: int | None = None,
+) -> Recording:
     """Read a semtrack recording tolerantly (see the module docstring).
 
     :param source: path or bytes of an MCAP file.
@@ -126,16 +137,17 @@ def read_recording(source: Source, topics: Mapping[str, str] | None = None, plan
     return Recording(frames.frames, plan if plan is not None else attached, report, meta)
 
 
-def _channel_roles(scan: ScanResult, topics: Mapping[str, str], require: Collection[str],
-                   where: str) -> dict[int, str]:
+def _channel_roles(scan: ScanResult, topics: Mapping[str, str], require: Collection[str], where: str) -> dict[int, str]:
     """Channel id -> role of every channel on a topic the reader uses, after checking its schema."""
     chans: dict[str, RawChannel] = {}
     for role in ("odometry", "rays", "image", "calibration", "ground_truth"):
         ch = check_topic_schema(scan, topics[role], (ROLE_SCHEMAS[role],), ("json",), where)
         if ch is None and role in require:
             present = sorted(scan.topic_channels())
-            raise ReplayError(f"{where}: required topic {topics[role]!r} ({ROLE_SCHEMAS[role]}) is missing; "
-                              f"topics in the file: {', '.join(present) or 'none readable'}")
+            raise ReplayError(
+                f"{where}: required topic {topics[role]!r} ({ROLE_SCHEMAS[role]}) is missing; "
+                f"topics in the file: {', '.join(present) or 'none readable'}"
+            )
         if ch is not None:
             chans[role] = ch
     by_cid = {}
@@ -146,8 +158,9 @@ def _channel_roles(scan: ScanResult, topics: Mapping[str, str], require: Collect
     return by_cid
 
 
-def _group_messages(scan: ScanResult, roles: Mapping[int, str], topics: Mapping[str, str], report: dict,
-                    skipped: Counter) -> dict[int, dict[str, dict]]:
+def _group_messages(
+    scan: ScanResult, roles: Mapping[int, str], topics: Mapping[str, str], report: dict, skipped: Counter
+) -> dict[int, dict[str, dict]]:
     """Log time -> role -> decoded JSON message, in log time order (stable: file order breaks
     ties); counts messages out of order, undecodable and duplicated."""
     msgs: list[RawMessage] = [m for m in scan.messages if m.channel_id in roles]
@@ -190,8 +203,9 @@ def _attached_plan(scan: ScanResult, where: str, report: dict, warnings: list[st
         return None
 
 
-def _finish_report(report: dict, scan: ScanResult, frames: _FrameAssembler, skipped: Counter,
-                   meta: Mapping[str, str], where: str) -> None:
+def _finish_report(
+    report: dict, scan: ScanResult, frames: _FrameAssembler, skipped: Counter, meta: Mapping[str, str], where: str
+) -> None:
     """Frame counts, odometry bridging, damage warnings (logged) and frames lost against the
     count the ``semtrack`` metadata record promises."""
     info = frames.info
@@ -203,9 +217,11 @@ def _finish_report(report: dict, scan: ScanResult, frames: _FrameAssembler, skip
     report["frames_skipped"] = int(sum(skipped.values()) - skipped.get("duplicate_message", 0))
     warnings = report["warnings"]
     if scan.report.get("truncated") or scan.report.get("chunks_damaged"):
-        warnings.append(f"{where}: damaged file: {scan.report['chunks_damaged']} damaged chunk(s), "
-                        f"{scan.report['bytes_unreadable']} bytes unreadable"
-                        + (" (truncated)" if scan.report.get("truncated") else ""))
+        warnings.append(
+            f"{where}: damaged file: {scan.report['chunks_damaged']} damaged chunk(s), "
+            f"{scan.report['bytes_unreadable']} bytes unreadable"
+            + (" (truncated)" if scan.report.get("truncated") else "")
+        )
     for w in warnings:
         logger.warning(w)
     if "frames" in meta and str(meta["frames"]).isdigit():
@@ -273,8 +289,7 @@ class _FrameAssembler:
                 return reason
         return Frame(len(self.frames), t, odometry, observation, image, gt, odom_pose)
 
-    def _odometry(self, t: int, msg: dict,
-                  first: bool) -> tuple[str | None, Odometry | None, np.ndarray | None]:
+    def _odometry(self, t: int, msg: dict, first: bool) -> tuple[str | None, Odometry | None, np.ndarray | None]:
         """(reason, None, None) or (None, the odometry since the last accepted frame — None for the
         first frame —, the integrated odometry pose or None)."""
         try:
@@ -304,8 +319,14 @@ class _FrameAssembler:
         except SemtrackError:
             return "odometry_invalid", None, None
 
-    def _bridge(self, dt: int, delta: np.ndarray, cov: np.ndarray | None, odom_pose: np.ndarray | None,
-                sane: Callable[[np.ndarray | None], bool]) -> tuple[str | None, np.ndarray, np.ndarray | None]:
+    def _bridge(
+        self,
+        dt: int,
+        delta: np.ndarray,
+        cov: np.ndarray | None,
+        odom_pose: np.ndarray | None,
+        sane: Callable[[np.ndarray | None], bool],
+    ) -> tuple[str | None, np.ndarray, np.ndarray | None]:
         """The frame before this one was lost or rejected: bridge the gap with the integrated
         odometry poses; if that is impossible or absurd (the lost frame carried the absurd motion),
         keep this frame's own increment and drop the lost frame's motion.
@@ -330,8 +351,11 @@ class _FrameAssembler:
             return "ground_truth_invalid", None
         if not _finite(gt):
             return "ground_truth_not_finite", None
-        if (self.last_gt is not None and self.last_gt_t is not None
-                and float(np.hypot(*(gt[:2] - self.last_gt[:2]))) > max_step(t - self.last_gt_t)):
+        if (
+            self.last_gt is not None
+            and self.last_gt_t is not None
+            and float(np.hypot(*(gt[:2] - self.last_gt[:2]))) > max_step(t - self.last_gt_t)
+        ):
             return "ground_truth_jump", None
         return None, gt
 

@@ -49,7 +49,7 @@ class _Cur:
     def take(self, n: int) -> bytes:
         if n < 0 or self.pos + n > self.end:
             raise _Bad(f"record field runs past its record ({n} bytes at {self.pos})")
-        b = self.buf[self.pos:self.pos + n]
+        b = self.buf[self.pos : self.pos + n]
         self.pos += n
         return bytes(b)
 
@@ -142,8 +142,16 @@ class ScanReport(_ScanReportBase, total=False):
 
 
 def _new_report(file_bytes: int) -> ScanReport:
-    return {"file_bytes": file_bytes, "chunks_read": 0, "chunks_damaged": 0, "damaged": [], "truncated": False,
-            "bytes_unreadable": 0, "complete": False, "summary_schemas_used": 0}
+    return {
+        "file_bytes": file_bytes,
+        "chunks_read": 0,
+        "chunks_damaged": 0,
+        "damaged": [],
+        "truncated": False,
+        "bytes_unreadable": 0,
+        "complete": False,
+        "summary_schemas_used": 0,
+    }
 
 
 @dataclass
@@ -217,7 +225,7 @@ def _records(buf: bytes) -> Iterator[tuple[int, bytes]]:
         end = pos + 9 + length
         if end > n:
             raise _Bad("chunk record runs past the chunk")
-        yield op, buf[pos + 9:end]
+        yield op, buf[pos + 9 : end]
         pos = end
 
 
@@ -259,7 +267,7 @@ def _attachment(body: Buffer, validate_crcs: bool) -> tuple[str, str, bytes]:
     media = c.string()
     data = c.take(c.u64())
     crc = c.u32()
-    if validate_crcs and crc != 0 and zlib.crc32(bytes(body[:c.pos - 4])) != crc:
+    if validate_crcs and crc != 0 and zlib.crc32(bytes(body[: c.pos - 4])) != crc:
         raise _Bad(f"attachment {name!r} CRC mismatch")
     return name, media, data
 
@@ -283,7 +291,7 @@ def _find_next_chunk(buf: FileBuffer, start: int, n: int, validate_crcs: bool) -
         length = struct.unpack_from("<Q", buf, pos + 1)[0]
         if 40 <= length <= n - pos - 9 and length <= MAX_CHUNK_BYTES:
             try:
-                _, had_crc = _parse_chunk(buf[pos + 9:pos + 9 + length], validate_crcs)
+                _, had_crc = _parse_chunk(buf[pos + 9 : pos + 9 + length], validate_crcs)
                 if had_crc or not validate_crcs:
                     return pos
             except Exception:
@@ -393,7 +401,7 @@ class _Scanner:
     def _record(self, op: int, pos: int, end: int) -> bool:
         """Read the record at ``pos``; True at the footer (the end of the walk)."""
         res = self.res
-        body = self.buf[pos + 9:end]
+        body = self.buf[pos + 9 : end]
         try:
             if op == 0x06:
                 self._chunk(body, pos, end)

@@ -63,8 +63,9 @@ class _CloseOrAbort:
     def __enter__(self: _W) -> _W:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> Literal[False]:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> Literal[False]:
         if exc_type is None:
             self.close()
         else:
@@ -76,8 +77,9 @@ class JsonMcapWriter(_CloseOrAbort):
     """An MCAP writer of JSON messages with Foxglove/semtrack JSON Schemas, to a path (atomic) or a
     binary stream. Channels are registered on first use or up front with ``channel``."""
 
-    def __init__(self, output: Destination, *, profile: str = "", chunk_size: int = 4 * 2**20,
-                 compression: str = "zstd") -> None:
+    def __init__(
+        self, output: Destination, *, profile: str = "", chunk_size: int = 4 * 2**20, compression: str = "zstd"
+    ) -> None:
         from mcap.writer import CompressionType, Writer
 
         self._atomic: AtomicOutput | None = None
@@ -160,9 +162,17 @@ class RecordingWriter(_CloseOrAbort):
     :param topics: role -> topic overrides of ``DEFAULT_TOPICS``.
     """
 
-    def __init__(self, output: Destination, plan: Floorplan | None = None, *, frames_per_chunk: int = 10,
-                 compression: str = "zstd", metadata: Mapping[str, object] | None = None,
-                 topics: Mapping[str, str] | None = None, jpeg_quality: int = 90):
+    def __init__(
+        self,
+        output: Destination,
+        plan: Floorplan | None = None,
+        *,
+        frames_per_chunk: int = 10,
+        compression: str = "zstd",
+        metadata: Mapping[str, object] | None = None,
+        topics: Mapping[str, str] | None = None,
+        jpeg_quality: int = 90,
+    ):
         self.topics = {**DEFAULT_TOPICS, **(topics or {})}
         self.frames_per_chunk = max(1, int(frames_per_chunk))
         self.jpeg_quality = int(jpeg_quality)
@@ -190,9 +200,17 @@ class RecordingWriter(_CloseOrAbort):
             blob = json.dumps(floorplan_to_dict(plan), separators=(",", ":")).encode()
             self._out.attach(FLOORPLAN_ATTACHMENT, "application/json", blob)
 
-    def write_frame(self, stamp_ns: int, *, odometry: Odometry | None = None, observation: Observation | None = None,
-                    image: np.ndarray | bytes | None = None, image_format: str = "jpeg",
-                    ground_truth: np.ndarray | None = None, fov_deg: float | None = None) -> None:
+    def write_frame(
+        self,
+        stamp_ns: int,
+        *,
+        odometry: Odometry | None = None,
+        observation: Observation | None = None,
+        image: np.ndarray | bytes | None = None,
+        image_format: str = "jpeg",
+        ground_truth: np.ndarray | None = None,
+        fov_deg: float | None = None,
+    ) -> None:
         """Write one frame.
 
         :param stamp_ns: frame time, integer nanoseconds (>= 0).
@@ -212,8 +230,9 @@ class RecordingWriter(_CloseOrAbort):
         map_odom = self._write_ground_truth(t, k, ground_truth)
         self._write_transforms(t, map_odom, optical=image is not None)
         if k == 0 and self._plan is not None:
-            self._out.write(FLOORPLAN_TOPIC, "foxglove.SceneUpdate", t,
-                            fx.scene_update([fx.floorplan_entity(t, self._plan)]))
+            self._out.write(
+                FLOORPLAN_TOPIC, "foxglove.SceneUpdate", t, fx.scene_update([fx.floorplan_entity(t, self._plan)])
+            )
         self._prev_stamp = t
         self.num_frames += 1
         if self.num_frames % self.frames_per_chunk == 0:
@@ -229,20 +248,45 @@ class RecordingWriter(_CloseOrAbort):
             delta, cov = np.zeros(3), None
         if np.all(np.isfinite(delta)):
             self._odom_pose = compose(self._odom_pose, delta)
-        self._out.write(self.topics["odometry"], ROLE_SCHEMAS["odometry"], t,
-                        fx.odometry_msg(t, delta, cov, self._odom_pose, self._prev_stamp), k)
+        self._out.write(
+            self.topics["odometry"],
+            ROLE_SCHEMAS["odometry"],
+            t,
+            fx.odometry_msg(t, delta, cov, self._odom_pose, self._prev_stamp),
+            k,
+        )
 
-    def _write_image(self, t: int, k: int, image: np.ndarray | bytes, image_format: str, fov_deg: float | None,
-                     observation: Observation | None) -> None:
+    def _write_image(
+        self,
+        t: int,
+        k: int,
+        image: np.ndarray | bytes,
+        image_format: str,
+        fov_deg: float | None,
+        observation: Observation | None,
+    ) -> None:
         """The compressed image and, when its size is known, a pinhole calibration."""
         data, (h, w) = self._encode_image(image, image_format)
-        self._out.write(self.topics["image"], ROLE_SCHEMAS["image"], t,
-                        fx.compressed_image(t, "camera_optical", data, image_format), k)
+        self._out.write(
+            self.topics["image"],
+            ROLE_SCHEMAS["image"],
+            t,
+            fx.compressed_image(t, "camera_optical", data, image_format),
+            k,
+        )
         if w and h:
-            fov = fov_deg if fov_deg is not None else (
-                observation.fov_deg if observation is not None else DEFAULT_FOV_DEG)
-            self._out.write(self.topics["calibration"], ROLE_SCHEMAS["calibration"], t,
-                            fx.camera_calibration(t, "camera_optical", w, h, fov), k)
+            fov = (
+                fov_deg
+                if fov_deg is not None
+                else (observation.fov_deg if observation is not None else DEFAULT_FOV_DEG)
+            )
+            self._out.write(
+                self.topics["calibration"],
+                ROLE_SCHEMAS["calibration"],
+                t,
+                fx.camera_calibration(t, "camera_optical", w, h, fov),
+                k,
+            )
 
     def _write_ground_truth(self, t: int, k: int, ground_truth: np.ndarray | None) -> np.ndarray:
         """The true pose, if any; returns the ``map -> odom`` transform it implies (zero without it)."""
@@ -258,8 +302,9 @@ class RecordingWriter(_CloseOrAbort):
         self._out.write(tf, schema, t, fx.frame_transform(t, "map", "odom", map_odom))
         self._out.write(tf, schema, t, fx.frame_transform(t, "odom", "camera", self._odom_pose))
         if optical:
-            self._out.write(tf, schema, t,
-                            fx.frame_transform(t, "camera", "camera_optical", rotation=fx.OPTICAL_ROTATION))
+            self._out.write(
+                tf, schema, t, fx.frame_transform(t, "camera", "camera_optical", rotation=fx.OPTICAL_ROTATION)
+            )
 
     def _encode_image(self, image: np.ndarray | bytes, fmt: str) -> tuple[bytes, tuple[int, int]]:
         if isinstance(image, (bytes, bytearray, memoryview)):

@@ -36,8 +36,11 @@ from .mcap_scan import RawChannel, RawMessage, ScanResult, Source, scan_mcap
 logger = logging.getLogger(__name__)
 
 ODOMETRY_SCHEMAS = ("nav_msgs/msg/Odometry",)
-REFERENCE_SCHEMAS = ("geometry_msgs/msg/PoseWithCovarianceStamped", "geometry_msgs/msg/PoseStamped",
-                     "nav_msgs/msg/Odometry")
+REFERENCE_SCHEMAS = (
+    "geometry_msgs/msg/PoseWithCovarianceStamped",
+    "geometry_msgs/msg/PoseStamped",
+    "nav_msgs/msg/Odometry",
+)
 IMAGE_SCHEMAS = ("sensor_msgs/msg/CompressedImage",)
 TF_SCHEMAS = ("tf2_msgs/msg/TFMessage",)
 
@@ -79,13 +82,17 @@ class _Decoders:
             try:
                 dec = self.factory.decoder_for(
                     channel.message_encoding,
-                    Schema(id=schema.id, data=schema.data, encoding=schema.encoding, name=schema.name))
+                    Schema(id=schema.id, data=schema.data, encoding=schema.encoding, name=schema.name),
+                )
             except Exception as exc:  # McapROS2DecodeError, parse errors of a hostile schema
-                raise ReplayError(f"{self.where}: cannot parse schema {schema.name!r} of topic "
-                                  f"{channel.topic!r} ({exc})") from None
+                raise ReplayError(
+                    f"{self.where}: cannot parse schema {schema.name!r} of topic {channel.topic!r} ({exc})"
+                ) from None
             if dec is None:
-                raise ReplayError(f"{self.where}: topic {channel.topic!r}: no CDR decoder for schema "
-                                  f"{schema.name!r} ({schema.encoding})")
+                raise ReplayError(
+                    f"{self.where}: topic {channel.topic!r}: no CDR decoder for schema "
+                    f"{schema.name!r} ({schema.encoding})"
+                )
             self.cache[channel.id] = dec
         return self.cache[channel.id]
 
@@ -97,8 +104,9 @@ def _messages(scan: ScanResult, topic: str) -> list[RawMessage]:
     return msgs
 
 
-def _decode_all(scan: ScanResult, ch: RawChannel | None, decoders: _Decoders,
-                bad: Counter) -> list[tuple[RawMessage, SimpleNamespace]]:
+def _decode_all(
+    scan: ScanResult, ch: RawChannel | None, decoders: _Decoders, bad: Counter
+) -> list[tuple[RawMessage, SimpleNamespace]]:
     if ch is None:
         return []
     dec = decoders(ch)
@@ -123,17 +131,27 @@ def odometry_summary(stamps_ns: ArrayLike, poses: ArrayLike, header_ns: ArrayLik
             distance_m=round(float(steps.sum()), 4),
             duration_s=round((int(stamps[-1]) - int(stamps[0])) * 1e-9, 4),
             x_range_m=[round(float(p[:, 0].min()), 3), round(float(p[:, 0].max()), 3)],
-            y_range_m=[round(float(p[:, 1].min()), 3), round(float(p[:, 1].max()), 3)])
+            y_range_m=[round(float(p[:, 1].min()), 3), round(float(p[:, 1].max()), 3)],
+        )
         header = None if header_ns is None else np.asarray(header_ns)
         if header is not None and len(header):
             out["header_duration_s"] = round((int(header[-1]) - int(header[0])) * 1e-9, 4)
     return out
 
 
-def read_ros2(source: Source, *, odom_topic: str = "/odom", reference_topic: str | None = "/amcl_pose",
-              image_topic: str | None = None, tf_topic: str | None = "/tf", plan: Floorplan | None = None,
-              scan: ScanResult | None = None, decode_images: bool = True, validate_crcs: bool = True,
-              frame_interval_s: float = 0.0) -> Recording:
+def read_ros2(
+    source: Source,
+    *,
+    odom_topic: str = "/odom",
+    reference_topic: str | None = "/amcl_pose",
+    image_topic: str | None = None,
+    tf_topic: str | None = "/tf",
+    plan: Floorplan | None = None,
+    scan: ScanResult | None = None,
+    decode_images: bool = True,
+    validate_crcs: bool = True,
+    frame_interval_s: float = 0.0,
+) -> Recording:
     """Frames (odometry increments, images) and the reference track of a ROS 2 recording.
 
     Without an image topic every odometry message is a frame (or, with ``frame_interval_s`` > 0,
@@ -167,19 +185,29 @@ def read_ros2(source: Source, *, odom_topic: str = "/odom", reference_topic: str
     reference = _reference_track(scan, ref_ch, reference_topic, decoders, bad, skipped)
     map_odom, map_odom_t = _first_map_to_odom(scan, tf_ch, decoders, bad)
     if reference is None and map_odom is not None:
-        reference = {"topic": None, "stamps_ns": np.zeros(0, np.int64), "header_ns": np.zeros(0, np.int64),
-                     "poses": np.zeros((0, 3))}
+        reference = {
+            "topic": None,
+            "stamps_ns": np.zeros(0, np.int64),
+            "header_ns": np.zeros(0, np.int64),
+            "poses": np.zeros((0, 3)),
+        }
     if reference is not None:
         reference["map_to_odom"] = map_odom
         reference["map_to_odom_stamp_ns"] = map_odom_t
 
     topics = {odom_topic: len(stamps_a)}
     report: dict[str, object] = {
-        "source": where, "scan": scan.report, "kind": "ros2", "frames": len(frames),
-        "skipped": dict(sorted(skipped.items())), "frames_skipped": int(sum(skipped.values())),
-        "warnings": warnings, "floorplan": "given" if plan is not None else "none",
+        "source": where,
+        "scan": scan.report,
+        "kind": "ros2",
+        "frames": len(frames),
+        "skipped": dict(sorted(skipped.items())),
+        "frames_skipped": int(sum(skipped.values())),
+        "warnings": warnings,
+        "floorplan": "given" if plan is not None else "none",
         "odometry": odometry_summary(stamps_a, poses_a, np.asarray(header, dtype=np.int64)),
-        "topics": topics, "frame_interval_s": frame_interval_s,
+        "topics": topics,
+        "frame_interval_s": frame_interval_s,
     }
     if bad:
         report["undecodable_messages"] = dict(bad)
@@ -190,15 +218,23 @@ def read_ros2(source: Source, *, odom_topic: str = "/odom", reference_topic: str
     return Recording(frames, plan, report, {}, kind="ros2", reference=reference)
 
 
-def _channels(scan: ScanResult, where: str, odom_topic: str, reference_topic: str | None, image_topic: str | None,
-              tf_topic: str | None) -> tuple[RawChannel, RawChannel | None, RawChannel | None, RawChannel | None]:
+def _channels(
+    scan: ScanResult,
+    where: str,
+    odom_topic: str,
+    reference_topic: str | None,
+    image_topic: str | None,
+    tf_topic: str | None,
+) -> tuple[RawChannel, RawChannel | None, RawChannel | None, RawChannel | None]:
     """The odometry, reference, image and TF channels (None: not asked for or, but for the required
     odometry and a named image topic, absent), their schemas checked."""
     cdr = ("cdr",)
     odom_ch = check_topic_schema(scan, odom_topic, ODOMETRY_SCHEMAS, cdr, where)
     if odom_ch is None:
-        raise ReplayError(f"{where}: required odometry topic {odom_topic!r} (nav_msgs/msg/Odometry) is missing; "
-                          f"topics in the file: {', '.join(sorted(scan.topic_channels())) or 'none readable'}")
+        raise ReplayError(
+            f"{where}: required odometry topic {odom_topic!r} (nav_msgs/msg/Odometry) is missing; "
+            f"topics in the file: {', '.join(sorted(scan.topic_channels())) or 'none readable'}"
+        )
     ref_ch = check_topic_schema(scan, reference_topic, REFERENCE_SCHEMAS, cdr, where) if reference_topic else None
     img_ch = check_topic_schema(scan, image_topic, IMAGE_SCHEMAS, cdr, where) if image_topic else None
     if image_topic and img_ch is None:
@@ -207,8 +243,9 @@ def _channels(scan: ScanResult, where: str, odom_topic: str, reference_topic: st
     return odom_ch, ref_ch, img_ch, tf_ch
 
 
-def _odometry_track(scan: ScanResult, odom_ch: RawChannel, decoders: _Decoders, bad: Counter,
-                    skipped: Counter) -> tuple[np.ndarray, list[int], np.ndarray]:
+def _odometry_track(
+    scan: ScanResult, odom_ch: RawChannel, decoders: _Decoders, bad: Counter, skipped: Counter
+) -> tuple[np.ndarray, list[int], np.ndarray]:
     """The accepted odometry poses: log stamps (N,), header stamps (N,), poses (N, 3); messages
     that do not parse, are not finite, repeat the last one or jump are skipped and counted."""
     stamps, header, poses = [], [], []
@@ -237,8 +274,9 @@ def _odometry_track(scan: ScanResult, odom_ch: RawChannel, decoders: _Decoders, 
     return np.asarray(stamps, dtype=np.int64), header, np.asarray(poses, dtype=np.float64).reshape(-1, 3)
 
 
-def _odometry_frames(stamps_a: np.ndarray, header: list[int], poses_a: np.ndarray,
-                     frame_interval_s: float) -> list[Frame]:
+def _odometry_frames(
+    stamps_a: np.ndarray, header: list[int], poses_a: np.ndarray, frame_interval_s: float
+) -> list[Frame]:
     """One frame per kept odometry message (see ``_decimate``), odometry since the previous one."""
     frames: list[Frame] = []
     keep = _decimate(stamps_a, frame_interval_s)
@@ -248,9 +286,17 @@ def _odometry_frames(stamps_a: np.ndarray, header: list[int], poses_a: np.ndarra
     return frames
 
 
-def _image_frames(scan: ScanResult, img_ch: RawChannel, decoders: _Decoders, bad: Counter, skipped: Counter,
-                  warnings: list[str], stamps_a: np.ndarray, poses_a: np.ndarray,
-                  decode_images: bool) -> list[Frame]:
+def _image_frames(
+    scan: ScanResult,
+    img_ch: RawChannel,
+    decoders: _Decoders,
+    bad: Counter,
+    skipped: Counter,
+    warnings: list[str],
+    stamps_a: np.ndarray,
+    poses_a: np.ndarray,
+    decode_images: bool,
+) -> list[Frame]:
     """One frame per image inside the odometry's time span, the odometry pose interpolated at it."""
     frames: list[Frame] = []
     prev = None
@@ -281,8 +327,14 @@ def _image_frames(scan: ScanResult, img_ch: RawChannel, decoders: _Decoders, bad
     return frames
 
 
-def _reference_track(scan: ScanResult, ref_ch: RawChannel | None, reference_topic: str | None,
-                     decoders: _Decoders, bad: Counter, skipped: Counter) -> dict | None:
+def _reference_track(
+    scan: ScanResult,
+    ref_ch: RawChannel | None,
+    reference_topic: str | None,
+    decoders: _Decoders,
+    bad: Counter,
+    skipped: Counter,
+) -> dict | None:
     """``{"topic", "stamps_ns", "header_ns", "poses"}`` of the finite reference poses, or None."""
     if ref_ch is None:
         return None
@@ -298,12 +350,17 @@ def _reference_track(scan: ScanResult, ref_ch: RawChannel | None, reference_topi
             r_t.append(m.log_time)
             r_h.append(hs)
             r_p.append(pose)
-    return {"topic": reference_topic, "stamps_ns": np.asarray(r_t, dtype=np.int64),
-            "header_ns": np.asarray(r_h, dtype=np.int64), "poses": np.asarray(r_p).reshape(-1, 3)}
+    return {
+        "topic": reference_topic,
+        "stamps_ns": np.asarray(r_t, dtype=np.int64),
+        "header_ns": np.asarray(r_h, dtype=np.int64),
+        "poses": np.asarray(r_p).reshape(-1, 3),
+    }
 
 
-def _first_map_to_odom(scan: ScanResult, tf_ch: RawChannel | None, decoders: _Decoders,
-                       bad: Counter) -> tuple[np.ndarray | None, int | None]:
+def _first_map_to_odom(
+    scan: ScanResult, tf_ch: RawChannel | None, decoders: _Decoders, bad: Counter
+) -> tuple[np.ndarray | None, int | None]:
     """The first finite ``map -> odom`` transform of the TF topic and its log time, or (None, None)."""
     if tf_ch is None:
         return None, None

@@ -52,7 +52,8 @@ class TumTrajectory:
         if self.positions_xyz.shape != (n, 3) or self.quats_xyzw.shape != (n, 4):
             raise TumFormatError(
                 f"TumTrajectory: shapes stamps {self.stamps_s.shape}, positions {self.positions_xyz.shape}, "
-                f"quaternions {self.quats_xyzw.shape} do not agree (expected (N,), (N, 3), (N, 4))")
+                f"quaternions {self.quats_xyzw.shape} do not agree (expected (N,), (N, 3), (N, 4))"
+            )
 
     def __len__(self) -> int:
         return len(self.stamps_s)
@@ -105,7 +106,8 @@ def parse_tum(text: str, name: str = "<string>", sort: bool = True, unit_toleran
         if len(parts) != 8:
             raise TumFormatError(
                 f"{name}, line {lineno}: expected 8 values (timestamp tx ty tz qx qy qz qw), "
-                f"found {len(parts)}: {_clip(s)!r}")
+                f"found {len(parts)}: {_clip(s)!r}"
+            )
         vals = []
         for col, tok in zip(TUM_COLUMNS, parts):
             try:
@@ -118,7 +120,8 @@ def parse_tum(text: str, name: str = "<string>", sort: bool = True, unit_toleran
         qn = math.sqrt(sum(v * v for v in vals[4:]))
         if abs(qn - 1.0) > unit_tolerance:
             raise TumFormatError(
-                f"{name}, line {lineno}: quaternion (qx qy qz qw) has norm {qn:.4g}, expected a unit quaternion")
+                f"{name}, line {lineno}: quaternion (qx qy qz qw) has norm {qn:.4g}, expected a unit quaternion"
+            )
         rows.append(vals)
     if not rows:
         raise TumFormatError(f"{name}: no poses (only comments or blank lines)")
@@ -140,13 +143,17 @@ def format_tum(traj: TumTrajectory, header: str | None = None) -> str:
     return buf.getvalue()
 
 
-def write_tum(path: str | os.PathLike[str], traj: TumTrajectory,
-              header: str | None = "timestamp tx ty tz qx qy qz qw") -> Path:
+def write_tum(
+    path: str | os.PathLike[str], traj: TumTrajectory, header: str | None = "timestamp tx ty tz qx qy qz qw"
+) -> Path:
     """Write ``traj`` to ``path`` atomically (temporary file in the same folder, then a rename)."""
     from ..atomic import write_atomic
 
-    if not (np.all(np.isfinite(traj.stamps_s)) and np.all(np.isfinite(traj.positions_xyz))
-            and np.all(np.isfinite(traj.quats_xyzw))):
+    if not (
+        np.all(np.isfinite(traj.stamps_s))
+        and np.all(np.isfinite(traj.positions_xyz))
+        and np.all(np.isfinite(traj.quats_xyzw))
+    ):
         raise TumFormatError(f"{path}: refusing to write a trajectory with NaN or infinite values")
     path = Path(path)
     write_atomic(path, format_tum(traj, header).encode())
@@ -214,14 +221,21 @@ def floor_up_vector(traj: TumTrajectory, up: str | ArrayLike = "auto", body_up: 
         u = (traj.rotations @ _axis(body_up)).mean(axis=0)
         n = np.linalg.norm(u)
         if n < 0.3:
-            raise SemtrackError("cannot estimate the floor normal: the body's up axis varies too much; "
-                                "pass up='z' or an explicit vector")
+            raise SemtrackError(
+                "cannot estimate the floor normal: the body's up axis varies too much; "
+                "pass up='z' or an explicit vector"
+            )
         return u / n
     return _axis(up)
 
 
-def project_to_se2(traj: TumTrajectory, up: str | ArrayLike = "auto", forward: str | ArrayLike = "z",
-                   body_up: str | ArrayLike = "-y", origin: str = "first") -> tuple[np.ndarray, np.ndarray]:
+def project_to_se2(
+    traj: TumTrajectory,
+    up: str | ArrayLike = "auto",
+    forward: str | ArrayLike = "z",
+    body_up: str | ArrayLike = "-y",
+    origin: str = "first",
+) -> tuple[np.ndarray, np.ndarray]:
     """Project a 3-D trajectory onto its floor plane as SE(2) poses.
 
     The floor plane is normal to ``floor_up_vector(traj, up, body_up)``; its x axis is the first
@@ -260,8 +274,9 @@ def se2_to_tum(stamps_s: ArrayLike, poses: ArrayLike, z: float = 0.0) -> TumTraj
     return TumTrajectory(stamps, xyz, yaw_to_quat_xyzw(p[:, 2]))
 
 
-def associate(stamps_a: ArrayLike, stamps_b: ArrayLike, max_diff_s: float = 0.02,
-              offset_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def associate(
+    stamps_a: ArrayLike, stamps_b: ArrayLike, max_diff_s: float = 0.02, offset_s: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Pair timestamps of two sorted trajectories: for each stamp of ``a`` the nearest stamp of
     ``b`` (shifted by ``offset_s``) within ``max_diff_s``, one-to-one (TUM's ``associate.py`` rule).
 

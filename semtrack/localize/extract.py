@@ -38,13 +38,13 @@ def nms_peaks(max_xy: np.ndarray, radius_cells: int) -> np.ndarray:
     if radius_cells <= 0:
         return finite
     size = 2 * int(radius_cells) + 1
-    dil = cv2.dilate(max_xy, np.ones((size, size), np.uint8), borderType=cv2.BORDER_CONSTANT,
-                     borderValue=-np.inf)
+    dil = cv2.dilate(max_xy, np.ones((size, size), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=-np.inf)
     return finite & (max_xy >= dil)
 
 
-def topk_candidates(max_xy: np.ndarray, log_volume: np.ndarray, k: int, radius_cells: int
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def topk_candidates(
+    max_xy: np.ndarray, log_volume: np.ndarray, k: int, radius_cells: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Top-k cells separated by more than ``radius_cells`` (Chebyshev), best first.
 
     :param max_xy: (H, W) max over heading of ``log_volume`` (-inf outside).
@@ -76,8 +76,9 @@ def topk_candidates(max_xy: np.ndarray, log_volume: np.ndarray, k: int, radius_c
         take = min(peaks.size, 4 * take)
     idx = np.asarray(chosen, np.int64)
     ij = np.stack([idx // w, idx % w], axis=1) if idx.size else np.zeros((0, 2), np.int64)
-    heading = np.argmax(log_volume[:, ij[:, 0], ij[:, 1]], axis=0).astype(np.int64) if idx.size else \
-        np.zeros(0, np.int64)
+    heading = (
+        np.argmax(log_volume[:, ij[:, 0], ij[:, 1]], axis=0).astype(np.int64) if idx.size else np.zeros(0, np.int64)
+    )
     return ij, heading, flat[idx].astype(np.float32)
 
 
@@ -91,8 +92,11 @@ class RefineStage:
     def offsets(self) -> np.ndarray:
         """(M, 3) offsets (dx, dy, dyaw), the zero offset first."""
         s = self.xy_step_m
-        xy = np.array([[0.0, 0.0]] + [[dx, dy] for dx in (-s, 0.0, s) for dy in (-s, 0.0, s)
-                                      if (dx, dy) != (0.0, 0.0)]) if s > 0 else np.zeros((1, 2))
+        xy = (
+            np.array([[0.0, 0.0]] + [[dx, dy] for dx in (-s, 0.0, s) for dy in (-s, 0.0, s) if (dx, dy) != (0.0, 0.0)])
+            if s > 0
+            else np.zeros((1, 2))
+        )
         yaws = np.asarray(self.yaw_offsets_rad, dtype=np.float64)
         yaws = np.r_[0.0, yaws[yaws != 0.0]]
         out = np.empty((xy.shape[0] * yaws.shape[0], 3))
@@ -101,9 +105,12 @@ class RefineStage:
         return out
 
 
-def default_stages(delta_ang_deg: float = 5.0, delta_max_deg: float = 5.0,
-                   xy_steps_m: Sequence[float] = (0.05, 0.025),
-                   fine_yaw_deg: Sequence[float] = (2.5,)) -> list[RefineStage]:
+def default_stages(
+    delta_ang_deg: float = 5.0,
+    delta_max_deg: float = 5.0,
+    xy_steps_m: Sequence[float] = (0.05, 0.025),
+    fine_yaw_deg: Sequence[float] = (2.5,),
+) -> list[RefineStage]:
     """Stage 0: yaw offsets 0, +-delta_ang, ... up to +-delta_max (the paper) with +-xy_steps_m[0];
     each later stage: +-fine_yaw_deg[s - 1] with +-xy_steps_m[s]."""
     n = int(round(delta_max_deg / delta_ang_deg)) if delta_ang_deg > 0 else 0
@@ -116,17 +123,26 @@ def default_stages(delta_ang_deg: float = 5.0, delta_max_deg: float = 5.0,
     return stages
 
 
-def ray_scores(depth_pred: ArrayLike, labels_pred: ArrayLike, depth_cast: np.ndarray, cls_cast: np.ndarray,
-               alpha: float) -> np.ndarray:
+def ray_scores(
+    depth_pred: ArrayLike, labels_pred: ArrayLike, depth_cast: np.ndarray, cls_cast: np.ndarray, alpha: float
+) -> np.ndarray:
     """``alpha * mean|depth error| + (1 - alpha) * mean label mismatch`` over the last axis."""
     d = np.abs(depth_cast - depth_pred).mean(axis=-1)
     s = (cls_cast != labels_pred).mean(axis=-1)
     return alpha * d + (1.0 - alpha) * s
 
 
-def refine_candidates(caster: RayCaster, poses: np.ndarray, angles_rad: np.ndarray, depth_pred: np.ndarray,
-                      labels_pred: np.ndarray, stages: list[RefineStage], alpha: float,
-                      keep: tuple[int, ...] = (), polish: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def refine_candidates(
+    caster: RayCaster,
+    poses: np.ndarray,
+    angles_rad: np.ndarray,
+    depth_pred: np.ndarray,
+    labels_pred: np.ndarray,
+    stages: list[RefineStage],
+    alpha: float,
+    keep: tuple[int, ...] = (),
+    polish: int = 0,
+) -> tuple[np.ndarray, np.ndarray]:
     """Refine candidate poses (K, 3) against the predicted rays (R,) at ray angles (R,).
 
     :param keep: number of candidates still refined in stage s (``keep[s]``; missing = all): the

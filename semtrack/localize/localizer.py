@@ -135,10 +135,18 @@ class LocalizerConf:
             try:
                 kind(getattr(self, name))
             except ValueError:
-                raise invalid(self, name, f"expected one of {', '.join(m.value for m in kind)}, "
-                                          f"got {getattr(self, name)!r}") from None
-        for name in ("resolution", "heading_step_deg", "temp_depth", "temp_semantic", "temp_loglinear",
-                     "fine_heading_step_deg", "max_range"):
+                raise invalid(
+                    self, name, f"expected one of {', '.join(m.value for m in kind)}, got {getattr(self, name)!r}"
+                ) from None
+        for name in (
+            "resolution",
+            "heading_step_deg",
+            "temp_depth",
+            "temp_semantic",
+            "temp_loglinear",
+            "fine_heading_step_deg",
+            "max_range",
+        ):
             if not getattr(self, name) > 0:
                 raise invalid(self, name, f"must be > 0, got {getattr(self, name)}")
         if not 0.0 <= self.w_depth <= 1.0:
@@ -151,8 +159,7 @@ class LocalizerConf:
 
     @property
     def volume_params(self) -> VolumeParams:
-        return VolumeParams(Fusion(self.fusion), self.w_depth, self.temp_depth, self.temp_semantic,
-                            self.temp_loglinear)
+        return VolumeParams(Fusion(self.fusion), self.w_depth, self.temp_depth, self.temp_semantic, self.temp_loglinear)
 
     @property
     def alpha(self) -> float:
@@ -191,10 +198,23 @@ class LocalizationResult:
 
 
 @numba.njit(cache=True, fastmath=True)
-def _score_poses_kernel(depth_hwo: np.ndarray, cls_hwo: np.ndarray, inside: np.ndarray, x0: float, y0: float,
-                        res: float, step: float, poses: np.ndarray, angles: np.ndarray, d_obs: np.ndarray,
-                        lab: np.ndarray, cost: np.ndarray, out_d: np.ndarray, out_s: np.ndarray,
-                        ok: np.ndarray) -> None:
+def _score_poses_kernel(
+    depth_hwo: np.ndarray,
+    cls_hwo: np.ndarray,
+    inside: np.ndarray,
+    x0: float,
+    y0: float,
+    res: float,
+    step: float,
+    poses: np.ndarray,
+    angles: np.ndarray,
+    d_obs: np.ndarray,
+    lab: np.ndarray,
+    cost: np.ndarray,
+    out_d: np.ndarray,
+    out_s: np.ndarray,
+    ok: np.ndarray,
+) -> None:
     """Summed |depth error| and semantic cost of the rays of each pose, on a cell-major bank
     (H, W, O): nearest cell, depth linear between the two heading bins, class of the nearer bin."""
     h, w, n_o = depth_hwo.shape
@@ -255,8 +275,12 @@ class Localizer:
 
     default_conf = LocalizerConf()
 
-    def __init__(self, plan: Floorplan | PlanMaps, conf: LocalizerConf | dict[str, object] | None = None,
-                 cache_dir: CacheDir = None) -> None:
+    def __init__(
+        self,
+        plan: Floorplan | PlanMaps,
+        conf: LocalizerConf | dict[str, object] | None = None,
+        cache_dir: CacheDir = None,
+    ) -> None:
         conf = coerce(LocalizerConf, conf, "localizer")
         self.conf = conf
         self.maps = PlanMaps.of(plan, conf.resolution, cache_dir)
@@ -294,8 +318,12 @@ class Localizer:
         key = (obs.num_rays, obs.fov_deg, conf.num_coarse_rays, conf.coarse_step_deg, conf.vote_window)
         sampler = self._samplers.get(key)
         if sampler is None:
-            sampler = CoarseSampler(obs.angles, coarse_angles(conf.num_coarse_rays, conf.coarse_step_deg),
-                                    conf.vote_window, self.bank.heading_step_rad)
+            sampler = CoarseSampler(
+                obs.angles,
+                coarse_angles(conf.num_coarse_rays, conf.coarse_step_deg),
+                conf.vote_window,
+                self.bank.heading_step_rad,
+            )
             self._samplers[key] = sampler
         return sampler(obs.depth, obs.sem_labels)
 
@@ -310,13 +338,15 @@ class Localizer:
             return None
         return t if self.builder.room_spans(t) is not None else None
 
-    def _volume(self, obs: Observation, conf: LocalizerConf,
-                out: np.ndarray | None = None) -> tuple[VolumeResult, CoarseRays, float]:
+    def _volume(
+        self, obs: Observation, conf: LocalizerConf, out: np.ndarray | None = None
+    ) -> tuple[VolumeResult, CoarseRays, float]:
         t0 = time.perf_counter()
         rays = self._coarse(obs, conf)
         t1 = time.perf_counter()
-        vol = self.builder.build(rays, conf.volume_params, semantic_cost_table(conf.semantic_score),
-                                 room=self.room_of(obs, conf), out=out)
+        vol = self.builder.build(
+            rays, conf.volume_params, semantic_cost_table(conf.semantic_score), room=self.room_of(obs, conf), out=out
+        )
         return vol, rays, (t1 - t0) * 1e3
 
     # ------------------------------------------------------------------ API
@@ -344,22 +374,39 @@ class Localizer:
         coarse = np.column_stack([xy, self.headings()[kbin]])
         t2 = time.perf_counter()
         if conf.refine:
-            stages = default_stages(conf.delta_ang_deg, conf.delta_max_deg, conf.refine_xy_steps_m,
-                                    conf.refine_fine_yaw_deg)
-            poses, scores = refine_candidates(self.caster, coarse, obs.angles, obs.depth, obs.sem_labels,
-                                              stages, conf.alpha, conf.refine_keep, conf.refine_polish)
+            stages = default_stages(
+                conf.delta_ang_deg, conf.delta_max_deg, conf.refine_xy_steps_m, conf.refine_fine_yaw_deg
+            )
+            poses, scores = refine_candidates(
+                self.caster,
+                coarse,
+                obs.angles,
+                obs.depth,
+                obs.sem_labels,
+                stages,
+                conf.alpha,
+                conf.refine_keep,
+                conf.refine_polish,
+            )
             order = np.argsort(scores, kind="stable")
             poses, scores = poses[order], scores[order]
         else:
             poses, scores = coarse.copy(), -logp.astype(np.float64)
         t3 = time.perf_counter()
-        timings = {"interpolate": t_interp, "volume": (t1 - t_start) * 1e3 - t_interp,  # stages sum to total
-                   "topk": (t2 - t1) * 1e3, "refine": (t3 - t2) * 1e3, "total": (t3 - t_start) * 1e3}
-        return LocalizationResult(poses[0].copy(), poses, scores, coarse, logp, vol.log_volume, timings,
-                                  vol.masked_room)
+        timings = {
+            "interpolate": t_interp,
+            "volume": (t1 - t_start) * 1e3 - t_interp,  # stages sum to total
+            "topk": (t2 - t1) * 1e3,
+            "refine": (t3 - t2) * 1e3,
+            "total": (t3 - t_start) * 1e3,
+        }
+        return LocalizationResult(
+            poses[0].copy(), poses, scores, coarse, logp, vol.log_volume, timings, vol.masked_room
+        )
 
-    def log_likelihood(self, obs: Observation, use_room_mask: bool | None = None,
-                       out: np.ndarray | None = None) -> np.ndarray:
+    def log_likelihood(
+        self, obs: Observation, use_room_mask: bool | None = None, out: np.ndarray | None = None
+    ) -> np.ndarray:
         """The tracker's observation model: the calibrated, normalised log-volume (O, H, W)
         float32 on ``grid`` x ``num_headings`` (-inf outside the home, and outside the predicted
         room when the room mask applies; pass ``use_room_mask=False`` to keep every room)."""
@@ -374,8 +421,11 @@ class Localizer:
             c = self.conf
             bank = self.maps.bank(c.fine_heading_step_deg, c.max_range, c.door_min_dist)
             # Cell-major (H, W, O): a particle's 40 rays read ~80 adjacent bins, a few cache lines.
-            self._fine = (np.ascontiguousarray(bank.depth.transpose(1, 2, 0)),
-                          np.ascontiguousarray(bank.cls.transpose(1, 2, 0)), bank)
+            self._fine = (
+                np.ascontiguousarray(bank.depth.transpose(1, 2, 0)),
+                np.ascontiguousarray(bank.cls.transpose(1, 2, 0)),
+                bank,
+            )
         return self._fine
 
     def log_normalizers(self, obs: Observation) -> tuple[float, float]:
@@ -409,9 +459,23 @@ class Localizer:
         n = p.shape[0]
         out_d, out_s, ok = np.empty(n), np.empty(n), np.empty(n, np.bool_)
         g = bank.grid
-        _score_poses_kernel(depth_hwo, cls_hwo, bank.inside, g.origin_xy[0], g.origin_xy[1], g.resolution,
-                            bank.heading_step_rad, p, obs.angles, obs.depth, obs.sem_labels.astype(np.int64),
-                            semantic_cost_table(conf.semantic_score).astype(np.float64), out_d, out_s, ok)
+        _score_poses_kernel(
+            depth_hwo,
+            cls_hwo,
+            bank.inside,
+            g.origin_xy[0],
+            g.origin_xy[1],
+            g.resolution,
+            bank.heading_step_rad,
+            p,
+            obs.angles,
+            obs.depth,
+            obs.sem_labels.astype(np.int64),
+            semantic_cost_table(conf.semantic_score).astype(np.float64),
+            out_d,
+            out_s,
+            ok,
+        )
         params = conf.volume_params
         coef, logw = params.components()
         coef = coef * (conf.num_coarse_rays / obs.num_rays)

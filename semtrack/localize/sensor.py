@@ -72,8 +72,7 @@ class SensorFrame:
 class RayPredictor(Protocol):
     """Anything that turns a frame into predicted rays: the learned networks or ``SimulatedSensor``."""
 
-    def predict(self, frame: SensorFrame) -> Observation:
-        ...
+    def predict(self, frame: SensorFrame) -> Observation: ...
 
 
 @dataclass(frozen=True)
@@ -150,8 +149,9 @@ class SimulatedSensor:
     :param seed: seed of the sensor's numpy Generator (same seed, same poses -> same outputs).
     """
 
-    def __init__(self, plan: Floorplan | PlanMaps, preset: str | SensorConf = "noisy",
-                 seed: int | np.random.SeedSequence = 0) -> None:
+    def __init__(
+        self, plan: Floorplan | PlanMaps, preset: str | SensorConf = "noisy", seed: int | np.random.SeedSequence = 0
+    ) -> None:
         self.maps = PlanMaps.of(plan)
         self.plan = self.maps.plan
         self.conf = sensor_conf(preset)
@@ -209,7 +209,7 @@ class SimulatedSensor:
         if c.depth_corr_rays > 0:
             r = int(np.ceil(3 * c.depth_corr_rays))
             k = np.exp(-0.5 * (np.arange(-r, r + 1) / c.depth_corr_rays) ** 2)
-            k /= np.sqrt((k ** 2).sum())  # keeps unit variance
+            k /= np.sqrt((k**2).sum())  # keeps unit variance
             e = np.convolve(np.pad(e, r, mode="reflect"), k, mode="valid")
         out = depth * np.exp(c.depth_scale_std * rng.standard_normal() + c.depth_rel_std * e)
         if c.outlier_fraction > 0:
@@ -217,8 +217,9 @@ class SimulatedSensor:
             for _ in range(rng.poisson(c.outlier_fraction * n / mean_len)):
                 length = int(rng.integers(1, c.outlier_max_len + 1))
                 start = int(rng.integers(0, n))
-                out[start:start + length] = depth[start:start + length] * rng.uniform(
-                    c.outlier_factor_min, c.outlier_factor_max)
+                out[start : start + length] = depth[start : start + length] * rng.uniform(
+                    c.outlier_factor_min, c.outlier_factor_max
+                )
         return np.clip(out, 0.05, c.max_range)
 
     def _corrupt_labels(self, labels: np.ndarray) -> np.ndarray:
@@ -242,11 +243,13 @@ class SimulatedSensor:
                 else:
                     out[b - 1] = out[b]
         # independent per-ray confusions
-        conf = np.array([
-            [1 - c.wall_as_window - c.wall_as_door, c.wall_as_window, c.wall_as_door],
-            [c.window_as_wall, 1 - c.window_as_wall - c.window_as_door_ray, c.window_as_door_ray],
-            [c.door_as_wall, c.door_as_window, 1 - c.door_as_wall - c.door_as_window],
-        ])
+        conf = np.array(
+            [
+                [1 - c.wall_as_window - c.wall_as_door, c.wall_as_window, c.wall_as_door],
+                [c.window_as_wall, 1 - c.window_as_wall - c.window_as_door_ray, c.window_as_door_ray],
+                [c.door_as_wall, c.door_as_window, 1 - c.door_as_wall - c.door_as_window],
+            ]
+        )
         u = rng.random(int(out.shape[0]))
         cum = np.cumsum(conf[out], axis=1)
         return np.minimum((u[:, None] > cum).sum(axis=1), NUM_SEMANTIC_CLASSES - 1)

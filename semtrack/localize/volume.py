@@ -103,7 +103,7 @@ def semantic_cost_table(score: SemanticScore | str) -> np.ndarray:
         table = (pred != bank).astype(np.float32)
     else:
         table = np.abs(pred - bank).astype(np.float32)
-    table[:, int(RayClass.UNKNOWN)] = table[:, : NUM_SEMANTIC_CLASSES].max()
+    table[:, int(RayClass.UNKNOWN)] = table[:, :NUM_SEMANTIC_CLASSES].max()
     return table
 
 
@@ -169,7 +169,8 @@ def heading_offsets(target_rad: ArrayLike, heading_step_rad: float) -> np.ndarra
     if np.any(np.abs(o - r) > 1e-6):
         raise ConfigError(
             f"coarse ray angles {np.rad2deg(target_rad).round(3).tolist()} deg are not multiples of the "
-            f"bank's heading step {np.rad2deg(heading_step_rad):g} deg")
+            f"bank's heading step {np.rad2deg(heading_step_rad):g} deg"
+        )
     return r.astype(np.int64)
 
 
@@ -199,8 +200,9 @@ class CoarseSampler:
     :param angles_rad: (R,) observation ray angles. :param target_rad: (V,) coarse ray angles.
     """
 
-    def __init__(self, angles_rad: ArrayLike, target_rad: ArrayLike, window: int = 3,
-                 heading_step_rad: float = np.deg2rad(10.0)) -> None:
+    def __init__(
+        self, angles_rad: ArrayLike, target_rad: ArrayLike, window: int = 3, heading_step_rad: float = np.deg2rad(10.0)
+    ) -> None:
         if window < 1 or window % 2 == 0:
             raise ConfigError(f"vote_window must be a positive odd number of rays, got {window}")
         a = np.asarray(angles_rad, dtype=np.float64)
@@ -233,14 +235,22 @@ class CoarseSampler:
         return CoarseRays(self.target, dv, voted.astype(np.int64), self.offsets)
 
 
-def coarse_rays(obs: Observation, num_rays: int = 9, step_deg: float = 10.0, window: int = 3,
-                heading_step_rad: float = np.deg2rad(10.0)) -> CoarseRays:
+def coarse_rays(
+    obs: Observation,
+    num_rays: int = 9,
+    step_deg: float = 10.0,
+    window: int = 3,
+    heading_step_rad: float = np.deg2rad(10.0),
+) -> CoarseRays:
     """Reduce an Observation's rays to the coarse rays (depth interpolated, semantics voted)."""
     target = coarse_angles(num_rays, step_deg)
     angles = obs.angles
-    return CoarseRays(target, interpolate_depth(obs.depth, angles, target),
-                      majority_vote(obs.sem_labels, angles, target, window),
-                      heading_offsets(target, heading_step_rad))
+    return CoarseRays(
+        target,
+        interpolate_depth(obs.depth, angles, target),
+        majority_vote(obs.sem_labels, angles, target, window),
+        heading_offsets(target, heading_step_rad),
+    )
 
 
 # ----------------------------------------------------------------------------- spans
@@ -325,9 +335,21 @@ def log1p_unit_f32(u: np.float32) -> np.float32:
 
 # ----------------------------------------------------------------------------- kernels
 @numba.njit(cache=True, fastmath=True)
-def _costs_pass(bank_d: np.ndarray, planes: np.ndarray, labels: np.ndarray, spans: np.ndarray, d_obs: np.ndarray,
-                offs: np.ndarray, coef: np.ndarray, ncomp: int, out_a: np.ndarray, out_b: np.ndarray,
-                acc_d: np.ndarray, acc_s: np.ndarray, emin_xy: np.ndarray) -> np.ndarray:
+def _costs_pass(
+    bank_d: np.ndarray,
+    planes: np.ndarray,
+    labels: np.ndarray,
+    spans: np.ndarray,
+    d_obs: np.ndarray,
+    offs: np.ndarray,
+    coef: np.ndarray,
+    ncomp: int,
+    out_a: np.ndarray,
+    out_b: np.ndarray,
+    acc_d: np.ndarray,
+    acc_s: np.ndarray,
+    emin_xy: np.ndarray,
+) -> np.ndarray:
     """Energies E_c = coef[c, 0] * D + coef[c, 1] * S of span cells into out_a (c = 0) and out_b
     (c = 1, if ncomp == 2), the log-normaliser log sum exp(-E_c) of each (online: rescaled when
     a smaller minimum appears, so every exponent is <= 0), and, for one component, the minimum
@@ -419,8 +441,16 @@ def _costs_pass(bank_d: np.ndarray, planes: np.ndarray, labels: np.ndarray, span
 
 
 @numba.njit(cache=True, fastmath=True)
-def _output_pass(spans: np.ndarray, gaps: np.ndarray, ncomp: int, shift_a: float, shift_b: float, out_a: np.ndarray,
-                 out_b: np.ndarray, max_xy: np.ndarray) -> None:
+def _output_pass(
+    spans: np.ndarray,
+    gaps: np.ndarray,
+    ncomp: int,
+    shift_a: float,
+    shift_b: float,
+    out_a: np.ndarray,
+    out_b: np.ndarray,
+    max_xy: np.ndarray,
+) -> None:
     """out_a <- log-volume: -E_a + shift_a (one component; max_xy already holds the minimum
     energy per cell and becomes shift_a - that), or logaddexp(-E_a + shift_a, -E_b + shift_b)
     (linear fusion) with its max over heading into max_xy; -inf in the gaps. (The heading argmax
@@ -559,18 +589,44 @@ class VolumeBuilder:
         self._run_costs(rays, cost_table, self.spans, np.eye(2), 2, d, s)
         return d, s
 
-    def _run_costs(self, rays: CoarseRays, cost_table: np.ndarray, spans: np.ndarray, coef: np.ndarray, ncomp: int,
-                   out: np.ndarray, scratch: np.ndarray, emin_xy: np.ndarray | None = None) -> np.ndarray:
+    def _run_costs(
+        self,
+        rays: CoarseRays,
+        cost_table: np.ndarray,
+        spans: np.ndarray,
+        coef: np.ndarray,
+        ncomp: int,
+        out: np.ndarray,
+        scratch: np.ndarray,
+        emin_xy: np.ndarray | None = None,
+    ) -> np.ndarray:
         planes = self.semantic_planes(cost_table)
         if rays.num_rays * int(np.max(cost_table)) > 255:
             raise ConfigError(f"{rays.num_rays} coarse rays overflow the uint8 semantic cost")
-        return _costs_pass(self._bank_d, planes, np.asarray(rays.labels, np.int64), spans,
-                           np.asarray(rays.depth, np.float32), np.asarray(rays.bin_offsets, np.int64),
-                           np.asarray(coef, np.float64), ncomp, out, scratch, self._acc_d, self._acc_s,
-                           np.empty((1, 1), np.float32) if emin_xy is None else emin_xy)
+        return _costs_pass(
+            self._bank_d,
+            planes,
+            np.asarray(rays.labels, np.int64),
+            spans,
+            np.asarray(rays.depth, np.float32),
+            np.asarray(rays.bin_offsets, np.int64),
+            np.asarray(coef, np.float64),
+            ncomp,
+            out,
+            scratch,
+            self._acc_d,
+            self._acc_s,
+            np.empty((1, 1), np.float32) if emin_xy is None else emin_xy,
+        )
 
-    def build(self, rays: CoarseRays, params: VolumeParams, cost_table: np.ndarray,
-              room: int | None = None, out: np.ndarray | None = None) -> VolumeResult:
+    def build(
+        self,
+        rays: CoarseRays,
+        params: VolumeParams,
+        cost_table: np.ndarray,
+        room: int | None = None,
+        out: np.ndarray | None = None,
+    ) -> VolumeResult:
         """The normalised log-volume of ``rays``; restricted to room type ``room``'s cells when
         given and that mask is not empty.
 
@@ -598,8 +654,16 @@ class VolumeBuilder:
             scratch = self._scratch
         max_xy = np.empty(self.shape, np.float32)
         lz = self._run_costs(rays, cost_table, spans, coef, ncomp, out, scratch, max_xy)
-        _output_pass(spans, gaps, ncomp, float(logw[0] - lz[0]), float(logw[1] - lz[1]) if ncomp == 2 else 0.0,
-                     out, scratch, max_xy)
+        _output_pass(
+            spans,
+            gaps,
+            ncomp,
+            float(logw[0] - lz[0]),
+            float(logw[1] - lz[1]) if ncomp == 2 else 0.0,
+            out,
+            scratch,
+            max_xy,
+        )
         return VolumeResult(out, max_xy, (float(lz[0]), float(lz[1])), masked)
 
 
@@ -616,8 +680,9 @@ def cost_volumes_reference(bank: RayBank, rays: CoarseRays, cost_table: np.ndarr
     return d, s
 
 
-def log_volume_reference(bank: RayBank, rays: CoarseRays, params: VolumeParams, cost_table: np.ndarray,
-                         mask: np.ndarray | None = None) -> np.ndarray:
+def log_volume_reference(
+    bank: RayBank, rays: CoarseRays, params: VolumeParams, cost_table: np.ndarray, mask: np.ndarray | None = None
+) -> np.ndarray:
     """Brute-force float64 log-volume (O, H, W): the definition the kernels are tested against."""
     d, s = cost_volumes_reference(bank, rays, cost_table)
     m = np.broadcast_to(np.asarray(bank.inside if mask is None else mask, bool), d.shape)
@@ -635,8 +700,7 @@ def log_volume_reference(bank: RayBank, rays: CoarseRays, params: VolumeParams, 
         return lp_s
     if f is Fusion.LOGLINEAR:
         w = params.w_depth
-        return log_softmax((w * d / params.temp_depth + (1 - w) * s / params.temp_semantic)
-                           / params.temp_loglinear)
+        return log_softmax((w * d / params.temp_depth + (1 - w) * s / params.temp_semantic) / params.temp_loglinear)
     with np.errstate(divide="ignore"):
         out = np.logaddexp(np.log(params.w_depth) + lp_d, np.log(1 - params.w_depth) + lp_s)
     return np.where(m, out, -np.inf)

@@ -67,9 +67,15 @@ def observation_of(frame: Frame, predictor: RayPredictor | None) -> Observation 
     return predictor.predict(SensorFrame(image=frame.image, pose=frame.ground_truth))
 
 
-def run(source: Iterable[Frame], tracker: Tracker, context: RunContext, *,
-        predictor: RayPredictor | None = None, sinks: Sequence[Sink] = (),
-        volumes: Sequence[np.ndarray | None] | None = None) -> RunResult:
+def run(
+    source: Iterable[Frame],
+    tracker: Tracker,
+    context: RunContext,
+    *,
+    predictor: RayPredictor | None = None,
+    sinks: Sequence[Sink] = (),
+    volumes: Sequence[np.ndarray | None] | None = None,
+) -> RunResult:
     """Run ``tracker`` over ``source``; every sink sees every step. See the module docstring.
 
     :param volumes: precomputed log-likelihood volumes, one per frame (None: the tracker asks its
@@ -106,8 +112,9 @@ def run(source: Iterable[Frame], tracker: Tracker, context: RunContext, *,
             try:
                 est = tracker.step(frame.odometry, obs, log_volume=None if volumes is None else volumes[k])
             except SemtrackError as exc:
-                raise ReplayError(f"{context.name}: the tracker failed at frame {k} "
-                                  f"(t = {frame.stamp_ns} ns): {exc}") from exc
+                raise ReplayError(
+                    f"{context.name}: the tracker failed at frame {k} (t = {frame.stamp_ns} ns): {exc}"
+                ) from exc
             current.pop()
             estimates.append(np.asarray(est.pose, dtype=np.float64))
             truths.append(frame.ground_truth)

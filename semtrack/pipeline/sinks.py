@@ -21,8 +21,9 @@ class ProgressSink:
     def open(self, context: RunContext) -> None:
         from tqdm import tqdm
 
-        self._bar = tqdm(total=context.total, desc=self.desc, unit="frame", leave=False, mininterval=0.5,
-                         disable=not self.enabled)
+        self._bar = tqdm(
+            total=context.total, desc=self.desc, unit="frame", leave=False, mininterval=0.5, disable=not self.enabled
+        )
 
     def write(self, step: Step) -> None:
         if self._bar is not None:

@@ -78,9 +78,16 @@ class RayBank:
     def save(self, path: str | os.PathLike) -> None:
         """Write the bank to ``path`` (.npz, atomically)."""
         buf = io.BytesIO()
-        np.savez(buf, version=BANK_VERSION, depth=self.depth, cls=self.cls, inside=self.inside,
-                 grid=np.array([*self.grid.origin_xy, self.grid.resolution, *self.grid.shape]),
-                 max_range=self.max_range, plan_hash=self.plan_hash)
+        np.savez(
+            buf,
+            version=BANK_VERSION,
+            depth=self.depth,
+            cls=self.cls,
+            inside=self.inside,
+            grid=np.array([*self.grid.origin_xy, self.grid.resolution, *self.grid.shape]),
+            max_range=self.max_range,
+            plan_hash=self.plan_hash,
+        )
         write_atomic(path, buf.getvalue())
 
     @classmethod
@@ -99,11 +106,18 @@ def bank_filename(plan: Floorplan, resolution: float, num_headings: int, max_ran
     return f"raybank-{plan.content_hash()}-g{resolution * 100:g}cm-h{num_headings}-r{max_range:g}m.npz"
 
 
-def build_raybank(plan: Floorplan, resolution: float = DEFAULT_RESOLUTION,
-                  heading_step_deg: float = DEFAULT_HEADING_STEP_DEG, max_range: float = DEFAULT_MAX_RANGE,
-                  door_min_dist: float = DEFAULT_DOOR_MIN_DIST, cache_dir: CacheDir = None, overwrite: bool = False,
-                  progress: bool = False, caster: RayCaster | None = None,
-                  inside: np.ndarray | None = None) -> RayBank:
+def build_raybank(
+    plan: Floorplan,
+    resolution: float = DEFAULT_RESOLUTION,
+    heading_step_deg: float = DEFAULT_HEADING_STEP_DEG,
+    max_range: float = DEFAULT_MAX_RANGE,
+    door_min_dist: float = DEFAULT_DOOR_MIN_DIST,
+    cache_dir: CacheDir = None,
+    overwrite: bool = False,
+    progress: bool = False,
+    caster: RayCaster | None = None,
+    inside: np.ndarray | None = None,
+) -> RayBank:
     """Build the bank of ``plan`` or load it from ``cache_dir`` (default ``default_cache_dir()``;
     pass ``cache_dir=False`` to skip the cache).
 

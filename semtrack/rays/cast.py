@@ -41,8 +41,7 @@ class RayHits:
 
 
 @numba.njit(cache=True, inline="always")
-def _hit_segment(ox: float, oy: float, dx: float, dy: float, x0: float, y0: float, x1: float,
-                 y1: float) -> float:
+def _hit_segment(ox: float, oy: float, dx: float, dy: float, x0: float, y0: float, x1: float, y1: float) -> float:
     """Distance t along the ray to segment (x0,y0)-(x1,y1), or inf if it misses."""
     ex, ey = x1 - x0, y1 - y0
     den = dx * ey - dy * ex
@@ -57,9 +56,23 @@ def _hit_segment(ox: float, oy: float, dx: float, dy: float, x0: float, y0: floa
 
 
 @numba.njit(cache=True)
-def _cast_one(ox: float, oy: float, ang: float, edges: np.ndarray, ecls: np.ndarray, doorways: np.ndarray,
-              bin_start: np.ndarray, bin_items: np.ndarray, bx0: float, by0: float, bsize: float, nbx: int,
-              nby: int, max_range: float, door_min: float) -> tuple[float, int]:
+def _cast_one(
+    ox: float,
+    oy: float,
+    ang: float,
+    edges: np.ndarray,
+    ecls: np.ndarray,
+    doorways: np.ndarray,
+    bin_start: np.ndarray,
+    bin_items: np.ndarray,
+    bx0: float,
+    by0: float,
+    bsize: float,
+    nbx: int,
+    nby: int,
+    max_range: float,
+    door_min: float,
+) -> tuple[float, int]:
     dx, dy = np.cos(ang), np.sin(ang)
     best, bcls = np.inf, _UNKNOWN
     # Enter the bin grid (slab test), then walk it.
@@ -123,35 +136,96 @@ def _cast_one(ox: float, oy: float, ang: float, edges: np.ndarray, ecls: np.ndar
 
 
 @numba.njit(cache=True)
-def _cast_many(ox: np.ndarray, oy: np.ndarray, ang: np.ndarray, edges: np.ndarray, ecls: np.ndarray,
-               doorways: np.ndarray, bin_start: np.ndarray, bin_items: np.ndarray, bx0: float, by0: float,
-               bsize: float, nbx: int, nby: int, max_range: float, door_min: float, out_d: np.ndarray,
-               out_c: np.ndarray) -> None:
+def _cast_many(
+    ox: np.ndarray,
+    oy: np.ndarray,
+    ang: np.ndarray,
+    edges: np.ndarray,
+    ecls: np.ndarray,
+    doorways: np.ndarray,
+    bin_start: np.ndarray,
+    bin_items: np.ndarray,
+    bx0: float,
+    by0: float,
+    bsize: float,
+    nbx: int,
+    nby: int,
+    max_range: float,
+    door_min: float,
+    out_d: np.ndarray,
+    out_c: np.ndarray,
+) -> None:
     """Rays from origins (N,) at absolute angles (N, R) into out_d, out_c (N, R)."""
     for i in range(ang.shape[0]):
         for r in range(ang.shape[1]):
-            d, c = _cast_one(ox[i], oy[i], ang[i, r], edges, ecls, doorways, bin_start, bin_items,
-                             bx0, by0, bsize, nbx, nby, max_range, door_min)
+            d, c = _cast_one(
+                ox[i],
+                oy[i],
+                ang[i, r],
+                edges,
+                ecls,
+                doorways,
+                bin_start,
+                bin_items,
+                bx0,
+                by0,
+                bsize,
+                nbx,
+                nby,
+                max_range,
+                door_min,
+            )
             out_d[i, r] = d
             out_c[i, r] = c
 
 
 @numba.njit(cache=True)
-def _cast_bank(ox: np.ndarray, oy: np.ndarray, headings: np.ndarray, edges: np.ndarray, ecls: np.ndarray,
-               doorways: np.ndarray, bin_start: np.ndarray, bin_items: np.ndarray, bx0: float, by0: float,
-               bsize: float, nbx: int, nby: int, max_range: float, door_min: float, out_d: np.ndarray,
-               out_c: np.ndarray) -> None:
+def _cast_bank(
+    ox: np.ndarray,
+    oy: np.ndarray,
+    headings: np.ndarray,
+    edges: np.ndarray,
+    ecls: np.ndarray,
+    doorways: np.ndarray,
+    bin_start: np.ndarray,
+    bin_items: np.ndarray,
+    bx0: float,
+    by0: float,
+    bsize: float,
+    nbx: int,
+    nby: int,
+    max_range: float,
+    door_min: float,
+    out_d: np.ndarray,
+    out_c: np.ndarray,
+) -> None:
     """Rays from every origin (N,) at every heading (O,) into out_d, out_c (O, N)."""
     for i in range(ox.shape[0]):
         for k in range(headings.shape[0]):
-            d, c = _cast_one(ox[i], oy[i], headings[k], edges, ecls, doorways, bin_start, bin_items,
-                             bx0, by0, bsize, nbx, nby, max_range, door_min)
+            d, c = _cast_one(
+                ox[i],
+                oy[i],
+                headings[k],
+                edges,
+                ecls,
+                doorways,
+                bin_start,
+                bin_items,
+                bx0,
+                by0,
+                bsize,
+                nbx,
+                nby,
+                max_range,
+                door_min,
+            )
             out_d[k, i] = d
             out_c[k, i] = c
 
 
-def _bin_index(edges: np.ndarray, bounds: tuple[float, float, float, float],
-               bin_size: float) -> tuple[np.ndarray, np.ndarray, int, int]:
+def _bin_index(
+    edges: np.ndarray, bounds: tuple[float, float, float, float], bin_size: float
+) -> tuple[np.ndarray, np.ndarray, int, int]:
     """CSR lists of the edges that come within a bin (a conservative superset), per bin."""
     xmin, ymin, xmax, ymax = bounds
     nbx = max(1, int(np.ceil((xmax - xmin) / bin_size)))
@@ -191,8 +265,13 @@ class RayCaster:
     :param bin_size: metres, size of the acceleration bins (default: 0.5 m).
     """
 
-    def __init__(self, plan: Floorplan | Segments, max_range: float = DEFAULT_MAX_RANGE,
-                 door_min_dist: float = DEFAULT_DOOR_MIN_DIST, bin_size: float = 0.5) -> None:
+    def __init__(
+        self,
+        plan: Floorplan | Segments,
+        max_range: float = DEFAULT_MAX_RANGE,
+        door_min_dist: float = DEFAULT_DOOR_MIN_DIST,
+        bin_size: float = 0.5,
+    ) -> None:
         self.segments = plan if isinstance(plan, Segments) else plan_segments(plan)
         self.max_range = float(max_range)
         self.door_min_dist = float(door_min_dist)
@@ -204,8 +283,9 @@ class RayCaster:
         )
         self._index = (start, items, self.bin_origin[0], self.bin_origin[1], self.bin_size, nbx, nby)
 
-    def _args(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float, float, int, int,
-                             float, float]:
+    def _args(
+        self,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float, float, int, int, float, float]:
         """The kernels' arguments after the angles: segments, bin index, range and door distance."""
         s = self.segments
         return (s.edges, s.edge_class, s.doorways, *self._index, self.max_range, self.door_min_dist)
@@ -256,8 +336,13 @@ def fan_angles(yaw_rad: float, num_rays: int, fov_rad: float) -> np.ndarray:
     return float(yaw_rad) + np.linspace(-fov_rad / 2, fov_rad / 2, num_rays)
 
 
-def cast_reference(segments: Segments, origin_xy: ArrayLike, angle_rad: float, max_range: float = DEFAULT_MAX_RANGE,
-                   door_min_dist: float = DEFAULT_DOOR_MIN_DIST) -> tuple[float, int]:
+def cast_reference(
+    segments: Segments,
+    origin_xy: ArrayLike,
+    angle_rad: float,
+    max_range: float = DEFAULT_MAX_RANGE,
+    door_min_dist: float = DEFAULT_DOOR_MIN_DIST,
+) -> tuple[float, int]:
     """One ray, in plain numpy over all edges: the simple reference the fast caster is tested
     and benchmarked against. Same door rule and tie-break (lower class wins a tie)."""
     origin = np.asarray(origin_xy)

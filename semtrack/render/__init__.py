@@ -12,5 +12,15 @@ from .config import RENDERER_VERSION, CameraConf, RenderConf, RenderError
 from .renderer import Renderer, Sample, View, rotation
 from .scene import Scene, build_scene
 
-__all__ = ["RENDERER_VERSION", "CameraConf", "RenderConf", "RenderError", "Renderer", "Sample", "View",
-           "Scene", "build_scene", "rotation"]
+__all__ = [
+    "RENDERER_VERSION",
+    "CameraConf",
+    "RenderConf",
+    "RenderError",
+    "Renderer",
+    "Sample",
+    "View",
+    "Scene",
+    "build_scene",
+    "rotation",
+]

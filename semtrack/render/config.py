@@ -74,9 +74,16 @@ class CameraConf:
     def intrinsics(self) -> CameraIntrinsics:
         """OpenCV convention: pixel centres at integer coordinates, so cx = (W - 1) / 2."""
         f = self.focal
-        return {"width": self.width, "height": self.height, "fx": f, "fy": f,
-                "cx": (self.width - 1) / 2, "cy": (self.height - 1) / 2, "hfov_deg": self.hfov_deg,
-                "model": "pinhole"}
+        return {
+            "width": self.width,
+            "height": self.height,
+            "fx": f,
+            "fy": f,
+            "cx": (self.width - 1) / 2,
+            "cy": (self.height - 1) / 2,
+            "hfov_deg": self.hfov_deg,
+            "model": "pinhole",
+        }
 
 
 @dataclass(frozen=True)
@@ -156,8 +163,14 @@ class RenderConf:
         for key in ("noise_std", "shot_noise", "blur_sigma", "vignetting"):
             _check_range(self, key, 0.0, 10.0)
         _check_range(self, "jpeg_quality", 1, 100)
-        for key in ("wide_ceiling_prob", "wide_height_prob", "furniture_density", "open_leaf_prob",
-                    "sunny_prob", "motion_blur_prob"):
+        for key in (
+            "wide_ceiling_prob",
+            "wide_height_prob",
+            "furniture_density",
+            "open_leaf_prob",
+            "sunny_prob",
+            "motion_blur_prob",
+        ):
             v = getattr(self, key)
             if not 0.0 <= v <= 1.0:
                 raise invalid(self, key, f"must be a probability in [0, 1], got {v}")

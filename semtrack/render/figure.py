@@ -21,8 +21,9 @@ CLASS_COLOURS = ("#8c8c8c", "#3d7fd9", "#d9483d", "#000000")
 CLASS_NAMES = ("wall", "window", "door", "unknown")
 
 
-def save_render_figure(path: str | os.PathLike[str], homes: Sequence[int] = (11, 23, 42), views_per_home: int = 4,
-                       seed: int = 0) -> None:
+def save_render_figure(
+    path: str | os.PathLike[str], homes: Sequence[int] = (11, 23, 42), views_per_home: int = 4, seed: int = 0
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -75,10 +76,19 @@ def save_render_figure(path: str | os.PathLike[str], homes: Sequence[int] = (11,
         bx.set_xticks([])
         if c == 0:
             bx.set_ylabel("depth m", fontsize=6)
-    fig.legend(handles=[Patch(color=col, label=n) for col, n in zip(CLASS_COLOURS[:3], CLASS_NAMES[:3])],
-               loc="lower center", ncol=3, fontsize=8, frameon=False, bbox_to_anchor=(0.5, 0.0))
-    fig.suptitle("semtrack renders (320x180, 80° HFOV) with their 40 ground-truth rays "
-                 "(ray 0 = left column; dots: furniture in front of the wall)", fontsize=9)
+    fig.legend(
+        handles=[Patch(color=col, label=n) for col, n in zip(CLASS_COLOURS[:3], CLASS_NAMES[:3])],
+        loc="lower center",
+        ncol=3,
+        fontsize=8,
+        frameon=False,
+        bbox_to_anchor=(0.5, 0.0),
+    )
+    fig.suptitle(
+        "semtrack renders (320x180, 80° HFOV) with their 40 ground-truth rays "
+        "(ray 0 = left column; dots: furniture in front of the wall)",
+        fontsize=9,
+    )
     from ..atomic import AtomicOutput
 
     with AtomicOutput(path) as out:

@@ -26,8 +26,20 @@ from ..floorplan.model import Floorplan
 #: Column layout of the box array.
 BOX_FIELDS = ("cx", "cy", "ux", "uy", "hx", "hy", "z0", "z1", "material", "room")
 #: Materials furniture uses (the scene draws one texture and tint for each, per home).
-MATERIALS = ("wood", "wood2", "fabric", "fabric2", "white", "dark", "metal", "plant", "bedding",
-             "stone", "ceramic", "door_leaf")
+MATERIALS = (
+    "wood",
+    "wood2",
+    "fabric",
+    "fabric2",
+    "white",
+    "dark",
+    "metal",
+    "plant",
+    "bedding",
+    "stone",
+    "ceramic",
+    "door_leaf",
+)
 M = {name: i for i, name in enumerate(MATERIALS)}
 
 Part = tuple[float, float, float, float, float, float, str]  # x0, y0, x1, y1, z0, z1, material
@@ -46,24 +58,32 @@ def _table(rng: np.random.Generator, w: float, d: float, z_top: float, mat: str)
 def _chair(rng: np.random.Generator, mat: str) -> list[Part]:
     w = rng.uniform(0.42, 0.5)
     seat = rng.uniform(0.43, 0.48)
-    return ([(-w / 2, 0, w / 2, w, seat - 0.04, seat, mat)] + _legs(w, w, seat - 0.04, mat, t=0.035, inset=0.01)
-            + [(-w / 2, 0, w / 2, 0.04, seat, seat + rng.uniform(0.35, 0.5), mat)])
+    return (
+        [(-w / 2, 0, w / 2, w, seat - 0.04, seat, mat)]
+        + _legs(w, w, seat - 0.04, mat, t=0.035, inset=0.01)
+        + [(-w / 2, 0, w / 2, 0.04, seat, seat + rng.uniform(0.35, 0.5), mat)]
+    )
 
 
 def _sofa(rng: np.random.Generator, w: float, d: float, mat: str) -> list[Part]:
     arm = rng.uniform(0.1, 0.22)
-    return [(-w / 2, 0, w / 2, d, 0.05, rng.uniform(0.4, 0.46), mat),
-            (-w / 2, 0, w / 2, 0.22, 0.05, rng.uniform(0.78, 0.9), mat),
-            (-w / 2, 0, -w / 2 + arm, d, 0.05, 0.62, mat), (w / 2 - arm, 0, w / 2, d, 0.05, 0.62, mat),
-            (-w / 2 + 0.05, 0.05, w / 2 - 0.05, d - 0.05, 0.0, 0.05, "dark")]
+    return [
+        (-w / 2, 0, w / 2, d, 0.05, rng.uniform(0.4, 0.46), mat),
+        (-w / 2, 0, w / 2, 0.22, 0.05, rng.uniform(0.78, 0.9), mat),
+        (-w / 2, 0, -w / 2 + arm, d, 0.05, 0.62, mat),
+        (w / 2 - arm, 0, w / 2, d, 0.05, 0.62, mat),
+        (-w / 2 + 0.05, 0.05, w / 2 - 0.05, d - 0.05, 0.0, 0.05, "dark"),
+    ]
 
 
 def _bed(rng: np.random.Generator, w: float, d: float, frame: str, bedding: str) -> list[Part]:
     top = rng.uniform(0.45, 0.6)
-    return [(-w / 2, 0, w / 2, d, 0.0, top - 0.2, frame),
-            (-w / 2 + 0.03, 0.05, w / 2 - 0.03, d - 0.03, top - 0.2, top, bedding),
-            (-w / 2 - 0.03, 0, w / 2 + 0.03, 0.06, 0.0, rng.uniform(0.9, 1.2), frame),
-            (-w / 2 + 0.1, 0.1, w / 2 - 0.1, 0.45, top, top + 0.12, bedding)]
+    return [
+        (-w / 2, 0, w / 2, d, 0.0, top - 0.2, frame),
+        (-w / 2 + 0.03, 0.05, w / 2 - 0.03, d - 0.03, top - 0.2, top, bedding),
+        (-w / 2 - 0.03, 0, w / 2 + 0.03, 0.06, 0.0, rng.uniform(0.9, 1.2), frame),
+        (-w / 2 + 0.1, 0.1, w / 2 - 0.1, 0.45, top, top + 0.12, bedding),
+    ]
 
 
 def _box(w: float, d: float, z0: float, z1: float, mat: str) -> list[Part]:
@@ -72,15 +92,19 @@ def _box(w: float, d: float, z0: float, z1: float, mat: str) -> list[Part]:
 
 def _plant(rng: np.random.Generator, w: float) -> list[Part]:
     pot = rng.uniform(0.25, 0.4)
-    return [(-w / 2 + 0.05, 0.05, w / 2 - 0.05, w - 0.05, 0.0, pot, "dark"),
-            (-w / 2, 0, w / 2, w, pot, pot + rng.uniform(0.5, 1.2), "plant")]
+    return [
+        (-w / 2 + 0.05, 0.05, w / 2 - 0.05, w - 0.05, 0.0, pot, "dark"),
+        (-w / 2, 0, w / 2, w, pot, pot + rng.uniform(0.5, 1.2), "plant"),
+    ]
 
 
 def _tv_stand(rng: np.random.Generator, w: float, d: float, wood: str) -> list[Part]:
     tv_w = min(w * 0.85, rng.uniform(0.9, 1.5))
     z = rng.uniform(0.45, 0.55)
-    return [(-w / 2, 0, w / 2, d, 0.0, z, wood),
-            (-tv_w / 2, 0.1, tv_w / 2, 0.16, z + 0.05, z + 0.05 + tv_w * 0.58, "dark")]
+    return [
+        (-w / 2, 0, w / 2, d, 0.0, z, wood),
+        (-tv_w / 2, 0.1, tv_w / 2, 0.16, z + 0.05, z + 0.05 + tv_w * 0.58, "dark"),
+    ]
 
 
 def _toilet(rng: np.random.Generator) -> list[Part]:
@@ -89,9 +113,11 @@ def _toilet(rng: np.random.Generator) -> list[Part]:
 
 def _kitchen_run(rng: np.random.Generator, length: float, upper_z1: float, with_upper: bool) -> list[Part]:
     d = 0.62
-    parts: list[Part] = [(-length / 2, 0, length / 2, d - 0.02, 0.1, 0.88, "white" if rng.random() < 0.6 else "wood"),
-                         (-length / 2, 0, length / 2, d - 0.06, 0.0, 0.1, "dark"),
-                         (-length / 2, 0, length / 2, d, 0.88, 0.92, "stone")]
+    parts: list[Part] = [
+        (-length / 2, 0, length / 2, d - 0.02, 0.1, 0.88, "white" if rng.random() < 0.6 else "wood"),
+        (-length / 2, 0, length / 2, d - 0.06, 0.0, 0.1, "dark"),
+        (-length / 2, 0, length / 2, d, 0.88, 0.92, "stone"),
+    ]
     if with_upper:
         parts.append((-length / 2, 0, length / 2, 0.35, 1.45, upper_z1, "white" if rng.random() < 0.7 else "wood"))
     return parts
@@ -138,8 +164,9 @@ def _catalogue(rng: np.random.Generator, room_type: str, ceiling: float) -> tupl
     elif room_type == "kitchen":
         wall.append(_item(_kitchen_run(rng, u(1.6, 3.4), min(ceiling - 0.05, u(2.1, 2.35)), rng.random() < 0.8)))
         wall.append(_item(_kitchen_run(rng, u(1.0, 2.4), min(ceiling - 0.05, u(2.1, 2.35)), rng.random() < 0.5)))
-        wall.append(_item(_box(u(0.6, 0.75), u(0.62, 0.72), 0.0, u(1.7, 1.95),
-                               "metal" if rng.random() < 0.5 else "white")))  # fridge
+        wall.append(
+            _item(_box(u(0.6, 0.75), u(0.62, 0.72), 0.0, u(1.7, 1.95), "metal" if rng.random() < 0.5 else "white"))
+        )  # fridge
         centre += ["dining_table"]
     elif room_type == "dining_room":
         wall.append(_item(_box(u(1.2, 1.8), u(0.4, 0.5), 0.0, u(0.8, 0.95), wood)))  # sideboard
@@ -177,8 +204,10 @@ def _catalogue(rng: np.random.Generator, room_type: str, ceiling: float) -> tupl
 
 def _footprint(cx: float, cy: float, ux: float, uy: float, hx: float, hy: float) -> Polygon:
     vx, vy = -uy, ux
-    pts = [(cx + sx * hx * ux + sy * hy * vx, cy + sx * hx * uy + sy * hy * vy)
-           for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+    pts = [
+        (cx + sx * hx * ux + sy * hy * vx, cy + sx * hx * uy + sy * hy * vy)
+        for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))
+    ]
     return Polygon(pts)
 
 
@@ -202,8 +231,15 @@ def _item_footprint(item: _Item, origin: np.ndarray, u: np.ndarray, n: np.ndarra
     return _footprint(c[0], c[1], u[0], u[1], (x1 - x0) / 2, (y1 - y0) / 2)
 
 
-def place_furniture(plan: Floorplan, rng: np.random.Generator, ceiling: float, sill: float, door_height: float,
-                    density: float = 0.7, open_leaf_prob: float = 0.7) -> tuple[np.ndarray, list[Polygon]]:
+def place_furniture(
+    plan: Floorplan,
+    rng: np.random.Generator,
+    ceiling: float,
+    sill: float,
+    door_height: float,
+    density: float = 0.7,
+    open_leaf_prob: float = 0.7,
+) -> tuple[np.ndarray, list[Polygon]]:
     """Boxes (N, 10) of furniture and open door leaves for a plan, and their footprints.
 
     :returns: (boxes float64 (N, len(BOX_FIELDS)), list of shapely footprints of whole items).
@@ -303,7 +339,7 @@ def place_furniture(plan: Floorplan, rng: np.random.Generator, ceiling: float, s
                 chair_mat = "wood2" if rng.random() < 0.6 else "dark"
                 for k in range(int(rng.integers(2, 5))):
                     side = -1 if k % 2 == 0 else 1
-                    x = (-w / 4 if k < 2 else w / 4)
+                    x = -w / 4 if k < 2 else w / 4
                     ch = _chair(rng, chair_mat)
                     if side < 0:  # in front of the near side, facing the table
                         groups.append((ch, origin + u * x - n * 0.15, -u, -n))
@@ -314,8 +350,7 @@ def place_furniture(plan: Floorplan, rng: np.random.Generator, ceiling: float, s
             else:
                 continue
             fps = [_item_footprint(_item(p), go, uu, nn) for p, go, uu, nn in groups]
-            if all(inner.contains(fp) and not fp.intersects(forbidden_all) and not fp.intersects(taken)
-                   for fp in fps):
+            if all(inner.contains(fp) and not fp.intersects(forbidden_all) and not fp.intersects(taken) for fp in fps):
                 for (p, go, uu, nn), fp in zip(groups, fps):
                     boxes.extend(_place_parts(p, go, uu, nn, ri))
                     footprints.append(fp)

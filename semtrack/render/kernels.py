@@ -28,11 +28,30 @@ _WALL, _WINDOW, _DOOR, _UNKNOWN = 0, 1, 2, 3
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def column_pass(ox: float, oy: float, ang: np.ndarray, depth: np.ndarray, edges: np.ndarray, edge_cls: np.ndarray,
-                edge_info: np.ndarray, doorways: np.ndarray, boxes: np.ndarray, box_ids: np.ndarray, surf: np.ndarray,
-                nrm: np.ndarray, along: np.ndarray, op_idx: np.ndarray, op_s: np.ndarray, jamb: np.ndarray,
-                t_lint: np.ndarray, nf: np.ndarray, f_tin: np.ndarray, f_tout: np.ndarray, f_box: np.ndarray,
-                f_nrm: np.ndarray) -> None:
+def column_pass(
+    ox: float,
+    oy: float,
+    ang: np.ndarray,
+    depth: np.ndarray,
+    edges: np.ndarray,
+    edge_cls: np.ndarray,
+    edge_info: np.ndarray,
+    doorways: np.ndarray,
+    boxes: np.ndarray,
+    box_ids: np.ndarray,
+    surf: np.ndarray,
+    nrm: np.ndarray,
+    along: np.ndarray,
+    op_idx: np.ndarray,
+    op_s: np.ndarray,
+    jamb: np.ndarray,
+    t_lint: np.ndarray,
+    nf: np.ndarray,
+    f_tin: np.ndarray,
+    f_tout: np.ndarray,
+    f_box: np.ndarray,
+    f_nrm: np.ndarray,
+) -> None:
     K = ang.shape[0]
     E = edges.shape[0]
     for k in range(K):
@@ -165,9 +184,20 @@ def _room_of(room_map: np.ndarray, x0: float, y0: float, res: float, x: float, y
 
 
 @numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
-def _irradiance(px: float, py: float, pz: float, nx: float, ny: float, nz: float, room: int, lights: np.ndarray,
-                light_start: np.ndarray, room_params: np.ndarray, lz_shift: float,
-                amb: float) -> tuple[float, float, float]:
+def _irradiance(
+    px: float,
+    py: float,
+    pz: float,
+    nx: float,
+    ny: float,
+    nz: float,
+    room: int,
+    lights: np.ndarray,
+    light_start: np.ndarray,
+    room_params: np.ndarray,
+    lz_shift: float,
+    amb: float,
+) -> tuple[float, float, float]:
     er, eg, eb = room_params[room, 10] * amb, room_params[room, 11] * amb, room_params[room, 12] * amb
     for l in range(light_start[room], light_start[room + 1]):
         lx, ly, lz = lights[l, 0] - px, lights[l, 1] - py, lights[l, 2] - lz_shift - pz
@@ -189,14 +219,46 @@ def _irradiance(px: float, py: float, pz: float, nx: float, ny: float, nz: float
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def pixel_pass(cam: np.ndarray, rot: np.ndarray, fx: float, cx: float, cy: float, k0: float, dk: float,
-               dirs: np.ndarray, depth: np.ndarray, surf: np.ndarray, nrm: np.ndarray, along: np.ndarray,
-               op_idx: np.ndarray, t_lint: np.ndarray, jamb: np.ndarray, nf: np.ndarray, f_tin: np.ndarray,
-               f_tout: np.ndarray, f_box: np.ndarray, f_nrm: np.ndarray, openings: np.ndarray, doorway_h: float,
-               home: np.ndarray, room_params: np.ndarray, room_map: np.ndarray, rm_x0: float, rm_y0: float,
-               rm_res: float, lights: np.ndarray, light_start: np.ndarray, textures: np.ndarray,
-               tex_scale: np.ndarray, boxes: np.ndarray, box_look: np.ndarray, op_room: np.ndarray,
-               out_lin: np.ndarray, out_depth: np.ndarray, out_cls: np.ndarray) -> None:
+def pixel_pass(
+    cam: np.ndarray,
+    rot: np.ndarray,
+    fx: float,
+    cx: float,
+    cy: float,
+    k0: float,
+    dk: float,
+    dirs: np.ndarray,
+    depth: np.ndarray,
+    surf: np.ndarray,
+    nrm: np.ndarray,
+    along: np.ndarray,
+    op_idx: np.ndarray,
+    t_lint: np.ndarray,
+    jamb: np.ndarray,
+    nf: np.ndarray,
+    f_tin: np.ndarray,
+    f_tout: np.ndarray,
+    f_box: np.ndarray,
+    f_nrm: np.ndarray,
+    openings: np.ndarray,
+    doorway_h: float,
+    home: np.ndarray,
+    room_params: np.ndarray,
+    room_map: np.ndarray,
+    rm_x0: float,
+    rm_y0: float,
+    rm_res: float,
+    lights: np.ndarray,
+    light_start: np.ndarray,
+    textures: np.ndarray,
+    tex_scale: np.ndarray,
+    boxes: np.ndarray,
+    box_look: np.ndarray,
+    op_room: np.ndarray,
+    out_lin: np.ndarray,
+    out_depth: np.ndarray,
+    out_cls: np.ndarray,
+) -> None:
     """Fill out_lin (H, W, 3) linear radiance, out_depth (H, W) Euclidean metres and out_cls
     (H, W) pixel classes. ``cam`` = (x, y, height, ceiling); ``rot`` camera -> level frame."""
     H, W = out_cls.shape
@@ -367,8 +429,13 @@ def pixel_pass(cam: np.ndarray, rot: np.ndarray, fx: float, cx: float, cy: float
                         pcls = PIX_WINDOW
                         fw = 0.05
                         cf, bf = openings[o, 6], openings[o, 7]
-                        if (ss < fw or ss > w - fw or pz < sill + fw or pz > top - fw
-                                or (w > 1.1 and abs(ss - w / 2) < fw / 2)):
+                        if (
+                            ss < fw
+                            or ss > w - fw
+                            or pz < sill + fw
+                            or pz > top - fw
+                            or (w > 1.1 and abs(ss - w / 2) < fw / 2)
+                        ):
                             cr, cg, cb = home[11], home[12], home[13]
                         elif cf > 0.0 and (ss < cf * w or ss > (1.0 - cf) * w):
                             fold = 0.8 + 0.2 * math.sin(ss * 52.0)
@@ -407,8 +474,11 @@ def pixel_pass(cam: np.ndarray, rot: np.ndarray, fx: float, cx: float, cy: float
                             sz = min(pz, door_h - fw - pz)
                             if abs(sx - 0.12) < 0.012 or abs(sz - 0.15) < 0.012:
                                 cr, cg, cb = cr * 0.75, cg * 0.75, cb * 0.75
-                            if abs(pz - 1.0) < 0.03 and (abs(ss - 0.13) < 0.05 or abs(w - ss - 0.13) < 0.05) and \
-                                    ((ss < w / 2) == (o % 2 == 0)):
+                            if (
+                                abs(pz - 1.0) < 0.03
+                                and (abs(ss - 0.13) < 0.05 or abs(w - ss - 0.13) < 0.05)
+                                and ((ss < w / 2) == (o % 2 == 0))
+                            ):
                                 cr, cg, cb = 0.1, 0.1, 0.1
                 elif jamb[k] == 1 and pz <= door_h:
                     cr, cg, cb = home[8], home[9], home[10]
@@ -436,8 +506,13 @@ def pixel_pass(cam: np.ndarray, rot: np.ndarray, fx: float, cx: float, cy: float
                     ao = 1.0 - 0.25 * math.exp(-pz / 0.1)
                 elif face == 1:
                     nz = 1.0
-                    cr, cg, cb = _tex(textures, tex_scale, tt, px * boxes[fb, 2] + py * boxes[fb, 3],
-                                      -px * boxes[fb, 3] + py * boxes[fb, 2])
+                    cr, cg, cb = _tex(
+                        textures,
+                        tex_scale,
+                        tt,
+                        px * boxes[fb, 2] + py * boxes[fb, 3],
+                        -px * boxes[fb, 3] + py * boxes[fb, 2],
+                    )
                 else:
                     nz = -1.0
                     cr, cg, cb = _tex(textures, tex_scale, tt, px, py)
@@ -475,8 +550,16 @@ def mean_luminance(lin: np.ndarray, clip: float) -> float:
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
-def tone_pass(lin: np.ndarray, gain: np.ndarray, read_std: float, shot: float, vignette: float, seed: int,
-              lut: np.ndarray, out: np.ndarray) -> None:
+def tone_pass(
+    lin: np.ndarray,
+    gain: np.ndarray,
+    read_std: float,
+    shot: float,
+    vignette: float,
+    seed: int,
+    lut: np.ndarray,
+    out: np.ndarray,
+) -> None:
     """out (H, W, 3) uint8 = sRGB(gain * lin * vignetting + noise), noise from a hash of
     (seed, pixel index): the same seed gives the same bytes."""
     H, W = lin.shape[0], lin.shape[1]

@@ -20,7 +20,7 @@ def _noise(rng: np.random.Generator, size: int, cells: int) -> np.ndarray:
     small = rng.uniform(-1, 1, (cells, cells)).astype(np.float32)
     tiled = np.tile(small, (3, 3))
     big = cv2.resize(tiled, (size * 3, size * 3), interpolation=cv2.INTER_CUBIC)
-    return np.clip(big[size:2 * size, size:2 * size], -1.5, 1.5)
+    return np.clip(big[size : 2 * size, size : 2 * size], -1.5, 1.5)
 
 
 def _srgb_to_linear(c: ArrayLike) -> np.ndarray:
@@ -56,8 +56,9 @@ def wallpaper(rng: np.random.Generator, size: int = TEX_SIZE) -> np.ndarray:
     return (m[..., None] * tone[None, None, :]).astype(np.float32)
 
 
-def wood_planks(rng: np.random.Generator, size: int = TEX_SIZE, base: np.ndarray | None = None,
-                planks: int | None = None) -> np.ndarray:
+def wood_planks(
+    rng: np.random.Generator, size: int = TEX_SIZE, base: np.ndarray | None = None, planks: int | None = None
+) -> np.ndarray:
     """Wooden floor planks along the texture's u axis with staggered ends and grain."""
     if base is None:
         base = _srgb_to_linear(rng.choice(_WOOD_TONES) * rng.uniform(0.85, 1.1))
@@ -70,7 +71,7 @@ def wood_planks(rng: np.random.Generator, size: int = TEX_SIZE, base: np.ndarray
         rows = v == p
         tone = rng.uniform(0.8, 1.15)
         offset = int(rng.integers(0, size))
-        g = np.roll(grain[rows] + streak[:, : size] * rng.uniform(0.2, 0.6), offset, axis=1)
+        g = np.roll(grain[rows] + streak[:, :size] * rng.uniform(0.2, 0.6), offset, axis=1)
         shade = tone * (1 + 0.12 * g)
         out[rows] = shade[..., None] * base[None, None, :]
         out[np.flatnonzero(rows)[:1]] *= 0.55  # seam between planks
@@ -88,7 +89,7 @@ def tiles(rng: np.random.Generator, size: int = TEX_SIZE, base: np.ndarray | Non
     tone = rng.uniform(0.9, 1.08, (n + 1, n + 1)).astype(np.float32)
     m = tone[idx[:, None], idx[None, :]] + 0.03 * _noise(rng, size, 32)
     grout_w = max(1, int(round(cell * rng.uniform(0.025, 0.05))))
-    g = ((np.arange(size) % cell) < grout_w)
+    g = (np.arange(size) % cell) < grout_w
     grout = g[:, None] | g[None, :]
     out = m[..., None] * base[None, None, :]
     gcol = base * rng.uniform(0.7, 1.1)
@@ -114,26 +115,69 @@ def fabric(rng: np.random.Generator, size: int = TEX_SIZE, base: np.ndarray | No
     return (m[..., None] * base[None, None, :]).astype(np.float32)
 
 
-def plain(rng: np.random.Generator, size: int = TEX_SIZE, base: ArrayLike = (0.8, 0.8, 0.8),
-          variation: float = 0.02) -> np.ndarray:
+def plain(
+    rng: np.random.Generator, size: int = TEX_SIZE, base: ArrayLike = (0.8, 0.8, 0.8), variation: float = 0.02
+) -> np.ndarray:
     """A flat colour with faint variation (laminate, metal, ceramic)."""
     m = 1.0 + variation * _noise(rng, size, 16)
     return (m[..., None] * _srgb_to_linear(base)[None, None, :]).astype(np.float32)
 
 
 # sRGB tones (0..1) drawn from; the palettes of real homes (REFERENCE.md §2).
-_WOOD_TONES = np.array([[0.62, 0.45, 0.30], [0.72, 0.56, 0.38], [0.50, 0.34, 0.22], [0.80, 0.68, 0.52],
-                        [0.40, 0.28, 0.20], [0.66, 0.60, 0.52], [0.85, 0.76, 0.62]])
-_TILE_TONES = np.array([[0.90, 0.90, 0.88], [0.80, 0.78, 0.74], [0.62, 0.62, 0.62], [0.86, 0.84, 0.80],
-                        [0.55, 0.50, 0.45], [0.75, 0.80, 0.82], [0.30, 0.30, 0.32]])
-_CARPET_TONES = np.array([[0.70, 0.66, 0.60], [0.55, 0.55, 0.56], [0.62, 0.55, 0.48], [0.45, 0.48, 0.55],
-                          [0.75, 0.72, 0.68]])
-_FABRIC_TONES = np.array([[0.55, 0.55, 0.58], [0.30, 0.32, 0.38], [0.70, 0.66, 0.58], [0.45, 0.35, 0.30],
-                          [0.25, 0.35, 0.45], [0.80, 0.80, 0.78], [0.40, 0.45, 0.35], [0.20, 0.20, 0.22]])
+_WOOD_TONES = np.array(
+    [
+        [0.62, 0.45, 0.30],
+        [0.72, 0.56, 0.38],
+        [0.50, 0.34, 0.22],
+        [0.80, 0.68, 0.52],
+        [0.40, 0.28, 0.20],
+        [0.66, 0.60, 0.52],
+        [0.85, 0.76, 0.62],
+    ]
+)
+_TILE_TONES = np.array(
+    [
+        [0.90, 0.90, 0.88],
+        [0.80, 0.78, 0.74],
+        [0.62, 0.62, 0.62],
+        [0.86, 0.84, 0.80],
+        [0.55, 0.50, 0.45],
+        [0.75, 0.80, 0.82],
+        [0.30, 0.30, 0.32],
+    ]
+)
+_CARPET_TONES = np.array(
+    [[0.70, 0.66, 0.60], [0.55, 0.55, 0.56], [0.62, 0.55, 0.48], [0.45, 0.48, 0.55], [0.75, 0.72, 0.68]]
+)
+_FABRIC_TONES = np.array(
+    [
+        [0.55, 0.55, 0.58],
+        [0.30, 0.32, 0.38],
+        [0.70, 0.66, 0.58],
+        [0.45, 0.35, 0.30],
+        [0.25, 0.35, 0.45],
+        [0.80, 0.80, 0.78],
+        [0.40, 0.45, 0.35],
+        [0.20, 0.20, 0.22],
+    ]
+)
 #: Wall paints: mostly whites and off-whites, then beiges and greys, a few muted colours.
-WALL_PAINTS = np.array([[0.94, 0.94, 0.92], [0.92, 0.90, 0.85], [0.96, 0.95, 0.93], [0.88, 0.86, 0.80],
-                        [0.85, 0.85, 0.85], [0.90, 0.87, 0.80], [0.80, 0.78, 0.74], [0.78, 0.82, 0.80],
-                        [0.75, 0.80, 0.86], [0.86, 0.78, 0.72], [0.70, 0.72, 0.66], [0.93, 0.92, 0.88]])
+WALL_PAINTS = np.array(
+    [
+        [0.94, 0.94, 0.92],
+        [0.92, 0.90, 0.85],
+        [0.96, 0.95, 0.93],
+        [0.88, 0.86, 0.80],
+        [0.85, 0.85, 0.85],
+        [0.90, 0.87, 0.80],
+        [0.80, 0.78, 0.74],
+        [0.78, 0.82, 0.80],
+        [0.75, 0.80, 0.86],
+        [0.86, 0.78, 0.72],
+        [0.70, 0.72, 0.66],
+        [0.93, 0.92, 0.88],
+    ]
+)
 WALL_PAINT_P = np.array([18, 12, 14, 8, 8, 8, 6, 4, 4, 4, 3, 11], dtype=np.float64)
 WALL_PAINT_P /= WALL_PAINT_P.sum()
 

@@ -21,8 +21,10 @@ from .scene import Scene
 #: ``render_reference``'s image, depth map, class map, ground-truth depth and classes, JPEG bytes.
 ReferenceRender = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, bytes | None]
 
-_FLAT = np.array([[200, 200, 195], [235, 245, 255], [150, 110, 80], [5, 5, 5], [140, 110, 80], [230, 230, 230],
-                  [90, 90, 90]], np.float64)
+_FLAT = np.array(
+    [[200, 200, 195], [235, 245, 255], [150, 110, 80], [5, 5, 5], [140, 110, 80], [230, 230, 230], [90, 90, 90]],
+    np.float64,
+)
 
 
 def render_reference(scene: Scene, view: View, camera: CameraConf | None = None, jpeg: bool = True) -> ReferenceRender:

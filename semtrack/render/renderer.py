@@ -29,8 +29,18 @@ from . import kernels as K
 from .config import CameraConf, CameraIntrinsics, RenderConf, RenderError
 from .scene import ROOM_RASTER_RES, Scene
 
-_LUT = np.clip(np.round(255 * np.where(np.linspace(0, 1, 4096) <= 0.0031308, 12.92 * np.linspace(0, 1, 4096),
-                                       1.055 * np.linspace(0, 1, 4096) ** (1 / 2.4) - 0.055)), 0, 255).astype(np.uint8)
+_LUT = np.clip(
+    np.round(
+        255
+        * np.where(
+            np.linspace(0, 1, 4096) <= 0.0031308,
+            12.92 * np.linspace(0, 1, 4096),
+            1.055 * np.linspace(0, 1, 4096) ** (1 / 2.4) - 0.055,
+        )
+    ),
+    0,
+    255,
+).astype(np.uint8)
 
 
 @dataclass(frozen=True)
@@ -80,14 +90,24 @@ class Sample:
 
     def to_json(self) -> dict[str, object]:
         """The ground truth as the ``semtrack render --json`` file holds it."""
-        return {"format": "semtrack.render", "version": 1,
-                "rays": [{"index": i, "angle": float(a), "depth": float(d), "class": int(c), "occluded": int(o)}
-                         for i, (a, d, c, o) in enumerate(zip(self.angles, self.depth, self.classes, self.occluded))],
-                "room_type": self.room_type, "room_index": ROOM_INDEX[self.room_type],
-                "pose": {"x": self.view.x, "y": self.view.y, "yaw": self.view.yaw},
-                "camera": {**self.camera, "height_m": self.view.height, "pitch_deg": self.view.pitch_deg,
-                           "roll_deg": self.view.roll_deg},
-                "effects": self.effects}
+        return {
+            "format": "semtrack.render",
+            "version": 1,
+            "rays": [
+                {"index": i, "angle": float(a), "depth": float(d), "class": int(c), "occluded": int(o)}
+                for i, (a, d, c, o) in enumerate(zip(self.angles, self.depth, self.classes, self.occluded))
+            ],
+            "room_type": self.room_type,
+            "room_index": ROOM_INDEX[self.room_type],
+            "pose": {"x": self.view.x, "y": self.view.y, "yaw": self.view.yaw},
+            "camera": {
+                **self.camera,
+                "height_m": self.view.height,
+                "pitch_deg": self.view.pitch_deg,
+                "roll_deg": self.view.roll_deg,
+            },
+            "effects": self.effects,
+        }
 
 
 def rotation(pitch_deg: float, roll_deg: float) -> np.ndarray:
@@ -109,9 +129,18 @@ class Renderer:
 
         self.conf = coerce(RenderConf, conf, "render")
 
-    def render(self, scene: Scene, view: View, seed: int = 0, camera: CameraConf | None = None,
-               effects: bool = True, jpeg: bool = True, depth_map: bool = False,
-               class_map: bool = False, num_rays: int = DEFAULT_NUM_RAYS) -> Sample:
+    def render(
+        self,
+        scene: Scene,
+        view: View,
+        seed: int = 0,
+        camera: CameraConf | None = None,
+        effects: bool = True,
+        jpeg: bool = True,
+        depth_map: bool = False,
+        class_map: bool = False,
+        num_rays: int = DEFAULT_NUM_RAYS,
+    ) -> Sample:
         """Render ``view`` of ``scene``. ``seed`` draws the camera effects (exposure, white
         balance, noise, blur, JPEG quality); ``effects=False`` gives a clean auto-exposed image.
 
@@ -134,12 +163,46 @@ class Renderer:
         dmap = np.empty((H, W), np.float32)
         cmap = np.empty((H, W), np.int8)
         camv = np.array([view.x, view.y, view.height, scene.ceiling])
-        K.pixel_pass(camv, rot, f, cx, cy, k0, dk, dirs, depth, cols["surf"], cols["nrm"], cols["along"],
-                     cols["op_idx"], cols["t_lint"], cols["jamb"], cols["nf"], cols["f_tin"], cols["f_tout"],
-                     cols["f_box"], cols["f_nrm"], scene.openings, scene.door_height, scene.home_params,
-                     scene.room_params, scene.room_map, scene.room_map_origin[0], scene.room_map_origin[1],
-                     ROOM_RASTER_RES, scene.lights, scene.light_start, scene.textures, scene.tex_scale,
-                     scene.boxes, scene.box_look, scene.op_room, lin, dmap, cmap)
+        K.pixel_pass(
+            camv,
+            rot,
+            f,
+            cx,
+            cy,
+            k0,
+            dk,
+            dirs,
+            depth,
+            cols["surf"],
+            cols["nrm"],
+            cols["along"],
+            cols["op_idx"],
+            cols["t_lint"],
+            cols["jamb"],
+            cols["nf"],
+            cols["f_tin"],
+            cols["f_tout"],
+            cols["f_box"],
+            cols["f_nrm"],
+            scene.openings,
+            scene.door_height,
+            scene.home_params,
+            scene.room_params,
+            scene.room_map,
+            scene.room_map_origin[0],
+            scene.room_map_origin[1],
+            ROOM_RASTER_RES,
+            scene.lights,
+            scene.light_start,
+            scene.textures,
+            scene.tex_scale,
+            scene.boxes,
+            scene.box_look,
+            scene.op_room,
+            lin,
+            dmap,
+            cmap,
+        )
         rng = np.random.default_rng([int(seed), 0xE77EC7])
         image, fx_params, quality = self._develop(lin, rng, effects)
         data: bytes | None = None
@@ -152,9 +215,20 @@ class Renderer:
         occl = _occlusion(scene, view, view.yaw + rel, gt.depth[0])
         room = scene.room_at((view.x, view.y))
         room_type = scene.room_types[room] if room >= 0 else _nearest_room_type(scene, view)
-        return Sample(image, data, gt.depth[0].astype(np.float32), gt.cls[0].astype(np.int8), rel, room_type,
-                      view, cam.intrinsics, occl, fx_params, dmap if depth_map else None,
-                      cmap if class_map else None)
+        return Sample(
+            image,
+            data,
+            gt.depth[0].astype(np.float32),
+            gt.cls[0].astype(np.int8),
+            rel,
+            room_type,
+            view,
+            cam.intrinsics,
+            occl,
+            fx_params,
+            dmap if depth_map else None,
+            cmap if class_map else None,
+        )
 
     # ------------------------------------------------------------------ internals
     def _check(self, scene: Scene, view: View) -> None:
@@ -163,20 +237,26 @@ class Renderer:
             raise RenderError(f"view: values must be finite, got {view}")
         x0, y0, x1, y1 = scene.plan.bounds
         if not (x0 <= view.x <= x1 and y0 <= view.y <= y1):
-            raise RenderError(f"view: position ({view.x:.3f}, {view.y:.3f}) is outside the plan "
-                              f"(bounds x {x0:.2f}..{x1:.2f}, y {y0:.2f}..{y1:.2f} m)")
+            raise RenderError(
+                f"view: position ({view.x:.3f}, {view.y:.3f}) is outside the plan "
+                f"(bounds x {x0:.2f}..{x1:.2f}, y {y0:.2f}..{y1:.2f} m)"
+            )
         if not 0.05 <= view.height <= scene.ceiling - 0.02:
-            raise RenderError(f"view: camera height {view.height:.3f} m must be in [0.05, {scene.ceiling - 0.02:.2f}] "
-                              f"(the home's ceiling is {scene.ceiling:.2f} m)")
+            raise RenderError(
+                f"view: camera height {view.height:.3f} m must be in [0.05, {scene.ceiling - 0.02:.2f}] "
+                f"(the home's ceiling is {scene.ceiling:.2f} m)"
+            )
         if abs(view.pitch_deg) > 60 or abs(view.roll_deg) > 60:
             raise RenderError(f"view: |pitch| and |roll| must be <= 60 degrees, got {view.pitch_deg}, {view.roll_deg}")
         d = _wall_distance(scene, view.x, view.y)
         if d < 0.02:
-            raise RenderError(f"view: position ({view.x:.3f}, {view.y:.3f}) is {d:.3f} m from a wall edge "
-                              "(inside or touching a wall)")
+            raise RenderError(
+                f"view: position ({view.x:.3f}, {view.y:.3f}) is {d:.3f} m from a wall edge (inside or touching a wall)"
+            )
 
-    def _develop(self, lin: np.ndarray, rng: np.random.Generator,
-                 effects: bool) -> tuple[np.ndarray, dict[str, object], int]:
+    def _develop(
+        self, lin: np.ndarray, rng: np.random.Generator, effects: bool
+    ) -> tuple[np.ndarray, dict[str, object], int]:
         c = self.conf
         u = rng.uniform
         mean = K.mean_luminance(lin, 3.0)
@@ -191,7 +271,7 @@ class Renderer:
             noise_seed = int(rng.integers(0, 2**62))
         else:
             ev, wb, read, shot, vig, sigma, motion, quality, noise_seed = 0.0, np.ones(3), 0.0, 0.0, 0.0, 0.0, 0, 95, 0
-        gain = (key * 2.0 ** ev / max(mean, 1e-4)) * wb
+        gain = (key * 2.0**ev / max(mean, 1e-4)) * wb
         out: np.ndarray = np.empty(lin.shape, np.uint8)
         K.tone_pass(lin, gain.astype(np.float64), read, shot, vig, noise_seed, _LUT, out)
         if sigma > 0.3:
@@ -203,10 +283,16 @@ class Renderer:
             for t in np.linspace(-cc, cc, motion * 2):
                 kern[int(round(cc + t * math.sin(ang))), int(round(cc + t * math.cos(ang)))] = 1
             out = cv2.filter2D(out, -1, kern / kern.sum())
-        params = {"exposure_ev": round(float(ev), 4), "white_balance": [round(float(g), 4) for g in wb],
-                  "read_noise": round(float(read), 5), "shot_noise": round(float(shot), 5),
-                  "vignetting": round(float(vig), 4), "blur_sigma": round(float(sigma), 3),
-                  "motion_blur_px": motion, "jpeg_quality": quality}
+        params = {
+            "exposure_ev": round(float(ev), 4),
+            "white_balance": [round(float(g), 4) for g in wb],
+            "read_noise": round(float(read), 5),
+            "shot_noise": round(float(shot), 5),
+            "vignetting": round(float(vig), 4),
+            "blur_sigma": round(float(sigma), 3),
+            "motion_blur_px": motion,
+            "jpeg_quality": quality,
+        }
         return out, params, quality
 
 
@@ -237,22 +323,53 @@ def _cull(scene: Scene, view: View, ang: np.ndarray, reach: float) -> np.ndarray
     mid = (ang[0] + ang[-1]) / 2
     half = abs(ang[0] - ang[-1]) / 2
     off = np.abs((a - mid + np.pi) % (2 * np.pi) - np.pi)
-    ok = (dist - rad < reach) & ((off < half + np.arcsin(np.clip(rad / np.maximum(dist, 1e-6), 0, 1)) + 0.02)
-                                 | (dist < rad + 0.05))
+    ok = (dist - rad < reach) & (
+        (off < half + np.arcsin(np.clip(rad / np.maximum(dist, 1e-6), 0, 1)) + 0.02) | (dist < rad + 0.05)
+    )
     return np.flatnonzero(ok).astype(np.int64)
 
 
 def _columns(scene: Scene, view: View, ang: np.ndarray, depth: np.ndarray) -> dict[str, np.ndarray]:
     n = ang.shape[0]
     c: dict[str, np.ndarray] = {
-        "surf": np.empty(n, np.int8), "nrm": np.empty((n, 2)), "along": np.empty(n), "op_idx": np.empty(n, np.int64),
-        "op_s": np.empty(n), "jamb": np.empty(n, np.int8), "t_lint": np.empty(n), "nf": np.empty(n, np.int64),
-        "f_tin": np.empty((n, K.MAXF)), "f_tout": np.empty((n, K.MAXF)), "f_box": np.empty((n, K.MAXF), np.int64),
-        "f_nrm": np.empty((n, K.MAXF, 2))}
+        "surf": np.empty(n, np.int8),
+        "nrm": np.empty((n, 2)),
+        "along": np.empty(n),
+        "op_idx": np.empty(n, np.int64),
+        "op_s": np.empty(n),
+        "jamb": np.empty(n, np.int8),
+        "t_lint": np.empty(n),
+        "nf": np.empty(n, np.int64),
+        "f_tin": np.empty((n, K.MAXF)),
+        "f_tout": np.empty((n, K.MAXF)),
+        "f_box": np.empty((n, K.MAXF), np.int64),
+        "f_nrm": np.empty((n, K.MAXF, 2)),
+    }
     ids = _cull(scene, view, ang, float(depth.max()))
-    K.column_pass(float(view.x), float(view.y), np.ascontiguousarray(ang), depth, scene.edges, scene.edge_cls,
-                  scene.edge_info, scene.doorways, scene.boxes, ids, c["surf"], c["nrm"], c["along"], c["op_idx"],
-                  c["op_s"], c["jamb"], c["t_lint"], c["nf"], c["f_tin"], c["f_tout"], c["f_box"], c["f_nrm"])
+    K.column_pass(
+        float(view.x),
+        float(view.y),
+        np.ascontiguousarray(ang),
+        depth,
+        scene.edges,
+        scene.edge_cls,
+        scene.edge_info,
+        scene.doorways,
+        scene.boxes,
+        ids,
+        c["surf"],
+        c["nrm"],
+        c["along"],
+        c["op_idx"],
+        c["op_s"],
+        c["jamb"],
+        c["t_lint"],
+        c["nf"],
+        c["f_tin"],
+        c["f_tout"],
+        c["f_box"],
+        c["f_nrm"],
+    )
     return c
 
 

@@ -78,23 +78,80 @@ class Scene:
 
     def describe(self) -> dict[str, int | float]:
         """The per-home values a dataset manifest records."""
-        return {"seed": self.seed, "ceiling_m": round(self.ceiling, 4), "door_height_m": round(self.door_height, 4),
-                "window_sill_m": round(self.sill, 4), "window_top_m": round(self.window_top, 4),
-                "furniture_boxes": int(self.boxes.shape[0]), "lights": int(self.lights.shape[0])}
+        return {
+            "seed": self.seed,
+            "ceiling_m": round(self.ceiling, 4),
+            "door_height_m": round(self.door_height, 4),
+            "window_sill_m": round(self.sill, 4),
+            "window_top_m": round(self.window_top, 4),
+            "furniture_boxes": int(self.boxes.shape[0]),
+            "lights": int(self.lights.shape[0]),
+        }
 
 
 # home_params layout
-HP = {name: i for i, name in enumerate((
-    "ceiling", "door_h", "sill", "top", "baseboard_h", "bb_r", "bb_g", "bb_b", "frame_r", "frame_g",
-    "frame_b", "wframe_r", "wframe_g", "wframe_b", "ceil_tex", "ceil_tint", "door_tex", "sun_x", "sun_y",
-    "sun_z", "sun_i", "daylight", "door_tint", "fixture_i"))}
+HP = {
+    name: i
+    for i, name in enumerate(
+        (
+            "ceiling",
+            "door_h",
+            "sill",
+            "top",
+            "baseboard_h",
+            "bb_r",
+            "bb_g",
+            "bb_b",
+            "frame_r",
+            "frame_g",
+            "frame_b",
+            "wframe_r",
+            "wframe_g",
+            "wframe_b",
+            "ceil_tex",
+            "ceil_tint",
+            "door_tex",
+            "sun_x",
+            "sun_y",
+            "sun_z",
+            "sun_i",
+            "daylight",
+            "door_tint",
+            "fixture_i",
+        )
+    )
+}
 # room_params layout
-RP = {name: i for i, name in enumerate((
-    "wall_tex", "wall_r", "wall_g", "wall_b", "floor_tex", "floor_r", "floor_g", "floor_b", "wains_h",
-    "wains_tex", "amb_r", "amb_g", "amb_b", "floor_rot", "pad0", "pad1"))}
+RP = {
+    name: i
+    for i, name in enumerate(
+        (
+            "wall_tex",
+            "wall_r",
+            "wall_g",
+            "wall_b",
+            "floor_tex",
+            "floor_r",
+            "floor_g",
+            "floor_b",
+            "wains_h",
+            "wains_tex",
+            "amb_r",
+            "amb_g",
+            "amb_b",
+            "floor_rot",
+            "pad0",
+            "pad1",
+        )
+    )
+}
 # openings layout
-OPF = {name: i for i, name in enumerate((
-    "ax", "ay", "ux", "uy", "width", "kind", "curtain", "blind", "cur_r", "cur_g", "cur_b", "horizon"))}
+OPF = {
+    name: i
+    for i, name in enumerate(
+        ("ax", "ay", "ux", "uy", "width", "kind", "curtain", "blind", "cur_r", "cur_g", "cur_b", "horizon")
+    )
+}
 
 
 def build_scene(plan: Floorplan, seed: int, conf: RenderConf | None = None) -> Scene:
@@ -170,9 +227,9 @@ def build_scene(plan: Floorplan, seed: int, conf: RenderConf | None = None) -> S
         elif rtype == "kitchen" and rng.random() < 0.3:
             wains_h = u(0.9, 1.5)
         params[ri, RP["wall_tex"]] = wall_t
-        params[ri, RP["wall_r"]:RP["wall_b"] + 1] = paint
+        params[ri, RP["wall_r"] : RP["wall_b"] + 1] = paint
         params[ri, RP["floor_tex"]] = floor_t
-        params[ri, RP["floor_r"]:RP["floor_b"] + 1] = u(0.85, 1.1)
+        params[ri, RP["floor_r"] : RP["floor_b"] + 1] = u(0.85, 1.1)
         params[ri, RP["wains_h"]] = wains_h
         params[ri, RP["wains_tex"]] = wall_tile
         params[ri, RP["floor_rot"]] = float(rng.integers(2))
@@ -189,8 +246,12 @@ def build_scene(plan: Floorplan, seed: int, conf: RenderConf | None = None) -> S
         elif name in ("fabric", "fabric2"):
             t = add(mat.fabric(rng), u(0.3, 0.6))
         elif name == "bedding":
-            t = add(mat.fabric(rng, base=rng.choice([[0.92, 0.92, 0.9], [0.8, 0.82, 0.86], [0.85, 0.8, 0.72],
-                                                    [0.6, 0.65, 0.7]])), 0.5)
+            t = add(
+                mat.fabric(
+                    rng, base=rng.choice([[0.92, 0.92, 0.9], [0.8, 0.82, 0.86], [0.85, 0.8, 0.72], [0.6, 0.65, 0.7]])
+                ),
+                0.5,
+            )
         elif name == "white":
             t = add(mat.plain(rng, base=np.clip(rng.uniform(0.85, 0.95) + rng.uniform(-0.03, 0.03, 3), 0, 1)), 1.0)
         elif name == "dark":
@@ -200,8 +261,12 @@ def build_scene(plan: Floorplan, seed: int, conf: RenderConf | None = None) -> S
         elif name == "plant":
             t = add(mat.carpet(rng, base=mat.srgb_to_linear([0.18, 0.35, 0.12])), 0.4)
         elif name == "stone":
-            t = add(mat.carpet(rng, base=mat.srgb_to_linear(rng.choice([[0.85, 0.85, 0.83], [0.25, 0.25, 0.27],
-                                                                       [0.6, 0.55, 0.5]]))), 1.0)
+            t = add(
+                mat.carpet(
+                    rng, base=mat.srgb_to_linear(rng.choice([[0.85, 0.85, 0.83], [0.25, 0.25, 0.27], [0.6, 0.55, 0.5]]))
+                ),
+                1.0,
+            )
         elif name == "ceramic":
             t = add(mat.plain(rng, base=[0.95, 0.95, 0.95], variation=0.01), 1.0)
         else:  # door_leaf: set below with the doors
@@ -219,13 +284,16 @@ def build_scene(plan: Floorplan, seed: int, conf: RenderConf | None = None) -> S
         frame = white
     else:
         door_tex = add(mat.wood_planks(rng, planks=int(rng.integers(1, 3))), u(1.0, 2.2))
-        frame = mat.srgb_to_linear(np.clip(mat._WOOD_TONES[rng.integers(len(mat._WOOD_TONES))] * u(0.8, 1.0), 0, 1)) \
-            if rng.random() < 0.5 else white
+        frame = (
+            mat.srgb_to_linear(np.clip(mat._WOOD_TONES[rng.integers(len(mat._WOOD_TONES))] * u(0.8, 1.0), 0, 1))
+            if rng.random() < 0.5
+            else white
+        )
     fur_tex[MATERIALS.index("door_leaf")] = door_tex
     bb = white if rng.random() < 0.7 else frame
-    hp[HP["bb_r"]:HP["bb_b"] + 1] = bb
-    hp[HP["frame_r"]:HP["frame_b"] + 1] = frame
-    hp[HP["wframe_r"]:HP["wframe_b"] + 1] = white if rng.random() < 0.8 else mat.srgb_to_linear([0.2] * 3)
+    hp[HP["bb_r"] : HP["bb_b"] + 1] = bb
+    hp[HP["frame_r"] : HP["frame_b"] + 1] = frame
+    hp[HP["wframe_r"] : HP["wframe_b"] + 1] = white if rng.random() < 0.8 else mat.srgb_to_linear([0.2] * 3)
     hp[HP["ceil_tex"]] = paint_tex
     hp[HP["ceil_tint"]] = mat.srgb_to_linear(u(0.9, 0.97))
     hp[HP["door_tex"]] = door_tex
@@ -242,8 +310,9 @@ def build_scene(plan: Floorplan, seed: int, conf: RenderConf | None = None) -> S
 
     # ---- furniture
     if conf.furniture:
-        boxes, footprints = place_furniture(plan, rng, ceiling, sill, door_h, conf.furniture_density,
-                                            conf.open_leaf_prob)
+        boxes, footprints = place_furniture(
+            plan, rng, ceiling, sill, door_h, conf.furniture_density, conf.open_leaf_prob
+        )
     else:
         boxes, footprints = np.zeros((0, 10)), []
     scene.boxes = np.ascontiguousarray(boxes)
@@ -275,8 +344,11 @@ def _opening_table(plan: Floorplan, rng: np.random.Generator) -> np.ndarray:
             r = rng.random()
             t[k, OPF["curtain"]] = rng.uniform(0.08, 0.3) if r < 0.45 else 0.0
             t[k, OPF["blind"]] = rng.uniform(0.1, 0.6) if 0.45 <= r < 0.7 else 0.0
-            t[k, OPF["cur_r"]:OPF["cur_b"] + 1] = mat.srgb_to_linear(rng.choice(
-                [[0.92, 0.9, 0.85], [0.8, 0.75, 0.65], [0.6, 0.62, 0.66], [0.85, 0.85, 0.85], [0.5, 0.42, 0.35]]))
+            t[k, OPF["cur_r"] : OPF["cur_b"] + 1] = mat.srgb_to_linear(
+                rng.choice(
+                    [[0.92, 0.9, 0.85], [0.8, 0.75, 0.65], [0.6, 0.62, 0.66], [0.85, 0.85, 0.85], [0.5, 0.42, 0.35]]
+                )
+            )
             t[k, OPF["horizon"]] = rng.uniform(-0.25, 0.05)
     return t
 
@@ -315,8 +387,9 @@ def _doorway_table(plan: Floorplan) -> np.ndarray:
         if o.kind == "door" and o.is_open:
             a, b = np.asarray(o.a, float), np.asarray(o.b, float)
             u = (b - a) / np.linalg.norm(b - a)
-            rows.append([a[0], a[1], u[0], u[1], -u[1], u[0], float(np.linalg.norm(b - a)),
-                         plan.walls[o.wall].thickness / 2])
+            rows.append(
+                [a[0], a[1], u[0], u[1], -u[1], u[0], float(np.linalg.norm(b - a)), plan.walls[o.wall].thickness / 2]
+            )
     return np.asarray(rows, np.float64).reshape(-1, 8)
 
 
@@ -370,9 +443,12 @@ def _lights(scene: Scene, rng: np.random.Generator, daylight: float) -> None:
         for _ in range(60):
             if len(pts) >= n:
                 break
-            p = (u(minx + 0.4, maxx - 0.4) if maxx - minx > 0.8 else (minx + maxx) / 2,
-                 u(miny + 0.4, maxy - 0.4) if maxy - miny > 0.8 else (miny + maxy) / 2)
+            p = (
+                u(minx + 0.4, maxx - 0.4) if maxx - minx > 0.8 else (minx + maxx) / 2,
+                u(miny + 0.4, maxy - 0.4) if maxy - miny > 0.8 else (miny + maxy) / 2,
+            )
             from shapely.geometry import Point
+
             if poly.buffer(-0.3).contains(Point(p)) and all(math.dist(p, q) > 1.2 for q in pts):
                 pts.append(p)
         if not pts:
@@ -395,8 +471,9 @@ def _lights(scene: Scene, rng: np.random.Generator, daylight: float) -> None:
             if ri < 0:
                 continue
             i = daylight * o.width * u(1.0, 2.0) * (scene.window_top - scene.sill) / 1.2
-            per_room[ri].append([q[0], q[1], (scene.sill + scene.window_top) / 2, *(sky * i), *(nrm * side), 0.0, ri,
-                                 0.0])
+            per_room[ri].append(
+                [q[0], q[1], (scene.sill + scene.window_top) / 2, *(sky * i), *(nrm * side), 0.0, ri, 0.0]
+            )
     rows: list[list[float]] = []
     start = [0]
     for ri in range(R + 1):
@@ -410,4 +487,4 @@ def _lights(scene: Scene, rng: np.random.Generator, daylight: float) -> None:
         amb = 0.06 + 0.12 * daylight * min(nwin, 2) + 0.04 * lit + u(0.0, 0.05)
         tint = sky * daylight * min(nwin, 2) * 0.5 + warm * (0.3 + 0.2 * lit)
         tint = tint / tint.mean()
-        scene.room_params[ri, RP["amb_r"]:RP["amb_b"] + 1] = amb * tint
+        scene.room_params[ri, RP["amb_r"] : RP["amb_b"] + 1] = amb * tint

@@ -59,11 +59,13 @@ class RenderedViews(IterableDataset[dict[str, torch.Tensor]]):
             idx = np.random.default_rng([self.seed, self.epoch, int(si)]).permutation(n) if self.shuffle else range(n)
             for i in idx:
                 img = decode_jpeg(shard, int(i))
-                yield {"image": torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))).float().div_(255.0),
-                       "depth": torch.from_numpy(shard["depth"][i].astype(np.float32)),
-                       "classes": torch.from_numpy(shard["classes"][i].astype(np.int64)),
-                       "room": torch.tensor(int(shard["room"][i]), dtype=torch.int64),
-                       "occluded": torch.from_numpy(shard["occluded"][i].astype(np.int64)),
-                       "pose": torch.from_numpy(shard["pose"][i].astype(np.float32)),
-                       "camera": torch.from_numpy(shard["camera"][i].astype(np.float32)),
-                       "intrinsics": torch.from_numpy(shard["intrinsics"].astype(np.float32))}
+                yield {
+                    "image": torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))).float().div_(255.0),
+                    "depth": torch.from_numpy(shard["depth"][i].astype(np.float32)),
+                    "classes": torch.from_numpy(shard["classes"][i].astype(np.int64)),
+                    "room": torch.tensor(int(shard["room"][i]), dtype=torch.int64),
+                    "occluded": torch.from_numpy(shard["occluded"][i].astype(np.int64)),
+                    "pose": torch.from_numpy(shard["pose"][i].astype(np.float32)),
+                    "camera": torch.from_numpy(shard["camera"][i].astype(np.float32)),
+                    "intrinsics": torch.from_numpy(shard["intrinsics"].astype(np.float32)),
+                }

@@ -95,7 +95,11 @@ class ViewSampler:
             p[names.index("doorway")] = 0
         p = p / p.sum()
         draws: dict[str, Callable[[np.random.Generator], _Pose | None]] = {
-            "room": self._room, "wall": self._wall, "doorway": self._doorway, "small": self._small}
+            "room": self._room,
+            "wall": self._wall,
+            "doorway": self._doorway,
+            "small": self._small,
+        }
         for _ in range(200):
             strategy = names[int(rng.choice(len(names), p=p))]
             pose = draws[strategy](rng)

@@ -82,10 +82,9 @@ class DriftModel:
         """(3, 3) diagonal covariance of one increment under this model (for the filters)."""
         c = self.conf
         t = float(np.hypot(delta[0], delta[1]))
-        vx = (c.scale_std * delta[0]) ** 2 + c.trans_noise ** 2 * t + c.trans_noise0 ** 2
-        vy = (c.scale_std * delta[1]) ** 2 + c.trans_noise ** 2 * t + c.trans_noise0 ** 2
-        vyaw = ((c.yaw_bias_std * dt) ** 2 + c.yaw_noise ** 2 * t + c.yaw_noise0 ** 2
-                + (c.yaw_scale_noise * delta[2]) ** 2)
+        vx = (c.scale_std * delta[0]) ** 2 + c.trans_noise**2 * t + c.trans_noise0**2
+        vy = (c.scale_std * delta[1]) ** 2 + c.trans_noise**2 * t + c.trans_noise0**2
+        vyaw = (c.yaw_bias_std * dt) ** 2 + c.yaw_noise**2 * t + c.yaw_noise0**2 + (c.yaw_scale_noise * delta[2]) ** 2
         return np.diag([vx, vy, vyaw])
 
     def corrupt(self, delta: ArrayLike, dt: float) -> np.ndarray:
@@ -94,8 +93,8 @@ class DriftModel:
         d = np.asarray(delta, dtype=np.float64)
         t = float(np.hypot(d[0], d[1]))
         self.bias += rng.standard_normal() * c.yaw_bias_walk * math.sqrt(max(dt, 0.0))
-        sxy = math.sqrt(c.trans_noise ** 2 * t + c.trans_noise0 ** 2)
-        syaw = math.sqrt(c.yaw_noise ** 2 * t + c.yaw_noise0 ** 2 + (c.yaw_scale_noise * d[2]) ** 2)
+        sxy = math.sqrt(c.trans_noise**2 * t + c.trans_noise0**2)
+        syaw = math.sqrt(c.yaw_noise**2 * t + c.yaw_noise0**2 + (c.yaw_scale_noise * d[2]) ** 2)
         out = np.empty(3)
         out[:2] = d[:2] * self.scale + rng.standard_normal(2) * sxy
         out[2] = wrap_angle(d[2] + self.bias * dt + rng.standard_normal() * syaw)
@@ -141,9 +140,14 @@ def resample_se2(stamps_s: ArrayLike, poses: ArrayLike, new_stamps_s: ArrayLike)
     return interpolate_poses(stamps, poses, np.asarray(new_stamps_s, dtype=np.float64))
 
 
-def odometry_from_tum(path: str | os.PathLike[str], frame_dt_s: float = 0.5, up: str | ArrayLike = "auto",
-                      forward: str | ArrayLike = "z", body_up: str | ArrayLike = "-y",
-                      max_frames: int | None = None) -> tuple[np.ndarray, list[Odometry]]:
+def odometry_from_tum(
+    path: str | os.PathLike[str],
+    frame_dt_s: float = 0.5,
+    up: str | ArrayLike = "auto",
+    forward: str | ArrayLike = "z",
+    body_up: str | ArrayLike = "-y",
+    max_frames: int | None = None,
+) -> tuple[np.ndarray, list[Odometry]]:
     """Odometry every ``frame_dt_s`` from a recorded TUM trajectory, projected on its floor plane.
 
     :returns: (stamps_s (T,), T - 1 increments). For TUM-VI VIO estimates pass ``up="z"``
@@ -203,9 +207,14 @@ def relative_errors(gt: ArrayLike, est: ArrayLike, stamps_s: ArrayLike, segment_
     }
 
 
-def calibrate_drift(estimate_tum: str | os.PathLike[str], groundtruth_tum: str | os.PathLike[str],
-                    segments_m: Sequence[float] = (0.5, 1.0, 2.0, 4.0), max_diff_s: float = 0.02,
-                    forward: str = "z", body_up: str = "-y") -> dict[str, object]:
+def calibrate_drift(
+    estimate_tum: str | os.PathLike[str],
+    groundtruth_tum: str | os.PathLike[str],
+    segments_m: Sequence[float] = (0.5, 1.0, 2.0, 4.0),
+    max_diff_s: float = 0.02,
+    forward: str = "z",
+    body_up: str = "-y",
+) -> dict[str, object]:
     """Measure an estimator's drift against ground truth and fit ``DriftConf`` to it.
 
     Both TUM files are read, associated by timestamp (``max_diff_s``), projected on their own
@@ -231,8 +240,12 @@ def calibrate_drift(estimate_tum: str | os.PathLike[str], groundtruth_tum: str |
     stamps, gt = project_to_se2(gt3, forward=forward, body_up=body_up)
     length = float(np.linalg.norm(np.diff(gt[:, :2], axis=0), axis=1).sum())
     segs: dict[float, dict[str, float]] = {}
-    out: dict[str, object] = {"pairs": int(len(ia)), "duration_s": float(stamps[-1] - stamps[0]),
-                              "gt_length_m": length, "segments": segs}
+    out: dict[str, object] = {
+        "pairs": int(len(ia)),
+        "duration_s": float(stamps[-1] - stamps[0]),
+        "gt_length_m": length,
+        "segments": segs,
+    }
     for d in segments_m:
         if d >= length:
             continue
@@ -261,9 +274,15 @@ def calibrate_drift(estimate_tum: str | os.PathLike[str], groundtruth_tum: str |
     return out
 
 
-def drift_stats(conf: DriftConf | dict[str, object] | None = None, distances_m: Sequence[float] = (10.0, 20.0, 50.0),
-                trials: int = 200, step_m: float = 0.6, turn_std_rad: float = 0.15, dt_s: float = 0.5,
-                seed: int = 0) -> dict[float, float]:
+def drift_stats(
+    conf: DriftConf | dict[str, object] | None = None,
+    distances_m: Sequence[float] = (10.0, 20.0, 50.0),
+    trials: int = 200,
+    step_m: float = 0.6,
+    turn_std_rad: float = 0.15,
+    dt_s: float = 0.5,
+    seed: int = 0,
+) -> dict[float, float]:
     """Median end-point error (% of distance) of ``DriftModel(conf)`` on random walks of
     ``step_m`` steps (walking at ~1.2 m/s, frames every 0.5 s)."""
     from ..config import coerce

@@ -32,9 +32,14 @@ class SimulatedWalk:
     pitch_roll: np.ndarray
 
 
-def walk_frames(plan: Floorplan | PlanMaps, seed: int = 0, num_frames: int = 200,
-                walk: WalkConf | dict[str, object] | None = None,
-                drift: DriftConf | dict[str, object] | None = None, fps: float | None = None) -> SimulatedWalk:
+def walk_frames(
+    plan: Floorplan | PlanMaps,
+    seed: int = 0,
+    num_frames: int = 200,
+    walk: WalkConf | dict[str, object] | None = None,
+    drift: DriftConf | dict[str, object] | None = None,
+    fps: float | None = None,
+) -> SimulatedWalk:
     """A human-like walk of ``num_frames`` (``simulate_walk``) with the drift model's odometry
     (``DriftModel``, same seed), as frames stamped from ``FIRST_STAMP_NS``: at the walk's own
     times, or every ``1 / fps`` seconds when ``fps`` is given. Frame 0 has no odometry."""

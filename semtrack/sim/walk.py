@@ -280,9 +280,13 @@ def _on_mask(planner: WalkPlanner, xy: np.ndarray, mask: np.ndarray) -> np.ndarr
 
 
 # ----------------------------------------------------------------------------- timing
-def simulate_walk(plan: Floorplan | PlanMaps, num_frames: int, seed: int = 0,
-                  conf: WalkConf | dict[str, object] | None = None,
-                  planner: WalkPlanner | None = None) -> Walk:
+def simulate_walk(
+    plan: Floorplan | PlanMaps,
+    num_frames: int,
+    seed: int = 0,
+    conf: WalkConf | dict[str, object] | None = None,
+    planner: WalkPlanner | None = None,
+) -> Walk:
     """A human-like walk of ``num_frames`` frames through ``plan`` (see the module docstring).
 
     :param plan: the plan's ``PlanMaps`` or the ``Floorplan`` (see ``WalkPlanner``).
@@ -318,8 +322,8 @@ def simulate_walk(plan: Floorplan | PlanMaps, num_frames: int, seed: int = 0,
             dur = min(dur + rng.uniform(0.0, c.pause_s[1] - c.pause_s[0]), 4.0)
             m = min(n - k, max(1, int(round(dur / dt))))
             ph = np.arange(1, m + 1) / m
-            xy[k:k + m] = path[0]
-            head[k:k + m] = prev_head + turn * (3 * ph ** 2 - 2 * ph ** 3)
+            xy[k : k + m] = path[0]
+            head[k : k + m] = prev_head + turn * (3 * ph**2 - 2 * ph**3)
             base = prev_head + turn - tang[0]
             k += m
         else:

@@ -184,8 +184,7 @@ def shift_blur_taps_many(shifts: ArrayLike, sigma: float) -> tuple[np.ndarray, n
     return np.array([t[0] for t in taps], np.int64), w
 
 
-def _shift_filter_slice(src: np.ndarray, dst: np.ndarray, o0c: int, wc: np.ndarray, o0r: int,
-                        wr: np.ndarray) -> None:
+def _shift_filter_slice(src: np.ndarray, dst: np.ndarray, o0c: int, wc: np.ndarray, o0r: int, wr: np.ndarray) -> None:
     """dst = 0 except dst[i, j] = sum_{p,q} wr[p] wc[q] src[i - (o0r + p), j - (o0c + q)]: a 2-D
     separable shift-and-blur with any integer offset, by one ``cv2.sepFilter2D`` on views.
 
@@ -202,14 +201,20 @@ def _shift_filter_slice(src: np.ndarray, dst: np.ndarray, o0c: int, wc: np.ndarr
     if r0 + dr > 0:
         dst[: r0 + dr] = 0.0
     if r1 + dr < H:
-        dst[r1 + dr:] = 0.0
+        dst[r1 + dr :] = 0.0
     if c0 + dc > 0:
         dst[:, : c0 + dc] = 0.0
     if c1 + dc < W:
-        dst[:, c1 + dc:] = 0.0
-    cv2.sepFilter2D(src[r0:r1, c0:c1], -1, wc[::-1], wr[::-1],
-                    dst=dst[r0 + dr:r1 + dr, c0 + dc:c1 + dc], anchor=(ac, ar),
-                    borderType=cv2.BORDER_CONSTANT | cv2.BORDER_ISOLATED)
+        dst[:, c1 + dc :] = 0.0
+    cv2.sepFilter2D(
+        src[r0:r1, c0:c1],
+        -1,
+        wc[::-1],
+        wr[::-1],
+        dst=dst[r0 + dr : r1 + dr, c0 + dc : c1 + dc],
+        anchor=(ac, ar),
+        borderType=cv2.BORDER_CONSTANT | cv2.BORDER_ISOLATED,
+    )
 
 
 def _axis_plan(o0: int, L: int, n: int) -> tuple[int, int, int, int]:
@@ -226,8 +231,9 @@ def _axis_plan(o0: int, L: int, n: int) -> tuple[int, int, int, int]:
 
 
 @numba.njit(cache=True, fastmath={"contract", "arcp", "nsz", "reassoc"})
-def _mix_headings(T: np.ndarray, out: np.ndarray, floor: np.ndarray, head_o0: int, head_w: np.ndarray,
-                  scale: float | np.float32) -> float:
+def _mix_headings(
+    T: np.ndarray, out: np.ndarray, floor: np.ndarray, head_o0: int, head_w: np.ndarray, scale: float | np.float32
+) -> float:
     """out[k'] = floor + scale * sum_h head_w[h] * T[k' - head_o0 - h (mod O)]; returns sum(out)."""
     O, H, W = T.shape
     Lh = head_w.shape[0]
@@ -253,8 +259,16 @@ def _mix_headings(T: np.ndarray, out: np.ndarray, floor: np.ndarray, head_o0: in
 
 
 @numba.njit(cache=True, fastmath={"contract", "arcp", "nsz", "reassoc"})
-def _mix_multiply_sum(T: np.ndarray, out: np.ndarray, lik: np.ndarray, floor: np.ndarray, supp: np.ndarray,
-                      head_o0: int, head_w: np.ndarray, scale: float | np.float32) -> tuple[float, float, float, int]:
+def _mix_multiply_sum(
+    T: np.ndarray,
+    out: np.ndarray,
+    lik: np.ndarray,
+    floor: np.ndarray,
+    supp: np.ndarray,
+    head_o0: int,
+    head_w: np.ndarray,
+    scale: float | np.float32,
+) -> tuple[float, float, float, int]:
     """Fused pending heading mix and observation update:
     prior = floor + scale * sum_h head_w[h] T[k' - head_o0 - h]; out = prior * lik (a NaN or
     negative likelihood counts as 0). Returns (sum out, sum prior, sum lik * supp, NaN count).
@@ -345,8 +359,9 @@ class HistogramFilter:
 
     default_conf = HistogramConf()
 
-    def __init__(self, grid: Grid, num_headings: int, support: np.ndarray,
-                 conf: HistogramConf | dict[str, object] | None = None) -> None:
+    def __init__(
+        self, grid: Grid, num_headings: int, support: np.ndarray, conf: HistogramConf | dict[str, object] | None = None
+    ) -> None:
         from ..config import coerce
 
         self.conf = coerce(HistogramConf, conf, "histogram")
@@ -430,8 +445,9 @@ class HistogramFilter:
             raise TrackingError(f"{name}: expected shape (O, H, W) = {self._P.shape}, got {v.shape}")
 
     # ------------------------------------------------------------------ motion
-    def motion_kernels(self, delta: ArrayLike, cov: ArrayLike | None = None
-                       ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray], tuple[int, np.ndarray]]:
+    def motion_kernels(
+        self, delta: ArrayLike, cov: ArrayLike | None = None
+    ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray], tuple[int, np.ndarray]]:
         """Per-heading separable kernels of the motion update (exposed for tests and tools):
         ((col o0 (O,), col w (O, L)), (row o0, row w), (heading o0, heading w))."""
         d = np.asarray(delta, dtype=np.float64)
@@ -458,8 +474,12 @@ class HistogramFilter:
         for k in range(self.num_headings):
             _shift_filter_slice(P[k], T[k], int(co[k]), cw[k], int(ro[k]), rw[k])
         eps = self._eps
-        self._pending = (self._unif * np.float32(eps), int(ho), hw.astype(np.float32),
-                         np.float32((1.0 - eps) / self._mass))
+        self._pending = (
+            self._unif * np.float32(eps),
+            int(ho),
+            hw.astype(np.float32),
+            np.float32((1.0 - eps) / self._mass),
+        )
 
     # ------------------------------------------------------------------ observation
     def update(self, log_likelihood: np.ndarray, temperature: float | None = None) -> float:
@@ -536,8 +556,13 @@ class HistogramFilter:
         flat = int(np.argmax(P))
         k, i, j = np.unravel_index(flat, P.shape)
         pose, cov, mass = self._window_stats(int(k), int(i), int(j))
-        out: HistogramEstimate = {"pose": pose, "cov": cov, "mass": mass, "modes": np.array([[*pose, mass]]),
-                                  "belief_xy": None}
+        out: HistogramEstimate = {
+            "pose": pose,
+            "cov": cov,
+            "mass": mass,
+            "modes": np.array([[*pose, mass]]),
+            "belief_xy": None,
+        }
         if with_belief or with_modes:
             bxy = P.max(axis=0)
             if with_belief:
@@ -575,7 +600,7 @@ class HistogramFilter:
         cxx = float((pxy * dc * dc).sum()) + res * res / 12
         cyy = float((pxy * dr * dr).sum()) + res * res / 12
         cxy = float((pxy * dc * dr).sum())
-        cth = float(ph @ (dyaw - yaw_off) ** 2) + self.heading_step ** 2 / 12
+        cth = float(ph @ (dyaw - yaw_off) ** 2) + self.heading_step**2 / 12
         mass = float(m / self._mass)
         cov = np.array([[cxx, cxy, 0.0], [cxy, cyy, 0.0], [0.0, 0.0, cth]]) / max(mass, self.conf.cov_min_mass)
         return np.array([xy[0], xy[1], yaw]), cov, min(mass, 1.0)
@@ -600,7 +625,9 @@ class HistogramFilter:
             if any(np.hypot(*(xy - m[:2])) < self.conf.mode_separation_m for m in modes):
                 continue
             k = int(np.argmax(self._P[:, pi, pj]))
-            mass = float(marg[max(0, pi - half):min(H, pi + half + 1), max(0, pj - half):min(W, pj + half + 1)].sum())
+            mass = float(
+                marg[max(0, pi - half) : min(H, pi + half + 1), max(0, pj - half) : min(W, pj + half + 1)].sum()
+            )
             modes.append(np.array([xy[0], xy[1], wrap_angle(self._yaws[k]), mass]))
             if len(modes) >= self.conf.num_modes:
                 break
@@ -619,8 +646,9 @@ def _delta_cov(odometry: Odometry | ArrayLike) -> tuple[np.ndarray, np.ndarray |
 
 
 # ----------------------------------------------------------------------------- reference
-def predict_reference(belief: np.ndarray, delta: ArrayLike, grid: Grid, sigma_xy: float,
-                      sigma_yaw: float) -> np.ndarray:
+def predict_reference(
+    belief: np.ndarray, delta: ArrayLike, grid: Grid, sigma_xy: float, sigma_yaw: float
+) -> np.ndarray:
     """Straightforward motion update with ``scipy.ndimage`` (per slice ``shift`` with order 1,
     ``gaussian_filter``, then heading shift and blur by ``np.roll``): the reference the benchmark
     and tests compare the compiled kernel with. No mixing, no normalisation."""
@@ -635,8 +663,9 @@ def predict_reference(belief: np.ndarray, delta: ArrayLike, grid: Grid, sigma_xy
         c, s = np.cos(yaws[k]), np.sin(yaws[k])
         dc = (c * d[0] - s * d[1]) / grid.resolution
         dr = (s * d[0] + c * d[1]) / grid.resolution
-        sl = ndimage.shift(belief[k].astype(np.float64), (dr, dc), order=1, mode="grid-constant", cval=0.0,
-                           prefilter=False)
+        sl = ndimage.shift(
+            belief[k].astype(np.float64), (dr, dc), order=1, mode="grid-constant", cval=0.0, prefilter=False
+        )
         if sigma_xy > 0:
             sl = ndimage.gaussian_filter(sl, sigma_xy / grid.resolution, mode="constant", truncate=3.0)
         out[k] = sl

@@ -78,8 +78,9 @@ def motion_sigmas(delta: ArrayLike, conf: MotionConf) -> tuple[float, float, flo
     return float(s_r1), float(s_t), float(s_r2)
 
 
-def sample_motion(poses: ArrayLike, delta: ArrayLike, conf: MotionConf, rng: np.random.Generator,
-                  cov: ArrayLike | None = None) -> np.ndarray:
+def sample_motion(
+    poses: ArrayLike, delta: ArrayLike, conf: MotionConf, rng: np.random.Generator, cov: ArrayLike | None = None
+) -> np.ndarray:
     """Move particles ``poses`` (N, 3) by the odometry ``delta`` (3,) (in each particle's own
     frame) with AMCL noise; returns new (N, 3) poses (the input is not modified).
 
@@ -148,18 +149,19 @@ class DiffusionConf:
     bin_spread: bool = True
 
 
-def diffusion_sigmas(delta: ArrayLike, conf: DiffusionConf, heading_step_rad: float,
-                     cov: ArrayLike | None = None) -> tuple[float, float]:
+def diffusion_sigmas(
+    delta: ArrayLike, conf: DiffusionConf, heading_step_rad: float, cov: ArrayLike | None = None
+) -> tuple[float, float]:
     """(sigma_xy metres, sigma_yaw radians) of the histogram filter's diffusion for one motion.
 
     Grows with the motion without any cap: a 5 m jump gets a proportionally wider blur."""
     d = np.asarray(delta, dtype=np.float64)
     trans = float(np.hypot(d[0], d[1]))
     rot = abs(float(wrap_angle(d[2])))
-    var_xy = conf.sigma_xy0 ** 2 + (conf.k_trans * trans) ** 2 + (conf.k_rot_xy * rot) ** 2
+    var_xy = conf.sigma_xy0**2 + (conf.k_trans * trans) ** 2 + (conf.k_rot_xy * rot) ** 2
     if conf.bin_spread:
         var_xy += (trans * heading_step_rad) ** 2 / 12.0
-    var_yaw = conf.sigma_yaw0 ** 2 + (conf.k_yaw_rot * rot) ** 2 + (conf.k_yaw_trans * trans) ** 2
+    var_yaw = conf.sigma_yaw0**2 + (conf.k_yaw_rot * rot) ** 2 + (conf.k_yaw_trans * trans) ** 2
     if cov is not None:
         c = np.asarray(cov, dtype=np.float64)
         var_xy += max(c[0, 0], c[1, 1])

@@ -139,8 +139,11 @@ class ParticleConf:
         if not 1 <= self.min_particles <= self.max_particles:
             from ..config import invalid
 
-            raise invalid(self, "min_particles", f"need 1 <= min_particles ({self.min_particles}) <= "
-                                                 f"max_particles ({self.max_particles})")
+            raise invalid(
+                self,
+                "min_particles",
+                f"need 1 <= min_particles ({self.min_particles}) <= max_particles ({self.max_particles})",
+            )
 
 
 # ----------------------------------------------------------------------------- resampling
@@ -210,17 +213,24 @@ class ParticleFilter:
 
     default_conf = ParticleConf()
 
-    def __init__(self, grid: Grid, support: np.ndarray, num_headings: int = 36,
-                 loglik_fn: Callable[[np.ndarray], np.ndarray] | None = None,
-                 conf: ParticleConf | dict[str, object] | None = None, seed: int = 0) -> None:
+    def __init__(
+        self,
+        grid: Grid,
+        support: np.ndarray,
+        num_headings: int = 36,
+        loglik_fn: Callable[[np.ndarray], np.ndarray] | None = None,
+        conf: ParticleConf | dict[str, object] | None = None,
+        seed: int = 0,
+    ) -> None:
         from ..config import coerce
 
         self.conf = coerce(ParticleConf, conf, "particle")
         self.grid = grid
         self.support = np.asarray(support, dtype=bool)
         if self.support.shape != tuple(grid.shape):
-            raise TrackingError(f"ParticleFilter: support mask {self.support.shape} does not match the grid "
-                                f"{grid.shape}")
+            raise TrackingError(
+                f"ParticleFilter: support mask {self.support.shape} does not match the grid {grid.shape}"
+            )
         if not self.support.any():
             raise TrackingError("ParticleFilter: the support (free space) mask is empty")
         self._support_flat = np.flatnonzero(self.support.ravel())
@@ -272,8 +282,9 @@ class ParticleFilter:
             self.poses = p.copy()
         else:
             v = volume() if callable(volume) else volume
-            self.poses = (self.sample_volume(v, n, self.conf.init_temperature) if v is not None
-                          else self.sample_uniform(n))
+            self.poses = (
+                self.sample_volume(v, n, self.conf.init_temperature) if v is not None else self.sample_uniform(n)
+            )
         self.log_w = np.full(len(self.poses), -math.log(len(self.poses)))
         self._l_slow = self._l_fast = None
 
@@ -321,8 +332,9 @@ class ParticleFilter:
         self.poses = sample_motion(self.poses, delta, self.conf.motion, self.rng, cov)
 
     # ------------------------------------------------------------------ observation
-    def update(self, loglik: LogLikelihoods | None = None, volume: VolumeSource = None,
-               temperature: float | None = None) -> float:
+    def update(
+        self, loglik: LogLikelihoods | None = None, volume: VolumeSource = None, temperature: float | None = None
+    ) -> float:
         """Weight the particles by the observation, then resample if needed.
 
         :param loglik: (N,) log-likelihoods of the current particles, or a callable
@@ -338,8 +350,9 @@ class ParticleFilter:
             raise TrackingError("ParticleFilter.update: no log-likelihood given (loglik or loglik_fn)")
         ll = np.asarray(fn(self.poses) if callable(fn) else fn, dtype=np.float64)
         if ll.shape != (self.num_particles,):
-            raise TrackingError(f"ParticleFilter.update: expected {self.num_particles} log-likelihoods, "
-                                f"got shape {ll.shape}")
+            raise TrackingError(
+                f"ParticleFilter.update: expected {self.num_particles} log-likelihoods, got shape {ll.shape}"
+            )
         tau = self.conf.temperature if temperature is None else float(temperature)
         bad = ~np.isfinite(ll) & ~(ll == -np.inf)  # NaN and +inf
         if bad.any():
@@ -360,8 +373,11 @@ class ParticleFilter:
         self.log_w = log_w - lse
         self.last_log_evidence = lse + self.evidence_offset
         a = self.conf.evidence_smoothing
-        self._evidence_avg = self.last_log_evidence if self._evidence_avg is None else \
-            (1 - a) * self._evidence_avg + a * self.last_log_evidence
+        self._evidence_avg = (
+            self.last_log_evidence
+            if self._evidence_avg is None
+            else (1 - a) * self._evidence_avg + a * self.last_log_evidence
+        )
         self._update_recovery(lse)
         self._maybe_resample(volume)
         return float(lse)
@@ -427,7 +443,7 @@ class ParticleFilter:
                 new = self.sample_volume(v, n_inj, c.init_temperature)
             else:
                 new = self.sample_uniform(n_inj)
-            poses[n - n_inj:] = new
+            poses[n - n_inj :] = new
             self.last_injected = n_inj
         self.poses = poses
         self.log_w = np.full(n, -math.log(n))

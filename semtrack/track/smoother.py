@@ -117,7 +117,7 @@ def prior_cov_body(pose: ArrayLike, cov_world: ArrayLike, conf: SmootherConf) ->
     out[:2, :2] = R.T @ c[:2, :2] @ R
     out[:2, 2] = out[2, :2] = R.T @ c[:2, 2]
     out[2, 2] = c[2, 2]
-    out += np.diag([conf.prior_min_sigma_xy ** 2] * 2 + [conf.prior_min_sigma_yaw ** 2])
+    out += np.diag([conf.prior_min_sigma_xy**2] * 2 + [conf.prior_min_sigma_yaw**2])
     w, v = np.linalg.eigh(out)
     return (v * np.maximum(w, 1e-9)) @ v.T
 
@@ -133,8 +133,9 @@ def _noise(cov: ArrayLike, robust: str, k: float) -> gtsam.noiseModel.Base:
     return base
 
 
-def _factors(i: int, pose: ArrayLike | None, cov: ArrayLike, odo: ArrayLike | None, odo_cov: ArrayLike | None,
-             conf: SmootherConf) -> gtsam.NonlinearFactorGraph:
+def _factors(
+    i: int, pose: ArrayLike | None, cov: ArrayLike, odo: ArrayLike | None, odo_cov: ArrayLike | None, conf: SmootherConf
+) -> gtsam.NonlinearFactorGraph:
     """New factors for frame i: its prior (if pose is not None) and the between factor from
     frame i - 1 (if odo is not None)."""
     import gtsam
@@ -147,13 +148,17 @@ def _factors(i: int, pose: ArrayLike | None, cov: ArrayLike, odo: ArrayLike | No
         graph.add(gtsam.BetweenFactorPose2(i - 1, i, gtsam.Pose2(*map(float, np.asarray(odo))), noise))
     if pose is not None:
         pc = prior_cov_body(pose, cov, conf)
-        graph.add(gtsam.PriorFactorPose2(i, gtsam.Pose2(*map(float, np.asarray(pose))),
-                                         _noise(pc, conf.robust, conf.robust_k)))
+        graph.add(
+            gtsam.PriorFactorPose2(
+                i, gtsam.Pose2(*map(float, np.asarray(pose))), _noise(pc, conf.robust, conf.robust_k)
+            )
+        )
     return graph
 
 
-def _check_inputs(poses: ArrayLike, covs: ArrayLike, odometry: Increments,
-                  odo_covs: Increments | None) -> tuple[np.ndarray, np.ndarray]:
+def _check_inputs(
+    poses: ArrayLike, covs: ArrayLike, odometry: Increments, odo_covs: Increments | None
+) -> tuple[np.ndarray, np.ndarray]:
     p = np.asarray(poses, dtype=np.float64)
     T = len(p)
     if p.ndim != 2 or p.shape[1] != 3:
@@ -177,8 +182,9 @@ def chain_initial(poses: np.ndarray, covs: np.ndarray, odometry: Increments, anc
 
     T = len(poses)
     finite = np.all(np.isfinite(poses), axis=1)
-    dets = np.array([np.linalg.det(c[:2, :2]) if (np.all(np.isfinite(c)) and f) else np.inf
-                     for c, f in zip(covs, finite)])
+    dets = np.array(
+        [np.linalg.det(c[:2, :2]) if (np.all(np.isfinite(c)) and f) else np.inf for c, f in zip(covs, finite)]
+    )
     start = T // 2
     if anchor is not None:
         a = int(anchor)
@@ -197,9 +203,14 @@ def chain_initial(poses: np.ndarray, covs: np.ndarray, odometry: Increments, anc
     return out
 
 
-def smooth_batch(poses: ArrayLike, covs: ArrayLike, odometry: Increments, odo_covs: Increments | None = None,
-                 conf: SmootherConf | dict[str, object] | None = None,
-                 initial: ArrayLike | None = None) -> np.ndarray:
+def smooth_batch(
+    poses: ArrayLike,
+    covs: ArrayLike,
+    odometry: Increments,
+    odo_covs: Increments | None = None,
+    conf: SmootherConf | dict[str, object] | None = None,
+    initial: ArrayLike | None = None,
+) -> np.ndarray:
     """Smooth a whole run with Levenberg-Marquardt.
 
     :param poses: (T, 3) filter estimates (x, y, yaw), map frame; a row of NaN = no prior.
@@ -289,8 +300,14 @@ class IncrementalSmoother:
     def num_frames(self) -> int:
         return self._n
 
-    def update(self, pose: ArrayLike | None, cov: ArrayLike, odometry: ArrayLike | None = None,
-               odo_cov: ArrayLike | None = None, extra_iterations: int = 0) -> np.ndarray:
+    def update(
+        self,
+        pose: ArrayLike | None,
+        cov: ArrayLike,
+        odometry: ArrayLike | None = None,
+        odo_cov: ArrayLike | None = None,
+        extra_iterations: int = 0,
+    ) -> np.ndarray:
         """Add frame ``num_frames``: its prior (``pose`` (3,) and ``cov`` (3, 3); pose None = no
         prior) and the odometry from the previous frame (None for the first frame or a gap).
 

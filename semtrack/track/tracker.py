@@ -142,9 +142,14 @@ class Tracker:
 
     default_conf = TrackerConf()
 
-    def __init__(self, plan: PlanMaps | Floorplan, localizer: Localizer,
-                 conf: TrackerConf | dict[str, object] | None = None, seed: int = 0,
-                 hooks: Sequence[Hook] | None = None) -> None:
+    def __init__(
+        self,
+        plan: PlanMaps | Floorplan,
+        localizer: Localizer,
+        conf: TrackerConf | dict[str, object] | None = None,
+        seed: int = 0,
+        hooks: Sequence[Hook] | None = None,
+    ) -> None:
         self.conf = coerce(TrackerConf, conf, "tracker")
         self.maps = _localizer_maps(plan, localizer)
         self.plan = self.maps.plan
@@ -159,10 +164,16 @@ class Tracker:
         self.support = support
         self._room_index = self.maps.room_type_index if self.conf.room_weight > 0 else None
         m = self.conf.method
-        self.hf = HistogramFilter(self.grid, self.num_headings, support, self.conf.histogram) \
-            if m in (Method.HISTOGRAM, Method.HYBRID) else None
-        self.pf = ParticleFilter(self.grid, support, self.num_headings, conf=self.conf.particle, seed=self.seed) \
-            if m in (Method.PARTICLE, Method.HYBRID) else None
+        self.hf = (
+            HistogramFilter(self.grid, self.num_headings, support, self.conf.histogram)
+            if m in (Method.HISTOGRAM, Method.HYBRID)
+            else None
+        )
+        self.pf = (
+            ParticleFilter(self.grid, support, self.num_headings, conf=self.conf.particle, seed=self.seed)
+            if m in (Method.PARTICLE, Method.HYBRID)
+            else None
+        )
         self.estimates: list[Estimate] = []
         self.odometry: list[Odometry | None] = []  # odometry[i] links frame i and i + 1
         self.smoothed: list[np.ndarray] = []
@@ -189,11 +200,15 @@ class Tracker:
 
     def _gap_odometry(self) -> Odometry:
         c = self.conf
-        return Odometry(np.zeros(3), np.diag([c.gap_sigma_xy ** 2, c.gap_sigma_xy ** 2, c.gap_sigma_yaw ** 2]))
+        return Odometry(np.zeros(3), np.diag([c.gap_sigma_xy**2, c.gap_sigma_xy**2, c.gap_sigma_yaw**2]))
 
     # ------------------------------------------------------------------ API
-    def step(self, odometry: Odometry | ArrayLike | None, observation: Observation | None = None,
-             log_volume: np.ndarray | None = None) -> Estimate:
+    def step(
+        self,
+        odometry: Odometry | ArrayLike | None,
+        observation: Observation | None = None,
+        log_volume: np.ndarray | None = None,
+    ) -> Estimate:
         """Advance one frame: motion update by ``odometry``, observation update by
         ``observation`` (see the module docstring). Returns the frame's ``Estimate``.
 
@@ -241,8 +256,11 @@ class Tracker:
         self.estimates.append(est)
         if self._inc is not None:
             link = odometry if frame > 0 else None
-            self.smoothed.append(self._inc.update(est.pose, est.cov, link.delta if link is not None else None,
-                                                  link.cov if link is not None else None))
+            self.smoothed.append(
+                self._inc.update(
+                    est.pose, est.cov, link.delta if link is not None else None, link.cov if link is not None else None
+                )
+            )
         for h in self.hooks:
             h(est)
         return est
@@ -271,7 +289,7 @@ class Tracker:
             xy = self.grid.ij_to_xy(ij)
             ext = self.grid.extent_xy
             var = ((ext[2] - ext[0]) ** 2 + (ext[3] - ext[1]) ** 2) / 12
-            return Estimate(frame, np.array([xy[0], xy[1], 0.0]), np.diag([var, var, np.pi ** 2 / 3]))
+            return Estimate(frame, np.array([xy[0], xy[1], 0.0]), np.diag([var, var, np.pi**2 / 3]))
         hf, pf = self.hf, self.pf
         h = hf.estimate(with_modes=True, with_belief=c.store_belief) if hf is not None else None
         p = pf.estimate() if (pf is not None and pf.initialized) else None
@@ -316,9 +334,9 @@ class Tracker:
         if self.hf is not None:
             g = self.grid
             xy = g.cell_centers()
-            sxy = np.sqrt(max(cov[0, 0], cov[1, 1], g.resolution ** 2 / 4))
+            sxy = np.sqrt(max(cov[0, 0], cov[1, 1], g.resolution**2 / 4))
             syaw = np.sqrt(max(cov[2, 2], 1e-4))
-            d2 = ((xy[..., 0] - pose[0]) ** 2 + (xy[..., 1] - pose[1]) ** 2) / sxy ** 2
+            d2 = ((xy[..., 0] - pose[0]) ** 2 + (xy[..., 1] - pose[1]) ** 2) / sxy**2
             dyaw = angle_diff(heading_bins(self.num_headings), pose[2]) / syaw
             logb = -0.5 * (dyaw[:, None, None] ** 2 + d2[None])
             logb = np.where(self.support[None], logb, -np.inf).astype(np.float32)
@@ -348,8 +366,10 @@ def _localizer_maps(plan: PlanMaps | Floorplan, localizer: Localizer) -> PlanMap
     maps = localizer.maps
     if isinstance(plan, PlanMaps):
         if plan is not maps:
-            raise TrackingError(f"Tracker: {plan!r} are not the localizer's maps {maps!r}; pass localizer.maps "
-                                "(or build the localizer from these maps) so both share one set")
+            raise TrackingError(
+                f"Tracker: {plan!r} are not the localizer's maps {maps!r}; pass localizer.maps "
+                "(or build the localizer from these maps) so both share one set"
+            )
     elif plan is not maps.plan and plan.content_hash() != maps.plan.content_hash():
         raise TrackingError(f"Tracker: plan {plan.name!r} is not the localizer's plan {maps.plan.name!r}")
     return maps

@@ -40,5 +40,4 @@ def import_plan(kind: str, path: str | os.PathLike[str], scale: float | None = N
     return importer(path, scale)
 
 
-__all__ = ["IMPORTERS", "import_plan", "import_geojson", "import_r2v", "import_rosmap", "import_s3d",
-           "import_zind"]
+__all__ = ["IMPORTERS", "import_plan", "import_geojson", "import_r2v", "import_rosmap", "import_s3d", "import_zind"]

@@ -64,9 +64,7 @@ def read_json(kind: str, path: str | os.PathLike[str]) -> object:
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise importer_error(
-            kind, "invalid JSON", path, f"line {exc.lineno}, column {exc.colno}: {exc.msg}"
-        ) from None
+        raise importer_error(kind, "invalid JSON", path, f"line {exc.lineno}, column {exc.colno}: {exc.msg}") from None
 
 
 class JsonFields:
@@ -87,8 +85,9 @@ class JsonFields:
     def get(self, obj: object, key: str, where: str, types: type[_T], default: _T | EllipsisType = ...) -> _T: ...
 
     @overload
-    def get(self, obj: object, key: str, where: str, types: tuple[type[_T], type[_U]],
-            default: _T | _U | EllipsisType = ...) -> _T | _U: ...
+    def get(
+        self, obj: object, key: str, where: str, types: tuple[type[_T], type[_U]], default: _T | _U | EllipsisType = ...
+    ) -> _T | _U: ...
 
     @overload
     def get(self, obj: object, key: str, where: str, types: None = None, default: object = ...) -> object: ...
@@ -133,8 +132,11 @@ class JsonFields:
         if not isinstance(value, list):
             raise self.error("bad coordinates", f"{where} must be a list of points, got {type(value).__name__}")
         for k, p in enumerate(value):
-            if (not isinstance(p, list) or len(p) < dims
-                    or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in p[:dims])):
+            if (
+                not isinstance(p, list)
+                or len(p) < dims
+                or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in p[:dims])
+            ):
                 raise self.error("bad coordinates", f"{where}[{k}] must be a point of {dims} numbers, got {p!r:.80}")
         arr = np.asarray([p[:dims] for p in value], dtype=np.float64).reshape(-1, dims)
         if not np.isfinite(arr).all():
@@ -147,8 +149,14 @@ def _tuple(types: JsonTypes) -> tuple[type, ...]:
 
 
 def _type_names(types: JsonTypes) -> str:
-    names = {dict: "an object", list: "a list", str: "a string", int: "a number", float: "a number",
-             bool: "true or false"}
+    names = {
+        dict: "an object",
+        list: "a list",
+        str: "a string",
+        int: "a number",
+        float: "a number",
+        bool: "true or false",
+    }
     return " or ".join(dict.fromkeys(names.get(t, t.__name__) for t in _tuple(types)))
 
 
@@ -188,10 +196,17 @@ class WallSet:
         return (round(p[0] / self.tolerance), round(p[1] / self.tolerance))
 
 
-def place_opening(kind: str, a: PointLike, b: PointLike, segments: Sequence[tuple[PointLike, PointLike]],
-                  candidates: Iterable[int] | None = None,
-                  max_offset: float = 0.1, max_angle_deg: float = 15.0, min_width: float = 1e-3,
-                  is_open: bool = True) -> Opening | None:
+def place_opening(
+    kind: str,
+    a: PointLike,
+    b: PointLike,
+    segments: Sequence[tuple[PointLike, PointLike]],
+    candidates: Iterable[int] | None = None,
+    max_offset: float = 0.1,
+    max_angle_deg: float = 15.0,
+    min_width: float = 1e-3,
+    is_open: bool = True,
+) -> Opening | None:
     """The opening a-b projected onto the wall it overlaps most, clipped to that wall.
 
     A wall qualifies when it is parallel to a-b within ``max_angle_deg`` and both ends lie within
@@ -231,8 +246,9 @@ def place_opening(kind: str, a: PointLike, b: PointLike, segments: Sequence[tupl
     return Opening(kind, int(i), (float(end_a[0]), float(end_a[1])), (float(end_b[0]), float(end_b[1])), is_open)
 
 
-def distance_to_segments(a: PointLike, b: PointLike, segments: Sequence[tuple[PointLike, PointLike]],
-                         candidates: Iterable[int]) -> float:
+def distance_to_segments(
+    a: PointLike, b: PointLike, segments: Sequence[tuple[PointLike, PointLike]], candidates: Iterable[int]
+) -> float:
     """The smallest distance (segments' units) from the midpoint of a-b to any candidate segment."""
     mid = ShapelyPoint((a[0] + b[0]) / 2, (a[1] + b[1]) / 2)
     return min((LineString(segments[i]).distance(mid) for i in candidates), default=math.inf)

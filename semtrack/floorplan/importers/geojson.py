@@ -86,8 +86,15 @@ def import_geojson(path: str | os.PathLike[str], scale: float | None = None) -> 
             rooms.append(Room(ring_points(room), "other", name))
     outline = largest_polygon(_valid_parts(floor_polygons))
     try:
-        return Floorplan(walls.walls(), (), tuple(rooms), ring_points(outline) if outline else (),
-                         name=path.stem, source=f"geojson:{path}", max_extent_m=MAX_EXTENT_M)
+        return Floorplan(
+            walls.walls(),
+            (),
+            tuple(rooms),
+            ring_points(outline) if outline else (),
+            name=path.stem,
+            source=f"geojson:{path}",
+            max_extent_m=MAX_EXTENT_M,
+        )
     except FloorplanError as exc:
         raise doc.error("invalid plan", str(exc)) from None
 
@@ -167,12 +174,12 @@ def _projection(doc: JsonFields, path: Path, frame_rings: list[np.ndarray]) -> C
         width, height = _floor_size(info)
         if lon1 - lon0 <= 0 or lat1 - lat0 <= 0:
             raise doc.error("bad coordinates", "the floor outline's lon/lat box has no area")
-        return lambda p: np.column_stack(((p[:, 0] - lon0) / (lon1 - lon0) * width,
-                                          (p[:, 1] - lat0) / (lat1 - lat0) * height))
+        return lambda p: np.column_stack(
+            ((p[:, 0] - lon0) / (lon1 - lon0) * width, (p[:, 1] - lat0) / (lat1 - lat0) * height)
+        )
     lon_c, lat_c = (lon0 + lon1) / 2, (lat0 + lat1) / 2
     k = math.pi / 180 * EARTH_RADIUS_M
-    return lambda p: np.column_stack(((p[:, 0] - lon_c) * k * math.cos(math.radians(lat_c)),
-                                      (p[:, 1] - lat_c) * k))
+    return lambda p: np.column_stack(((p[:, 0] - lon_c) * k * math.cos(math.radians(lat_c)), (p[:, 1] - lat_c) * k))
 
 
 def _floor_size(info: Path) -> tuple[float, float]:

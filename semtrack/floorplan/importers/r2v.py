@@ -61,8 +61,18 @@ NODING_GRID_PX = 0.01
 #: When a face holds several labels, the first in this order names it: the room's main use
 #: wins over what sits inside it (a closet or entrance area in a bedroom or corridor, a kitchen
 #: corner of a living room).
-LABEL_PRIORITY = ("living_room", "bedroom", "kitchen", "corridor", "bathroom", "restroom",
-                  "washing_room", "balcony", "entrance", "closet")
+LABEL_PRIORITY = (
+    "living_room",
+    "bedroom",
+    "kitchen",
+    "corridor",
+    "bathroom",
+    "restroom",
+    "washing_room",
+    "balcony",
+    "entrance",
+    "closet",
+)
 
 _KIND = "r2v"
 
@@ -108,8 +118,12 @@ def import_r2v(path: str | os.PathLike[str], scale: float | None = None) -> Floo
     """
     plan, report = import_r2v_with_report(path, scale)
     if report.doors_dropped:
-        logger.info("%s: dropped %d of %d doors that lie on no wall", path, report.doors_dropped,
-                 report.doors + report.doors_dropped)
+        logger.info(
+            "%s: dropped %d of %d doors that lie on no wall",
+            path,
+            report.doors_dropped,
+            report.doors + report.doors_dropped,
+        )
     return plan
 
 
@@ -126,8 +140,9 @@ def import_r2v_with_report(path: str | os.PathLike[str], scale: float | None = N
 
     faces = wall_faces(walls_px)
     if not faces:
-        raise importer_error(_KIND, "no closed rooms", path,
-                             f"the {len(walls_px)} walls enclose no face (open wall graph)")
+        raise importer_error(
+            _KIND, "no closed rooms", path, f"the {len(walls_px)} walls enclose no face (open wall graph)"
+        )
     labels = [r for r in rows if r.category in R2V_ROOM_MAP]
     face_labels, unplaced = label_faces(faces, labels)
 
@@ -144,8 +159,10 @@ def import_r2v_with_report(path: str | os.PathLike[str], scale: float | None = N
     def to_m(p: PointLike) -> tuple[float, float]:
         return (float(p[0]) * scale, (y_ref - float(p[1])) * scale)
 
-    rooms = [Room(tuple(to_m(p) for p in ring_points(face)), _room_type(names), "+".join(names))
-             for face, names in zip(faces, face_labels)]
+    rooms = [
+        Room(tuple(to_m(p) for p in ring_points(face)), _room_type(names), "+".join(names))
+        for face, names in zip(faces, face_labels)
+    ]
     try:
         plan = Floorplan(
             walls=tuple(Wall(to_m(a), to_m(b), WALL_THICKNESS_M) for a, b in walls_px),
@@ -157,9 +174,15 @@ def import_r2v_with_report(path: str | os.PathLike[str], scale: float | None = N
         )
     except FloorplanError as exc:
         raise importer_error(_KIND, "invalid plan", path, str(exc)) from None
-    report = R2VReport(walls=len(plan.walls), doors=len(plan.openings), doors_dropped=dropped,
-                       rooms=len(rooms), rooms_unlabelled=sum(not n for n in face_labels),
-                       labels_unplaced=unplaced, outline_parts=outline_parts)
+    report = R2VReport(
+        walls=len(plan.walls),
+        doors=len(plan.openings),
+        doors_dropped=dropped,
+        rooms=len(rooms),
+        rooms_unlabelled=sum(not n for n in face_labels),
+        labels_unplaced=unplaced,
+        outline_parts=outline_parts,
+    )
     return plan, report
 
 
@@ -171,17 +194,25 @@ def read_r2v_rows(path: str | os.PathLike[str]) -> list[R2VRow]:
         if not fields:
             continue
         if len(fields) < 5:
-            raise importer_error(_KIND, "malformed row", path,
-                                 f"line {number}: expected 'x_min y_min x_max y_max category ...', got {line!r:.80}")
+            raise importer_error(
+                _KIND,
+                "malformed row",
+                path,
+                f"line {number}: expected 'x_min y_min x_max y_max category ...', got {line!r:.80}",
+            )
         try:
             coords = [float(v) for v in fields[:4]]
         except ValueError:
-            raise importer_error(_KIND, "malformed row", path,
-                                 f"line {number}: coordinates must be numbers, got {fields[:4]}") from None
+            raise importer_error(
+                _KIND, "malformed row", path, f"line {number}: coordinates must be numbers, got {fields[:4]}"
+            ) from None
         if not all(math.isfinite(c) and abs(c) <= MAX_COORDINATE_PX for c in coords):
-            raise importer_error(_KIND, "malformed row", path,
-                                 f"line {number}: coordinates must be finite and within +-{MAX_COORDINATE_PX:g} px, "
-                                 f"got {fields[:4]}")
+            raise importer_error(
+                _KIND,
+                "malformed row",
+                path,
+                f"line {number}: coordinates must be finite and within +-{MAX_COORDINATE_PX:g} px, got {fields[:4]}",
+            )
         rows.append(R2VRow(number, fields[4], *coords))
     return rows
 
@@ -221,8 +252,9 @@ def label_faces(faces: list[Polygon], labels: list[R2VRow]) -> tuple[list[tuple[
     found: list[set[str]] = [set() for _ in faces]
     unplaced = 0
     for row in labels:
-        rect = box(min(row.x_min, row.x_max), min(row.y_min, row.y_max),
-                   max(row.x_min, row.x_max), max(row.y_min, row.y_max))
+        rect = box(
+            min(row.x_min, row.x_max), min(row.y_min, row.y_max), max(row.x_min, row.x_max), max(row.y_min, row.y_max)
+        )
         centre = rect.centroid
         k = next((k for k, f in enumerate(faces) if f.contains(centre)), None)
         if k is None and rect.area > 0:
@@ -238,9 +270,12 @@ def label_faces(faces: list[Polygon], labels: list[R2VRow]) -> tuple[list[tuple[
 
 def place_doors(doors: np.ndarray, walls: Sequence[Segment]) -> list[Opening | None]:
     """Each door on the wall it overlaps most (pixels), or None when it lies on no wall."""
-    return [place_opening("door", a, b, walls, max_offset=DOOR_WALL_TOLERANCE_PX,
-                          max_angle_deg=DOOR_WALL_MAX_ANGLE_DEG, min_width=1.0)
-            for a, b in doors]
+    return [
+        place_opening(
+            "door", a, b, walls, max_offset=DOOR_WALL_TOLERANCE_PX, max_angle_deg=DOOR_WALL_MAX_ANGLE_DEG, min_width=1.0
+        )
+        for a, b in doors
+    ]
 
 
 def _room_type(names: tuple[str, ...]) -> str:
@@ -291,6 +326,7 @@ def _check_scale(path: Path, scale: float | None) -> float:
     if scale is None:
         return DEFAULT_SCALE_M_PER_PX
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not math.isfinite(scale) or scale <= 0:
-        raise importer_error(_KIND, "bad scale", path,
-                             f"scale must be a positive number of metres per pixel, got {scale!r}")
+        raise importer_error(
+            _KIND, "bad scale", path, f"scale must be a positive number of metres per pixel, got {scale!r}"
+        )
     return float(scale)

@@ -91,8 +91,15 @@ def import_rosmap(yaml_path: str | os.PathLike[str], scale: float | None = None)
     r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
     outline = (to_m(c0, r1), to_m(c1, r1), to_m(c1, r0), to_m(c0, r0))
     try:
-        return Floorplan(walls.walls(), (), rooms, outline, name=yaml_path.stem, source=f"rosmap:{yaml_path}",
-                         max_extent_m=MAX_EXTENT_M)
+        return Floorplan(
+            walls.walls(),
+            (),
+            rooms,
+            outline,
+            name=yaml_path.stem,
+            source=f"rosmap:{yaml_path}",
+            max_extent_m=MAX_EXTENT_M,
+        )
     except FloorplanError as exc:
         raise importer_error(_KIND, "invalid plan", yaml_path, str(exc)) from None
 
@@ -146,24 +153,30 @@ def _read_meta(yaml_path: Path) -> MapMeta:
     if not isinstance(image, str) or not image:
         raise importer_error(_KIND, "bad field", yaml_path, f"'image' must be a file name, got {image!r}")
     origin = need("origin")
-    if (not isinstance(origin, list) or len(origin) != 3
-            or not all(_is_number(v) and math.isfinite(v) for v in origin)):
+    if not isinstance(origin, list) or len(origin) != 3 or not all(_is_number(v) and math.isfinite(v) for v in origin):
         raise importer_error(_KIND, "bad field", yaml_path, f"'origin' must be [x, y, yaw], got {origin!r}")
     mode = meta.get("mode", "trinary")
     if mode not in _SUPPORTED_MODES:
-        raise importer_error(_KIND, "unsupported mode", yaml_path,
-                             f"mode {mode!r}; supported: {', '.join(_SUPPORTED_MODES)}")
+        raise importer_error(
+            _KIND, "unsupported mode", yaml_path, f"mode {mode!r}; supported: {', '.join(_SUPPORTED_MODES)}"
+        )
     negate = meta.get("negate", 0)
     if negate not in (0, 1, True, False):
         raise importer_error(_KIND, "bad field", yaml_path, f"'negate' must be 0 or 1, got {negate!r}")
     occupied_thresh = _fraction(yaml_path, "occupied_thresh", need("occupied_thresh"))
     free_thresh = _fraction(yaml_path, "free_thresh", need("free_thresh"))
     if free_thresh > occupied_thresh:
-        raise importer_error(_KIND, "bad field", yaml_path,
-                             f"free_thresh {free_thresh} exceeds occupied_thresh {occupied_thresh}")
-    return {"image": image, "resolution": _positive(yaml_path, "resolution", need("resolution")),
-            "origin": (float(origin[0]), float(origin[1]), float(origin[2])), "negate": bool(negate),
-            "occupied_thresh": occupied_thresh, "free_thresh": free_thresh}
+        raise importer_error(
+            _KIND, "bad field", yaml_path, f"free_thresh {free_thresh} exceeds occupied_thresh {occupied_thresh}"
+        )
+    return {
+        "image": image,
+        "resolution": _positive(yaml_path, "resolution", need("resolution")),
+        "origin": (float(origin[0]), float(origin[1]), float(origin[2])),
+        "negate": bool(negate),
+        "occupied_thresh": occupied_thresh,
+        "free_thresh": free_thresh,
+    }
 
 
 def _read_image(yaml_path: Path, image_path: Path) -> np.ndarray:

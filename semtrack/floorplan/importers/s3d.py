@@ -87,8 +87,10 @@ class _Scene:
         for pid in ids:
             if isinstance(pid, bool) or not isinstance(pid, int) or pid not in self.plane_index:
                 sid = semantic.get("ID", "?")
-                raise self.doc.error("missing plane", f"{where} (ID {sid}, type {kind!r}) refers to plane "
-                                                      f"{pid!r}, which is not in 'planes'")
+                raise self.doc.error(
+                    "missing plane",
+                    f"{where} (ID {sid}, type {kind!r}) refers to plane {pid!r}, which is not in 'planes'",
+                )
             positions.append(self.plane_index[pid])
         return kind, positions
 
@@ -109,8 +111,11 @@ class _Scene:
         if pairs:
             z = self.xyz[:, 2]
             floor_z = min(min(z[a], z[b]) for a, b in pairs)
-            pairs = [(a, b) for a, b in pairs
-                     if abs(z[a] - floor_z) <= level_tolerance and abs(z[b] - floor_z) <= level_tolerance]
+            pairs = [
+                (a, b)
+                for a, b in pairs
+                if abs(z[a] - floor_z) <= level_tolerance and abs(z[b] - floor_z) <= level_tolerance
+            ]
         loops = _loops(pairs)
         if loops is None or not loops:
             raise self.doc.error("open room polygon", f"{where}: the floor plane's lines do not form closed loops")
@@ -150,9 +155,14 @@ def import_s3d(path: str | os.PathLike[str], scale: float | None = None) -> Floo
         if opening is not None:
             openings.append(opening)
     try:
-        return Floorplan(walls.walls(), tuple(dict.fromkeys(openings)), tuple(rooms),
-                         footprint([Polygon(r.polygon) for r in rooms], OUTLINE_GAP_M),
-                         name=path.parent.name, source=f"s3d:{path}")
+        return Floorplan(
+            walls.walls(),
+            tuple(dict.fromkeys(openings)),
+            tuple(rooms),
+            footprint([Polygon(r.polygon) for r in rooms], OUTLINE_GAP_M),
+            name=path.parent.name,
+            source=f"s3d:{path}",
+        )
     except FloorplanError as exc:
         raise doc.error("invalid plan", str(exc)) from None
 
@@ -174,8 +184,7 @@ def _room(scene: _Scene, k: int, kind: str, planes: list[int], metres: float) ->
     return Room(tuple((float(x), float(y)) for x, y in xy), S3D_ROOM_MAP.get(kind, "other"), kind)
 
 
-def _opening(scene: _Scene, k: int, kind: str, planes: list[int], metres: float,
-             walls: WallSet) -> Opening | None:
+def _opening(scene: _Scene, k: int, kind: str, planes: list[int], metres: float, walls: WallSet) -> Opening | None:
     """The door or window of semantics[k] on its wall; None (logged) when it lies on none."""
     junctions = np.unique(np.concatenate([scene.plane_junctions(p) for p in planes] or [np.zeros(0, int)]))
     xy = scene.xyz[junctions, :2] * metres  # J, 2
@@ -185,8 +194,17 @@ def _opening(scene: _Scene, k: int, kind: str, planes: list[int], metres: float,
         _, _, vt = np.linalg.svd(xy - centre)
         t = (xy - centre) @ vt[0]  # positions along the main direction
         a, b = centre + t.min() * vt[0], centre + t.max() * vt[0]
-        opening = place_opening(kind, a, b, walls.segments, None, MAX_OPENING_OFFSET_M,
-                                MAX_OPENING_ANGLE_DEG, min_width=0.01, is_open=kind == "door")
+        opening = place_opening(
+            kind,
+            a,
+            b,
+            walls.segments,
+            None,
+            MAX_OPENING_OFFSET_M,
+            MAX_OPENING_ANGLE_DEG,
+            min_width=0.01,
+            is_open=kind == "door",
+        )
     if opening is None:
         logger.info("%s: semantics[%d] (%s) lies on no wall; dropped", scene.doc.path, k, kind)
     return opening

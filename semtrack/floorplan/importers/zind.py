@@ -90,8 +90,14 @@ def import_zind(path: str | os.PathLike[str], scale: float | None = None, floor:
         raise doc.error("no rooms", f"floor {floor_id!r} has no room with a complete layout")
     outline = footprint([Polygon(r.polygon) for r in rooms], OUTLINE_GAP_M)
     try:
-        return Floorplan(walls.walls(), tuple(openings), tuple(rooms), outline,
-                         name=f"{path.parent.name}/{floor_id}", source=f"zind:{path}#{floor_id}")
+        return Floorplan(
+            walls.walls(),
+            tuple(openings),
+            tuple(rooms),
+            outline,
+            name=f"{path.parent.name}/{floor_id}",
+            source=f"zind:{path}#{floor_id}",
+        )
     except FloorplanError as exc:
         raise doc.error("invalid plan", str(exc)) from None
 
@@ -103,8 +109,9 @@ def zind_to_floor(points: np.ndarray, transformation: ZindTransformation) -> np.
     return points @ rotation * transformation["scale"] + np.asarray(transformation["translation"])
 
 
-def _import_room(doc: JsonFields, pano: dict[str, object], where: str, metres: float,
-                 walls: WallSet) -> tuple[Room, list[Opening]]:
+def _import_room(
+    doc: JsonFields, pano: dict[str, object], where: str, metres: float, walls: WallSet
+) -> tuple[Room, list[Opening]]:
     """The room of one pano's complete layout; its edges are added to ``walls``."""
     transformation = _transformation(doc, pano, where)
     layout = doc.get(pano, "layout_complete", where, dict)
@@ -128,13 +135,23 @@ def _import_room(doc: JsonFields, pano: dict[str, object], where: str, metres: f
             raise doc.error("bad opening", f"{fwhere} has {len(points)} points, not a multiple of 3 (triplets)")
         ends = to_m(points).reshape(-1, 3, 2)[:, :2]  # K openings, (left, right) ends, xy
         for k, (a, b) in enumerate(ends):
-            opening = place_opening(kind, a, b, walls.segments, edge_ids, MAX_OPENING_OFFSET_M,
-                                    MAX_OPENING_ANGLE_DEG, is_open=kind == "door")
+            opening = place_opening(
+                kind,
+                a,
+                b,
+                walls.segments,
+                edge_ids,
+                MAX_OPENING_OFFSET_M,
+                MAX_OPENING_ANGLE_DEG,
+                is_open=kind == "door",
+            )
             if opening is None:
                 offset = distance_to_segments(a, b, walls.segments, edge_ids)
-                raise doc.error(f"{kind} on no wall",
-                                f"{fwhere}[{k}] is not along any edge of its room (its centre is "
-                                f"{offset:.2f} m from the nearest; at most {MAX_OPENING_OFFSET_M} m)")
+                raise doc.error(
+                    f"{kind} on no wall",
+                    f"{fwhere}[{k}] is not along any edge of its room (its centre is "
+                    f"{offset:.2f} m from the nearest; at most {MAX_OPENING_OFFSET_M} m)",
+                )
             openings.append(opening)
     room = Room(tuple((float(x), float(y)) for x, y in ring), zind_room_type(label), label)
     return room, openings
@@ -159,8 +176,11 @@ def _metres_per_coordinate(doc: JsonFields, data: object, floor_id: str, scale: 
     scales = doc.get(data, "scale_meters_per_coordinate", "the file", dict, default={})
     value = scales.get(floor_id)
     if value is None:
-        raise doc.error("no scale", f"scale_meters_per_coordinate[{floor_id!r}] is missing or null "
-                                    "(ZInD could not calibrate this floor); pass scale= to import it anyway")
+        raise doc.error(
+            "no scale",
+            f"scale_meters_per_coordinate[{floor_id!r}] is missing or null "
+            "(ZInD could not calibrate this floor); pass scale= to import it anyway",
+        )
     value = doc.number(scales, floor_id, "scale_meters_per_coordinate")
     if value <= 0:
         raise doc.error("bad scale", f"scale_meters_per_coordinate[{floor_id!r}] is {value}, not positive")
