@@ -156,7 +156,7 @@ class Frame:
     :param stamp_ns: log time of the frame, nanoseconds.
     :param odometry: ``Odometry`` since the previous *accepted* frame; None for the first.
     :param observation: ``Observation`` (rays) or None.
-    :param image: decoded image (H, W, 3) uint8, or None.
+    :param image: decoded image (H, W, 3) uint8 **RGB** (semtrack's one channel order), or None.
     :param ground_truth: true (x, y, yaw) in the map frame, or None.
     :param odom_pose: integrated pose in the odometry frame, or None.
     :param sensor_stamp_ns: the producer's own stamp (ROS header stamp), or None.

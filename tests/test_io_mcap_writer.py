@@ -65,3 +65,34 @@ def test_writer_is_atomic(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["walk.mcap"]
     make_recording(num_frames=3, output=target)
     assert len(read_recording(target).frames) == 3
+
+
+def test_images_are_rgb_in_and_out():
+    """One channel order: an RGB array written is the RGB array read (OpenCV's BGR stays inside io)."""
+    import io
+
+    import numpy as np
+
+    from semtrack.io.mcap_reader import read_recording
+    from semtrack.io.mcap_writer import RecordingWriter
+    from semtrack.types import Odometry
+
+    img = np.zeros((16, 16, 3), np.uint8)
+    img[..., 0] = 200  # red
+    buf = io.BytesIO()
+    with RecordingWriter(buf, None) as w:
+        for k in range(2):
+            w.write_frame(1_000_000_000 + k, odometry=Odometry(np.zeros(3)) if k else None, image=img, image_format="png")
+    rec = read_recording(buf.getvalue())
+    out = rec.frames[0].image
+    assert out is not None and out[..., 0].min() == 200 and out[..., 2].max() == 0
+    # and the file holds a red image for every other tool (OpenCV reads it as BGR)
+    import base64
+    import json
+
+    import cv2
+    from mcap.reader import make_reader
+
+    msg = next(make_reader(io.BytesIO(buf.getvalue())).iter_messages(topics=["/camera/image"]))[2]
+    bgr = cv2.imdecode(np.frombuffer(base64.b64decode(json.loads(msg.data)["data"]), np.uint8), cv2.IMREAD_COLOR)
+    assert bgr[..., 2].min() == 200 and bgr[..., 0].max() == 0

@@ -370,7 +370,7 @@ def _decode_image(msg: dict) -> tuple[str | None, np.ndarray | None]:
 
 
 def decode_image_bytes(data: bytes) -> tuple[str | None, np.ndarray | None]:
-    """(reason, None) or (None, BGR image) for compressed image bytes (JPEG, PNG, WebP)."""
+    """(reason, None) or (None, RGB image) for compressed image bytes (JPEG, PNG, WebP)."""
     if not data:
         return "image_empty", None
     import cv2
@@ -383,4 +383,4 @@ def decode_image_bytes(data: bytes) -> tuple[str | None, np.ndarray | None]:
         return "image_undecodable", None
     if img.size == 0 or min(img.shape[:2]) == 0:
         return "image_empty", None
-    return None, img
+    return None, np.ascontiguousarray(img[..., ::-1])  # OpenCV decodes to BGR

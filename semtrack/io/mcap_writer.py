@@ -217,7 +217,7 @@ class RecordingWriter(_CloseOrAbort):
         :param odometry: ``Odometry`` since the previous frame (None for the first frame = no motion).
             Non-finite values are written as ``null`` (the reader rejects that frame).
         :param observation: ``Observation`` of the frame's rays, or None.
-        :param image: HxWx3 uint8 BGR array (encoded as JPEG) or already-encoded bytes, or None.
+        :param image: HxWx3 uint8 RGB array (encoded as JPEG) or already-encoded bytes, or None.
         :param ground_truth: true (x, y, yaw) in the map frame, or None.
         """
         t = int(stamp_ns)
@@ -326,7 +326,7 @@ class RecordingWriter(_CloseOrAbort):
         if ext is None:
             raise ReplayError(f"cannot encode images as {fmt!r}; use jpeg, png or webp")
         params = [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality] if fmt == "jpeg" else []
-        ok, buf = cv2.imencode(ext, arr, params)
+        ok, buf = cv2.imencode(ext, np.ascontiguousarray(arr[..., ::-1]) if arr.ndim == 3 else arr, params)  # RGB -> BGR
         if not ok:
             raise ReplayError(f"could not encode a {arr.shape} image as {fmt}")
         return buf.tobytes(), arr.shape[:2]
