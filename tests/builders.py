@@ -329,3 +329,19 @@ def grid_house(size_m: float = 20.0, rooms_per_side: int = 4, seed: int = 0) -> 
         outline=((0, 0), (size_m, 0), (size_m, size_m), (0, size_m)),
         name=f"grid{n}x{n}-{size_m:g}m",
     )
+
+
+# ----------------------------------------------------------------- ray networks
+def tiny_checkpoint(path, seed: int = 0):
+    """A small, untrained ray network saved as a semtrack checkpoint (for wiring tests: its rays
+    are meaningless, its interface real). Returns the path."""
+    import torch
+
+    from semtrack.nets.checkpoint import save_checkpoint
+    from semtrack.nets.config import NetConf
+    from semtrack.nets.model import RayNet
+
+    conf = NetConf(input_width=64, input_height=36, small_width=0.5, feat_channels=32, depth_bins=32, sem_dim=16)
+    torch.manual_seed(seed)
+    save_checkpoint(path, RayNet(conf), conf)
+    return path

@@ -103,8 +103,9 @@ def command_settings(args: argparse.Namespace) -> dict:
     return read_config(getattr(args, "config", None), config_overrides(args))
 
 
-#: ``--sensor`` choices: the simulated sensor's presets (``localize.sensor.PRESETS``).
-SENSOR_PRESETS = ("noisy", "oracle")
+#: ``--sensor`` choices: the simulated sensor's presets (``localize.sensor.PRESETS``), and
+#: ``model``: rendered images (``semtrack.render``) through the ray networks (``--model``).
+SENSOR_PRESETS = ("noisy", "oracle", "model")
 
 
 def add_sensor_option(parser: argparse.ArgumentParser) -> None:
@@ -113,18 +114,26 @@ def add_sensor_option(parser: argparse.ArgumentParser) -> None:
         "--sensor",
         choices=SENSOR_PRESETS,
         default=None,
-        help="simulated ray sensor preset; settings of the sensor section (--set sensor.KEY=...) "
-        "apply on top (default: the sensor section, whose defaults are the noisy preset)",
+        help="ray sensor: a simulated preset (noisy, oracle; settings of the sensor section, --set "
+        "sensor.KEY=..., apply on top; default: the sensor section, whose defaults are the noisy preset), or "
+        "model: each view rendered (the render section) and its rays predicted by the networks of --model",
+    )
+    parser.add_argument(
+        "--model",
+        default=None,
+        metavar="PATH",
+        help="with --sensor model: a checkpoint of semtrack train, or reference:DEPTH.ckpt,SEMANTIC.ckpt "
+        "(default: the model shipped in semtrack/models/)",
     )
 
 
 def sensor_choice(
     args: argparse.Namespace, conf: SemtrackConf, settings: dict
 ) -> tuple[str, str | SensorConf, SemtrackConf]:
-    """The simulated sensor of a command with ``--sensor``: ``(name, preset, conf)``, ``name`` the
+    """The ray sensor of a command with ``--sensor``: ``(name, preset, conf)``, ``name`` the
     preset's (``custom`` when settings change it), ``preset`` what ``SimulatedSensor`` takes (the
-    preset name when nothing changes it, else a ``SensorConf``), ``conf`` the ``SemtrackConf``
-    with that sensor section (for provenance)."""
+    preset name when nothing changes it, else a ``SensorConf``; ``"model"`` for the networks),
+    ``conf`` the ``SemtrackConf`` with that sensor section (for provenance)."""
     import dataclasses
 
     from ..config import from_dict
@@ -132,6 +141,8 @@ def sensor_choice(
 
     given = dict(settings.get("sensor") or {})
     name = getattr(args, "sensor", None) or "noisy"
+    if name == "model":
+        return name, name, conf
     sensor = from_dict(type(PRESETS[name]), given, "sensor", base=PRESETS[name])
     conf = dataclasses.replace(conf, sensor=sensor)
     if not given:

@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -33,6 +34,8 @@ from numpy.typing import ArrayLike
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Sequence
+
+    from ..render import RenderConf
 
     from ..floorplan.model import Floorplan
     from ..localize.localizer import Localizer, LocalizerConf
@@ -44,6 +47,8 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 ROWS = ("depth", "semantic", "fused", "fused+refine", "fused+room", "fused+room+refine")
+#: With ``--sensor model``: the simulated sensors' rows localised on the same poses, for comparison.
+COMPARE_ROWS = {"noisy": ("depth", "fused+room+refine"), "oracle": ("fused+room+refine",)}
 COLUMNS = ("recall_0.1m", "recall_0.5m", "recall_1m", "recall_1m_30deg", "median_err_m", "median_err_deg")
 POSE_CLEARANCE_M = 0.3
 #: Cell size, metres, of the grid poses are drawn on (finer than the localizer's 0.1 m).
@@ -52,13 +57,16 @@ POSE_RESOLUTION_M = 0.05
 
 # ----------------------------------------------------------------------------- poses
 def sample_poses(plan: Floorplan | PlanMaps, num: int, rng: np.random.Generator,
-                 clearance: float = POSE_CLEARANCE_M, resolution: float = POSE_RESOLUTION_M) -> np.ndarray:
+                 clearance: float = POSE_CLEARANCE_M, resolution: float = POSE_RESOLUTION_M,
+                 allowed: Callable[[float, float], bool] | None = None) -> np.ndarray:
     """``num`` random poses (num, 3): position uniform over cells inside a room polygon and at
     least ``clearance`` metres from any obstacle (``PlanMaps.free_space`` at ``resolution``,
     jittered within the cell), heading uniform in [-pi, pi).
 
     :param plan: the plan's ``PlanMaps`` at ``resolution``, or a ``Floorplan`` to build maps for
         (``PlanMaps.of``).
+    :param allowed: keep only positions where ``allowed(x, y)`` (e.g. a camera not inside
+        furniture), drawing more until there are ``num``.
     """
     from ..errors import FloorplanError
     from ..maps import PlanMaps
@@ -70,9 +78,17 @@ def sample_poses(plan: Floorplan | PlanMaps, num: int, rng: np.random.Generator,
     cells = np.argwhere(ok)
     if cells.shape[0] == 0:
         raise FloorplanError(f"plan {maps.plan.name!r}: no free cell {clearance} m away from walls inside a room")
-    ij = cells[rng.integers(0, cells.shape[0], num)]
-    xy = maps.grid.ij_to_xy(ij) + rng.uniform(-resolution / 2, resolution / 2, (num, 2))
-    return np.column_stack([xy, rng.uniform(-np.pi, np.pi, num)])
+    if allowed is None:
+        ij = cells[rng.integers(0, cells.shape[0], num)]
+        xy = maps.grid.ij_to_xy(ij) + rng.uniform(-resolution / 2, resolution / 2, (num, 2))
+        return np.column_stack([xy, rng.uniform(-np.pi, np.pi, num)])
+    kept: list[np.ndarray] = []
+    for _ in range(100):
+        batch = sample_poses(maps, num, rng, clearance, resolution)
+        kept += [p for p in batch if allowed(float(p[0]), float(p[1]))]
+        if len(kept) >= num:
+            return np.array(kept[:num])
+    raise FloorplanError(f"plan {maps.plan.name!r}: fewer than {num} allowed poses in {100 * num} draws")
 
 
 def pose_errors(est: np.ndarray, gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -103,10 +119,16 @@ def _plan_seed(seed: int, h: int) -> np.random.SeedSequence:
 # ----------------------------------------------------------------------------- evaluation
 def evaluate_single(plans: Iterable[Floorplan], poses_per_plan: int, sensor_preset: str | SensorConf = "noisy",
                     seed: int = 0, conf: LocalizerConf | dict[str, object] | None = None, cache_dir: CacheDir = None,
-                    progress: bool = False, rows: Sequence[str] = ROWS, return_errors: bool = False) -> dict:
+                    progress: bool = False, rows: Sequence[str] = ROWS, return_errors: bool = False,
+                    model: str | None = None, render: RenderConf | dict[str, object] | None = None) -> dict:
     """Localise ``poses_per_plan`` simulated observations per plan, every way in ``rows``.
 
-    :param plans: Floorplans. :param sensor_preset: ``noisy``, ``oracle`` or a SensorConf.
+    :param plans: Floorplans. :param sensor_preset: ``noisy``, ``oracle``, a SensorConf, or
+        ``model``: each pose's view rendered (``semtrack.render``, settings ``render``) and its rays
+        predicted by the networks ``model`` (a checkpoint; None: the shipped model). Poses are then
+        drawn only where a camera can stand (not inside the rendered furniture), and the same
+        poses are also localised with the ``noisy`` and ``oracle`` sensors, reported as rows
+        ``noisy ROW`` and ``oracle ROW`` (``COMPARE_ROWS``) beside the model's.
     :param seed: seeds poses and sensor noise (per plan: SeedSequence([seed, plan index])).
     :param conf: LocalizerConf or dict of overrides. :param cache_dir: ray-bank cache.
     :returns: {row: metrics} (see ``recall_metrics``); with ``return_errors`` also
@@ -118,26 +140,47 @@ def evaluate_single(plans: Iterable[Floorplan], poses_per_plan: int, sensor_pres
     from ..localize.sensor import SimulatedSensor
 
     plans = list(plans)
-    errors: dict[str, tuple[list[float], list[float]]] = {r: ([], []) for r in rows}
+    learned = isinstance(sensor_preset, str) and sensor_preset == "model"
+    predictor = None
+    if learned:
+        from ..nets.predictor import NetworkPredictor
+
+        predictor = NetworkPredictor.load(model)
+    # (row label, sensor key, localizer row)
+    table = [(r, "main", r) for r in rows]
+    if learned:
+        table += [(f"{s} {r}", s, r) for s, rs in COMPARE_ROWS.items() for r in rs]
+    errors: dict[str, tuple[list[float], list[float]]] = {label: ([], []) for label, _, _ in table}
     bar = tqdm(total=len(plans) * poses_per_plan, desc="eval single", unit="pose", disable=not progress)
     for h, plan in enumerate(plans):
         pose_ss, sensor_ss = _plan_seed(seed, h).spawn(2)
         pose_rng = np.random.default_rng(pose_ss)
         loc = Localizer(plan, conf, cache_dir=cache_dir)
-        sensor = SimulatedSensor(loc.maps, sensor_preset, seed=sensor_ss)
         buf = np.empty((loc.num_headings, *loc.grid.shape), np.float32)
-        for gt in sample_poses(plan, poses_per_plan, pose_rng):
-            obs = sensor.observe(gt)
-            est = _estimates(loc, obs, rows, buf)
-            for r in rows:
-                em, ed = pose_errors(est[r], gt)
-                errors[r][0].append(float(em[0]))
-                errors[r][1].append(float(ed[0]))
+        if predictor is not None:
+            from ..nets.sensor import RenderedSensor
+
+            camera = RenderedSensor(loc.maps, predictor, sensor_ss, render)
+            sensors: dict[str, SimulatedSensor | RenderedSensor] = {
+                "main": camera, **{s: SimulatedSensor(loc.maps, s, seed=sensor_ss) for s in COMPARE_ROWS}}
+            poses = sample_poses(plan, poses_per_plan, pose_rng, allowed=camera.can_stand)
+        else:
+            sensors = {"main": SimulatedSensor(loc.maps, sensor_preset, seed=sensor_ss)}
+            poses = sample_poses(plan, poses_per_plan, pose_rng)
+        for gt in poses:
+            for key, sensor in sensors.items():
+                wanted = [r for _, s, r in table if s == key]
+                est = _estimates(loc, sensor.observe(gt), wanted, buf)
+                for label, s, r in table:
+                    if s == key:
+                        em, ed = pose_errors(est[r], gt)
+                        errors[label][0].append(float(em[0]))
+                        errors[label][1].append(float(ed[0]))
             bar.update(1)
     bar.close()
-    out: dict[str, dict] = {r: recall_metrics(*errors[r]) for r in rows}
+    out: dict[str, dict] = {label: recall_metrics(*errors[label]) for label, _, _ in table}
     if return_errors:
-        out["_errors"] = {r: (np.asarray(errors[r][0]), np.asarray(errors[r][1])) for r in rows}
+        out["_errors"] = {label: (np.asarray(errors[label][0]), np.asarray(errors[label][1])) for label, _, _ in table}
     return out
 
 
@@ -306,7 +349,8 @@ def run(args) -> int:
             fit = {**fit, "provenance": args.provenance}
             write_atomic(Path(args.json), (json.dumps(fit, indent=1) + "\n").encode())
         return 0
-    results = evaluate_single(plans, args.poses, sensor, args.seed, conf.localizer, args.cache_dir, progress)
+    results = evaluate_single(plans, args.poses, sensor, args.seed, conf.localizer, args.cache_dir, progress,
+                              model=getattr(args, "model", None), render=conf.render)
     print(f"single-frame localisation: {len(plans)} plans x {args.poses} poses, sensor {name}, "
           f"seed {args.seed}, fusion {conf.localizer.fusion}, semantic score {conf.localizer.semantic_score}")
     print(format_table(results, name))
