@@ -51,3 +51,17 @@ def test_eval_track_json_keys(tmp_path):
     for row in table.values():
         assert list(row) == keys
     assert (tmp_path / "t.png").stat().st_size > 10_000
+
+
+def test_eval_track_with_the_model_sensor_renders_every_frame(tmp_path):
+    """``--sensor model``: frames carry rendered images and the networks' rays; same seed, same table."""
+    from builders import tiny_checkpoint
+    from semtrack.eval.track import evaluate_tracking
+
+    ckpt = str(tiny_checkpoint(tmp_path / "m.ckpt"))
+    a, runs = evaluate_tracking(1, 8, sensor="model", seed=3, methods=("single", "particle"), model=ckpt,
+                                cache_dir=tmp_path, progress=False, keep_runs=1)
+    b, _ = evaluate_tracking(1, 8, sensor="model", seed=3, methods=("single", "particle"), model=ckpt,
+                             cache_dir=tmp_path, progress=False)
+    assert set(a) == {"single", "particle"} and a == b
+    assert runs[0].estimates["particle"].shape == (8, 3)

@@ -48,6 +48,7 @@ from .metrics import position_errors, reconverge_frames, summarize, walk_metrics
 
 if TYPE_CHECKING:
     from ..floorplan.model import Floorplan
+    from ..nets.predictor import NetworkPredictor
     from ..geometry import Grid
     from ..localize.localizer import Localizer
     from ..maps import PlanMaps
@@ -169,7 +170,7 @@ def make_walk(plan: Floorplan | PlanMaps, num_frames: int, seed: int, kidnap: bo
 def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequence[Floorplan] | None = None,
                       sensor: str = "noisy", seed: int = 0, *, kidnap: bool = False, symmetric: bool | str = False,
                       methods: Sequence[str] = METHODS, conf: Mapping[str, Mapping[str, object]] | None = None,
-                      cache_dir: str | Path | None = None, progress: bool = True,
+                      cache_dir: str | Path | None = None, progress: bool = True, model: str | None = None,
                       keep_runs: int = 0) -> tuple[dict[str, dict[str, float | None]], list[WalkRun]]:
     """Run the evaluation; returns ({method: summary}, the first ``keep_runs`` WalkRuns).
 
@@ -182,8 +183,11 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
     :param symmetric: False; ``"mirror"`` (or True): mirror-symmetric generated homes;
         ``"rotational"``: point-symmetric twins (``twin_house``). Either way the trackers also
         run with a depth-only likelihood.
+    :param sensor: ``noisy``, ``oracle`` (the simulated sensor), or ``model``: every frame rendered
+        (``semtrack.render``, section ``render``) and its rays predicted by the networks ``model``
+        (a checkpoint; None: the shipped model).
     :param conf: configuration sections: ``tracker`` (overrides applied to every tracker; the
-        method is set per run), ``localizer`` (the fused likelihood), ``drift``, ``walk``.
+        method is set per run), ``localizer`` (the fused likelihood), ``drift``, ``walk``, ``render``.
     """
     from tqdm import tqdm
 
@@ -191,6 +195,11 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
     from ..localize.localizer import Localizer, LocalizerConf
     from ..maps import PlanMaps
 
+    predictor = None
+    if sensor == "model":
+        from ..nets.predictor import NetworkPredictor
+
+        predictor = NetworkPredictor.load(model)
     conf = dict(conf or {})
     methods = tuple(methods)
     unknown = [m for m in methods if m not in METHODS]
@@ -215,7 +224,7 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
         if key is None or key not in maps_of:
             maps_of[key] = PlanMaps(plan, resolution, cache_dir)
         maps = maps_of[key]
-        frames, k_kid = _walk_frames(maps, num_frames, wseed, kidnap, sensor, conf)
+        frames, k_kid = _walk_frames(maps, num_frames, wseed, kidnap, sensor, conf, predictor)
         gt = np.array([f.ground_truth for f in frames])
         run_est, beliefs, grid = {}, None, None
         for suffix, lconf in variants:
@@ -266,10 +275,13 @@ def _walk_plan(w: int, wseed: int, plans: Sequence[Floorplan] | None,
 
 
 def _walk_frames(maps: PlanMaps, num_frames: int, wseed: int, kidnap: bool, sensor: str,
-                 conf: Mapping[str, Mapping[str, object] | None]) -> tuple[list[Frame], int | None]:
+                 conf: Mapping[str, Mapping[str, object] | None],
+                 predictor: NetworkPredictor | None = None) -> tuple[list[Frame], int | None]:
     """A walk's frames: ground truth, drifting odometry of the true motion (0.5 s a frame) and the
-    simulated sensor's observations; and the kidnap frame (or None). The walk is planned on
-    ``maps`` when its grid has the walk's resolution."""
+    sensor's observations; and the kidnap frame (or None). The walk is planned on ``maps`` when
+    its grid has the walk's resolution. With ``predictor`` (``sensor == "model"``) every frame is
+    rendered (one home scene per walk, one camera height per walk, the walk's pitch and roll) and
+    its rays predicted by the networks; the frames keep their images."""
     from ..config import coerce
     from ..localize.sensor import SimulatedSensor
     from ..pipeline import observation_of
@@ -278,11 +290,21 @@ def _walk_frames(maps: PlanMaps, num_frames: int, wseed: int, kidnap: bool, sens
 
     walk_conf = coerce(WalkConf, dict(conf.get("walk") or {}), "walk")
     on = maps if walk_conf.resolution == maps.resolution else maps.plan
-    gt, motion, k_kid, _ = make_walk(on, num_frames, wseed, kidnap, walk_conf)
+    gt, motion, k_kid, walk = make_walk(on, num_frames, wseed, kidnap, walk_conf)
     drift = DriftModel(dict(conf.get("drift") or {}), seed=wseed)
     odo = [None] + [Odometry(drift.corrupt(m, 0.5), drift.step_cov(m, 0.5)) for m in motion]
-    sensor_ = SimulatedSensor(maps, sensor, seed=wseed)
     frames = [Frame(t, int(t * 500_000_000), odo[t], ground_truth=gt[t]) for t in range(num_frames)]
+    if predictor is not None:
+        from ..nets.sensor import RenderedSensor
+
+        camera = RenderedSensor(maps, predictor, wseed, dict(conf.get("render") or {}))
+        height = camera.camera()[0]
+        pitch_roll = np.degrees(walk.pitch_roll)
+        for f in frames:
+            f.image = camera.image(gt[f.index], (height, float(pitch_roll[f.index, 0]), float(pitch_roll[f.index, 1])))
+            f.observation = observation_of(f, predictor)
+        return frames, k_kid
+    sensor_ = SimulatedSensor(maps, sensor, seed=wseed)
     for f in frames:
         f.observation = observation_of(f, sensor_)
     return frames, k_kid
@@ -434,7 +456,7 @@ def run(args) -> int:
     table, runs = evaluate_tracking(args.walks, args.frames, plans, args.sensor_preset, args.seed, kidnap=args.kidnap,
                                     symmetric=args.symmetric or False, methods=args.methods, conf=args.settings,
                                     cache_dir=args.cache_dir, progress=not args.no_progress,
-                                    keep_runs=1 if args.plot else 0)
+                                    keep_runs=1 if args.plot else 0, model=getattr(args, "model", None))
     print(f"semtrack eval track: {args.walks} walks x {args.frames} frames, sensor {args.sensor_name}, seed {args.seed}"
           f"{', kidnap' if args.kidnap else ''}{f', {args.symmetric}-symmetric homes' if args.symmetric else ''}"
           f" ({time.perf_counter() - t0:.1f} s)")

@@ -65,16 +65,23 @@ class RenderedSensor:
 
         return not bool(self._furniture.contains(Point(float(x), float(y))))
 
-    def image(self, pose: np.ndarray | tuple[float, float, float]) -> np.ndarray:
+    def camera(self) -> tuple[float, float, float]:
+        """A camera height (metres), pitch and roll (degrees) from the training distribution."""
+        from ..render.views import camera_pose_params
+
+        return camera_pose_params(self.rng, self.conf, self.scene.ceiling)
+
+    def image(self, pose: np.ndarray | tuple[float, float, float],
+              camera: tuple[float, float, float] | None = None) -> np.ndarray:
         """The (H, W, 3) uint8 RGB image a camera at ``pose`` (x, y, yaw) takes, JPEG-decoded as
-        a phone would deliver it."""
+        a phone would deliver it; ``camera`` = (height m, pitch deg, roll deg), default a draw of
+        ``camera()``."""
         import cv2
 
         from ..render import View
-        from ..render.views import camera_pose_params
 
         x, y, yaw = (float(v) for v in pose)
-        height, pitch, roll = camera_pose_params(self.rng, self.conf, self.scene.ceiling)
+        height, pitch, roll = self.camera() if camera is None else camera
         sample = self.renderer.render(self.scene, View(x, y, yaw, height, pitch, roll),
                                       seed=int(self.rng.integers(2**31 - 1)))
         assert sample.jpeg is not None
