@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .config import SECTIONS, SemtrackConf, coerce, resolve
-from .errors import ReplayError, TrackingError
+from .errors import ConfigError, ReplayError, TrackingError
 from .geometry import angle_diff, between, compose, interpolate_poses
 from .io.mcap_reader import Recording, read_recording
 from .io.mcap_scan import scan_mcap
@@ -79,7 +79,8 @@ def _sections(conf: Config | SemtrackConf | None) -> dict[str, dict[str, object]
 
 def record(out_path: str | Path, plan: Floorplan | None = None, seed: int = 0, num_frames: int = 200,
            sensor: str | SensorConf = "noisy", fps: float | None = None, conf: Config | None = None,
-           frames_per_chunk: int = 10, images: bool = False, command: str | None = None) -> dict[str, object]:
+           frames_per_chunk: int = 10, images: bool = False, rays: bool = True,
+           command: str | None = None) -> dict[str, object]:
     """Simulate a walk and write it as a recording. Returns {frames, bytes, plan, path}.
 
     :param sensor: the simulated sensor: a preset name (``noisy``, ``oracle``) or a ``SensorConf``.
@@ -87,11 +88,15 @@ def record(out_path: str | Path, plan: Floorplan | None = None, seed: int = 0, n
     :param images: also render every frame (``semtrack.render``, settings from the ``render``
         section) and write ``/camera/image`` (JPEG) and ``/camera/calibration``, as a phone
         would record; the rays are still the simulated sensor's.
+    :param rays: write the simulated sensor's rays (``/rays``); False with ``images`` makes a
+        recording like a phone's, which ``replay`` localises through the networks.
     """
     from .localize.sensor import SimulatedSensor
     from .maps import PlanMaps
     from .sim.source import walk_frames
 
+    if not rays and not images:
+        raise ConfigError("record: a recording without rays needs images (images=True, --images)")
     sections = _sections(conf)
     if plan is None:
         from .floorplan.generator import generate_house
@@ -110,7 +115,7 @@ def record(out_path: str | Path, plan: Floorplan | None = None, seed: int = 0, n
     with RecordingWriter(out_path, plan, frames_per_chunk=frames_per_chunk, metadata=meta) as w:
         for f in walk.frames:
             jpeg = camera.jpeg(f) if camera is not None else None
-            w.write_frame(f.stamp_ns, odometry=f.odometry, observation=observation_of(f, predictor),
+            w.write_frame(f.stamp_ns, odometry=f.odometry, observation=observation_of(f, predictor) if rays else None,
                           image=jpeg, ground_truth=f.ground_truth,
                           fov_deg=camera.fov_deg if camera is not None else None)
     return {"frames": len(walk.frames), "bytes": Path(out_path).stat().st_size, "plan": plan.name,
@@ -191,7 +196,7 @@ def read_input(in_path: str | Path, plan: Floorplan | None = None, conf: InputCo
 def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = None, method: str | None = None,
            conf: Config | None = None, seed: int = 0, progress: bool = True, *,
            recording: Recording | None = None, tum_prefix: str | Path | None = None,
-           command: str | None = None) -> dict[str, object]:
+           command: str | None = None, model: str | None = None) -> dict[str, object]:
     """Replay a recording through the tracker and write the output MCAP; returns the metrics dict.
 
     :param plan: Floorplan replacing the recording's attachment (required for ROS 2 bags).
@@ -200,6 +205,9 @@ def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = N
     :param conf: configuration sections (``CONFIG_SECTIONS``): ``tracker``, ``localizer``,
         ``input`` (``InputConf``), ``output`` (``io.sinks.OutputConf``).
     :param recording: an already read input (benchmarks), instead of reading ``in_path``.
+    :param model: the ray networks for the recording's images (``/camera/image``): a checkpoint,
+        ``reference:DEPTH,SEMANTIC``, or None: the shipped model when the recording has images but
+        no rays. With a model, frames with an image get the networks' rays, not recorded ones.
     :param command: the command line recorded in the provenance (the CLI's; default: this call).
     :param tum_prefix: also write TUM trajectories ``<prefix>estimate.tum`` (and
         ``groundtruth.tum`` / ``reference.tum`` when present) for evo and other tools.
@@ -217,6 +225,15 @@ def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = N
     rec = recording if recording is not None else read_input(in_path, plan, in_conf)
     plan = _check_replayable(rec, in_path, in_conf)
     ros = rec.kind == "ros2"
+    predictor = None
+    has_images = any(f.image is not None for f in rec.frames)
+    if has_images and (model is not None or not any(f.observation is not None for f in rec.frames)):
+        from .nets.predictor import NetworkPredictor
+
+        predictor = NetworkPredictor.load(model)
+        for f in rec.frames:
+            if f.image is not None:
+                f.observation = None  # the networks see the image
     if ros and method is None and not (sections.get("tracker") or {}).get("method"):
         method = "particle"  # odometry only: no volume to update a histogram with; particles are cheap
     tracker = make_tracker(plan, method, sections, seed)
@@ -242,7 +259,7 @@ def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = N
         sinks.append(TumSink(tum_prefix, reference))
     sinks.append(ProgressSink("replay", enabled=progress))
     context = RunContext(plan, name=str(in_path), total=len(rec.frames), metadata=provenance_metadata(prov))
-    result = run(rec.frames, tracker, context, sinks=sinks)
+    result = run(rec.frames, tracker, context, predictor=predictor, sinks=sinks)
 
     return _replay_metrics(rec, result, in_path, out_path, method_name, seed, start_pose) | {"provenance": prov}
 
@@ -290,9 +307,9 @@ def _check_replayable(rec: Recording, in_path: Path, in_conf: InputConf) -> Floo
     if not rec.frames:
         raise ReplayError(f"{in_path}: no replayable frames (skipped: {rec.report.get('skipped') or 'none'}; "
                           f"damage: {_damage(rec.report)})")
-    if rec.kind != "ros2" and not any(f.observation is not None for f in rec.frames):
-        raise ReplayError(f"{in_path}: no observations: topic '/rays' (semtrack.RayObservation) is missing or "
-                          "empty, and semtrack has no image-based ray predictor yet")
+    if rec.kind != "ros2" and not any(f.observation is not None or f.image is not None for f in rec.frames):
+        raise ReplayError(f"{in_path}: nothing to localise with: neither rays ('/rays', semtrack.RayObservation) "
+                          "nor images ('/camera/image', foxglove.CompressedImage) in the recording")
     return rec.plan
 
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from builders import DATA
-from semtrack.errors import ReplayError
+from semtrack.errors import ReplayError, SemtrackError
 from semtrack.io.mcap_reader import read_recording
 from semtrack.io.mcap_writer import JsonMcapWriter
 from semtrack.runs import make_tracker, record, replay
@@ -300,3 +300,22 @@ def test_record_with_images_writes_jpeg_and_calibration(tmp_path, plan):
     # consecutive frames of a walk differ (the camera moves), and images are not blank
     assert np.abs(rec.frames[0].image.astype(int) - rec.frames[5].image.astype(int)).mean() > 1.0
     assert rec.frames[0].image.std() > 5.0
+
+
+def test_a_phone_like_recording_replays_through_the_networks(tmp_path, plan):
+    """Images and odometry but no rays: replay localises with the ray networks (here a tiny
+    untrained one) and writes the predicted rays; a recording with neither is refused by name."""
+    from mcap.reader import make_reader
+
+    from builders import tiny_checkpoint
+
+    src, out = tmp_path / "phone.mcap", tmp_path / "out.mcap"
+    record(src, plan=plan, seed=SEED, num_frames=6, images=True, rays=False)
+    assert all(f.observation is None and f.image is not None for f in read_recording(src).frames)
+    m = replay(src, out, method="particle", progress=False, model=str(tiny_checkpoint(tmp_path / "m.ckpt")))
+    assert m["frames"] == 6 and "sequential" in m
+    with open(out, "rb") as f:
+        scenes = [1 for _, ch, _ in make_reader(f).iter_messages(topics=["/scene"])]
+    assert len(scenes) == 6  # every frame's predicted rays drawn
+    with pytest.raises(SemtrackError, match="needs images"):
+        record(tmp_path / "x.mcap", plan=plan, seed=SEED, num_frames=3, rays=False)

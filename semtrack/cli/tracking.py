@@ -34,6 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--images", action="store_true",
                    help="also render every frame (semtrack.render, the 'render' section) into /camera/image "
                         "(foxglove.CompressedImage, JPEG) and /camera/calibration, as a phone would record")
+    p.add_argument("--no-rays", action="store_true",
+                   help="with --images: leave the simulated rays out, as in a phone's recording (replay then "
+                        "localises through the ray networks)")
     p.add_argument("-o", "--output", required=True, help="output .mcap")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     add_config_options(p)
@@ -69,6 +72,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                 help="ROS 2: reference pose topic the track is compared with and started from")
     add_setting(p, "--image-topic", key="input.image_topic",
                 help="ROS 2: sensor_msgs/msg/CompressedImage topic, if any")
+    p.add_argument("--model", default=None, metavar="PATH",
+                   help="ray networks for the recording's /camera/image: a checkpoint of semtrack train or "
+                        "reference:DEPTH.ckpt,SEMANTIC.ckpt (default: the shipped model, when the recording has "
+                        "images but no rays); with a model, images are used instead of recorded rays")
     p.add_argument("--tum", default=None, metavar="PREFIX",
                    help="also write TUM trajectories PREFIXestimate.tum (+ groundtruth.tum, reference.tum)")
     add_setting(p, "--frame-interval", key="input.frame_interval_s", type=float, metavar="SEC",
@@ -97,7 +104,7 @@ def _record(args: argparse.Namespace) -> int:
     _, sensor, _ = sensor_choice(args, command_config(args), settings)
     settings.pop("sensor", None)
     info = record(out, plan=plan, seed=args.seed, num_frames=args.frames, sensor=sensor, fps=args.fps, conf=settings,
-                  images=args.images, command=command_line(getattr(args, "argv", None)))
+                  images=args.images, rays=not args.no_rays, command=command_line(getattr(args, "argv", None)))
     print(f"recorded {info['frames']} frames ({info['bytes']} bytes, plan {info['plan']!r}) -> {out}")
     return 0
 
@@ -118,7 +125,7 @@ def _replay(args: argparse.Namespace) -> int:
     plan = load_floorplan(args.plan) if args.plan else None
     metrics = replay(args.input, out, plan=plan, method=args.method, conf=conf, seed=args.seed,
                      progress=not args.no_progress, tum_prefix=args.tum,
-                     command=command_line(getattr(args, "argv", None)))
+                     command=command_line(getattr(args, "argv", None)), model=args.model)
     text = json.dumps(metrics, indent=1, sort_keys=True)
     if args.json:
         from ..atomic import write_atomic

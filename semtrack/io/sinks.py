@@ -116,8 +116,8 @@ class McapSink:
             out.write("/belief", "foxglove.Grid", t, fx.grid_msg(t, "map", est.belief_xy, ctx.grid, z=-0.01))
         if step.index == 0:
             out.write("/floorplan", "foxglove.SceneUpdate", t, fx.scene_update([fx.floorplan_entity(t, ctx.plan)]))
-        if f.observation is not None:
-            o = f.observation
+        if step.observation is not None:
+            o = step.observation
             out.write("/scene", "foxglove.SceneUpdate", t,
                       fx.scene_update([fx.rays_entity(t, pose, o.depth, o.angles, o.sem_labels)]))
         odom_pose = f.odom_pose if f.odom_pose is not None else pose
