@@ -230,7 +230,7 @@ def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = N
     if has_images and (model is not None or not any(f.observation is not None for f in rec.frames)):
         from .nets.predictor import NetworkPredictor
 
-        predictor = NetworkPredictor.load(model)
+        predictor = NetworkPredictor.load(model, threads=1)  # one frame at a time: 1 thread is fastest
         for f in rec.frames:
             if f.image is not None:
                 f.observation = None  # the networks see the image

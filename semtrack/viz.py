@@ -239,3 +239,43 @@ def _close(fig: Figure) -> None:
     pyplot = sys.modules.get("matplotlib.pyplot")
     if pyplot is not None:
         pyplot.close(fig)
+
+
+def save_camera_walk_figure(
+    plan: Floorplan,
+    path: str | Path,
+    truth: np.ndarray,
+    estimate: np.ndarray,
+    frames: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    title: str | None = None,
+) -> Path:
+    """A walk tracked from images: the plan with the true and estimated tracks (left), and a few
+    camera frames (right), each with its predicted depth rays drawn under it as bars coloured by
+    their most likely class. ``frames``: (image (H, W, 3) RGB, depth (R,), labels (R,))."""
+    from matplotlib.figure import Figure
+
+    n = max(1, len(frames))
+    fig = Figure(figsize=(14.0, 1.9 * n + 0.6))
+    grid = fig.add_gridspec(2 * n, 2, width_ratios=(1.15, 1.0), height_ratios=[3, 1] * n, hspace=0.25, wspace=0.08)
+    ax = fig.add_subplot(grid[:, 0])
+    plot_floorplan(plan, ax=ax, show_labels=False)
+    ax.plot(truth[:, 0], truth[:, 1], "k-", lw=2, label="ground truth")
+    ax.plot(estimate[:, 0], estimate[:, 1], "-", color="#d62728", lw=1.4, label="tracked from images")
+    ax.plot(*truth[0, :2], "ko")
+    ax.set_aspect("equal")
+    ax.legend(loc="best", fontsize=8)
+    if title:
+        ax.set_title(title)
+    colours = {0: "#8c8c8c", 1: "#3a7fd5", 2: "#d64a3a"}
+    for k, (image, depth, labels) in enumerate(frames):
+        a = fig.add_subplot(grid[2 * k, 1])
+        a.imshow(image, aspect="auto")
+        a.set_xticks([])
+        a.set_yticks([])
+        b = fig.add_subplot(grid[2 * k + 1, 1])
+        b.bar(np.arange(len(depth)), depth, color=[colours.get(int(c), "#000000") for c in labels], width=0.85)
+        b.set_xlim(-0.5, len(depth) - 0.5)
+        b.set_xticks([])
+        b.set_ylabel("m", fontsize=7)
+        b.tick_params(labelsize=6)
+    return save_figure(fig, path)

@@ -13,10 +13,20 @@ def test_demo_end_to_end(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("SEMTRACK_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "out"
     assert main(["demo", "-o", str(out), "--frames", "30"]) == 0
-    for name in ("plan.json", "plan.png", "track.png", "summary.json"):
+    for name in ("plan.json", "plan.png", "track.png", "walk.mcap", "walk.replay.mcap", "camera.png", "summary.json"):
         assert (out / name).stat().st_size > 0, name
     summary = json.loads((out / "summary.json").read_text())
-    assert set(summary) >= {"plan", "raybank", "single_frame", "tracking"}
+    assert set(summary) >= {"plan", "raybank", "single_frame", "tracking", "camera_walk", "provenance"}
     assert summary["tracking"]["particle+smoothing"]["ate_rmse_m"] < 1.0
+    assert summary["camera_walk"]["frames"] == 30 and "ate_rmse_m" in summary["camera_walk"]["sequential"]
     text = capsys.readouterr().out
-    assert "5. tracking" in text and "fused+room+refine" in text
+    assert "5. tracking" in text and "fused+room+refine" in text and "6. a 30-frame camera walk" in text
+
+
+@pytest.mark.slow
+def test_demo_again_into_the_same_folder(tmp_path, monkeypatch):
+    """Running the demo twice into one folder works (its own outputs are replaced)."""
+    monkeypatch.setenv("SEMTRACK_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "out"
+    assert main(["demo", "-o", str(out), "--frames", "12"]) == 0
+    assert main(["demo", "-o", str(out), "--frames", "12"]) == 0

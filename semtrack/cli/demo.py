@@ -10,6 +10,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from ..floorplan.model import Floorplan
 
 #: A demo stage after the plan and its bank: (plan, args, output folder, summary) -> None.
@@ -22,12 +24,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo", formatter_class=HelpFormatter, help="run the pipeline end to end on a generated house",
         description="Generate a house, build its ray bank, draw the plan with a fan of cast rays,\n"
-                    "localise single frames and track a simulated walk. Writes plan.json, plan.png\n"
-                    "and summary.json (plus the tracking plot when the tracker is available) to OUT.\n\n"
+                    "localise single frames and track a simulated walk (simulated rays); then record a\n"
+                    "camera walk of rendered images, run the ray networks on it, and track it. Writes\n"
+                    "plan.json, plan.png, track.png, walk.mcap (images and odometry, as a phone records),\n"
+                    "walk.replay.mcap (opens in Foxglove), camera.png and summary.json to OUT.\n\n"
                     "example:  semtrack demo -o out/")
     p.add_argument("-o", "--output", default="out", help="output folder")
     p.add_argument("--seed", type=int, default=0, help="random seed (house, poses, walk)")
-    p.add_argument("--frames", type=int, default=60, help="frames of the simulated walk")
+    p.add_argument("--frames", type=int, default=60, help="frames of the simulated walks")
+    p.add_argument("--model", default=None, metavar="PATH",
+                   help="ray networks for the camera walk (default: the model shipped in semtrack/models/)")
     add_config_options(p)
     p.set_defaults(func=run)
 
@@ -98,6 +104,63 @@ def _track_stage(plan: Floorplan, args: argparse.Namespace, out: Path, summary: 
     print(f"   plot -> {out / 'track.png'}")
 
 
+def _camera_stage(plan: Floorplan, args: argparse.Namespace, out: Path, summary: dict) -> None:
+    """Record a walk of rendered images, localise it through the ray networks, track it, draw it."""
+    import numpy as np
+
+    from ..io.mcap_reader import read_recording
+    from ..provenance import command_line
+    from ..runs import record, replay
+    from ..viz import save_camera_walk_figure
+
+    walk, replayed = out / "walk.mcap", out / "walk.replay.mcap"
+    for p in (walk, replayed):
+        p.unlink(missing_ok=True)
+    record(walk, plan=plan, seed=args.seed, num_frames=args.frames, images=True, rays=False,
+           command=command_line(getattr(args, "argv", None)))
+    m = replay(walk, replayed, method="particle", seed=args.seed, progress=False, model=args.model,
+               command=command_line(getattr(args, "argv", None)))
+    seq = m.get("sequential") or {}
+    summary["camera_walk"] = {k: m[k] for k in ("frames", "fps", "method") if k in m} | {"sequential": seq}
+    print(f"6. a {args.frames}-frame camera walk: rendered images + odometry -> {walk}; ray networks + particle "
+          f"filter -> {replayed} ({m['fps']} frames/s)")
+    print(f"   last 10 frames RMSE {seq.get('rmse_last_m', float('nan')):.2f} m, trajectory RMSE "
+          f"{seq.get('ate_rmse_m', float('nan')):.2f} m, within 1 m & 30 deg {seq.get('within_1m_30deg', 0):.2f}")
+    from ..nets.predictor import NetworkPredictor
+
+    rec = read_recording(walk)
+    truth = np.array([f.ground_truth for f in rec.frames])
+    est = _estimates(replayed)
+    net = NetworkPredictor.load(args.model, threads=1)
+    shown = []
+    for k in np.linspace(0, len(rec.frames) - 1, 4).astype(int):
+        image = rec.frames[k].image
+        assert image is not None
+        obs = net.predict_image(image)
+        shown.append((image, obs.depth, obs.sem_labels))
+    save_camera_walk_figure(plan, out / "camera.png", truth, est, shown,
+                            title=f"{plan.name}: tracked from {len(rec.frames)} rendered images")
+    print(f"   plot -> {out / 'camera.png'}")
+
+
+def _estimates(path: Path) -> np.ndarray:
+    """The /estimate track of a replay output."""
+    import json
+
+    import numpy as np
+    from mcap.reader import make_reader
+
+    from ..io.foxglove import quaternion_to_yaw
+
+    poses = []
+    with open(path, "rb") as f:
+        for _, _, msg in make_reader(f).iter_messages(topics=["/estimate"]):
+            p = json.loads(msg.data)["pose"]
+            q = p["orientation"]
+            poses.append((p["position"]["x"], p["position"]["y"], quaternion_to_yaw(q["x"], q["y"], q["z"], q["w"])))
+    return np.array(poses)
+
+
 def _later_stages() -> list[Stage]:
-    """Demo stages after the plan and its bank: localisation, then tracking."""
-    return [_localize_stage, _track_stage]
+    """Demo stages after the plan and its bank: localisation, tracking, then the camera walk."""
+    return [_localize_stage, _track_stage, _camera_stage]

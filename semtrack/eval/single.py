@@ -145,7 +145,7 @@ def evaluate_single(plans: Iterable[Floorplan], poses_per_plan: int, sensor_pres
     if learned:
         from ..nets.predictor import NetworkPredictor
 
-        predictor = NetworkPredictor.load(model)
+        predictor = NetworkPredictor.load(model, threads=1)  # one frame at a time: 1 thread is fastest
     # (row label, sensor key, localizer row)
     table = [(r, "main", r) for r in rows]
     if learned:

@@ -199,7 +199,7 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
     if sensor == "model":
         from ..nets.predictor import NetworkPredictor
 
-        predictor = NetworkPredictor.load(model)
+        predictor = NetworkPredictor.load(model, threads=1)  # one frame at a time: 1 thread is fastest
     conf = dict(conf or {})
     methods = tuple(methods)
     unknown = [m for m in methods if m not in METHODS]
