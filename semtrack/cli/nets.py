@@ -59,6 +59,20 @@ def register(sub) -> None:
     p.set_defaults(func=_predict)
 
     p = sub.add_parser(
+        "eval-nets", formatter_class=HelpFormatter, help="ray metrics of a model on a dataset split",
+        description="Median relative depth error, ray-class accuracy, per-class recall and precision, the\n"
+                    "confusion matrix (rows: truth) and room-type accuracy of a model on one split of a\n"
+                    "dataset made by 'semtrack dataset make' (test = held-out homes).\n\n"
+                    "example:  semtrack eval-nets --data data/renders --split test --json test.json")
+    p.add_argument("--data", required=True, help="dataset folder")
+    p.add_argument("--split", default="test", choices=("train", "val", "test", "all"))
+    p.add_argument("--model", default=None, help="checkpoint PATH or reference:DEPTH.ckpt,SEMANTIC.ckpt")
+    p.add_argument("--max-views", type=int, default=0, help="evaluate at most this many views (0: all)")
+    p.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH", help="write JSON (to stdout without PATH)")
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    p.set_defaults(func=_eval_nets)
+
+    p = sub.add_parser(
         "localize", formatter_class=HelpFormatter, help="localise photos in a floorplan",
         description="Predict the rays of each image with the networks and localise it in the plan: the best\n"
                     "poses (x, y metres, heading radians) with their scores, lower is better. With --truth\n"
@@ -239,4 +253,37 @@ def _localize(args) -> int:
         b = it["poses"][0]
         err = f", error {it['error']['position_m']:.2f} m {it['error']['heading_deg']:.0f} deg" if "error" in it else ""
         print(f"{it['image']}: x {b['x']:.2f} y {b['y']:.2f} theta {b['theta']:.2f} (score {b['score']:.3f}){err}")
+    return 0
+
+
+def _eval_nets(args) -> int:
+    import time
+
+    import torch
+
+    from ..nets.data import ShardViews, manifest_hash
+    from ..nets.metrics import confusion_table
+    from ..nets.predictor import NetworkPredictor
+    from ..nets.train import evaluate
+    from ..provenance import command_line, provenance
+
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    pred = NetworkPredictor.load(args.model)
+    ds = ShardViews(args.data, args.split, pred.conf)
+    t0 = time.perf_counter()
+    res = evaluate(pred.model, ds, torch.device("cpu"), max_views=args.max_views)
+    res = {k: v for k, v in res.items() if not k.startswith("val_")}
+    doc = {"format": "semtrack.eval_nets", "version": 1, "data": args.data, "manifest_hash": manifest_hash(args.data),
+           "split": args.split, "homes": int(len(set(ds.homes.tolist()))), "model": pred.describe(),
+           "seconds": round(time.perf_counter() - t0, 1), "metrics": res,
+           "provenance": provenance(None, seed=None, plan=None, command=command_line(getattr(args, "argv", None)))}
+    if args.json is not None:
+        _emit(doc, args.json)
+    if args.json != "-":
+        print(f"{args.split}: {res['views']} views of {doc['homes']} homes: depth median rel error "
+              f"{res['depth_median_rel_error'] * 100:.1f}%, ray accuracy {res['ray_accuracy']:.3f} (window recall "
+              f"{res['window_recall']:.3f}, door recall {res['door_recall']:.3f}), room accuracy "
+              f"{res.get('room_accuracy', float('nan')):.3f}")
+        print(confusion_table(res["confusion"]))
     return 0

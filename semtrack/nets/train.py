@@ -203,7 +203,7 @@ def fit_temperature(logits: torch.Tensor, labels: torch.Tensor, steps: int = 100
         return loss
 
     opt.step(closure)
-    t = float(log_t.exp())
+    t = float(log_t.detach().exp())
     return float(min(max(t, 0.05), 20.0))
 
 
@@ -258,7 +258,7 @@ def train(data: str, out, net: NetConf | dict | None = None, tc: TrainConf | dic
             raise NetError(f"--resume: {last} was trained with other train settings ({', '.join(diff)})")
         start_epoch, step = int(state["epoch"]), int(state["step"])
         best = float(state.get("metrics", {}).get("best_val_loss", math.inf))
-    elif rank == 0 and last.exists():
+    elif last.exists():
         raise NetError(f"{out} holds a training run (last.ckpt); pass --resume to continue it or use another folder")
 
     seed_everything(tc.seed + rank)

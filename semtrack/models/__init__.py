@@ -1,0 +1,1 @@
+"""Models shipped with semtrack: ``small.ckpt`` (the CPU ray networks, see ``MODEL.md``)."""
