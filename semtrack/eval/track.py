@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import SemtrackError
+from ..parallel import RayTarget, failures, map_tasks
 from ..types import Frame, Observation, Odometry
 from .metrics import position_errors, reconverge_frames, summarize, walk_metrics
 
@@ -171,7 +172,8 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
                       sensor: str = "noisy", seed: int = 0, *, kidnap: bool = False, symmetric: bool | str = False,
                       methods: Sequence[str] = METHODS, conf: Mapping[str, Mapping[str, object]] | None = None,
                       cache_dir: str | Path | None = None, progress: bool = True, model: str | None = None,
-                      keep_runs: int = 0) -> tuple[dict[str, dict[str, float | None]], list[WalkRun]]:
+                      keep_runs: int = 0, workers: int | None = None,
+                      ray: RayTarget = None) -> tuple[dict[str, dict[str, float | None]], list[WalkRun]]:
     """Run the evaluation; returns ({method: summary}, the first ``keep_runs`` WalkRuns).
 
     Each walk's frames (ground truth, drifting odometry, the simulated sensor's observations)
@@ -186,14 +188,14 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
     :param sensor: ``noisy``, ``oracle`` (the simulated sensor), or ``model``: every frame rendered
         (``semtrack.render``, section ``render``) and its rays predicted by the networks ``model``
         (a checkpoint; None: the shipped model).
+    :param workers: walks on a local pool of this many processes (default: serially).
+    :param ray: walks as Ray tasks (``semtrack.parallel``): True for a local cluster, or an
+        address. Each walk is seeded by its index, so the table is the serial run's, bit for bit.
     :param conf: configuration sections: ``tracker`` (overrides applied to every tracker; the
         method is set per run), ``localizer`` (the fused likelihood), ``drift``, ``walk``, ``render``.
     """
-    from tqdm import tqdm
-
     from ..config import coerce
-    from ..localize.localizer import Localizer, LocalizerConf
-    from ..maps import PlanMaps
+    from ..localize.localizer import LocalizerConf
 
     predictor = None
     if sensor == "model":
@@ -212,44 +214,33 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
     per_method: dict[str, list[dict[str, float]]] = {}
     reconv: dict[str, list[int | None]] = {}
     runs: list[WalkRun] = []
-    localizers: dict[tuple[int, str], Localizer] = {}
-    # one PlanMaps per plan, shared by the walk planner, the sensor and every localizer variant
-    maps_of: dict[int | None, PlanMaps] = {}
     resolution = coerce(LocalizerConf, localizer_conf, "localizer").resolution
-    bar = tqdm(range(num_walks), desc="walks", unit="walk", disable=not progress)
     t_start = time.perf_counter()
-    for w in bar:
-        wseed = seed * 1000 + w
-        plan, key = _walk_plan(w, wseed, plans, symmetric)
-        if key is None or key not in maps_of:
-            maps_of[key] = PlanMaps(plan, resolution, cache_dir)
-        maps = maps_of[key]
-        frames, k_kid = _walk_frames(maps, num_frames, wseed, kidnap, sensor, conf, predictor)
-        gt = np.array([f.ground_truth for f in frames])
-        run_est, beliefs, grid = {}, None, None
-        for suffix, lconf in variants:
-            if key is not None and (key, suffix) in localizers:
-                loc = localizers[key, suffix]
-            else:
-                loc = Localizer(maps, lconf or None)
-                if key is not None:
-                    localizers[key, suffix] = loc
-            grid = loc.grid if grid is None else grid
-            est, b = _track_walk(plan, loc, frames, methods, suffix, dict(conf.get("tracker") or {}), wseed,
-                                 keep_beliefs=len(runs) < keep_runs)
-            run_est.update(est)
-            beliefs = beliefs if b is None else b
-        metrics = {}
-        for name, traj in run_est.items():
-            metrics[name] = walk_metrics(traj, gt)
-            per_method.setdefault(name, []).append(metrics[name])
-            if k_kid is not None:
-                reconv.setdefault(name, []).append(reconverge_frames(position_errors(traj, gt), k_kid))
-        assert grid is not None  # variants is never empty
-        if len(runs) < keep_runs:
-            runs.append(WalkRun(plan, gt, run_est, beliefs, grid, k_kid, metrics))
-        if progress and "histogram" in per_method:
-            bar.set_postfix(hist_ok=f"{np.mean([m['success_1m'] for m in per_method['histogram']]):.2f}")
+    _CACHE.clear()
+    if predictor is not None:
+        _CACHE[("predictor", model)] = predictor  # the serial run (and forked workers) reuse it
+    tasks = [_WalkTask(w, seed * 1000 + w, plans[w % len(plans)] if plans else None,
+                       w % len(plans) if plans else None, num_frames, kidnap, symmetric, sensor, model, conf,
+                       methods, tuple(variants), cache_dir, resolution, w < keep_runs) for w in range(num_walks)]
+    results = map_tasks(_evaluate_walk, tasks, workers=workers, ray=ray, desc="walks", unit="walk",
+                        progress=progress, describe=lambda t: f"walk {t.w}, seed {t.wseed}")
+    failed = failures(results, "walk")
+    if failed:
+        for line in failed:
+            logger.error("eval track: %s", line)
+        if len(failed) == num_walks:
+            raise SemtrackError("eval track: every walk failed; the first: " + failed[0])
+    for res in results:
+        if res.value is None:
+            continue
+        outcome = res.value
+        for name, traj in outcome.estimates.items():
+            per_method.setdefault(name, []).append(outcome.metrics[name])
+            if outcome.kidnap_frame is not None:
+                reconv.setdefault(name, []).append(reconverge_frames(position_errors(traj, outcome.gt),
+                                                                     outcome.kidnap_frame))
+        if outcome.run is not None:
+            runs.append(outcome.run)
     order = [m + suffix for suffix, _ in variants for m in METHODS if m + suffix in per_method]
     table = {m: summarize(per_method[m]) for m in order}
     for m, r in reconv.items():
@@ -260,6 +251,88 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
     logger.info("evaluate_tracking: %d walks x %d frames in %.1f s", num_walks, num_frames,
                 time.perf_counter() - t_start)
     return table, runs
+
+
+#: This process's deterministic, reusable pieces (the maps and localizers of given plans, the
+#: networks): a walk's result never depends on whether they were built for it or reused.
+_CACHE: dict[tuple[object, ...], object] = {}
+
+
+@dataclass(frozen=True)
+class _WalkTask:
+    """Everything one walk depends on (``_evaluate_walk`` is a pure function of it)."""
+
+    w: int
+    wseed: int
+    plan: Floorplan | None  # a given plan, or None: generated from wseed
+    key: int | None  # index of the given plan (shares maps and localizers), None for generated
+    num_frames: int
+    kidnap: bool
+    symmetric: bool | str
+    sensor: str
+    model: str | None
+    conf: dict[str, Mapping[str, object]]
+    methods: tuple[str, ...]
+    variants: tuple[tuple[str, dict[str, object]], ...]
+    cache_dir: str | Path | None
+    resolution: float
+    keep: bool
+
+
+@dataclass(frozen=True)
+class _WalkOutcome:
+    estimates: dict[str, np.ndarray]
+    metrics: dict[str, dict[str, bool | int | float]]
+    gt: np.ndarray
+    kidnap_frame: int | None
+    run: WalkRun | None
+
+
+def _cached(key: tuple[object, ...], make: Callable[[], object]) -> object:
+    if key not in _CACHE:
+        _CACHE[key] = make()
+    return _CACHE[key]
+
+
+def _evaluate_walk(t: _WalkTask) -> _WalkOutcome:
+    """One walk: its plan, frames, every method's estimates and metrics."""
+    from ..localize.localizer import Localizer
+    from ..maps import PlanMaps
+
+    predictor = None
+    if t.sensor == "model":
+        from ..nets.predictor import NetworkPredictor
+
+        predictor = _cached(("predictor", t.model), lambda: NetworkPredictor.load(t.model, threads=1))
+    if t.plan is not None:
+        plan = t.plan
+        maps = _cached(("maps", plan.content_hash(), t.resolution, str(t.cache_dir)),
+                       lambda: PlanMaps(plan, t.resolution, t.cache_dir))
+    else:
+        plan, _ = _walk_plan(t.w, t.wseed, None, t.symmetric)
+        maps = PlanMaps(plan, t.resolution, t.cache_dir)
+    assert isinstance(maps, PlanMaps)
+    frames, k_kid = _walk_frames(maps, t.num_frames, t.wseed, t.kidnap, t.sensor, t.conf, predictor)  # type: ignore[arg-type]
+    gt = np.array([f.ground_truth for f in frames])
+    run_est: dict[str, np.ndarray] = {}
+    beliefs, grid = None, None
+    for suffix, lconf in t.variants:
+        key = ("localizer", plan.content_hash(), t.resolution, str(t.cache_dir), suffix, repr(lconf))
+        loc = _CACHE.get(key) if t.plan is not None else None
+        if loc is None:
+            loc = Localizer(maps, lconf or None)
+            if t.plan is not None:
+                _CACHE[key] = loc
+        assert isinstance(loc, Localizer)
+        grid = loc.grid if grid is None else grid
+        est, b = _track_walk(plan, loc, frames, t.methods, suffix, dict(t.conf.get("tracker") or {}), t.wseed,
+                             keep_beliefs=t.keep)
+        run_est.update(est)
+        beliefs = beliefs if b is None else b
+    metrics = {name: walk_metrics(traj, gt) for name, traj in run_est.items()}
+    assert grid is not None  # variants is never empty
+    walk_run = WalkRun(plan, gt, run_est, beliefs, grid, k_kid, metrics) if t.keep else None
+    return _WalkOutcome(run_est, metrics, gt, k_kid, walk_run)
 
 
 def _walk_plan(w: int, wseed: int, plans: Sequence[Floorplan] | None,
@@ -442,6 +515,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help="write {method: metrics, ..., provenance: {...}} as JSON")
     g.add_argument("--plot", default=None, metavar="PATH", help="PNG of the first walk")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from ..parallel import add_parallel_options
+
+    add_parallel_options(parser.add_argument_group("scale-out (one task per walk, same table as serial)"))
 
 
 def run(args) -> int:
@@ -456,7 +532,8 @@ def run(args) -> int:
     table, runs = evaluate_tracking(args.walks, args.frames, plans, args.sensor_preset, args.seed, kidnap=args.kidnap,
                                     symmetric=args.symmetric or False, methods=args.methods, conf=args.settings,
                                     cache_dir=args.cache_dir, progress=not args.no_progress,
-                                    keep_runs=1 if args.plot else 0, model=getattr(args, "model", None))
+                                    keep_runs=1 if args.plot else 0, model=getattr(args, "model", None),
+                                    workers=args.workers, ray=args.ray)
     print(f"semtrack eval track: {args.walks} walks x {args.frames} frames, sensor {args.sensor_name}, seed {args.seed}"
           f"{', kidnap' if args.kidnap else ''}{f', {args.symmetric}-symmetric homes' if args.symmetric else ''}"
           f" ({time.perf_counter() - t0:.1f} s)")
