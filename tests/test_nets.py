@@ -254,7 +254,6 @@ def test_window_at_the_left_edge_is_ray_zero(tmp_path):
     """A rendered view with a window at its left edge: WINDOW at ray 0 in the ground truth, in
     the training item, and mirrored to ray 39 by the flip."""
     from builders import box_floorplan
-    from semtrack.nets.data import ShardViews
     from semtrack.render import Renderer, View, build_scene
     from semtrack.render.config import CameraConf, RenderConf
     from semtrack.semantics import RayClass

@@ -14,8 +14,9 @@ import torch
 from builders import SHARED
 
 REF = SHARED / "reference-nets"
-pytestmark = pytest.mark.skipif(not (REF / "state_dict_layout.json").exists(),
-                                reason="../shared/reference-nets is not here")
+pytestmark = pytest.mark.skipif(
+    not (REF / "state_dict_layout.json").exists(), reason="../shared/reference-nets is not here"
+)
 
 
 def recipe_tensor(key: str, shape: tuple, dtype: torch.dtype) -> torch.Tensor:
@@ -47,8 +48,11 @@ def fixture_input() -> torch.Tensor:
     u = torch.linspace(0, 1, 640).view(1, 1, 1, 640)
     c = torch.arange(3, dtype=torch.float32).view(1, 3, 1, 1)
     n = torch.arange(2, dtype=torch.float32).view(2, 1, 1, 1)
-    x = 0.5 + 0.25 * torch.sin(2 * torch.pi * ((3 + 2 * n) * u ** 2 + 1.5 * v + 0.3 * c)) \
+    x = (
+        0.5
+        + 0.25 * torch.sin(2 * torch.pi * ((3 + 2 * n) * u**2 + 1.5 * v + 0.3 * c))
         + 0.25 * torch.sign(torch.sin(2 * torch.pi * (7 * u + 4 * v * u + n)))
+    )
     return torch.round(x.clamp(0, 1) * 255) / 255
 
 
@@ -60,9 +64,18 @@ def checkpoints(tmp_path_factory):
     for module, name in (("depth_net_pl", "depth.ckpt"), ("semantic_net_pl", "semantic.ckpt")):
         sd = {k: recipe_tensor(k, tuple(s), getattr(torch, t)).to(getattr(torch, t)) for k, s, t in layout[module]}
         # Lightning's checkpoint layout: the module's state dict under "state_dict", beside its metadata
-        doc = {"epoch": 0, "global_step": 0, "pytorch-lightning_version": "2.4.0", "state_dict": sd,
-               "loops": {}, "callbacks": {}, "optimizer_states": [], "lr_schedulers": [],
-               "hparams_name": "kwargs", "hyper_parameters": {"lr": 1e-3}}
+        doc = {
+            "epoch": 0,
+            "global_step": 0,
+            "pytorch-lightning_version": "2.4.0",
+            "state_dict": sd,
+            "loops": {},
+            "callbacks": {},
+            "optimizer_states": [],
+            "lr_schedulers": [],
+            "hparams_name": "kwargs",
+            "hyper_parameters": {"lr": 1e-3},
+        }
         torch.save(doc, tmp / name)
         paths[module] = tmp / name
     return paths["depth_net_pl"], paths["semantic_net_pl"]

@@ -25,14 +25,17 @@ def register(sub) -> None:
                     "  semtrack train --data render --homes 200 --views 20 --model small -o runs/otf\n"
                     "  torchrun --nproc_per_node 2 --no-python semtrack train --data data/renders -o runs/ddp\n"
                     "  semtrack train --data data/renders -o runs/small --resume")
-    p.add_argument("--data", required=True, help="dataset folder (semtrack dataset make), or 'render' to render on the fly")
+    p.add_argument("--data", required=True,
+                   help="dataset folder (semtrack dataset make), or 'render' to render on the fly")
     p.add_argument("--model", choices=("small", "resnet50"), default="small", help="backbone (net.backbone)")
     p.add_argument("-o", "--output", required=True, help="run folder")
     p.add_argument("--epochs", type=int, default=None, help="epochs (train.epochs; default 30)")
-    p.add_argument("--batch-size", type=int, default=None, help="images per step and process (train.batch_size; default 32)")
+    p.add_argument("--batch-size", type=int, default=None,
+                   help="images per step and process (train.batch_size; default 32)")
     p.add_argument("--seed", type=int, default=None, help="seed of initialisation, order and augmentation (train.seed)")
     p.add_argument("--resume", action="store_true", help="continue the run in the output folder from last.ckpt")
-    p.add_argument("--pretrained", default=None, help="torchvision ResNet-50 ImageNet weights (.pth) for --model resnet50")
+    p.add_argument("--pretrained", default=None,
+                   help="torchvision ResNet-50 ImageNet weights (.pth) for --model resnet50")
     p.add_argument("--homes", type=int, default=100, help="with --data render: generated homes (all splits)")
     p.add_argument("--views", type=int, default=20, help="with --data render: views per home and epoch")
     p.add_argument("--data-seed", type=int, default=0, help="with --data render: base seed of the homes")
@@ -64,11 +67,13 @@ def register(sub) -> None:
                     "confusion matrix (rows: truth) and room-type accuracy of a model on one split of a\n"
                     "dataset made by 'semtrack dataset make' (test = held-out homes).\n\n"
                     "example:  semtrack eval-nets --data data/renders --split test --json test.json")
-    p.add_argument("--data", required=True, help="dataset folder")
+    p.add_argument("--data", required=True,
+                   help="dataset folder")
     p.add_argument("--split", default="test", choices=("train", "val", "test", "all"))
     p.add_argument("--model", default=None, help="checkpoint PATH or reference:DEPTH.ckpt,SEMANTIC.ckpt")
     p.add_argument("--max-views", type=int, default=0, help="evaluate at most this many views (0: all)")
-    p.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH", help="write JSON (to stdout without PATH)")
+    p.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH",
+                   help="write JSON (to stdout without PATH)")
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     p.set_defaults(func=_eval_nets)
 
@@ -86,7 +91,8 @@ def register(sub) -> None:
     p.add_argument("--top-k", type=int, default=5, help="poses reported per image")
     p.add_argument("--truth", nargs=3, type=float, action="append", default=None, metavar=("X", "Y", "THETA"),
                    help="true pose (repeat once per image, or give one for all)")
-    p.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH", help="write JSON (to stdout without PATH)")
+    p.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH",
+                   help="write JSON (to stdout without PATH)")
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     add_config_options(p)
     p.set_defaults(func=_localize)
@@ -202,18 +208,19 @@ def _predict(args) -> int:
 def _localize(args) -> int:
     import numpy as np
 
-    from . import command_config, command_provenance
     from ..errors import SemtrackError
     from ..floorplan.io import load_floorplan
     from ..geometry import wrap_angle
     from ..localize.localizer import Localizer
     from ..nets.predictor import NetworkPredictor, read_image
+    from . import command_config, command_provenance
 
     if args.top_k < 1:
         raise SemtrackError(f"--top-k must be at least 1, got {args.top_k}")
     truths = args.truth or []
     if truths and len(truths) not in (1, len(args.images)):
-        raise SemtrackError(f"--truth given {len(truths)} times for {len(args.images)} images (give it once or per image)")
+        raise SemtrackError(f"--truth given {len(truths)} times for {len(args.images)} images "
+                            "(give it once or per image)")
     conf = command_config(args)
     loc_conf = conf.localizer
     if args.top_k > loc_conf.top_k:

@@ -97,7 +97,8 @@ class NetworkPredictor:
             h, w = a.shape[:2]
             if abs(w / h - c.input_width / c.input_height) > 0.02 * c.input_width / c.input_height:
                 raise NetError(f"image {k}: size {w}x{h}; the network takes {c.input_width}x{c.input_height} "
-                               f"images (aspect {c.input_width / c.input_height:.3f}, {c.hfov_deg:g} deg field of view)")
+                               f"images (aspect {c.input_width / c.input_height:.3f}, "
+                               f"{c.hfov_deg:g} deg field of view)")
             if a.dtype != np.uint8:
                 if not np.issubdtype(a.dtype, np.floating):
                     raise NetError(f"image {k}: expected uint8 or float in [0, 1], got {a.dtype}")
@@ -137,7 +138,8 @@ class NetworkPredictor:
             ray = np.concatenate([ray[..., :1] + ray[..., 3:].sum(-1, keepdims=True), ray[..., 1:3]], axis=-1)
         room = _softmax(out["room_logits"].astype(np.float64) / self.room_temperature) @ self.room_matrix
         depth = np.maximum(out["depth"].astype(np.float64), 0.0)
-        return [Observation(depth[i], ray[i] / ray[i].sum(-1, keepdims=True), room[i] / room[i].sum(), self.conf.hfov_deg)
+        return [Observation(depth[i], ray[i] / ray[i].sum(-1, keepdims=True), room[i] / room[i].sum(),
+                            self.conf.hfov_deg)
                 for i in range(depth.shape[0])]
 
     def predict_many(self, images) -> list[Observation]:

@@ -11,7 +11,7 @@ and returns layer4's feature map (what torchvision's ``IntermediateLayerGetter(.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import torch
 from torch import nn
@@ -101,7 +101,8 @@ class ResNet(nn.Module):
         if stride != 1 or self.inplanes != planes * Bottleneck.expansion:
             downsample = nn.Sequential(conv1x1(self.inplanes, planes * Bottleneck.expansion, stride),
                                        nn.BatchNorm2d(planes * Bottleneck.expansion))
-        layers = [Bottleneck(self.inplanes, planes, stride, downsample, self.groups, self.base_width, previous_dilation)]
+        layers = [Bottleneck(self.inplanes, planes, stride, downsample, self.groups, self.base_width,
+                             previous_dilation)]
         self.inplanes = planes * Bottleneck.expansion
         for _ in range(1, blocks):
             layers.append(Bottleneck(self.inplanes, planes, groups=self.groups, base_width=self.base_width,

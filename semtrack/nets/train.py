@@ -56,7 +56,8 @@ def setup_distributed() -> tuple[int, int, torch.device]:
 
 def wrap_ddp(model, device):
     """DistributedDataParallel around ``model`` when a process group is up, else ``model``."""
-    if torch.distributed.is_available() and torch.distributed.is_initialized() and torch.distributed.get_world_size() > 1:
+    dist = torch.distributed
+    if dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1:
         from torch.nn.parallel import DistributedDataParallel as DDP
 
         if device.type == "cuda":
@@ -377,7 +378,8 @@ def train(data: str, out, net: NetConf | dict | None = None, tc: TrainConf | dic
                         metrics=doc.get("metrics", {}), calibration=cal)
         summary.update({"model": str(out / "model.ckpt"), "calibration": cal, "best_epoch": doc["epoch"],
                         "train_seconds": round(elapsed0 + time.perf_counter() - t_start, 1)})
-        (out / "summary.json").write_text(json.dumps({k: v for k, v in summary.items() if k != "history"}, indent=1) + "\n")
+        brief = {k: v for k, v in summary.items() if k != "history"}
+        (out / "summary.json").write_text(json.dumps(brief, indent=1) + "\n")
     if world > 1:
         torch.distributed.barrier()
     return summary
@@ -392,7 +394,8 @@ def calibrate(model, val_ds, tc: TrainConf | None = None, max_views: int = 2000)
     c = ray.shape[-1]
     nll = lambda lg, y, t: float(F.cross_entropy(lg.reshape(-1, lg.shape[-1]) / t, y.reshape(-1)))  # noqa: E731
     return {"ray_temperature": t_ray, "room_temperature": t_room, "views": int(ry.shape[0]),
-            "ray_nll": [nll(ray, ry, 1.0), nll(ray, ry, t_ray)], "room_nll": [nll(room, rmy, 1.0), nll(room, rmy, t_room)],
+            "ray_nll": [nll(ray, ry, 1.0), nll(ray, ry, t_ray)],
+            "room_nll": [nll(room, rmy, 1.0), nll(room, rmy, t_room)],
             "classes": c}
 
 
