@@ -26,11 +26,15 @@ import argparse
 import json
 import logging
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
+
+from ..errors import SemtrackError
+from ..parallel import RayTarget, failures, map_tasks
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Sequence
@@ -120,7 +124,8 @@ def _plan_seed(seed: int, h: int) -> np.random.SeedSequence:
 def evaluate_single(plans: Iterable[Floorplan], poses_per_plan: int, sensor_preset: str | SensorConf = "noisy",
                     seed: int = 0, conf: LocalizerConf | dict[str, object] | None = None, cache_dir: CacheDir = None,
                     progress: bool = False, rows: Sequence[str] = ROWS, return_errors: bool = False,
-                    model: str | None = None, render: RenderConf | dict[str, object] | None = None) -> dict:
+                    model: str | None = None, render: RenderConf | dict[str, object] | None = None,
+                    workers: int | None = None, ray: RayTarget = None) -> dict:
     """Localise ``poses_per_plan`` simulated observations per plan, every way in ``rows``.
 
     :param plans: Floorplans. :param sensor_preset: ``noisy``, ``oracle``, a SensorConf, or
@@ -131,14 +136,11 @@ def evaluate_single(plans: Iterable[Floorplan], poses_per_plan: int, sensor_pres
         ``noisy ROW`` and ``oracle ROW`` (``COMPARE_ROWS``) beside the model's.
     :param seed: seeds poses and sensor noise (per plan: SeedSequence([seed, plan index])).
     :param conf: LocalizerConf or dict of overrides. :param cache_dir: ray-bank cache.
+    :param workers: homes on a local pool of this many processes; ``ray``: homes as Ray tasks
+        (``semtrack.parallel``). Each home is seeded by its index: the table is the serial one.
     :returns: {row: metrics} (see ``recall_metrics``); with ``return_errors`` also
         ``{"_errors": {row: (err_m, err_deg)}}``.
     """
-    from tqdm import tqdm
-
-    from ..localize.localizer import Localizer
-    from ..localize.sensor import SimulatedSensor
-
     plans = list(plans)
     learned = isinstance(sensor_preset, str) and sensor_preset == "model"
     predictor = None
@@ -151,37 +153,85 @@ def evaluate_single(plans: Iterable[Floorplan], poses_per_plan: int, sensor_pres
     if learned:
         table += [(f"{s} {r}", s, r) for s, rs in COMPARE_ROWS.items() for r in rs]
     errors: dict[str, tuple[list[float], list[float]]] = {label: ([], []) for label, _, _ in table}
-    bar = tqdm(total=len(plans) * poses_per_plan, desc="eval single", unit="pose", disable=not progress)
-    for h, plan in enumerate(plans):
-        pose_ss, sensor_ss = _plan_seed(seed, h).spawn(2)
-        pose_rng = np.random.default_rng(pose_ss)
-        loc = Localizer(plan, conf, cache_dir=cache_dir)
-        buf = np.empty((loc.num_headings, *loc.grid.shape), np.float32)
-        if predictor is not None:
-            from ..nets.sensor import RenderedSensor
-
-            camera = RenderedSensor(loc.maps, predictor, sensor_ss, render)
-            sensors: dict[str, SimulatedSensor | RenderedSensor] = {
-                "main": camera, **{s: SimulatedSensor(loc.maps, s, seed=sensor_ss) for s in COMPARE_ROWS}}
-            poses = sample_poses(plan, poses_per_plan, pose_rng, allowed=camera.can_stand)
-        else:
-            sensors = {"main": SimulatedSensor(loc.maps, sensor_preset, seed=sensor_ss)}
-            poses = sample_poses(plan, poses_per_plan, pose_rng)
-        for gt in poses:
-            for key, sensor in sensors.items():
-                wanted = [r for _, s, r in table if s == key]
-                est = _estimates(loc, sensor.observe(gt), wanted, buf)
-                for label, s, r in table:
-                    if s == key:
-                        em, ed = pose_errors(est[r], gt)
-                        errors[label][0].append(float(em[0]))
-                        errors[label][1].append(float(ed[0]))
-            bar.update(1)
-    bar.close()
+    _PREDICTORS.clear()
+    if predictor is not None:
+        _PREDICTORS[model] = predictor  # the serial run (and forked workers) reuse it
+    tasks = [_HomeTask(h, plan, poses_per_plan, sensor_preset, seed, conf, cache_dir, tuple(table), model, render)
+             for h, plan in enumerate(plans)]
+    results = map_tasks(_evaluate_home, tasks, workers=workers, ray=ray, desc="eval single", unit="home",
+                        progress=progress, describe=lambda t: f"home {t.h} ({t.plan.name})")
+    bad = failures(results, "home")
+    for line in bad:
+        logger.error("eval single: %s", line)
+    if bad and len(bad) == len(tasks):
+        raise SemtrackError("eval single: every home failed; the first: " + bad[0])
+    for res in results:
+        for label, (em, ed) in (res.value or {}).items():
+            errors[label][0].extend(em)
+            errors[label][1].extend(ed)
     out: dict[str, dict] = {label: recall_metrics(*errors[label]) for label, _, _ in table}
     if return_errors:
         out["_errors"] = {label: (np.asarray(errors[label][0]), np.asarray(errors[label][1])) for label, _, _ in table}
     return out
+
+
+#: This process's networks by checkpoint (deterministic; loaded once per process).
+_PREDICTORS: dict[str | None, object] = {}
+
+
+@dataclass(frozen=True)
+class _HomeTask:
+    """Everything one home's poses depend on (``_evaluate_home`` is a pure function of it)."""
+
+    h: int
+    plan: Floorplan
+    poses: int
+    sensor_preset: str | SensorConf
+    seed: int
+    conf: LocalizerConf | dict[str, object] | None
+    cache_dir: CacheDir
+    table: tuple[tuple[str, str, str], ...]  # (row label, sensor key, localizer row)
+    model: str | None
+    render: RenderConf | dict[str, object] | None
+
+
+def _evaluate_home(t: _HomeTask) -> dict[str, tuple[list[float], list[float]]]:
+    """One home: its poses (seeded by the home's index), observed and localised every way in the
+    table; per row label, the position (m) and heading (deg) errors in pose order."""
+    from ..localize.localizer import Localizer
+    from ..localize.sensor import SimulatedSensor
+
+    table, plan = t.table, t.plan
+    errors: dict[str, tuple[list[float], list[float]]] = {label: ([], []) for label, _, _ in table}
+    pose_ss, sensor_ss = _plan_seed(t.seed, t.h).spawn(2)
+    pose_rng = np.random.default_rng(pose_ss)
+    loc = Localizer(plan, t.conf, cache_dir=t.cache_dir)
+    buf = np.empty((loc.num_headings, *loc.grid.shape), np.float32)
+    if isinstance(t.sensor_preset, str) and t.sensor_preset == "model":
+        from ..nets.predictor import NetworkPredictor
+        from ..nets.sensor import RenderedSensor
+
+        if t.model not in _PREDICTORS:
+            _PREDICTORS[t.model] = NetworkPredictor.load(t.model, threads=1)
+        predictor = _PREDICTORS[t.model]
+        assert isinstance(predictor, NetworkPredictor)
+        camera = RenderedSensor(loc.maps, predictor, sensor_ss, t.render)
+        sensors: dict[str, SimulatedSensor | RenderedSensor] = {
+            "main": camera, **{s: SimulatedSensor(loc.maps, s, seed=sensor_ss) for s in COMPARE_ROWS}}
+        poses = sample_poses(plan, t.poses, pose_rng, allowed=camera.can_stand)
+    else:
+        sensors = {"main": SimulatedSensor(loc.maps, t.sensor_preset, seed=sensor_ss)}
+        poses = sample_poses(plan, t.poses, pose_rng)
+    for gt in poses:
+        for key, sensor in sensors.items():
+            wanted = [r for _, s, r in table if s == key]
+            est = _estimates(loc, sensor.observe(gt), wanted, buf)
+            for label, s, r in table:
+                if s == key:
+                    em, ed = pose_errors(est[r], gt)
+                    errors[label][0].append(float(em[0]))
+                    errors[label][1].append(float(ed[0]))
+    return errors
 
 
 def _estimates(loc: Localizer, obs: Observation, rows: Sequence[str], buf: np.ndarray) -> dict[str, np.ndarray]:
@@ -324,6 +374,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--calibrate", action="store_true",
                    help="fit the volume temperatures on these poses and print them instead of the table")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from ..parallel import add_parallel_options
+
+    add_parallel_options(parser.add_argument_group("scale-out (one task per home, same table as serial)"))
 
 
 def _plans(args):
@@ -350,7 +403,8 @@ def run(args) -> int:
             write_atomic(Path(args.json), (json.dumps(fit, indent=1) + "\n").encode())
         return 0
     results = evaluate_single(plans, args.poses, sensor, args.seed, conf.localizer, args.cache_dir, progress,
-                              model=getattr(args, "model", None), render=conf.render)
+                              model=getattr(args, "model", None), render=conf.render, workers=args.workers,
+                              ray=args.ray)
     print(f"single-frame localisation: {len(plans)} plans x {args.poses} poses, sensor {name}, "
           f"seed {args.seed}, fusion {conf.localizer.fusion}, semantic score {conf.localizer.semantic_score}")
     print(format_table(results, name))
