@@ -33,7 +33,6 @@ def main() -> None:
     ap.add_argument("--reference-repeats", type=int, default=3)
     args = ap.parse_args()
 
-    from semtrack.nets.data import to_input
     from semtrack.nets.model import RayNet
     from semtrack.nets.predictor import NetworkPredictor
     from semtrack.nets.reference import reference_conf
@@ -52,13 +51,25 @@ def main() -> None:
     with torch.no_grad():
         ref(xr)
         ref_ms = median_ms(lambda: ref(xr), args.reference_repeats)
-    print(json.dumps({"benchmark": "nets", "threads": torch.get_num_threads(), "model": pred.source,
-                      "input": f"{pred.conf.input_width}x{pred.conf.input_height}",
-                      "parameters": sum(p.numel() for p in pred.model.parameters()),
-                      "small_ms": round(small_ms, 2), "small_net_only_ms": round(net_ms, 2),
-                      "predict_ms": round(predict_ms, 2), "reference_ms": round(ref_ms, 1),
-                      "reference": "paper's ResNet-50 depth + semantic nets at 640x360",
-                      "speedup": round(ref_ms / small_ms, 1), "target_ms": 10.0, "meets_target": small_ms <= 10.0}))
+    print(
+        json.dumps(
+            {
+                "benchmark": "nets",
+                "threads": torch.get_num_threads(),
+                "model": pred.source,
+                "input": f"{pred.conf.input_width}x{pred.conf.input_height}",
+                "parameters": sum(p.numel() for p in pred.model.parameters()),
+                "small_ms": round(small_ms, 2),
+                "small_net_only_ms": round(net_ms, 2),
+                "predict_ms": round(predict_ms, 2),
+                "reference_ms": round(ref_ms, 1),
+                "reference": "paper's ResNet-50 depth + semantic nets at 640x360",
+                "speedup": round(ref_ms / small_ms, 1),
+                "target_ms": 10.0,
+                "meets_target": small_ms <= 10.0,
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

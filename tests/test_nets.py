@@ -15,8 +15,17 @@ from semtrack.nets.model import RayNet, depth_bins
 
 
 def tiny_conf(**kw) -> NetConf:
-    return NetConf(**{"input_width": 64, "input_height": 36, "small_width": 0.5, "feat_channels": 32,
-                      "depth_bins": 32, "sem_dim": 16, **kw})
+    return NetConf(
+        **{
+            "input_width": 64,
+            "input_height": 36,
+            "small_width": 0.5,
+            "feat_channels": 32,
+            "depth_bins": 32,
+            "sem_dim": 16,
+            **kw,
+        }
+    )
 
 
 # ---------------------------------------------------------------------------- architecture
@@ -26,8 +35,14 @@ def test_resnet50_has_torchvision_names_and_dilation():
     full = resnet50()
     sd = full.state_dict()
     assert len(sd) == 320 and sum(p.numel() for p in full.parameters()) == 25_557_032  # torchvision's counts
-    for key in ("conv1.weight", "bn1.running_var", "layer1.0.downsample.0.weight", "layer3.5.conv3.weight",
-                "layer4.2.bn3.num_batches_tracked", "fc.bias"):
+    for key in (
+        "conv1.weight",
+        "bn1.running_var",
+        "layer1.0.downsample.0.weight",
+        "layer3.5.conv3.weight",
+        "layer4.2.bn3.num_batches_tracked",
+        "fc.bias",
+    ):
         assert key in sd
     assert tuple(sd["layer2.0.conv2.weight"].shape) == (128, 128, 3, 3)  # v1.5: the stride on the 3x3
     assert full.layer2[0].conv2.stride == (2, 2) and full.layer2[0].conv1.stride == (1, 1)
@@ -160,8 +175,21 @@ def test_tiny_training_run_lowers_the_loss(tiny_data, tmp_path):
 
     from semtrack.nets.train import train
 
-    tc = TrainConf(epochs=8, batch_size=4, lr=3e-3, warmup_steps=0, lr_schedule="constant", flip=0.0,
-                   virtual_tilt=0.0, photometric=0.0, workers=0, log_every=1, seed=1, val_every=4, threads=1)
+    tc = TrainConf(
+        epochs=8,
+        batch_size=4,
+        lr=3e-3,
+        warmup_steps=0,
+        lr_schedule="constant",
+        flip=0.0,
+        virtual_tilt=0.0,
+        photometric=0.0,
+        workers=0,
+        log_every=1,
+        seed=1,
+        val_every=4,
+        threads=1,
+    )
     summary = train(str(tiny_data), tmp_path / "run", tiny_conf(), tc, progress=False)
     rows = list(csv.DictReader(open(tmp_path / "run" / "steps.csv")))
     losses = [float(r["loss"]) for r in rows]
@@ -196,8 +224,14 @@ def test_checkpoints_round_trip_with_hyperparameters(tiny_data, tmp_path):
     train(str(tiny_data), tmp_path / "run", net, dataclasses.replace(tc, epochs=2), resume=True, progress=False)
     assert read_checkpoint(tmp_path / "run" / "last.ckpt")["epoch"] == 2
     with pytest.raises(NetError, match="other train settings"):
-        train(str(tiny_data), tmp_path / "run", net, dataclasses.replace(tc, epochs=3, lr=0.01), resume=True,
-              progress=False)
+        train(
+            str(tiny_data),
+            tmp_path / "run",
+            net,
+            dataclasses.replace(tc, epochs=3, lr=0.01),
+            resume=True,
+            progress=False,
+        )
     with pytest.raises(NetError, match="pass --resume"):
         train(str(tiny_data), tmp_path / "run", net, tc, progress=False)
     bad = {k: v for k, v in doc2["state_dict"].items() if not k.startswith("sem_head.ray_branch.mlp")}
@@ -234,11 +268,19 @@ def test_ddp_step_matches_one_process_on_the_combined_batch(tmp_path):
     from semtrack.nets.train import compute_losses
 
     g = torch.Generator().manual_seed(5)
-    batch = {"image": torch.rand(4, 3, 36, 64, generator=g), "depth": 0.5 + 5 * torch.rand(4, 40, generator=g),
-             "classes": torch.randint(0, 3, (4, 40), generator=g), "room": torch.randint(0, 13, (4,), generator=g)}
+    batch = {
+        "image": torch.rand(4, 3, 36, 64, generator=g),
+        "depth": 0.5 + 5 * torch.rand(4, 40, generator=g),
+        "classes": torch.randint(0, 3, (4, 40), generator=g),
+        "room": torch.randint(0, 13, (4,), generator=g),
+    }
     torch.save(batch, tmp_path / "batch.pt")
-    mp.spawn(_ddp_worker, args=(2, str(tmp_path / "store"), str(tmp_path / "batch.pt"), str(tmp_path / "grads.pt")),
-             nprocs=2, join=True)
+    mp.spawn(
+        _ddp_worker,
+        args=(2, str(tmp_path / "store"), str(tmp_path / "batch.pt"), str(tmp_path / "grads.pt")),
+        nprocs=2,
+        join=True,
+    )
     ddp_grads = torch.load(tmp_path / "grads.pt")
     torch.manual_seed(0)
     model = RayNet(tiny_conf(norm="group"))
@@ -277,8 +319,9 @@ def test_predictor_api_and_errors(tmp_path):
 
     conf = tiny_conf()
     torch.manual_seed(0)
-    save_checkpoint(tmp_path / "m.ckpt", RayNet(conf), conf, calibration={"ray_temperature": 2.0,
-                                                                            "room_temperature": 1.0})
+    save_checkpoint(
+        tmp_path / "m.ckpt", RayNet(conf), conf, calibration={"ray_temperature": 2.0, "room_temperature": 1.0}
+    )
     pred = NetworkPredictor.load(tmp_path / "m.ckpt")
     assert isinstance(pred, RayPredictor) and pred.ray_temperature == 2.0
     img = np.random.default_rng(0).integers(0, 255, (72, 128, 3), dtype=np.uint8)  # resized to 64 x 36

@@ -37,8 +37,21 @@ def test_localize_command_reports_poses_and_errors(tmp_path, capsys):
     s = Renderer(conf).render(build_scene(plan, 0, conf), View(3.0, 2.0, 0.4, 1.5), seed=0)
     cv2.imwrite(str(tmp_path / "v.png"), s.image[..., ::-1])
     ckpt = tiny_checkpoint(tmp_path / "m.ckpt")
-    argv = ["localize", str(tmp_path / "plan.json"), str(tmp_path / "v.png"), str(tmp_path / "v.png"), "--model",
-            str(ckpt), "--top-k", "3", "--truth", "3.0", "2.0", "0.4", "--json"]
+    argv = [
+        "localize",
+        str(tmp_path / "plan.json"),
+        str(tmp_path / "v.png"),
+        str(tmp_path / "v.png"),
+        "--model",
+        str(ckpt),
+        "--top-k",
+        "3",
+        "--truth",
+        "3.0",
+        "2.0",
+        "0.4",
+        "--json",
+    ]
     assert main(argv) == 0
     doc = json.loads(capsys.readouterr().out)
     assert len(doc["images"]) == 2 and doc["provenance"]["plan_hash"] == plan.content_hash()
@@ -56,8 +69,22 @@ def test_eval_nets_command(tmp_path, capsys):
     seed = next(s for s in range(200) if split_of(str(s * HOME_STRIDE)) == "test")
     make_dataset(tmp_path / "d", homes=1, views=4, seed=seed, size=(64, 36))
     ckpt = tiny_checkpoint(tmp_path / "m.ckpt")
-    assert main(["eval-nets", "--data", str(tmp_path / "d"), "--split", "test", "--model", str(ckpt),
-                 "--json", str(tmp_path / "e.json")]) == 0
+    assert (
+        main(
+            [
+                "eval-nets",
+                "--data",
+                str(tmp_path / "d"),
+                "--split",
+                "test",
+                "--model",
+                str(ckpt),
+                "--json",
+                str(tmp_path / "e.json"),
+            ]
+        )
+        == 0
+    )
     doc = json.loads((tmp_path / "e.json").read_text())
     m = doc["metrics"]
     assert m["views"] == 4 and np.array(m["confusion"]).sum() == 160 and 0 <= m["ray_accuracy"] <= 1
@@ -72,7 +99,7 @@ def test_shipped_model_is_small_and_loads():
 
     if not DEFAULT_MODEL.exists():
         pytest.skip("no shipped model yet")
-    assert DEFAULT_MODEL.stat().st_size <= 20 * 2 ** 20
+    assert DEFAULT_MODEL.stat().st_size <= 20 * 2**20
     assert (DEFAULT_MODEL.parent / "MODEL.md").exists()
     pred = NetworkPredictor.load()
     obs = pred.predict_image(np.full((180, 320, 3), 128, np.uint8))

@@ -13,29 +13,35 @@ def register(sub) -> None:
     from . import HelpFormatter
 
     p = sub.add_parser(
-        "train", formatter_class=HelpFormatter, help="train the depth and semantic ray networks",
+        "train",
+        formatter_class=HelpFormatter,
+        help="train the depth and semantic ray networks",
         description="Train the ray networks (depth rays, semantic rays, room type) on a dataset made by\n"
-                    "'semtrack dataset make' or on views rendered on the fly. Writes RUN/log.csv,\n"
-                    "RUN/log.jsonl, RUN/last.ckpt (resumable), RUN/best.ckpt and, at the end, RUN/model.ckpt\n"
-                    "with calibrated temperatures (the file 'semtrack predict --model' takes). Network and\n"
-                    "training settings: --set net.KEY=VALUE and --set train.KEY=VALUE (semtrack.nets.config).\n"
-                    "Uses one GPU when torch sees one; several processes with torchrun (DDP, gloo on CPUs).\n\n"
-                    "examples:\n"
-                    "  semtrack train --data data/renders --model small -o runs/small --epochs 30\n"
-                    "  semtrack train --data render --homes 200 --views 20 --model small -o runs/otf\n"
-                    "  torchrun --nproc_per_node 2 --no-python semtrack train --data data/renders -o runs/ddp\n"
-                    "  semtrack train --data data/renders -o runs/small --resume")
-    p.add_argument("--data", required=True,
-                   help="dataset folder (semtrack dataset make), or 'render' to render on the fly")
+        "'semtrack dataset make' or on views rendered on the fly. Writes RUN/log.csv,\n"
+        "RUN/log.jsonl, RUN/last.ckpt (resumable), RUN/best.ckpt and, at the end, RUN/model.ckpt\n"
+        "with calibrated temperatures (the file 'semtrack predict --model' takes). Network and\n"
+        "training settings: --set net.KEY=VALUE and --set train.KEY=VALUE (semtrack.nets.config).\n"
+        "Uses one GPU when torch sees one; several processes with torchrun (DDP, gloo on CPUs).\n\n"
+        "examples:\n"
+        "  semtrack train --data data/renders --model small -o runs/small --epochs 30\n"
+        "  semtrack train --data render --homes 200 --views 20 --model small -o runs/otf\n"
+        "  torchrun --nproc_per_node 2 --no-python semtrack train --data data/renders -o runs/ddp\n"
+        "  semtrack train --data data/renders -o runs/small --resume",
+    )
+    p.add_argument(
+        "--data", required=True, help="dataset folder (semtrack dataset make), or 'render' to render on the fly"
+    )
     p.add_argument("--model", choices=("small", "resnet50"), default="small", help="backbone (net.backbone)")
     p.add_argument("-o", "--output", required=True, help="run folder")
     p.add_argument("--epochs", type=int, default=None, help="epochs (train.epochs; default 30)")
-    p.add_argument("--batch-size", type=int, default=None,
-                   help="images per step and process (train.batch_size; default 32)")
+    p.add_argument(
+        "--batch-size", type=int, default=None, help="images per step and process (train.batch_size; default 32)"
+    )
     p.add_argument("--seed", type=int, default=None, help="seed of initialisation, order and augmentation (train.seed)")
     p.add_argument("--resume", action="store_true", help="continue the run in the output folder from last.ckpt")
-    p.add_argument("--pretrained", default=None,
-                   help="torchvision ResNet-50 ImageNet weights (.pth) for --model resnet50")
+    p.add_argument(
+        "--pretrained", default=None, help="torchvision ResNet-50 ImageNet weights (.pth) for --model resnet50"
+    )
     p.add_argument("--homes", type=int, default=100, help="with --data render: generated homes (all splits)")
     p.add_argument("--views", type=int, default=20, help="with --data render: views per home and epoch")
     p.add_argument("--data-seed", type=int, default=0, help="with --data render: base seed of the homes")
@@ -45,54 +51,72 @@ def register(sub) -> None:
     p.set_defaults(func=_train)
 
     p = sub.add_parser(
-        "predict", formatter_class=HelpFormatter, help="predict the rays and room type of images",
+        "predict",
+        formatter_class=HelpFormatter,
+        help="predict the rays and room type of images",
         description="Run the ray networks on images: 40 depth rays (metres, ray 0 = leftmost column), their\n"
-                    "classes with calibrated probabilities (wall, window, door) and the room type.\n"
-                    "--model is a checkpoint of 'semtrack train' (default: the model shipped with semtrack)\n"
-                    "or the paper's published weights as reference:DEPTH.ckpt,SEMANTIC.ckpt (640x360 images).\n\n"
-                    "examples:\n"
-                    "  semtrack predict photo.jpg --json\n"
-                    "  semtrack predict --model reference:depth_net.ckpt,semantic_net.ckpt view.png --json")
+        "classes with calibrated probabilities (wall, window, door) and the room type.\n"
+        "--model is a checkpoint of 'semtrack train' (default: the model shipped with semtrack)\n"
+        "or the paper's published weights as reference:DEPTH.ckpt,SEMANTIC.ckpt (640x360 images).\n\n"
+        "examples:\n"
+        "  semtrack predict photo.jpg --json\n"
+        "  semtrack predict --model reference:depth_net.ckpt,semantic_net.ckpt view.png --json",
+    )
     p.add_argument("images", nargs="+", metavar="IMAGE", help="image files (RGB, the network's field of view)")
     p.add_argument("--model", default=None, help="checkpoint PATH or reference:DEPTH.ckpt,SEMANTIC.ckpt")
-    p.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH",
-                   help="write JSON (to stdout without PATH)")
+    p.add_argument(
+        "--json", nargs="?", const="-", default=None, metavar="PATH", help="write JSON (to stdout without PATH)"
+    )
     p.add_argument("--raw", action="store_true", help="also write the raw outputs (logits, depth-bin probabilities)")
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     p.set_defaults(func=_predict)
 
     p = sub.add_parser(
-        "eval-nets", formatter_class=HelpFormatter, help="ray metrics of a model on a dataset split",
+        "eval-nets",
+        formatter_class=HelpFormatter,
+        help="ray metrics of a model on a dataset split",
         description="Median relative depth error, ray-class accuracy, per-class recall and precision, the\n"
-                    "confusion matrix (rows: truth) and room-type accuracy of a model on one split of a\n"
-                    "dataset made by 'semtrack dataset make' (test = held-out homes).\n\n"
-                    "example:  semtrack eval-nets --data data/renders --split test --json test.json")
-    p.add_argument("--data", required=True,
-                   help="dataset folder")
+        "confusion matrix (rows: truth) and room-type accuracy of a model on one split of a\n"
+        "dataset made by 'semtrack dataset make' (test = held-out homes).\n\n"
+        "example:  semtrack eval-nets --data data/renders --split test --json test.json",
+    )
+    p.add_argument("--data", required=True, help="dataset folder")
     p.add_argument("--split", default="test", choices=("train", "val", "test", "all"))
     p.add_argument("--model", default=None, help="checkpoint PATH or reference:DEPTH.ckpt,SEMANTIC.ckpt")
     p.add_argument("--max-views", type=int, default=0, help="evaluate at most this many views (0: all)")
-    p.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH",
-                   help="write JSON (to stdout without PATH)")
+    p.add_argument(
+        "--json", nargs="?", const="-", default=None, metavar="PATH", help="write JSON (to stdout without PATH)"
+    )
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     p.set_defaults(func=_eval_nets)
 
     p = sub.add_parser(
-        "localize", formatter_class=HelpFormatter, help="localise photos in a floorplan",
+        "localize",
+        formatter_class=HelpFormatter,
+        help="localise photos in a floorplan",
         description="Predict the rays of each image with the networks and localise it in the plan: the best\n"
-                    "poses (x, y metres, heading radians) with their scores, lower is better. With --truth\n"
-                    "(one pose for all images, or one per image) the position and heading errors too.\n\n"
-                    "examples:\n"
-                    "  semtrack localize plan.json photo1.jpg photo2.jpg --top-k 5 --json\n"
-                    "  semtrack localize plan.json view.png --truth 2.0 1.5 0.3 --json out.json")
+        "poses (x, y metres, heading radians) with their scores, lower is better. With --truth\n"
+        "(one pose for all images, or one per image) the position and heading errors too.\n\n"
+        "examples:\n"
+        "  semtrack localize plan.json photo1.jpg photo2.jpg --top-k 5 --json\n"
+        "  semtrack localize plan.json view.png --truth 2.0 1.5 0.3 --json out.json",
+    )
     p.add_argument("plan", help="plan JSON")
     p.add_argument("images", nargs="+", metavar="IMAGE", help="image files")
     p.add_argument("--model", default=None, help="checkpoint PATH or reference:DEPTH.ckpt,SEMANTIC.ckpt")
     p.add_argument("--top-k", type=int, default=5, help="poses reported per image")
-    p.add_argument("--truth", nargs=3, type=float, action="append", default=None, metavar=("X", "Y", "THETA"),
-                   help="true pose (repeat once per image, or give one for all)")
-    p.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH",
-                   help="write JSON (to stdout without PATH)")
+    p.add_argument(
+        "--truth",
+        nargs=3,
+        type=float,
+        action="append",
+        default=None,
+        metavar=("X", "Y", "THETA"),
+        help="true pose (repeat once per image, or give one for all)",
+    )
+    p.add_argument(
+        "--json", nargs="?", const="-", default=None, metavar="PATH", help="write JSON (to stdout without PATH)"
+    )
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     add_config_options(p)
     p.set_defaults(func=_localize)
@@ -105,7 +129,9 @@ def split_settings(args) -> tuple[dict, dict, list[str]]:
 
     from ..errors import ConfigError
 
-    net, train, rest = {}, {}, []
+    net: dict[str, object] = {}
+    train: dict[str, object] = {}
+    rest: list[str] = []
     for item in getattr(args, "set", None) or []:
         if "=" not in item:
             raise ConfigError(f"--set {item!r}: expected SECTION.KEY=VALUE")
@@ -142,9 +168,21 @@ def _train(args) -> int:
     net_conf, train_conf = coerce(NetConf, net, "net"), coerce(TrainConf, tr, "train")
     root = load_config(getattr(args, "config", None), rest)
     command = "semtrack " + " ".join(getattr(args, "argv", []) or [])
-    summary = train(args.data, args.output, net_conf, train_conf, resume=args.resume, render_conf=root.render,
-                    homes=args.homes, views=args.views, data_seed=args.data_seed, pretrained=args.pretrained,
-                    progress=not args.no_progress, limit=args.limit, command=command)
+    summary = train(
+        args.data,
+        args.output,
+        net_conf,
+        train_conf,
+        resume=args.resume,
+        render_conf=root.render,
+        homes=args.homes,
+        views=args.views,
+        data_seed=args.data_seed,
+        pretrained=args.pretrained,
+        progress=not args.no_progress,
+        limit=args.limit,
+        command=command,
+    )
     if "model" in summary:
         print(json.dumps({k: v for k, v in summary.items() if k != "history"}))
     return 0
@@ -165,12 +203,25 @@ def _prediction_json(obs, raw: dict | None, index: int, image: str) -> dict:
 
     names = [RayClass(k).name.lower() for k in range(3)]
     labels = obs.sem_labels
-    rays = [{"index": i, "angle": float(a), "depth": float(d), "class": int(c), "label": names[int(c)],
-             "probs": [float(v) for v in p]}
-            for i, (a, d, c, p) in enumerate(zip(obs.angles, obs.depth, labels, obs.sem_probs))]
+    rays = [
+        {
+            "index": i,
+            "angle": float(a),
+            "depth": float(d),
+            "class": int(c),
+            "label": names[int(c)],
+            "probs": [float(v) for v in p],
+        }
+        for i, (a, d, c, p) in enumerate(zip(obs.angles, obs.depth, labels, obs.sem_probs))
+    ]
     room = int(obs.room_probs.argmax())
-    doc = {"image": image, "rays": rays, "room_type": ROOM_TYPES[room], "room_prob": float(obs.room_probs[room]),
-           "room_probs": {t: float(v) for t, v in zip(ROOM_TYPES, obs.room_probs)}}
+    doc = {
+        "image": image,
+        "rays": rays,
+        "room_type": ROOM_TYPES[room],
+        "room_prob": float(obs.room_probs[room]),
+        "room_probs": {t: float(v) for t, v in zip(ROOM_TYPES, obs.room_probs)},
+    }
     if raw is not None:
         doc["raw"] = {k: v[index].tolist() for k, v in raw.items()}
     return doc
@@ -190,18 +241,27 @@ def _predict(args) -> int:
     obs = pred.observations(raw)
     items = [_prediction_json(o, raw if args.raw else None, i, p) for i, (o, p) in enumerate(zip(obs, args.images))]
     if args.json is not None:
-        _emit({"format": "semtrack.predict", "version": 1, "model": pred.describe(), "ms_per_image": round(ms, 2),
-               "images": items, "provenance": provenance(None, seed=None, plan=None,
-                                                         command=command_line(getattr(args, "argv", None)))},
-              args.json)
+        _emit(
+            {
+                "format": "semtrack.predict",
+                "version": 1,
+                "model": pred.describe(),
+                "ms_per_image": round(ms, 2),
+                "images": items,
+                "provenance": provenance(None, seed=None, plan=None, command=command_line(getattr(args, "argv", None))),
+            },
+            args.json,
+        )
         if args.json != "-":
             print(f"wrote {args.json}: {len(items)} image(s)")
         return 0
     for it in items:
         d = [r["depth"] for r in it["rays"]]
         cls = "".join("WID"[r["class"]] for r in it["rays"])
-        print(f"{it['image']}: depth {min(d):.2f}-{max(d):.2f} m (median {sorted(d)[len(d) // 2]:.2f}), "
-              f"rays {cls}, room {it['room_type']} ({it['room_prob']:.2f})")
+        print(
+            f"{it['image']}: depth {min(d):.2f}-{max(d):.2f} m (median {sorted(d)[len(d) // 2]:.2f}), "
+            f"rays {cls}, room {it['room_type']} ({it['room_prob']:.2f})"
+        )
     return 0
 
 
@@ -219,8 +279,9 @@ def _localize(args) -> int:
         raise SemtrackError(f"--top-k must be at least 1, got {args.top_k}")
     truths = args.truth or []
     if truths and len(truths) not in (1, len(args.images)):
-        raise SemtrackError(f"--truth given {len(truths)} times for {len(args.images)} images "
-                            "(give it once or per image)")
+        raise SemtrackError(
+            f"--truth given {len(truths)} times for {len(args.images)} images (give it once or per image)"
+        )
     conf = command_config(args)
     loc_conf = conf.localizer
     if args.top_k > loc_conf.top_k:
@@ -236,21 +297,41 @@ def _localize(args) -> int:
         obs = pred.predict_image(read_image(path))
         res = loc.localize(obs)
         n = min(args.top_k, len(res.candidates))
-        poses = [{"rank": i + 1, "x": float(c[0]), "y": float(c[1]), "theta": float(c[2]),
-                  "score": float(res.candidate_scores[i])} for i, c in enumerate(res.candidates[:n])]
-        item = {"image": path, "poses": poses, "room_mask": None if res.room is None else int(res.room),
-                "timings_ms": {key: round(float(v), 2) for key, v in res.timings_ms.items()}}
+        poses = [
+            {
+                "rank": i + 1,
+                "x": float(c[0]),
+                "y": float(c[1]),
+                "theta": float(c[2]),
+                "score": float(res.candidate_scores[i]),
+            }
+            for i, c in enumerate(res.candidates[:n])
+        ]
+        item = {
+            "image": path,
+            "poses": poses,
+            "room_mask": None if res.room is None else int(res.room),
+            "timings_ms": {key: round(float(v), 2) for key, v in res.timings_ms.items()},
+        }
         if truths:
             t = np.asarray(truths[0] if len(truths) == 1 else truths[k], float)
             best = res.pose
             item["truth"] = {"x": t[0], "y": t[1], "theta": t[2]}
-            item["error"] = {"position_m": float(np.hypot(best[0] - t[0], best[1] - t[1])),
-                             "heading_deg": float(abs(np.degrees(wrap_angle(best[2] - t[2]))))}
+            item["error"] = {
+                "position_m": float(np.hypot(best[0] - t[0], best[1] - t[1])),
+                "heading_deg": float(abs(np.degrees(wrap_angle(best[2] - t[2])))),
+            }
             errs = [float(np.hypot(p["x"] - t[0], p["y"] - t[1])) for p in poses]
             item["error"]["best_of_top_k_m"] = min(errs)
         items.append(item)
-    doc = {"format": "semtrack.localize", "version": 1, "plan": args.plan, "model": pred.describe(), "images": items,
-           "provenance": command_provenance(args, conf, plan)}
+    doc = {
+        "format": "semtrack.localize",
+        "version": 1,
+        "plan": args.plan,
+        "model": pred.describe(),
+        "images": items,
+        "provenance": command_provenance(args, conf, plan),
+    }
     if args.json is not None:
         _emit(doc, args.json)
         if args.json != "-":
@@ -281,16 +362,26 @@ def _eval_nets(args) -> int:
     t0 = time.perf_counter()
     res = evaluate(pred.model, ds, torch.device("cpu"), max_views=args.max_views)
     res = {k: v for k, v in res.items() if not k.startswith("val_")}
-    doc = {"format": "semtrack.eval_nets", "version": 1, "data": args.data, "manifest_hash": manifest_hash(args.data),
-           "split": args.split, "homes": int(len(set(ds.homes.tolist()))), "model": pred.describe(),
-           "seconds": round(time.perf_counter() - t0, 1), "metrics": res,
-           "provenance": provenance(None, seed=None, plan=None, command=command_line(getattr(args, "argv", None)))}
+    doc = {
+        "format": "semtrack.eval_nets",
+        "version": 1,
+        "data": args.data,
+        "manifest_hash": manifest_hash(args.data),
+        "split": args.split,
+        "homes": int(len(set(ds.homes.tolist()))),
+        "model": pred.describe(),
+        "seconds": round(time.perf_counter() - t0, 1),
+        "metrics": res,
+        "provenance": provenance(None, seed=None, plan=None, command=command_line(getattr(args, "argv", None))),
+    }
     if args.json is not None:
         _emit(doc, args.json)
     if args.json != "-":
-        print(f"{args.split}: {res['views']} views of {doc['homes']} homes: depth median rel error "
-              f"{res['depth_median_rel_error'] * 100:.1f}%, ray accuracy {res['ray_accuracy']:.3f} (window recall "
-              f"{res['window_recall']:.3f}, door recall {res['door_recall']:.3f}), room accuracy "
-              f"{res.get('room_accuracy', float('nan')):.3f}")
+        print(
+            f"{args.split}: {res['views']} views of {doc['homes']} homes: depth median rel error "
+            f"{res['depth_median_rel_error'] * 100:.1f}%, ray accuracy {res['ray_accuracy']:.3f} (window recall "
+            f"{res['window_recall']:.3f}, door recall {res['door_recall']:.3f}), room accuracy "
+            f"{res.get('room_accuracy', float('nan')):.3f}"
+        )
         print(confusion_table(res["confusion"]))
     return 0

@@ -26,14 +26,35 @@ VERSION = 1
 
 def camera_model(conf: NetConf) -> dict:
     f = (conf.input_width / 2) / math.tan(math.radians(conf.hfov_deg) / 2)
-    return {"model": "pinhole", "width": conf.input_width, "height": conf.input_height, "hfov_deg": conf.hfov_deg,
-            "fx": f, "fy": f, "cx": (conf.input_width - 1) / 2, "cy": (conf.input_height - 1) / 2,
-            "rays": conf.num_rays}
+    return {
+        "model": "pinhole",
+        "width": conf.input_width,
+        "height": conf.input_height,
+        "hfov_deg": conf.hfov_deg,
+        "fx": f,
+        "fy": f,
+        "cx": (conf.input_width - 1) / 2,
+        "cy": (conf.input_height - 1) / 2,
+        "rays": conf.num_rays,
+    }
 
 
-def save_checkpoint(path, model, net: NetConf, train: TrainConf | None = None, *, epoch: int = 0, step: int = 0,
-                    dataset: dict | None = None, metrics: dict | None = None, calibration: dict | None = None,
-                    optimizer=None, scheduler=None, rng: dict | None = None, half: bool = False) -> Path:
+def save_checkpoint(
+    path,
+    model,
+    net: NetConf,
+    train: TrainConf | None = None,
+    *,
+    epoch: int = 0,
+    step: int = 0,
+    dataset: dict | None = None,
+    metrics: dict | None = None,
+    calibration: dict | None = None,
+    optimizer=None,
+    scheduler=None,
+    rng: dict | None = None,
+    half: bool = False,
+) -> Path:
     """Write a checkpoint atomically; ``half`` stores floating-point weights as float16."""
     from ..atomic import write_atomic
     from ..config import to_dict
@@ -42,10 +63,21 @@ def save_checkpoint(path, model, net: NetConf, train: TrainConf | None = None, *
     sd = {k: v.detach().cpu() for k, v in _unwrap(model).state_dict().items()}
     if half:
         sd = {k: v.half() if v.is_floating_point() else v for k, v in sd.items()}
-    doc = {"format": FORMAT, "version": VERSION, "net": to_dict(net), "train": to_dict(train or TrainConf()),
-           "camera": camera_model(net), "dataset": dataset or {}, "epoch": int(epoch), "step": int(step),
-           "metrics": _plain(metrics or {}), "calibration": dict(calibration or {}), "state_dict": sd,
-           "semtrack_version": semtrack_version(), "torch_version": str(torch.__version__)}
+    doc = {
+        "format": FORMAT,
+        "version": VERSION,
+        "net": to_dict(net),
+        "train": to_dict(train or TrainConf()),
+        "camera": camera_model(net),
+        "dataset": dataset or {},
+        "epoch": int(epoch),
+        "step": int(step),
+        "metrics": _plain(metrics or {}),
+        "calibration": dict(calibration or {}),
+        "state_dict": sd,
+        "semtrack_version": semtrack_version(),
+        "torch_version": str(torch.__version__),
+    }
     if optimizer is not None:
         doc["optimizer"] = optimizer.state_dict()
     if scheduler is not None:
@@ -69,8 +101,10 @@ def read_checkpoint(path) -> dict:
         raise NetError(f"checkpoint {p}: cannot read it ({str(exc).splitlines()[0][:200]})") from None
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         got = doc.get("format") if isinstance(doc, dict) else type(doc).__name__
-        raise NetError(f"checkpoint {p}: format {got!r}, expected {FORMAT!r} (for the paper's Lightning "
-                       "checkpoints use --model reference:DEPTH.ckpt,SEMANTIC.ckpt)")
+        raise NetError(
+            f"checkpoint {p}: format {got!r}, expected {FORMAT!r} (for the paper's Lightning "
+            "checkpoints use --model reference:DEPTH.ckpt,SEMANTIC.ckpt)"
+        )
     if doc.get("version") != VERSION:
         raise NetError(f"checkpoint {p}: version {doc.get('version')!r}; this semtrack reads version {VERSION}")
     missing = [k for k in ("net", "train", "camera", "state_dict") if k not in doc]
@@ -91,8 +125,10 @@ def load_model(path_or_doc, device: str = "cpu"):
     sd = doc["state_dict"]
     missing, unexpected = sorted(set(own) - set(sd)), sorted(set(sd) - set(own))
     if missing or unexpected:
-        raise NetError(f"checkpoint: state dict does not match its net settings: missing keys "
-                       f"{_few(missing)}, unexpected keys {_few(unexpected)}")
+        raise NetError(
+            f"checkpoint: state dict does not match its net settings: missing keys "
+            f"{_few(missing)}, unexpected keys {_few(unexpected)}"
+        )
     model.load_state_dict({k: v.to(own[k].dtype) for k, v in sd.items()})
     return model.to(device).eval(), conf, doc
 

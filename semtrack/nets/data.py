@@ -38,8 +38,10 @@ def check_camera(conf: NetConf, width: int, height: int, hfov_deg: float, what: 
     if abs(hfov_deg - conf.hfov_deg) > 0.5:
         raise NetError(f"{what}: horizontal field of view {hfov_deg:.1f} deg, the network expects {conf.hfov_deg:.1f}")
     if abs(width / height - conf.input_width / conf.input_height) > 0.02 * conf.input_width / conf.input_height:
-        raise NetError(f"{what}: image size {width}x{height} has another aspect ratio than the network's "
-                       f"{conf.input_width}x{conf.input_height}")
+        raise NetError(
+            f"{what}: image size {width}x{height} has another aspect ratio than the network's "
+            f"{conf.input_width}x{conf.input_height}"
+        )
 
 
 def to_input(image: np.ndarray, conf: NetConf) -> np.ndarray:
@@ -64,8 +66,9 @@ def tilt_homography(width: int, height: int, hfov_deg: float, pitch_deg: float, 
     return K @ rotation(pitch_deg, roll_deg) @ np.linalg.inv(K)
 
 
-def augment_geometry(img: np.ndarray, depth: np.ndarray, classes: np.ndarray, rng: np.random.Generator,
-                     tc: TrainConf, hfov_deg: float):
+def augment_geometry(
+    img: np.ndarray, depth: np.ndarray, classes: np.ndarray, rng: np.random.Generator, tc: TrainConf, hfov_deg: float
+):
     """Flip and virtual roll-pitch of one item (see the module docstring)."""
     import cv2
 
@@ -73,10 +76,20 @@ def augment_geometry(img: np.ndarray, depth: np.ndarray, classes: np.ndarray, rn
         img, depth, classes = img[:, ::-1], depth[::-1], classes[::-1]
     if rng.random() < tc.virtual_tilt:
         h, w = img.shape[:2]
-        H = tilt_homography(w, h, hfov_deg, rng.uniform(-tc.tilt_pitch_deg, tc.tilt_pitch_deg),
-                            rng.uniform(-tc.tilt_roll_deg, tc.tilt_roll_deg))
-        img = cv2.warpPerspective(np.ascontiguousarray(img), H, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                                  borderMode=cv2.BORDER_REFLECT_101)
+        H = tilt_homography(
+            w,
+            h,
+            hfov_deg,
+            rng.uniform(-tc.tilt_pitch_deg, tc.tilt_pitch_deg),
+            rng.uniform(-tc.tilt_roll_deg, tc.tilt_roll_deg),
+        )
+        img = cv2.warpPerspective(
+            np.ascontiguousarray(img),
+            H,
+            (w, h),
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_REFLECT_101,
+        )
     return np.ascontiguousarray(img), np.ascontiguousarray(depth), np.ascontiguousarray(classes)
 
 
@@ -120,8 +133,9 @@ class ShardViews(Dataset):
     :param limit: keep only the first this many views (0: all).
     """
 
-    def __init__(self, root, split: str, conf: NetConf, tc: TrainConf | None = None, train: bool = False,
-                 limit: int = 0):
+    def __init__(
+        self, root, split: str, conf: NetConf, tc: TrainConf | None = None, train: bool = False, limit: int = 0
+    ):
         from ..render.dataset import load_shard, read_manifest, split_shards
 
         doc = read_manifest(root)
@@ -134,7 +148,7 @@ class ShardViews(Dataset):
         for path in split_shards(root, split):
             s = load_shard(path)
             o = s["offsets"]
-            blobs += [s["jpeg"][o[i]:o[i + 1]].copy() for i in range(len(o) - 1)]
+            blobs += [s["jpeg"][o[i] : o[i + 1]].copy() for i in range(len(o) - 1)]
             depth.append(s["depth"])
             classes.append(s["classes"])
             room.append(s["room"])
@@ -161,15 +175,22 @@ class ShardViews(Dataset):
     def __getitem__(self, i: int) -> dict:
         import cv2
 
-        img = cv2.imdecode(self.blobs[i], cv2.IMREAD_COLOR)[..., ::-1]
+        raw = cv2.imdecode(self.blobs[i], cv2.IMREAD_COLOR)
+        if raw is None:
+            raise NetError(f"dataset {self.root}: view {i} is not a decodable JPEG")
+        img = raw[..., ::-1]
         img = to_input(img, self.conf)
         depth, classes = self.depth[i], self.classes[i]
         if self.train:
             rng = np.random.default_rng([self.tc.seed, self.epoch, int(i)])
             img, depth, classes = augment_geometry(img, depth, classes, rng, self.tc, self.conf.hfov_deg)
-        return {"image": torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))),
-                "depth": torch.from_numpy(np.array(depth, np.float32)), "classes": torch.from_numpy(np.array(classes)),
-                "room": torch.tensor(int(self.room[i])), "index": torch.tensor(int(i))}
+        return {
+            "image": torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))),
+            "depth": torch.from_numpy(np.array(depth, np.float32)),
+            "classes": torch.from_numpy(np.array(classes)),
+            "room": torch.tensor(int(self.room[i])),
+            "index": torch.tensor(int(i)),
+        }
 
 
 class RenderedOnTheFly(IterableDataset):
@@ -178,8 +199,19 @@ class RenderedOnTheFly(IterableDataset):
     new views every epoch. Homes are divided among processes and DataLoader workers.
     """
 
-    def __init__(self, split: str, conf: NetConf, tc: TrainConf | None = None, train: bool = False, homes: int = 100,
-                 views: int = 20, seed: int = 0, render_conf=None, rank: int = 0, world: int = 1):
+    def __init__(
+        self,
+        split: str,
+        conf: NetConf,
+        tc: TrainConf | None = None,
+        train: bool = False,
+        homes: int = 100,
+        views: int = 20,
+        seed: int = 0,
+        render_conf=None,
+        rank: int = 0,
+        world: int = 1,
+    ):
         from ..config import coerce
         from ..render.config import RenderConf
         from ..render.dataset import HOME_STRIDE, split_of
@@ -198,7 +230,7 @@ class RenderedOnTheFly(IterableDataset):
         self.epoch = int(epoch)
 
     def __len__(self) -> int:
-        return len(self.seeds[self.rank::self.world]) * self.views
+        return len(self.seeds[self.rank :: self.world]) * self.views
 
     def __iter__(self):
         from ..floorplan.generator import generate_house
@@ -209,7 +241,7 @@ class RenderedOnTheFly(IterableDataset):
         info = get_worker_info()
         wid, nw = (info.id, info.num_workers) if info is not None else (0, 1)
         renderer = Renderer(self.rc)
-        for k, s in enumerate(self.seeds[self.rank::self.world]):
+        for k, s in enumerate(self.seeds[self.rank :: self.world]):
             if k % nw != wid:
                 continue
             scene = build_scene(generate_house(s), s, self.rc)
@@ -217,13 +249,16 @@ class RenderedOnTheFly(IterableDataset):
             rng = np.random.default_rng([s, self.epoch if self.train else 0, 0xF1])
             for v in range(self.views):
                 view, _ = sampler.sample(rng)
-                sample = renderer.render(scene, view, seed=int(rng.integers(2 ** 31)), jpeg=False)
+                sample = renderer.render(scene, view, seed=int(rng.integers(2**31)), jpeg=False)
                 img = to_input(sample.image, self.conf)
                 depth = sample.depth.astype(np.float32)
                 classes = fold_classes(sample.classes, self.conf.num_ray_classes)
                 if self.train:
                     img, depth, classes = augment_geometry(img, depth, classes, rng, self.tc, self.conf.hfov_deg)
-                yield {"image": torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))),
-                       "depth": torch.from_numpy(np.array(depth, np.float32)),
-                       "classes": torch.from_numpy(np.array(classes)),
-                       "room": torch.tensor(ROOM_INDEX[sample.room_type]), "index": torch.tensor(k * self.views + v)}
+                yield {
+                    "image": torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))),
+                    "depth": torch.from_numpy(np.array(depth, np.float32)),
+                    "classes": torch.from_numpy(np.array(classes)),
+                    "room": torch.tensor(ROOM_INDEX[sample.room_type]),
+                    "index": torch.tensor(k * self.views + v),
+                }

@@ -20,11 +20,21 @@ def norm_layer(kind: str, channels: int) -> nn.Module:
 class ConvNormReLU(nn.Module):
     """conv (with bias, as the reference's ConvBn) -> norm -> ReLU; parameters ``conv.*``, ``bn.*``."""
 
-    def __init__(self, cin: int, cout: int, kernel: int = 3, stride: int = 1, dilation: int = 1,
-                 norm: str = "batch", bias: bool = True, relu: bool = True):
+    def __init__(
+        self,
+        cin: int,
+        cout: int,
+        kernel: int = 3,
+        stride: int = 1,
+        dilation: int = 1,
+        norm: str = "batch",
+        bias: bool = True,
+        relu: bool = True,
+    ):
         super().__init__()
-        self.conv = nn.Conv2d(cin, cout, kernel, stride=stride, padding=dilation * (kernel // 2), dilation=dilation,
-                              bias=bias)
+        self.conv = nn.Conv2d(
+            cin, cout, kernel, stride=stride, padding=dilation * (kernel // 2), dilation=dilation, bias=bias
+        )
         self.bn = norm_layer(norm, cout)
         self.relu = relu
 
@@ -65,8 +75,9 @@ class SmallBackbone(nn.Module):
         self.block3 = nn.Sequential(BasicBlock(c3, norm=norm), BasicBlock(c3, dilation=2, norm=norm))
         self.lat2 = ConvNormReLU(c2, c3, 1, norm=norm, bias=False, relu=False)
         self.lat1 = ConvNormReLU(c1, c3, 1, norm=norm, bias=False, relu=False)
-        self.smooth = nn.Sequential(nn.Conv2d(c3, c3, 3, padding=1, groups=c3, bias=False), norm_layer(norm, c3),
-                                    nn.ReLU())
+        self.smooth = nn.Sequential(
+            nn.Conv2d(c3, c3, 3, padding=1, groups=c3, bias=False), norm_layer(norm, c3), nn.ReLU()
+        )
         self.out_channels = c3
         self.output_stride = 4
         for m in self.modules():
@@ -89,7 +100,7 @@ def attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, quirk: bool = F
     d = q.shape[-1]
     if quirk:
         scores = torch.einsum("nld,nsd->nls", q, k)
-        w = torch.softmax(scores / (d ** 2), dim=2)
+        w = torch.softmax(scores / (d**2), dim=2)
         return torch.einsum("nsd,nls->nld", v, w), w
     w = torch.softmax(torch.matmul(q, k.transpose(-1, -2)) / math.sqrt(d), dim=-1)
     return torch.matmul(w, v), w
@@ -134,8 +145,15 @@ class Branch(nn.Module):
     def __init__(self, dim: int, outputs: int):
         super().__init__()
         self.self_attn = SelfAttentionBlock(dim)
-        self.mlp = nn.Sequential(nn.Linear(dim, 128), nn.ReLU(), nn.Dropout(0.0), nn.Linear(128, 64), nn.ReLU(),
-                                 nn.Dropout(0.0), nn.Linear(64, outputs))
+        self.mlp = nn.Sequential(
+            nn.Linear(dim, 128),
+            nn.ReLU(),
+            nn.Dropout(0.0),
+            nn.Linear(128, 64),
+            nn.ReLU(),
+            nn.Dropout(0.0),
+            nn.Linear(64, outputs),
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.mlp(self.self_attn(x))

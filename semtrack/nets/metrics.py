@@ -4,6 +4,8 @@ matrix, room-type accuracy. Accumulate with ``RayMetrics.add`` (numpy or torch),
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 CLASS_NAMES = ("wall", "window", "door", "unknown")
@@ -12,7 +14,8 @@ CLASS_NAMES = ("wall", "window", "door", "unknown")
 class RayMetrics:
     def __init__(self, num_classes: int = 3, num_rooms: int = 13):
         self.c, self.t = num_classes, num_rooms
-        self.rel, self.abs = [], []
+        self.rel: list[np.ndarray] = []
+        self.abs: list[np.ndarray] = []
         self.confusion = np.zeros((num_classes, num_classes), np.int64)
         self.room_confusion = np.zeros((num_rooms, num_rooms), np.int64)
 
@@ -30,11 +33,15 @@ class RayMetrics:
         rel, ab = np.concatenate(self.rel), np.concatenate(self.abs)
         cm = self.confusion
         tot = cm.sum()
-        out = {"rays": int(rel.size), "depth_median_rel_error": float(np.median(rel)),
-               "depth_mean_rel_error": float(rel.mean()), "depth_mean_abs_error_m": float(ab.mean()),
-               "depth_median_abs_error_m": float(np.median(ab)),
-               "depth_within_10pct": float((rel < 0.10).mean()),
-               "ray_accuracy": float(np.trace(cm) / max(tot, 1))}
+        out: dict[str, Any] = {
+            "rays": int(rel.size),
+            "depth_median_rel_error": float(np.median(rel)),
+            "depth_mean_rel_error": float(rel.mean()),
+            "depth_mean_abs_error_m": float(ab.mean()),
+            "depth_median_abs_error_m": float(np.median(ab)),
+            "depth_within_10pct": float((rel < 0.10).mean()),
+            "ray_accuracy": float(np.trace(cm) / max(tot, 1)),
+        }
         for k in range(self.c):
             name = CLASS_NAMES[k]
             out[f"{name}_recall"] = float(cm[k, k] / max(cm[k].sum(), 1))
@@ -60,6 +67,7 @@ def confusion_table(cm, names=CLASS_NAMES) -> str:
     head = "| true \\ predicted | " + " | ".join(names[:k]) + " | recall |"
     lines = [head, "|---" * (k + 2) + "|"]
     for i in range(k):
-        lines.append(f"| {names[i]} | " + " | ".join(str(int(v)) for v in cm[i]) +
-                     f" | {cm[i, i] / max(cm[i].sum(), 1):.3f} |")
+        lines.append(
+            f"| {names[i]} | " + " | ".join(str(int(v)) for v in cm[i]) + f" | {cm[i, i] / max(cm[i].sum(), 1):.3f} |"
+        )
     return "\n".join(lines)

@@ -36,7 +36,7 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 def depth_bins(conf: NetConf, device=None) -> torch.Tensor:
     """The B bin centres, metres: ``linspace(d_min ** h, d_max ** h, B) ** (1 / h)``."""
     h = conf.depth_hyp
-    return torch.linspace(conf.d_min ** h, conf.d_max ** h, conf.depth_bins, device=device) ** (1 / h)
+    return torch.linspace(conf.d_min**h, conf.d_max**h, conf.depth_bins, device=device) ** (1 / h)
 
 
 class Trunk(nn.Module):
@@ -44,15 +44,18 @@ class Trunk(nn.Module):
 
     def __init__(self, conf: NetConf):
         super().__init__()
+        self.mean: torch.Tensor
+        self.std: torch.Tensor
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1))
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1))
         if conf.backbone == "resnet50":
-            self.backbone = resnet50((False, False, True), features_only=True)
+            self.backbone: nn.Module = resnet50((False, False, True), features_only=True)
             norm = "batch"
         else:
             self.backbone = SmallBackbone(conf.small_width, conf.norm)
             norm = conf.norm
-        self.neck = ConvNormReLU(self.backbone.out_channels, conf.feat_channels, conf.neck_kernel, norm=norm)
+        cin = int(self.backbone.out_channels)
+        self.neck = ConvNormReLU(cin, conf.feat_channels, conf.neck_kernel, norm=norm)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.neck(self.backbone((x - self.mean) / self.std))
@@ -70,6 +73,7 @@ class DepthHead(nn.Module):
         self.q_proj = nn.Linear(c + p, conf.depth_bins, bias=False)
         self.k_proj = nn.Linear(c + p, conf.depth_bins, bias=False)
         self.v_proj = nn.Linear(c + p, conf.depth_bins, bias=False)
+        self.bins: torch.Tensor
         self.register_buffer("bins", depth_bins(conf), persistent=False)
 
     def forward(self, feat: torch.Tensor):
@@ -115,8 +119,11 @@ class SemanticHead(nn.Module):
     def forward(self, feat: torch.Tensor):
         n, c, fh, fw = feat.shape
         tokens = self.proj(feat.reshape(n, c, fh * fw).permute(0, 2, 1))
-        gy, gx = torch.meshgrid(torch.linspace(-0.5, 0.5, fh, device=feat.device),
-                                torch.linspace(-0.5, 0.5, fw, device=feat.device), indexing="ij")
+        gy, gx = torch.meshgrid(
+            torch.linspace(-0.5, 0.5, fh, device=feat.device),
+            torch.linspace(-0.5, 0.5, fw, device=feat.device),
+            indexing="ij",
+        )
         tokens = tokens + self.pos_mlp(torch.stack((gx, gy), dim=-1).reshape(-1, 2)).unsqueeze(0)
         cls = self.cls_token.unsqueeze(0).expand(n, -1, -1)
         room_token, _ = self.cross_attn(cls, tokens, tokens)

@@ -53,8 +53,16 @@ class NetworkPredictor:
     :param threads: torch threads for inference (None: leave torch's setting).
     """
 
-    def __init__(self, model, conf: NetConf, calibration: dict | None = None, room_order=None, source: str = "",
-                 threads: int | None = None, device: str = "cpu"):
+    def __init__(
+        self,
+        model,
+        conf: NetConf,
+        calibration: dict | None = None,
+        room_order=None,
+        source: str = "",
+        threads: int | None = None,
+        device: str = "cpu",
+    ):
         self.model = model.eval()
         self.conf = conf
         cal = calibration or {}
@@ -96,9 +104,11 @@ class NetworkPredictor:
                 raise NetError(f"image {k}: expected an (H, W, 3) RGB image, got shape {a.shape}")
             h, w = a.shape[:2]
             if abs(w / h - c.input_width / c.input_height) > 0.02 * c.input_width / c.input_height:
-                raise NetError(f"image {k}: size {w}x{h}; the network takes {c.input_width}x{c.input_height} "
-                               f"images (aspect {c.input_width / c.input_height:.3f}, "
-                               f"{c.hfov_deg:g} deg field of view)")
+                raise NetError(
+                    f"image {k}: size {w}x{h}; the network takes {c.input_width}x{c.input_height} "
+                    f"images (aspect {c.input_width / c.input_height:.3f}, "
+                    f"{c.hfov_deg:g} deg field of view)"
+                )
             if a.dtype != np.uint8:
                 if not np.issubdtype(a.dtype, np.floating):
                     raise NetError(f"image {k}: expected uint8 or float in [0, 1], got {a.dtype}")
@@ -138,9 +148,10 @@ class NetworkPredictor:
             ray = np.concatenate([ray[..., :1] + ray[..., 3:].sum(-1, keepdims=True), ray[..., 1:3]], axis=-1)
         room = _softmax(out["room_logits"].astype(np.float64) / self.room_temperature) @ self.room_matrix
         depth = np.maximum(out["depth"].astype(np.float64), 0.0)
-        return [Observation(depth[i], ray[i] / ray[i].sum(-1, keepdims=True), room[i] / room[i].sum(),
-                            self.conf.hfov_deg)
-                for i in range(depth.shape[0])]
+        return [
+            Observation(depth[i], ray[i] / ray[i].sum(-1, keepdims=True), room[i] / room[i].sum(), self.conf.hfov_deg)
+            for i in range(depth.shape[0])
+        ]
 
     def predict_many(self, images) -> list[Observation]:
         return self.observations(self.run(images))
@@ -159,9 +170,13 @@ class NetworkPredictor:
     def describe(self) -> dict:
         from ..config import to_dict
 
-        return {"source": self.source, "net": to_dict(self.conf), "ray_temperature": self.ray_temperature,
-                "room_temperature": self.room_temperature,
-                "parameters": sum(p.numel() for p in self.model.parameters())}
+        return {
+            "source": self.source,
+            "net": to_dict(self.conf),
+            "ray_temperature": self.ray_temperature,
+            "room_temperature": self.room_temperature,
+            "parameters": sum(p.numel() for p in self.model.parameters()),
+        }
 
 
 def read_image(path) -> np.ndarray:
@@ -187,8 +202,9 @@ def _room_matrix(n: int, order) -> np.ndarray:
     m = np.zeros((n, len(ROOM_TYPES)))
     if order is None:
         if n != len(ROOM_TYPES):
-            raise NetError(f"room head has {n} outputs; semtrack's ROOM_TYPES has {len(ROOM_TYPES)} "
-                           "(give the head's room order)")
+            raise NetError(
+                f"room head has {n} outputs; semtrack's ROOM_TYPES has {len(ROOM_TYPES)} (give the head's room order)"
+            )
         return np.eye(n)
     if len(order) != n:
         raise NetError(f"room order names {len(order)} types for a head of {n} outputs")

@@ -56,16 +56,25 @@ _IMPLIED = {"depth_trunk.mean", "depth_trunk.std"}
 
 def reference_conf(num_ray_classes: int = 4, num_room_types: int = 16) -> NetConf:
     """The reference networks' settings (its checkpoints store none of them)."""
-    return NetConf(backbone="resnet50", input_width=640, input_height=360, shared_trunk=False, neck_kernel=3,
-                   num_ray_classes=num_ray_classes, num_room_types=num_room_types, column_queries=False,
-                   reference_quirks=True, norm="batch")
+    return NetConf(
+        backbone="resnet50",
+        input_width=640,
+        input_height=360,
+        shared_trunk=False,
+        neck_kernel=3,
+        num_ray_classes=num_ray_classes,
+        num_room_types=num_room_types,
+        column_queries=False,
+        reference_quirks=True,
+        norm="batch",
+    )
 
 
 def reference_key_map(key: str, which: str) -> str | None:
     """The RayNet key of a reference checkpoint key (``which``: "depth" or "semantic"), or None."""
-    for old, new in (_DEPTH_MAP if which == "depth" else _SEM_MAP):
+    for old, new in _DEPTH_MAP if which == "depth" else _SEM_MAP:
         if key.startswith(old):
-            return new + key[len(old):]
+            return new + key[len(old) :]
     return None
 
 
@@ -143,8 +152,10 @@ def load_reference(depth_ckpt, semantic_ckpt, device: str = "cpu"):
         raise NetError(f"{depth_ckpt}: not a depth_net_pl checkpoint (no encoder.depth_feature.* keys)")
     if not any(k.startswith("model.semantic_feature.") for k in ssd):
         raise NetError(f"{semantic_ckpt}: not a semantic_net_pl checkpoint (no model.semantic_feature.* keys)")
-    conf = reference_conf(_num_outputs(ssd, "model.ray_branch.mlp.6.weight", semantic_ckpt),
-                          _num_outputs(ssd, "model.room_branch.mlp.6.weight", semantic_ckpt))
+    conf = reference_conf(
+        _num_outputs(ssd, "model.ray_branch.mlp.6.weight", semantic_ckpt),
+        _num_outputs(ssd, "model.room_branch.mlp.6.weight", semantic_ckpt),
+    )
     model = RayNet(conf)
     own = model.state_dict()
     new, unexpected = {}, []
@@ -164,8 +175,11 @@ def load_reference(depth_ckpt, semantic_ckpt, device: str = "cpu"):
     for k in _IMPLIED:
         new[k] = own[k]
     model.load_state_dict(new)
-    info = {"depth": str(depth_ckpt), "semantic": str(semantic_ckpt), "room_order": list(S3D_ROOM_ORDER)
-            if conf.num_room_types == len(S3D_ROOM_ORDER) else None}
+    info = {
+        "depth": str(depth_ckpt),
+        "semantic": str(semantic_ckpt),
+        "room_order": list(S3D_ROOM_ORDER) if conf.num_room_types == len(S3D_ROOM_ORDER) else None,
+    }
     return model.to(device).eval(), conf, info
 
 
@@ -173,7 +187,7 @@ def _reference_name(key: str) -> str:
     """The reference key a RayNet key comes from (for messages)."""
     for old, new in sorted(_DEPTH_MAP + _SEM_MAP, key=lambda p: -len(p[1])):
         if key.startswith(new):
-            return old + key[len(new):]
+            return old + key[len(new) :]
     return key
 
 

@@ -30,8 +30,16 @@ class Bottleneck(nn.Module):
 
     expansion = 4
 
-    def __init__(self, inplanes: int, planes: int, stride: int = 1, downsample: nn.Module | None = None,
-                 groups: int = 1, base_width: int = 64, dilation: int = 1):
+    def __init__(
+        self,
+        inplanes: int,
+        planes: int,
+        stride: int = 1,
+        downsample: nn.Module | None = None,
+        groups: int = 1,
+        base_width: int = 64,
+        dilation: int = 1,
+    ):
         super().__init__()
         width = int(planes * (base_width / 64.0)) * groups
         self.conv1 = conv1x1(inplanes, width)
@@ -61,9 +69,15 @@ class ResNet(nn.Module):
     :param features_only: no ``avgpool``/``fc``; ``forward`` returns layer4's map (N, 2048, h, w).
     """
 
-    def __init__(self, layers: Sequence[int] = (3, 4, 6, 3), num_classes: int = 1000,
-                 replace_stride_with_dilation: Sequence[bool] = (False, False, False),
-                 features_only: bool = False, groups: int = 1, width_per_group: int = 64):
+    def __init__(
+        self,
+        layers: Sequence[int] = (3, 4, 6, 3),
+        num_classes: int = 1000,
+        replace_stride_with_dilation: Sequence[bool] = (False, False, False),
+        features_only: bool = False,
+        groups: int = 1,
+        width_per_group: int = 64,
+    ):
         super().__init__()
         if len(replace_stride_with_dilation) != 3:
             raise ValueError("replace_stride_with_dilation: expected 3 booleans (layer2, layer3, layer4)")
@@ -99,14 +113,20 @@ class ResNet(nn.Module):
             self.dilation *= stride
             stride = 1
         if stride != 1 or self.inplanes != planes * Bottleneck.expansion:
-            downsample = nn.Sequential(conv1x1(self.inplanes, planes * Bottleneck.expansion, stride),
-                                       nn.BatchNorm2d(planes * Bottleneck.expansion))
-        layers = [Bottleneck(self.inplanes, planes, stride, downsample, self.groups, self.base_width,
-                             previous_dilation)]
+            downsample = nn.Sequential(
+                conv1x1(self.inplanes, planes * Bottleneck.expansion, stride),
+                nn.BatchNorm2d(planes * Bottleneck.expansion),
+            )
+        layers = [
+            Bottleneck(self.inplanes, planes, stride, downsample, self.groups, self.base_width, previous_dilation)
+        ]
         self.inplanes = planes * Bottleneck.expansion
         for _ in range(1, blocks):
-            layers.append(Bottleneck(self.inplanes, planes, groups=self.groups, base_width=self.base_width,
-                                     dilation=self.dilation))
+            layers.append(
+                Bottleneck(
+                    self.inplanes, planes, groups=self.groups, base_width=self.base_width, dilation=self.dilation
+                )
+            )
         return nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -117,8 +137,11 @@ class ResNet(nn.Module):
         return self.fc(torch.flatten(self.avgpool(x), 1))
 
 
-def resnet50(replace_stride_with_dilation: Sequence[bool] = (False, False, False), features_only: bool = False,
-             num_classes: int = 1000) -> ResNet:
+def resnet50(
+    replace_stride_with_dilation: Sequence[bool] = (False, False, False),
+    features_only: bool = False,
+    num_classes: int = 1000,
+) -> ResNet:
     """ResNet-50 (randomly initialised; load torchvision weights with ``load_torchvision_weights``)."""
     return ResNet((3, 4, 6, 3), num_classes, replace_stride_with_dilation, features_only)
 
@@ -129,16 +152,21 @@ def load_torchvision_weights(model: ResNet, path_or_state) -> None:
     ``NetError`` listing them."""
     from .config import NetError
 
-    state = torch.load(path_or_state, map_location="cpu", weights_only=True) if not isinstance(path_or_state, dict) \
+    state = (
+        torch.load(path_or_state, map_location="cpu", weights_only=True)
+        if not isinstance(path_or_state, dict)
         else path_or_state
+    )
     if model.features_only:
         state = {k: v for k, v in state.items() if not k.startswith("fc.")}
     own = model.state_dict()
     missing = sorted(set(own) - set(state))
     unexpected = sorted(set(state) - set(own))
     if missing or unexpected:
-        raise NetError(f"torchvision ResNet-50 weights: missing keys {missing[:8]}{'...' if len(missing) > 8 else ''}, "
-                       f"unexpected keys {unexpected[:8]}{'...' if len(unexpected) > 8 else ''}")
+        raise NetError(
+            f"torchvision ResNet-50 weights: missing keys {missing[:8]}{'...' if len(missing) > 8 else ''}, "
+            f"unexpected keys {unexpected[:8]}{'...' if len(unexpected) > 8 else ''}"
+        )
     bad = [k for k in own if tuple(own[k].shape) != tuple(state[k].shape)]
     if bad:
         raise NetError(f"torchvision ResNet-50 weights: wrong shapes for {bad[:8]}")

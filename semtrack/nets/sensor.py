@@ -37,8 +37,13 @@ class RenderedSensor:
     :param render: ``RenderConf`` or a dict of overrides (the ``render`` section).
     """
 
-    def __init__(self, plan: Floorplan | PlanMaps, predictor: NetworkPredictor,
-                 seed: int | np.random.SeedSequence = 0, render: RenderConf | dict[str, object] | None = None) -> None:
+    def __init__(
+        self,
+        plan: Floorplan | PlanMaps,
+        predictor: NetworkPredictor,
+        seed: int | np.random.SeedSequence = 0,
+        render: RenderConf | dict[str, object] | None = None,
+    ) -> None:
         from ..config import coerce
         from ..maps import PlanMaps
         from ..render import RenderConf, Renderer, build_scene
@@ -71,8 +76,9 @@ class RenderedSensor:
 
         return camera_pose_params(self.rng, self.conf, self.scene.ceiling)
 
-    def image(self, pose: np.ndarray | tuple[float, float, float],
-              camera: tuple[float, float, float] | None = None) -> np.ndarray:
+    def image(
+        self, pose: np.ndarray | tuple[float, float, float], camera: tuple[float, float, float] | None = None
+    ) -> np.ndarray:
         """The (H, W, 3) uint8 RGB image a camera at ``pose`` (x, y, yaw) takes, JPEG-decoded as
         a phone would deliver it; ``camera`` = (height m, pitch deg, roll deg), default a draw of
         ``camera()``."""
@@ -82,8 +88,9 @@ class RenderedSensor:
 
         x, y, yaw = (float(v) for v in pose)
         height, pitch, roll = self.camera() if camera is None else camera
-        sample = self.renderer.render(self.scene, View(x, y, yaw, height, pitch, roll),
-                                      seed=int(self.rng.integers(2**31 - 1)))
+        sample = self.renderer.render(
+            self.scene, View(x, y, yaw, height, pitch, roll), seed=int(self.rng.integers(2**31 - 1))
+        )
         assert sample.jpeg is not None
         bgr = cv2.imdecode(np.frombuffer(sample.jpeg, np.uint8), cv2.IMREAD_COLOR)
         assert bgr is not None, "the renderer's JPEG does not decode"

@@ -26,6 +26,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -100,20 +101,38 @@ def photometric_batch(img, tc, generator):
 
 
 # ---------------------------------------------------------------------------- data
-def make_datasets(data: str, net: NetConf, tc: TrainConf, rank: int = 0, world: int = 1, render_conf=None,
-                  homes: int = 100, views: int = 20, data_seed: int = 0, limit: int = 0):
+def make_datasets(
+    data: str,
+    net: NetConf,
+    tc: TrainConf,
+    rank: int = 0,
+    world: int = 1,
+    render_conf=None,
+    homes: int = 100,
+    views: int = 20,
+    data_seed: int = 0,
+    limit: int = 0,
+):
     """(train dataset, val dataset, description for the checkpoint). ``data`` is a dataset
     folder (``semtrack dataset make``) or ``render`` (views rendered on the fly from generated
     homes ``data_seed * 1000003 + k``, k < ``homes``)."""
     from .data import RenderedOnTheFly, ShardViews, manifest_hash
 
+    tr: Any
+    va: Any
     if data == "render":
         tr = RenderedOnTheFly("train", net, tc, True, homes, views, data_seed, render_conf, rank, world)
         va = RenderedOnTheFly("val", net, tc, False, homes, views, data_seed, render_conf)
         from ..config import to_dict
 
-        desc = {"source": "render", "homes": homes, "views_per_home": views, "seed": data_seed,
-                "render": to_dict(tr.rc), "camera": tr.camera}
+        desc = {
+            "source": "render",
+            "homes": homes,
+            "views_per_home": views,
+            "seed": data_seed,
+            "render": to_dict(tr.rc),
+            "camera": tr.camera,
+        }
         return tr, va, desc
     root = Path(data)
     if not (root / "manifest.json").exists():
@@ -123,9 +142,15 @@ def make_datasets(data: str, net: NetConf, tc: TrainConf, rank: int = 0, world: 
     from ..render.dataset import read_manifest
 
     doc = read_manifest(root)
-    desc = {"source": "shards", "root": str(root.resolve()), "manifest_hash": manifest_hash(root),
-            "seed": doc.get("seed"), "views": doc.get("views"), "camera": doc.get("camera"),
-            "renderer_version": doc.get("renderer_version")}
+    desc = {
+        "source": "shards",
+        "root": str(root.resolve()),
+        "manifest_hash": manifest_hash(root),
+        "seed": doc.get("seed"),
+        "views": doc.get("views"),
+        "camera": doc.get("camera"),
+        "renderer_version": doc.get("renderer_version"),
+    }
     return tr, va, desc
 
 
@@ -133,13 +158,15 @@ def _loader(ds, tc: TrainConf, shuffle: bool, rank: int, world: int, batch_size:
     from torch.utils.data import DataLoader, DistributedSampler, IterableDataset
 
     bs = batch_size or tc.batch_size
-    kw = {"num_workers": tc.workers, "persistent_workers": False}
+    kw: dict[str, Any] = {"num_workers": tc.workers, "persistent_workers": False}
     if tc.workers:
         kw["prefetch_factor"] = 4
     if isinstance(ds, IterableDataset):
         return DataLoader(ds, batch_size=bs, **kw), None
     if world > 1 and shuffle:
-        sampler = DistributedSampler(ds, num_replicas=world, rank=rank, shuffle=True, seed=tc.seed, drop_last=True)
+        sampler: DistributedSampler = DistributedSampler(
+            ds, num_replicas=world, rank=rank, shuffle=True, seed=tc.seed, drop_last=True
+        )
         return DataLoader(ds, batch_size=bs, sampler=sampler, drop_last=True, **kw), sampler
     if shuffle:
         g = torch.Generator().manual_seed(tc.seed)
@@ -149,8 +176,9 @@ def _loader(ds, tc: TrainConf, shuffle: bool, rank: int, world: int, batch_size:
 
 # ---------------------------------------------------------------------------- evaluation
 @torch.no_grad()
-def evaluate(model, ds, device, tc: TrainConf | None = None, max_views: int = 0, batch_size: int = 64,
-             keep_logits: bool = False) -> dict:
+def evaluate(
+    model, ds, device, tc: TrainConf | None = None, max_views: int = 0, batch_size: int = 64, keep_logits: bool = False
+) -> dict:
     """Metrics and mean losses of ``model`` on dataset ``ds`` (no augmentation)."""
     from torch.utils.data import Subset
 
@@ -166,7 +194,8 @@ def evaluate(model, ds, device, tc: TrainConf | None = None, max_views: int = 0,
         ds = Subset(ds, idx.tolist())
     loader, _ = _loader(ds, replace(tc, workers=min(tc.workers, 1)), False, 0, 1, batch_size)
     m = RayMetrics(conf.num_ray_classes, conf.num_room_types)
-    sums, n = {}, 0
+    sums: dict[str, float] = {}
+    n = 0
     ray_logits, room_logits, ray_y, room_y = [], [], [], []
     for batch in loader:
         b = prepare(batch, device)
@@ -176,8 +205,14 @@ def evaluate(model, ds, device, tc: TrainConf | None = None, max_views: int = 0,
         for key, v in parts.items():
             sums[key] = sums.get(key, 0.0) + float(v) * k
         n += k
-        m.add(out["depth"], b["depth"], out["ray_logits"].argmax(-1), b["classes"], out["room_logits"].argmax(-1),
-              b["room"])
+        m.add(
+            out["depth"],
+            b["depth"],
+            out["ray_logits"].argmax(-1),
+            b["classes"],
+            out["room_logits"].argmax(-1),
+            b["room"],
+        )
         if keep_logits:
             ray_logits.append(out["ray_logits"].cpu())
             room_logits.append(out["room_logits"].cpu())
@@ -222,13 +257,26 @@ def seed_everything(seed: int) -> None:
     import random
 
     random.seed(seed)
-    np.random.seed(seed % 2 ** 32)
+    np.random.seed(seed % 2**32)
     torch.manual_seed(seed)
 
 
-def train(data: str, out, net: NetConf | dict | None = None, tc: TrainConf | dict | None = None, *,
-          resume: bool = False, render_conf=None, homes: int = 100, views: int = 20, data_seed: int = 0,
-          pretrained: str | None = None, progress: bool = True, limit: int = 0, command: str | None = None) -> dict:
+def train(
+    data: str,
+    out,
+    net: NetConf | dict | None = None,
+    tc: TrainConf | dict | None = None,
+    *,
+    resume: bool = False,
+    render_conf=None,
+    homes: int = 100,
+    views: int = 20,
+    data_seed: int = 0,
+    pretrained: str | None = None,
+    progress: bool = True,
+    limit: int = 0,
+    command: str | None = None,
+) -> dict:
     """Train a model into folder ``out`` (see the module docstring); returns a summary."""
     from ..config import coerce, to_dict
     from .checkpoint import load_model, read_checkpoint, save_checkpoint
@@ -265,8 +313,10 @@ def train(data: str, out, net: NetConf | dict | None = None, tc: TrainConf | dic
     seed_everything(tc.seed + rank)
     train_ds, val_ds, desc = make_datasets(data, net, tc, rank, world, render_conf, homes, views, data_seed, limit)
     if state is not None and state.get("dataset", {}).get("manifest_hash") != desc.get("manifest_hash"):
-        raise NetError(f"--resume: {last} was trained on another dataset (manifest hash "
-                       f"{state.get('dataset', {}).get('manifest_hash')}, now {desc.get('manifest_hash')})")
+        raise NetError(
+            f"--resume: {last} was trained on another dataset (manifest hash "
+            f"{state.get('dataset', {}).get('manifest_hash')}, now {desc.get('manifest_hash')})"
+        )
     torch.manual_seed(tc.seed)  # the same initial weights in every process
     model = RayNet(net)
     if pretrained:
@@ -276,7 +326,7 @@ def train(data: str, out, net: NetConf | dict | None = None, tc: TrainConf | dic
             raise NetError("--pretrained: torchvision ImageNet weights fit only --model resnet50")
         trunks = [model.trunk] if net.shared_trunk else [model.depth_trunk, model.sem_trunk]
         for tr in trunks:
-            load_torchvision_weights(tr.backbone, pretrained)
+            load_torchvision_weights(tr.backbone, pretrained)  # type: ignore[arg-type]
     if state is not None:
         model.load_state_dict(state["state_dict"])
     model.to(device)
@@ -296,13 +346,28 @@ def train(data: str, out, net: NetConf | dict | None = None, tc: TrainConf | dic
         if "photometric" in rng:
             gen.set_state(rng["photometric"])
     log_csv, log_jsonl, steps_csv = out / "log.csv", out / "log.jsonl", out / "steps.csv"
-    meta = {"net": to_dict(net), "train": to_dict(tc), "dataset": desc, "world_size": world, "device": str(device),
-            "parameters": model.num_parameters(), "train_views": len(train_ds), "val_views": len(val_ds),
-            "command": command, "torch": str(torch.__version__), "threads": torch.get_num_threads()}
+    meta = {
+        "net": to_dict(net),
+        "train": to_dict(tc),
+        "dataset": desc,
+        "world_size": world,
+        "device": str(device),
+        "parameters": model.num_parameters(),
+        "train_views": len(train_ds),
+        "val_views": len(val_ds),
+        "command": command,
+        "torch": str(torch.__version__),
+        "threads": torch.get_num_threads(),
+    }
     if rank == 0:
         (out / "run.json").write_text(json.dumps(meta, indent=1) + "\n")
-        logger.info("training %s parameters on %s views (%s), %d steps/epoch", meta["parameters"], len(train_ds),
-                    device, steps_per_epoch)
+        logger.info(
+            "training %s parameters on %s views (%s), %d steps/epoch",
+            meta["parameters"],
+            len(train_ds),
+            device,
+            steps_per_epoch,
+        )
     t_start = time.perf_counter()
     elapsed0 = float(state.get("metrics", {}).get("train_seconds", 0.0)) if state is not None else 0.0
     history = []
@@ -316,7 +381,8 @@ def train(data: str, out, net: NetConf | dict | None = None, tc: TrainConf | dic
             sampler.manual_seed(tc.seed * 1000 + epoch)
         ddp.train()
         bar = _bar(steps_per_epoch, f"epoch {epoch + 1}/{tc.epochs}", progress and rank == 0)
-        sums, n, t_ep = {}, 0, time.perf_counter()
+        sums: dict[str, float] = {}
+        n, t_ep = 0, time.perf_counter()
         for i, batch in enumerate(loader):
             if i >= steps_per_epoch:
                 break
@@ -334,9 +400,16 @@ def train(data: str, out, net: NetConf | dict | None = None, tc: TrainConf | dic
                 bar.update(1)
                 bar.set_postfix(loss=f"{sums['loss'] / n:.3f}", refresh=False)
             if rank == 0 and step % tc.log_every == 0:
-                _append_csv(steps_csv, {"epoch": epoch + 1, "step": step, "lr": sched.get_last_lr()[0],
-                                        **{k: round(float(v.detach()), 5) for k, v in parts.items()},
-                                        "seconds": round(elapsed0 + time.perf_counter() - t_start, 1)})
+                _append_csv(
+                    steps_csv,
+                    {
+                        "epoch": epoch + 1,
+                        "step": step,
+                        "lr": sched.get_last_lr()[0],
+                        **{k: round(float(v.detach()), 5) for k, v in parts.items()},
+                        "seconds": round(elapsed0 + time.perf_counter() - t_start, 1),
+                    },
+                )
         if bar is not None:
             bar.close()
         train_means = {f"train_{k}": v / max(n, 1) for k, v in sums.items()}
@@ -344,9 +417,15 @@ def train(data: str, out, net: NetConf | dict | None = None, tc: TrainConf | dic
         if (done % tc.val_every == 0 or done == tc.epochs) and rank == 0:
             val = evaluate(model, val_ds, device, tc, tc.max_val_views)
             elapsed = elapsed0 + time.perf_counter() - t_start
-            row = {"epoch": done, "step": step, "lr": sched.get_last_lr()[0], "seconds": round(elapsed, 1),
-                   "epoch_seconds": round(time.perf_counter() - t_ep, 1), **train_means,
-                   **{k: v for k, v in val.items() if k != "confusion"}}
+            row = {
+                "epoch": done,
+                "step": step,
+                "lr": sched.get_last_lr()[0],
+                "seconds": round(elapsed, 1),
+                "epoch_seconds": round(time.perf_counter() - t_ep, 1),
+                **train_means,
+                **{k: v for k, v in val.items() if k != "confusion"},
+            }
             is_best = val["val_loss"] < best
             best = min(best, val["val_loss"])
             metrics = {**row, "confusion": val["confusion"], "best_val_loss": best, "train_seconds": elapsed}
@@ -354,19 +433,43 @@ def train(data: str, out, net: NetConf | dict | None = None, tc: TrainConf | dic
             with open(log_jsonl, "a") as f:
                 f.write(json.dumps({**row, "confusion": val["confusion"]}) + "\n")
             history.append(row)
-            print(f"epoch {done}/{tc.epochs}: loss {train_means.get('train_loss', float('nan')):.3f}, val depth "
-                  f"{val['depth_median_rel_error'] * 100:.1f}% median rel, rays {val['ray_accuracy']:.3f} "
-                  f"(window {val['window_recall']:.2f}, door {val['door_recall']:.2f}), room "
-                  f"{val.get('room_accuracy', float('nan')):.3f}, {elapsed / 60:.1f} min", flush=True)
+            print(
+                f"epoch {done}/{tc.epochs}: loss {train_means.get('train_loss', float('nan')):.3f}, val depth "
+                f"{val['depth_median_rel_error'] * 100:.1f}% median rel, rays {val['ray_accuracy']:.3f} "
+                f"(window {val['window_recall']:.2f}, door {val['door_recall']:.2f}), room "
+                f"{val.get('room_accuracy', float('nan')):.3f}, {elapsed / 60:.1f} min",
+                flush=True,
+            )
             rng = {"photometric": gen.get_state()}
-            save_checkpoint(last, model, net, tc, epoch=done, step=step, dataset=desc, metrics=metrics,
-                            optimizer=opt, scheduler=sched, rng=rng)
+            save_checkpoint(
+                last,
+                model,
+                net,
+                tc,
+                epoch=done,
+                step=step,
+                dataset=desc,
+                metrics=metrics,
+                optimizer=opt,
+                scheduler=sched,
+                rng=rng,
+            )
             if is_best:
                 save_checkpoint(out / "best.ckpt", model, net, tc, epoch=done, step=step, dataset=desc, metrics=metrics)
         elif rank == 0:
-            save_checkpoint(last, model, net, tc, epoch=done, step=step, dataset=desc,
-                            metrics={**metrics, "train_seconds": elapsed0 + time.perf_counter() - t_start},
-                            optimizer=opt, scheduler=sched, rng={"photometric": gen.get_state()})
+            save_checkpoint(
+                last,
+                model,
+                net,
+                tc,
+                epoch=done,
+                step=step,
+                dataset=desc,
+                metrics={**metrics, "train_seconds": elapsed0 + time.perf_counter() - t_start},
+                optimizer=opt,
+                scheduler=sched,
+                rng={"photometric": gen.get_state()},
+            )
         if world > 1:
             torch.distributed.barrier()
     summary = {"out": str(out), "epochs": tc.epochs, "steps": step, "history": history}
@@ -374,10 +477,25 @@ def train(data: str, out, net: NetConf | dict | None = None, tc: TrainConf | dic
         src = out / "best.ckpt" if (out / "best.ckpt").exists() else last
         bm, _, doc = load_model(src)
         cal = calibrate(bm, val_ds, tc)
-        save_checkpoint(out / "model.ckpt", bm, net, tc, epoch=doc["epoch"], step=doc["step"], dataset=desc,
-                        metrics=doc.get("metrics", {}), calibration=cal)
-        summary.update({"model": str(out / "model.ckpt"), "calibration": cal, "best_epoch": doc["epoch"],
-                        "train_seconds": round(elapsed0 + time.perf_counter() - t_start, 1)})
+        save_checkpoint(
+            out / "model.ckpt",
+            bm,
+            net,
+            tc,
+            epoch=doc["epoch"],
+            step=doc["step"],
+            dataset=desc,
+            metrics=doc.get("metrics", {}),
+            calibration=cal,
+        )
+        summary.update(
+            {
+                "model": str(out / "model.ckpt"),
+                "calibration": cal,
+                "best_epoch": doc["epoch"],
+                "train_seconds": round(elapsed0 + time.perf_counter() - t_start, 1),
+            }
+        )
         brief = {k: v for k, v in summary.items() if k != "history"}
         (out / "summary.json").write_text(json.dumps(brief, indent=1) + "\n")
     if world > 1:
@@ -393,10 +511,14 @@ def calibrate(model, val_ds, tc: TrainConf | None = None, max_views: int = 2000)
     t_ray, t_room = fit_temperature(ray, ry), fit_temperature(room, rmy)
     c = ray.shape[-1]
     nll = lambda lg, y, t: float(F.cross_entropy(lg.reshape(-1, lg.shape[-1]) / t, y.reshape(-1)))  # noqa: E731
-    return {"ray_temperature": t_ray, "room_temperature": t_room, "views": int(ry.shape[0]),
-            "ray_nll": [nll(ray, ry, 1.0), nll(ray, ry, t_ray)],
-            "room_nll": [nll(room, rmy, 1.0), nll(room, rmy, t_room)],
-            "classes": c}
+    return {
+        "ray_temperature": t_ray,
+        "room_temperature": t_room,
+        "views": int(ry.shape[0]),
+        "ray_nll": [nll(ray, ry, 1.0), nll(ray, ry, t_ray)],
+        "room_nll": [nll(room, rmy, 1.0), nll(room, rmy, t_room)],
+        "classes": c,
+    }
 
 
 def _bar(total: int, desc: str, enabled: bool):
