@@ -82,6 +82,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     m.add_argument("--seed", type=int, default=0, help="base seed (home k uses seed * 1000003 + k)")
     m.add_argument("--plans", nargs="*", default=None, help="plan JSON files to use instead of generated homes")
     m.add_argument("--workers", type=int, default=1, help="worker processes")
+    m.add_argument(
+        "--ray",
+        nargs="?",
+        const=True,
+        default=None,
+        metavar="ADDRESS",
+        help="render homes as Ray tasks (pip install 'semtrack[ray]'): a local cluster, or the one at ADDRESS",
+    )
     m.add_argument("--size", type=_size, default=(320, 180), help="image size WxH, pixels")
     m.add_argument("--fov", type=float, default=80.0, help="horizontal field of view, degrees")
     m.add_argument("--depth-maps", action="store_true", help="also store per-pixel depth (float16) and class maps")
@@ -178,6 +186,7 @@ def _dataset_make(args: argparse.Namespace) -> int:
         fov=args.fov,
         depth_maps=args.depth_maps,
         progress=True,
+        ray=args.ray,
     )
     print(json.dumps(summary))
     if args.stats:

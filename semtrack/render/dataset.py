@@ -126,8 +126,12 @@ def _homes(homes: int | None, plans: Sequence[PathArg] | None, seed: int) -> lis
 def make_dataset(out: PathArg, homes: int | None = None, views: int = 50, seed: int = 0,
                  plans: Sequence[PathArg] | None = None, workers: int = 1, size: tuple[int, int] = (320, 180),
                  fov: float = 80.0, depth_maps: bool = False, conf: RenderConf | dict[str, object] | None = None,
-                 progress: bool = False) -> dict[str, object]:
+                 progress: bool = False, ray: bool | str | None = None) -> dict[str, object]:
     """Render a dataset into folder ``out`` (see the module docstring); returns a summary.
+
+    Homes are rendered by ``semtrack.parallel.map_tasks``: serially, on ``workers`` processes, or
+    as Ray tasks (``ray``: True for a local cluster, or an address); a home's shard depends only
+    on its seed, wherever it is rendered.
 
     :raises DatasetError: ``out`` holds a dataset made with other settings, or bad arguments.
     """
@@ -171,22 +175,14 @@ def make_dataset(out: PathArg, homes: int | None = None, views: int = 50, seed: 
     todo = [h for h in home_list if not _shard_ok(root / h["shard"])]
     t0 = time.perf_counter()
     jobs: list[_Job] = [(str(root), h, views, rconf, depth_maps) for h in todo]
-    done = 0
-    if workers == 1 or len(jobs) <= 1:
-        for j in jobs:
-            _render_home(j)
-            done += 1
-            if progress:
-                print(f"  shard {done}/{len(jobs)}", flush=True)
-    else:
-        import multiprocessing as mp
+    from ..parallel import map_tasks, report_failures
 
-        ctx = mp.get_context("fork") if hasattr(os, "fork") else mp.get_context("spawn")
-        with ctx.Pool(workers, initializer=_init_worker) as pool:
-            for _ in pool.imap_unordered(_render_home, jobs):
-                done += 1
-                if progress and (done % max(1, len(jobs) // 20) == 0 or done == len(jobs)):
-                    print(f"  shard {done}/{len(jobs)}", flush=True)
+    results = map_tasks(_render_home, jobs, workers=workers, ray=ray, desc="shards", unit="home", progress=progress,
+                        describe=lambda j: f"home {j[1]['index']}, seed {j[1]['seed']}")
+    if report_failures(results, "home"):
+        bad = [r for r in results if not r.ok]
+        raise DatasetError(f"{len(bad)} of {len(jobs)} homes failed (the others are written; rerun to resume); "
+                           f"the first: {bad[0].input}: {bad[0].error}")
     elapsed = time.perf_counter() - t0
     counts = {s: sum(views for h in home_list if h["split"] == s) for s in SPLITS}
     _write_manifest(mpath, {**settings, "homes": home_list, "complete": True, "views": counts})
