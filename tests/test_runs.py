@@ -80,7 +80,6 @@ def test_replay_equals_direct_tracking(tmp_path, plan, walk_file, method):
 
 
 def test_output_topics_schemas_and_determinism(tmp_path, walk_file):
-    jsonschema = pytest.importorskip("jsonschema")
     from mcap.reader import make_reader
 
     a, b, c = tmp_path / "a.mcap", tmp_path / "b.mcap", tmp_path / "c.mcap"
@@ -101,18 +100,18 @@ def test_output_topics_schemas_and_determinism(tmp_path, walk_file):
             "/tf": "foxglove.FrameTransform",
             "/ground_truth": "foxglove.PoseInFrame",
         }
-        seen = set()
-        for schema, ch, msg in r.iter_messages():
-            if ch.topic not in seen:
-                jsonschema.validate(json.loads(msg.data), json.loads(schema.data))
-                seen.add(ch.topic)
         assert [x.name for x in r.iter_attachments()] == ["floorplan.json"]
+    # every message is protobuf under foxglove-sdk's own schema and decodes under it
+    from semtrack.io.foxglove_sdk import ProtobufDecoder, validate_sdk_mcap
+
+    assert set(validate_sdk_mcap(a)) == set(topics)
     h = tmp_path / "h.mcap"
     replay(walk_file, h, method="histogram", conf={"output": {"belief_every": 10}}, seed=0, progress=False)
+    decoder = ProtobufDecoder()
     with open(h, "rb") as f:
         r = make_reader(f)
-        grids = [json.loads(m.data) for _, _, m in r.iter_messages(topics=["/belief"])]
-    assert len(grids) == FRAMES // 10 and grids[0]["fields"][0]["type"] == 7
+        grids = [decoder.decode(s.name, s.data, m.data) for s, _, m in r.iter_messages(topics=["/belief"])]
+    assert len(grids) == FRAMES // 10 and grids[0].fields[0].type == 7
 
 
 def test_truncated_half_replays_and_converges(tmp_path, plan):

@@ -21,6 +21,10 @@ topic              schema                      content
 ``/reference``     ``foxglove.PoseInFrame``    ROS 2: the reference track (e.g. /amcl_pose)
 =================  ==========================  ==============================================
 
+Every message is the Foxglove SDK's (``semtrack.io.foxglove_sdk``): protobuf under the schema
+``foxglove-sdk`` defines for it (``foxglove.messages.X.get_schema()``), so the file opens in
+Foxglove and decodes with the SDK's own definitions.
+
 plus the plan as the ``floorplan.json`` attachment and the metadata records it is given, then
 ``semtrack.provenance`` (the run's ``RunContext.metadata``). The bytes depend only on the
 messages: the same input and seed give the same file.
@@ -38,7 +42,8 @@ from ..floorplan.io import floorplan_to_dict
 from ..geometry import compose, inverse
 from ..pipeline.base import RunContext, Step
 from . import foxglove as fx
-from .mcap_writer import JsonMcapWriter
+from . import foxglove_sdk as sdk
+from .foxglove_sdk import SdkMcapWriter, SdkMessage
 from .recording_format import FLOORPLAN_ATTACHMENT
 from .tum import se2_to_tum, write_tum
 
@@ -80,13 +85,13 @@ class McapSink:
         self.child_frame = child_frame
         self.records = dict(records or {})
         self.reference = reference
-        self._out: JsonMcapWriter | None = None
+        self._out: SdkMcapWriter | None = None
         self._context: RunContext | None = None
         self._ref_i = 0
 
     def open(self, context: RunContext) -> None:
         self._context = context
-        self._out = out = JsonMcapWriter(self.path)
+        self._out = out = SdkMcapWriter(self.path)
         for name, data in self.records.items():
             out.metadata(name, data)
         if context.metadata:
@@ -97,35 +102,15 @@ class McapSink:
     def write(self, step: Step) -> None:
         out, ctx = self._out, self._context
         assert out is not None and ctx is not None, "McapSink.write before open"
-        f, est, t = step.frame, step.estimate, step.frame.stamp_ns
+        t = step.frame.stamp_ns
         ref = self.reference
         if ref is not None:
             while self._ref_i < len(ref.stamps_ns) and ref.stamps_ns[self._ref_i] <= t:
                 rt = int(ref.stamps_ns[self._ref_i])
-                out.write("/reference", "foxglove.PoseInFrame", rt, fx.pose_in_frame(rt, "map", ref.poses[self._ref_i]))
+                out.write_message("/reference", rt, sdk.pose_in_frame(rt, "map", ref.poses[self._ref_i]))
                 self._ref_i += 1
-        pose = np.asarray(est.pose, dtype=np.float64)
-        out.write("/estimate", "foxglove.PoseInFrame", t, fx.pose_in_frame(t, "map", pose))
-        if est.particles is not None and self.conf.max_particles > 0:
-            P = np.asarray(est.particles)
-            if len(P) > self.conf.max_particles:
-                P = P[np.linspace(0, len(P) - 1, self.conf.max_particles).astype(np.int64)]
-            out.write_raw("/particles", "foxglove.PosesInFrame", t, fx.encode_poses_in_frame(t, "map", P))
-        every = self.conf.belief_every
-        if every and step.index % every == 0 and est.belief_xy is not None and ctx.grid is not None:
-            out.write("/belief", "foxglove.Grid", t, fx.grid_msg(t, "map", est.belief_xy, ctx.grid, z=-0.01))
-        if step.index == 0:
-            out.write("/floorplan", "foxglove.SceneUpdate", t, fx.scene_update([fx.floorplan_entity(t, ctx.plan)]))
-        if step.observation is not None:
-            o = step.observation
-            out.write("/scene", "foxglove.SceneUpdate", t,
-                      fx.scene_update([fx.rays_entity(t, pose, o.depth, o.angles, o.sem_labels)]))
-        odom_pose = f.odom_pose if f.odom_pose is not None else pose
-        map_odom = compose(pose, inverse(odom_pose))
-        out.write("/tf", "foxglove.FrameTransform", t, fx.frame_transform(t, "map", "odom", map_odom))
-        out.write("/tf", "foxglove.FrameTransform", t, fx.frame_transform(t, "odom", self.child_frame, odom_pose))
-        if f.ground_truth is not None:
-            out.write("/ground_truth", "foxglove.PoseInFrame", t, fx.pose_in_frame(t, "map", f.ground_truth))
+        for topic, stamp, msg in step_messages(step, ctx, self.conf, self.child_frame):
+            out.write_message(topic, stamp, msg)
 
     def close(self) -> dict[str, object]:
         if self._out is not None:
@@ -137,6 +122,50 @@ class McapSink:
         if self._out is not None:
             self._out.abort()
             self._out = None
+
+
+def step_messages(step: Step, ctx: RunContext, conf: OutputConf, child_frame: str = "camera", *,
+                  images: bool = False, floorplan_every: int = 0) -> list[tuple[str, int, SdkMessage]]:
+    """The Foxglove SDK messages of one step, as (topic, stamp ns, message), in the order written:
+    ``/estimate``, ``/particles``, ``/belief``, ``/floorplan`` (first step, and every
+    ``floorplan_every`` steps when > 0), ``/scene`` (rays), ``/tf`` (map -> odom -> child),
+    ``/ground_truth``, and with ``images`` the frame's JPEG on ``/camera/image``."""
+    f, est, t = step.frame, step.estimate, step.frame.stamp_ns
+    out: list[tuple[str, int, SdkMessage]] = []
+    pose = np.asarray(est.pose, dtype=np.float64)
+    out.append(("/estimate", t, sdk.pose_in_frame(t, "map", pose)))
+    if est.particles is not None and conf.max_particles > 0:
+        P = np.asarray(est.particles)
+        if len(P) > conf.max_particles:
+            P = P[np.linspace(0, len(P) - 1, conf.max_particles).astype(np.int64)]
+        out.append(("/particles", t, sdk.poses_in_frame(t, "map", P)))
+    every = conf.belief_every
+    if every and step.index % every == 0 and est.belief_xy is not None and ctx.grid is not None:
+        out.append(("/belief", t, sdk.grid(t, "map", est.belief_xy, ctx.grid, z=-0.01)))
+    if step.index == 0 or (floorplan_every > 0 and step.index % floorplan_every == 0):
+        out.append(("/floorplan", t, sdk.scene_update([fx.floorplan_entity(t, ctx.plan)])))
+    if step.observation is not None:
+        o = step.observation
+        out.append(("/scene", t, sdk.scene_update([fx.rays_entity(t, pose, o.depth, o.angles, o.sem_labels)])))
+    odom_pose = f.odom_pose if f.odom_pose is not None else pose
+    map_odom = compose(pose, inverse(odom_pose))
+    out.append(("/tf", t, sdk.frame_transform(t, "map", "odom", map_odom)))
+    out.append(("/tf", t, sdk.frame_transform(t, "odom", child_frame, odom_pose)))
+    if f.ground_truth is not None:
+        out.append(("/ground_truth", t, sdk.pose_in_frame(t, "map", f.ground_truth)))
+    if images and f.image is not None:
+        out.append(("/camera/image", t, sdk.compressed_image(t, "camera", _jpeg(f.image))))
+    return out
+
+
+def _jpeg(image: np.ndarray) -> bytes:
+    """A decoded RGB frame as JPEG bytes (for viewing)."""
+    import cv2
+
+    ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(np.asarray(image)[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, 85])
+    if not ok:
+        raise ValueError("cannot encode the frame's image as JPEG")
+    return bytes(buf.tobytes())
 
 
 class TumSink:
