@@ -16,6 +16,7 @@ class RayMetrics:
         self.c, self.t = num_classes, num_rooms
         self.rel: list[np.ndarray] = []
         self.abs: list[np.ndarray] = []
+        self.true: list[np.ndarray] = []
         self.confusion = np.zeros((num_classes, num_classes), np.int64)
         self.room_confusion = np.zeros((num_rooms, num_rooms), np.int64)
 
@@ -23,6 +24,7 @@ class RayMetrics:
         d, t = (np.asarray(_np(a), np.float64) for a in (depth, depth_true))
         self.abs.append(np.abs(d - t).ravel())
         self.rel.append((np.abs(d - t) / np.maximum(t, 1e-6)).ravel())
+        self.true.append(t.ravel())
         p, y = (np.asarray(_np(a), np.int64).ravel() for a in (ray_pred, ray_true))
         np.add.at(self.confusion, (y, p), 1)
         if room_pred is not None:
@@ -30,7 +32,7 @@ class RayMetrics:
             np.add.at(self.room_confusion, (rt, rp), 1)
 
     def summary(self) -> dict:
-        rel, ab = np.concatenate(self.rel), np.concatenate(self.abs)
+        rel, ab, true = np.concatenate(self.rel), np.concatenate(self.abs), np.concatenate(self.true)
         cm = self.confusion
         tot = cm.sum()
         out: dict[str, Any] = {
@@ -40,6 +42,10 @@ class RayMetrics:
             "depth_mean_abs_error_m": float(ab.mean()),
             "depth_median_abs_error_m": float(np.median(ab)),
             "depth_within_10pct": float((rel < 0.10).mean()),
+            "depth_median_rel_error_by_range": {
+                name: float(np.median(rel[m])) if m.any() else None
+                for name, m in (("under_1m", true < 1), ("1_to_3m", (true >= 1) & (true < 3)), ("over_3m", true >= 3))
+            },
             "ray_accuracy": float(np.trace(cm) / max(tot, 1)),
         }
         for k in range(self.c):

@@ -424,14 +424,15 @@ def train(
                 "seconds": round(elapsed, 1),
                 "epoch_seconds": round(time.perf_counter() - t_ep, 1),
                 **train_means,
-                **{k: v for k, v in val.items() if k != "confusion"},
+                **{k: v for k, v in val.items() if not isinstance(v, (dict, list))},
             }
             is_best = val["val_loss"] < best
             best = min(best, val["val_loss"])
-            metrics = {**row, "confusion": val["confusion"], "best_val_loss": best, "train_seconds": elapsed}
+            nested = {k: v for k, v in val.items() if isinstance(v, (dict, list))}
+            metrics = {**row, **nested, "best_val_loss": best, "train_seconds": elapsed}
             _append_csv(log_csv, {k: (round(v, 5) if isinstance(v, float) else v) for k, v in row.items()})
             with open(log_jsonl, "a") as f:
-                f.write(json.dumps({**row, "confusion": val["confusion"]}) + "\n")
+                f.write(json.dumps({**row, **nested}) + "\n")
             history.append(row)
             print(
                 f"epoch {done}/{tc.epochs}: loss {train_means.get('train_loss', float('nan')):.3f}, val depth "
