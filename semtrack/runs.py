@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -31,14 +31,14 @@ from .io.mcap_reader import Recording, read_recording
 from .io.mcap_scan import scan_mcap
 from .io.mcap_writer import RecordingWriter
 from .io.sinks import McapSink, OutputConf, Track, TumSink
-from .pipeline import ProgressSink, RunContext, RunResult, Sink, observation_of, run
+from .pipeline import ProgressSink, RunContext, RunResult, Sink, Step, observation_of, run
 from .provenance import provenance, provenance_metadata
 
 if TYPE_CHECKING:
     from .floorplan.model import Floorplan
     from .localize.sensor import SensorConf
     from .track.tracker import Tracker
-    from .types import Frame
+    from .types import Frame, Observation
 
 #: Configuration sections: the root schema's (``semtrack.config.SECTIONS``). A run reads
 #: ``tracker``, ``localizer`` (the tracker), ``drift``, ``walk`` (``record``), ``input`` (how
@@ -80,8 +80,11 @@ def _sections(conf: Config | SemtrackConf | None) -> dict[str, dict[str, object]
 def record(out_path: str | Path, plan: Floorplan | None = None, seed: int = 0, num_frames: int = 200,
            sensor: str | SensorConf = "noisy", fps: float | None = None, conf: Config | None = None,
            frames_per_chunk: int = 10, images: bool = False, rays: bool = True,
-           command: str | None = None) -> dict[str, object]:
+           command: str | None = None, sinks: Sequence[Sink] = ()) -> dict[str, object]:
     """Simulate a walk and write it as a recording. Returns {frames, bytes, plan, path}.
+
+    :param sinks: sinks that see every frame as it is simulated (``io.live.LiveSink``): a
+        recording has no tracker, so each step's estimate is the walk's true pose.
 
     :param sensor: the simulated sensor: a preset name (``noisy``, ``oracle``) or a ``SensorConf``.
     :param command: the command line recorded in the provenance (the CLI's; default: this call).
@@ -112,14 +115,56 @@ def record(out_path: str | Path, plan: Floorplan | None = None, seed: int = 0, n
     used = {**sections, "sensor": dataclasses.asdict(predictor.conf)}  # the sensor actually simulated
     prov = provenance(used, seed=seed, plan=plan, command=command or "semtrack.runs.record()")
     meta.update(provenance_metadata(prov))
-    with RecordingWriter(out_path, plan, frames_per_chunk=frames_per_chunk, metadata=meta) as w:
+    live = _StepFeed(sinks, plan, len(walk.frames), provenance_metadata(prov))
+    with RecordingWriter(out_path, plan, frames_per_chunk=frames_per_chunk, metadata=meta) as w, live:
         for f in walk.frames:
             jpeg = camera.jpeg(f) if camera is not None else None
-            w.write_frame(f.stamp_ns, odometry=f.odometry, observation=observation_of(f, predictor) if rays else None,
+            obs = observation_of(f, predictor) if rays else None
+            w.write_frame(f.stamp_ns, odometry=f.odometry, observation=obs,
                           image=jpeg, ground_truth=f.ground_truth,
                           fov_deg=camera.fov_deg if camera is not None else None)
+            live.write(f, obs, jpeg)
     return {"frames": len(walk.frames), "bytes": Path(out_path).stat().st_size, "plan": plan.name,
             "path": str(out_path)}
+
+
+class _StepFeed:
+    """Feeds a recording's frames to sinks as steps whose estimate is the true pose (``record``
+    has no tracker); opened and closed by ``with`` (aborted on an exception)."""
+
+    def __init__(self, sinks: Sequence[Sink], plan: Floorplan, total: int, metadata: dict[str, str]) -> None:
+        self.sinks = list(sinks)
+        self.context = RunContext(plan, name="record", total=total, metadata=metadata)
+        self.opened: list[Sink] = []
+
+    def __enter__(self) -> _StepFeed:
+        for s in self.sinks:
+            s.open(self.context)
+            self.opened.append(s)
+        return self
+
+    def write(self, frame: Frame, obs: Observation | None, jpeg: bytes | None) -> None:
+        if not self.sinks or frame.ground_truth is None:
+            return
+        from .types import Estimate
+
+        image = None
+        if jpeg is not None:
+            import cv2
+
+            bgr = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+            image = None if bgr is None else np.ascontiguousarray(bgr[..., ::-1])
+        f = dataclasses.replace(frame, observation=obs, image=image)
+        est = Estimate(frame.index, np.asarray(frame.ground_truth, dtype=np.float64), np.zeros((3, 3)))
+        for s in self.sinks:
+            s.write(Step(frame.index, f, obs, est))
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: object) -> None:
+        for s in self.opened:
+            if exc_type is None:
+                s.close()
+            else:
+                s.abort()
 
 
 class _FrameCamera:
@@ -196,8 +241,14 @@ def read_input(in_path: str | Path, plan: Floorplan | None = None, conf: InputCo
 def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = None, method: str | None = None,
            conf: Config | None = None, seed: int = 0, progress: bool = True, *,
            recording: Recording | None = None, tum_prefix: str | Path | None = None,
-           command: str | None = None, model: str | None = None) -> dict[str, object]:
+           command: str | None = None, model: str | None = None, sinks: Sequence[Sink] = (),
+           ros2_path: str | Path | None = None) -> dict[str, object]:
     """Replay a recording through the tracker and write the output MCAP; returns the metrics dict.
+
+    :param sinks: more sinks that see every step (e.g. ``io.live.LiveSink``, the live view).
+    :param ros2_path: also write ``/estimate`` (and ``/ground_truth``, ``/reference``) as
+        ``geometry_msgs/msg/PoseStamped`` CDR to this MCAP (``io.ros2_out.Ros2PoseSink``), for
+        ROS 2 tools and ``evo_ape mcap``.
 
     :param plan: Floorplan replacing the recording's attachment (required for ROS 2 bags).
     :param method: ``histogram``, ``particle`` or ``hybrid`` (default: the config's; ``particle``
@@ -253,13 +304,18 @@ def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = N
     input_hash = hashlib.sha256(in_path.read_bytes()).hexdigest() if in_path.exists() else ""
     record_meta = {"input_sha256": input_hash, "method": str(method or "config"), "seed": str(seed),
                    "frames": str(len(rec.frames))}
-    sinks: list[Sink] = [McapSink(out_path, out_conf, child_frame="base_link" if ros else "camera",
-                                  records={"semtrack.replay": record_meta}, reference=reference)]
+    all_sinks: list[Sink] = [McapSink(out_path, out_conf, child_frame="base_link" if ros else "camera",
+                                 records={"semtrack.replay": record_meta}, reference=reference)]
     if tum_prefix is not None:
-        sinks.append(TumSink(tum_prefix, reference))
-    sinks.append(ProgressSink("replay", enabled=progress))
+        all_sinks.append(TumSink(tum_prefix, reference))
+    if ros2_path is not None:
+        from .io.ros2_out import Ros2PoseSink
+
+        all_sinks.append(Ros2PoseSink(ros2_path, reference=reference))
+    all_sinks += list(sinks)
+    all_sinks.append(ProgressSink("replay", enabled=progress))
     context = RunContext(plan, name=str(in_path), total=len(rec.frames), metadata=provenance_metadata(prov))
-    result = run(rec.frames, tracker, context, predictor=predictor, sinks=sinks)
+    result = run(rec.frames, tracker, context, predictor=predictor, sinks=all_sinks)
 
     return _replay_metrics(rec, result, in_path, out_path, method_name, seed, start_pose) | {"provenance": prov}
 
