@@ -100,6 +100,7 @@ def _init_worker() -> None:
 
 # --------------------------------------------------------------------------- Ray
 
+
 def ray_available() -> bool:
     """Whether the Ray extra is installed."""
     import importlib.util
@@ -137,8 +138,12 @@ def ray_init(target: RayTarget = True, num_cpus: int | None = None) -> float:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ParallelError(f"cannot start or reach a Ray cluster {where}: {first}") from None
     seconds = time.perf_counter() - t0
-    logger.info("Ray %s in %.1f s (%s CPUs)", "started" if address is None else f"connected to {address}", seconds,
-                ray.cluster_resources().get("CPU"))
+    logger.info(
+        "Ray %s in %.1f s (%s CPUs)",
+        "started" if address is None else f"connected to {address}",
+        seconds,
+        ray.cluster_resources().get("CPU"),
+    )
     return seconds
 
 
@@ -184,6 +189,7 @@ def _ray_results(fn: Callable[[T], R], tasks: Sequence[T]) -> Iterator[tuple[int
 
 # --------------------------------------------------------------------------- process pool
 
+
 def _pool_results(fn: Callable[[T], R], tasks: Sequence[T], workers: int) -> Iterator[tuple[int, _Outcome[R]]]:
     import multiprocessing as mp
 
@@ -200,9 +206,18 @@ def _pool_results(fn: Callable[[T], R], tasks: Sequence[T], workers: int) -> Ite
 
 # --------------------------------------------------------------------------- the one entry point
 
-def map_tasks(fn: Callable[[T], R], tasks: Sequence[T], *, workers: int | None = None, ray: RayTarget = None,
-              desc: str = "tasks", unit: str = "task", progress: bool = True,
-              describe: Callable[[T], str] = repr) -> list[TaskResult[R]]:
+
+def map_tasks(
+    fn: Callable[[T], R],
+    tasks: Sequence[T],
+    *,
+    workers: int | None = None,
+    ray: RayTarget = None,
+    desc: str = "tasks",
+    unit: str = "task",
+    progress: bool = True,
+    describe: Callable[[T], str] = repr,
+) -> list[TaskResult[R]]:
     """Run ``fn`` on every task and return the results in input order (see the module docstring).
 
     :param workers: a local process pool of this many processes (1 or None: serial); with
@@ -258,9 +273,20 @@ def report_failures(results: Sequence[TaskResult[R]], what: str = "task") -> int
 
 def add_parallel_options(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
     """``--workers N`` and ``--ray [ADDRESS]`` on an argparse parser (the CLI's spelling)."""
-    parser.add_argument("--workers", type=int, default=None, metavar="N",
-                        help="run the tasks on a local pool of N processes (default: serially); with --ray, the "
-                             "CPUs of the local cluster")
-    parser.add_argument("--ray", nargs="?", const=True, default=None, metavar="ADDRESS",
-                        help="run the tasks on Ray (pip install 'semtrack[ray]'): a local cluster, or the running "
-                             "cluster at ADDRESS (auto, HOST:PORT, ray://HOST:10001)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run the tasks on a local pool of N processes (default: serially); with --ray, the "
+        "CPUs of the local cluster",
+    )
+    parser.add_argument(
+        "--ray",
+        nargs="?",
+        const=True,
+        default=None,
+        metavar="ADDRESS",
+        help="run the tasks on Ray (pip install 'semtrack[ray]'): a local cluster, or the running "
+        "cluster at ADDRESS (auto, HOST:PORT, ray://HOST:10001)",
+    )

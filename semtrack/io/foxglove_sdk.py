@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -73,6 +73,7 @@ def require_sdk() -> None:
 
 # --------------------------------------------------------------------------- builders
 
+
 def timestamp(stamp_ns: int) -> Timestamp:
     from foxglove.messages import Timestamp
 
@@ -86,8 +87,9 @@ def pose(p: fx.PoseLike, z: float = 0.0) -> Pose:
 
     x, y, yaw = (float(v) for v in p[:3])
     h = 0.5 * yaw
-    return Pose(position=Vector3(x=x, y=y, z=float(z)), orientation=Quaternion(x=0.0, y=0.0, z=math.sin(h),
-                                                                               w=math.cos(h)))
+    return Pose(
+        position=Vector3(x=x, y=y, z=float(z)), orientation=Quaternion(x=0.0, y=0.0, z=math.sin(h), w=math.cos(h))
+    )
 
 
 def pose_in_frame(stamp_ns: int, frame_id: str, p: fx.PoseLike) -> PoseInFrame:
@@ -103,8 +105,10 @@ def poses_in_frame(stamp_ns: int, frame_id: str, poses: ArrayLike) -> PosesInFra
     P = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
     P = P[np.all(np.isfinite(P), axis=1)]
     qz, qw = np.sin(0.5 * P[:, 2]), np.cos(0.5 * P[:, 2])
-    out = [Pose(position=Vector3(x=x, y=y, z=0.0), orientation=Quaternion(x=0.0, y=0.0, z=z, w=w))
-           for x, y, z, w in zip(P[:, 0].tolist(), P[:, 1].tolist(), qz.tolist(), qw.tolist())]
+    out = [
+        Pose(position=Vector3(x=x, y=y, z=0.0), orientation=Quaternion(x=0.0, y=0.0, z=z, w=w))
+        for x, y, z, w in zip(P[:, 0].tolist(), P[:, 1].tolist(), qz.tolist(), qw.tolist())
+    ]
     return PosesInFrame(timestamp=timestamp(stamp_ns), frame_id=frame_id, poses=out)
 
 
@@ -113,9 +117,13 @@ def frame_transform(stamp_ns: int, parent: str, child: str, p: fx.PoseLike) -> F
     from foxglove.messages import FrameTransform, Quaternion, Vector3
 
     x, y, yaw = (float(v) for v in p[:3])
-    return FrameTransform(timestamp=timestamp(stamp_ns), parent_frame_id=parent, child_frame_id=child,
-                          translation=Vector3(x=x, y=y, z=0.0),
-                          rotation=Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw)))
+    return FrameTransform(
+        timestamp=timestamp(stamp_ns),
+        parent_frame_id=parent,
+        child_frame_id=child,
+        translation=Vector3(x=x, y=y, z=0.0),
+        rotation=Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw)),
+    )
 
 
 def grid(stamp_ns: int, frame_id: str, values: ArrayLike, g: SemtrackGrid, z: float = 0.0) -> Grid:
@@ -127,11 +135,17 @@ def grid(stamp_ns: int, frame_id: str, values: ArrayLike, g: SemtrackGrid, z: fl
     if v.ndim != 2 or tuple(v.shape) != tuple(g.shape):
         raise ValueError(f"grid values of shape {v.shape} do not match the grid's {tuple(g.shape)}")
     h, w = v.shape
-    return Grid(timestamp=timestamp(stamp_ns), frame_id=frame_id, pose=pose((g.origin_xy[0], g.origin_xy[1], 0.0), z),
-                column_count=int(w), cell_size=Vector2(x=float(g.resolution), y=float(g.resolution)),
-                row_stride=int(4 * w), cell_stride=4,
-                fields=[PackedElementField(name="belief", offset=0, type=PackedElementFieldNumericType.Float32)],
-                data=v.tobytes())
+    return Grid(
+        timestamp=timestamp(stamp_ns),
+        frame_id=frame_id,
+        pose=pose((g.origin_xy[0], g.origin_xy[1], 0.0), z),
+        column_count=int(w),
+        cell_size=Vector2(x=float(g.resolution), y=float(g.resolution)),
+        row_stride=int(4 * w),
+        cell_stride=4,
+        fields=[PackedElementField(name="belief", offset=0, type=PackedElementFieldNumericType.Float32)],
+        data=v.tobytes(),
+    )
 
 
 def compressed_image(stamp_ns: int, frame_id: str, data: bytes, fmt: str = "jpeg") -> CompressedImage:
@@ -156,29 +170,37 @@ def _pose_of(d: Mapping[str, Mapping[str, float]]) -> Pose:
     from foxglove.messages import Pose, Quaternion, Vector3
 
     pos, q = d["position"], d["orientation"]
-    return Pose(position=Vector3(x=float(pos["x"]), y=float(pos["y"]), z=float(pos["z"])),
-                orientation=Quaternion(x=float(q["x"]), y=float(q["y"]), z=float(q["z"]), w=float(q["w"])))
+    return Pose(
+        position=Vector3(x=float(pos["x"]), y=float(pos["y"]), z=float(pos["z"])),
+        orientation=Quaternion(x=float(q["x"]), y=float(q["y"]), z=float(q["z"]), w=float(q["w"])),
+    )
 
 
-def _line(d: Mapping[str, object]) -> LinePrimitive:
+def _line(d: Mapping[str, Any]) -> LinePrimitive:
     from foxglove.messages import LinePrimitive, LinePrimitiveLineType
 
-    points = d["points"]
-    assert isinstance(points, list)
     kinds = (LinePrimitiveLineType.LineStrip, LinePrimitiveLineType.LineLoop, LinePrimitiveLineType.LineList)
-    return LinePrimitive(type=kinds[int(d["type"])],  # type: ignore[call-overload]
-                         pose=_pose_of(d["pose"]),  # type: ignore[arg-type]
-                         thickness=float(d["thickness"]),  # type: ignore[arg-type]
-                         scale_invariant=bool(d["scale_invariant"]), points=[_point(p) for p in points],
-                         color=_color(d["color"]))  # type: ignore[arg-type]
+    return LinePrimitive(
+        type=kinds[int(d["type"])],
+        pose=_pose_of(d["pose"]),
+        thickness=float(d["thickness"]),
+        scale_invariant=bool(d["scale_invariant"]),
+        points=[_point(p) for p in d["points"]],
+        color=_color(d["color"]),
+    )
 
 
-def _text(d: Mapping[str, object]) -> TextPrimitive:
+def _text(d: Mapping[str, Any]) -> TextPrimitive:
     from foxglove.messages import TextPrimitive
 
-    return TextPrimitive(pose=_pose_of(d["pose"]), billboard=bool(d["billboard"]),  # type: ignore[arg-type]
-                         font_size=float(d["font_size"]), scale_invariant=bool(d["scale_invariant"]),  # type: ignore[arg-type]
-                         color=_color(d["color"]), text=str(d["text"]))  # type: ignore[arg-type]
+    return TextPrimitive(
+        pose=_pose_of(d["pose"]),
+        billboard=bool(d["billboard"]),
+        font_size=float(d["font_size"]),
+        scale_invariant=bool(d["scale_invariant"]),
+        color=_color(d["color"]),
+        text=str(d["text"]),
+    )
 
 
 def scene_entity(d: Mapping[str, object]) -> SceneEntity:
@@ -190,9 +212,15 @@ def scene_entity(d: Mapping[str, object]) -> SceneEntity:
     assert isinstance(lines, list) and isinstance(texts, list)
     ts = d["timestamp"]
     assert isinstance(ts, Mapping)
-    return SceneEntity(timestamp=timestamp(fx.parse_time(dict(ts))), frame_id=str(d["frame_id"]), id=str(d["id"]),
-                       lifetime=Duration(sec=0, nsec=0), frame_locked=bool(d.get("frame_locked", False)),
-                       lines=[_line(x) for x in lines], texts=[_text(x) for x in texts])
+    return SceneEntity(
+        timestamp=timestamp(fx.parse_time(dict(ts))),
+        frame_id=str(d["frame_id"]),
+        id=str(d["id"]),
+        lifetime=Duration(sec=0, nsec=0),
+        frame_locked=bool(d.get("frame_locked", False)),
+        lines=[_line(x) for x in lines],
+        texts=[_text(x) for x in texts],
+    )
 
 
 def scene_update(entities: Iterable[Mapping[str, object]]) -> SceneUpdate:
@@ -203,13 +231,15 @@ def scene_update(entities: Iterable[Mapping[str, object]]) -> SceneUpdate:
 
 # --------------------------------------------------------------------------- MCAP
 
+
 class SdkMcapWriter(JsonMcapWriter):
     """``JsonMcapWriter`` that also writes SDK messages (``write_message``): protobuf under the
     SDK's schema, registered on first use. Same atomic output and determinism (the bytes depend
     only on the messages)."""
 
-    def __init__(self, output: Destination, *, profile: str = "", chunk_size: int = 4 * 2**20,
-                 compression: str = "zstd") -> None:
+    def __init__(
+        self, output: Destination, *, profile: str = "", chunk_size: int = 4 * 2**20, compression: str = "zstd"
+    ) -> None:
         super().__init__(output, profile=profile, chunk_size=chunk_size, compression=compression)
         self._sdk_schemas: dict[str, int] = {}
         self._sdk_channels: dict[str, int] = {}
@@ -235,13 +265,20 @@ def sdk_message_classes() -> dict[str, type]:
     """Schema name -> the SDK's message class, for every SDK schema semtrack writes."""
     from foxglove import messages as m
 
-    classes: Sequence[type] = (m.PoseInFrame, m.PosesInFrame, m.Grid, m.SceneUpdate, m.FrameTransform,
-                               m.CompressedImage, m.CameraCalibration)
+    classes: Sequence[type] = (
+        m.PoseInFrame,
+        m.PosesInFrame,
+        m.Grid,
+        m.SceneUpdate,
+        m.FrameTransform,
+        m.CompressedImage,
+        m.CameraCalibration,
+    )
     return {c.get_schema().name: c for c in classes}  # type: ignore[attr-defined]
 
 
-
 # --------------------------------------------------------------------------- reading back
+
 
 class ProtobufDecoder:
     """Decodes protobuf messages by the ``FileDescriptorSet`` of their MCAP schema record (one

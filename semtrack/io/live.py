@@ -43,7 +43,7 @@ from .sinks import OutputConf, step_messages
 
 if TYPE_CHECKING:
     from foxglove import Channel, Context
-    from foxglove.websocket import ChannelView, Client, WebSocketServer  # noqa: F401
+    from foxglove.websocket import ChannelView, Client, WebSocketServer
 
 logger = logging.getLogger(__name__)
 
@@ -91,9 +91,17 @@ class LiveSink:
     :param floorplan_every: republish ``/floorplan`` every N frames, for clients that join late.
     """
 
-    def __init__(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1", conf: OutputConf | None = None, *,
-                 child_frame: str = "camera", wait_s: float = 0.0, floorplan_every: int = 20,
-                 name: str = "semtrack") -> None:
+    def __init__(
+        self,
+        port: int = DEFAULT_PORT,
+        host: str = "127.0.0.1",
+        conf: OutputConf | None = None,
+        *,
+        child_frame: str = "camera",
+        wait_s: float = 0.0,
+        floorplan_every: int = 20,
+        name: str = "semtrack",
+    ) -> None:
         self.port = int(port)
         self.host = host
         self.conf = conf or OutputConf()
@@ -120,16 +128,19 @@ class LiveSink:
         self._run = context
         self._context = foxglove.Context()
         try:
-            self._server = foxglove.start_server(name=self.name, host=self.host, port=self.port,
-                                                 context=self._context, server_listener=self.listener)
+            self._server = foxglove.start_server(
+                name=self.name, host=self.host, port=self.port, context=self._context, server_listener=self.listener
+            )
         except RuntimeError as exc:
-            raise LiveError(f"live view: cannot listen on {self.host}:{self.port}: "
-                            f"{str(exc).split(': ', 1)[-1]}") from None
+            raise LiveError(
+                f"live view: cannot listen on {self.host}:{self.port}: {str(exc).split(': ', 1)[-1]}"
+            ) from None
         self.port = self._server.port
         for topic, cls in LIVE_TOPICS.items():
             schema = getattr(messages, cls).get_schema()
-            self._channels[topic] = foxglove.Channel(topic, schema=schema, message_encoding=SDK_ENCODING,
-                                                     context=self._context)
+            self._channels[topic] = foxglove.Channel(
+                topic, schema=schema, message_encoding=SDK_ENCODING, context=self._context
+            )
         logger.warning("live view: Foxglove WebSocket server at %s (%s)", self.url, context.name)
         if self.wait_s > 0 and not self.listener.subscribed.wait(self.wait_s):
             logger.warning("live view: no client subscribed within %.0f s; streaming anyway", self.wait_s)
@@ -137,8 +148,9 @@ class LiveSink:
     def write(self, step: Step) -> None:
         ctx = self._run
         assert ctx is not None and self._server is not None, "LiveSink.write before open"
-        for topic, stamp, msg in step_messages(step, ctx, self.conf, self.child_frame, images=True,
-                                               floorplan_every=self.floorplan_every):
+        for topic, stamp, msg in step_messages(
+            step, ctx, self.conf, self.child_frame, images=True, floorplan_every=self.floorplan_every
+        ):
             self._channels[topic].log(msg.encode(), log_time=int(stamp))
             self.messages += 1
 

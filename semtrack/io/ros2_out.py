@@ -69,10 +69,16 @@ def pose_stamped(stamp_ns: int, frame_id: str, pose: np.ndarray) -> dict[str, ob
     """A planar pose (x, y, yaw) as a PoseStamped message dict (mcap-ros2-support's encoder input)."""
     x, y, yaw = (float(v) for v in np.asarray(pose, dtype=np.float64)[:3])
     stamp_ns = int(stamp_ns)
-    return {"header": {"stamp": {"sec": stamp_ns // 1_000_000_000, "nanosec": stamp_ns % 1_000_000_000},
-                       "frame_id": frame_id},
-            "pose": {"position": {"x": x, "y": y, "z": 0.0},
-                     "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(0.5 * yaw), "w": math.cos(0.5 * yaw)}}}
+    return {
+        "header": {
+            "stamp": {"sec": stamp_ns // 1_000_000_000, "nanosec": stamp_ns % 1_000_000_000},
+            "frame_id": frame_id,
+        },
+        "pose": {
+            "position": {"x": x, "y": y, "z": 0.0},
+            "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(0.5 * yaw), "w": math.cos(0.5 * yaw)},
+        },
+    }
 
 
 class Ros2PoseSink:
@@ -104,8 +110,14 @@ class Ros2PoseSink:
         assert self._w is not None and self._schema is not None
         seq = self._seq.get(topic, 0)
         self._seq[topic] = seq + 1
-        self._w.write_message(topic, self._schema, pose_stamped(stamp_ns, self.frame_id, pose),
-                              log_time=int(stamp_ns), publish_time=int(stamp_ns), sequence=seq)
+        self._w.write_message(
+            topic,
+            self._schema,
+            pose_stamped(stamp_ns, self.frame_id, pose),
+            log_time=int(stamp_ns),
+            publish_time=int(stamp_ns),
+            sequence=seq,
+        )
 
     def write(self, step: Step) -> None:
         t = int(step.frame.stamp_ns)
