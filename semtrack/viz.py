@@ -57,6 +57,8 @@ RAY_COLOURS = {
 }
 #: Line width (points) per metre of wall thickness: a 0.2 m exterior wall draws 4 pt wide.
 WALL_POINTS_PER_M = 20.0
+#: The narrowest wall drawn (points): walls of thickness 0 are lines, not invisible.
+MIN_WALL_POINTS = 1.0
 DPI = 120
 
 
@@ -107,7 +109,8 @@ def plot_floorplan(plan: Floorplan, ax: Axes | None = None, show_labels: bool = 
         LineCollection(
             [(w.a, w.b) for w in plan.walls],
             colors=WALL_COLOUR,
-            linewidths=[w.thickness * WALL_POINTS_PER_M for w in plan.walls],
+            # a wall of thickness 0 (an importer's room-side edge) still shows, as a thin line
+            linewidths=[max(w.thickness * WALL_POINTS_PER_M, MIN_WALL_POINTS) for w in plan.walls],
             capstyle="projecting",
             zorder=2,
         )

@@ -345,3 +345,258 @@ def tiny_checkpoint(path, seed: int = 0):
     torch.manual_seed(seed)
     save_checkpoint(path, RayNet(conf), conf)
     return path
+
+
+# ----------------------------------------------------------------- ZInD files
+def zind_local(points, rotation: float, scale: float, translation) -> list:
+    """ZInD floor-frame points into a pano's local frame: the inverse of ZInD's documented
+    ``Transformation2D.to_global`` (floor = local @ [[c, s], [-s, c]] * scale + translation)."""
+    c, s = np.cos(np.radians(rotation)), np.sin(np.radians(rotation))
+    rot = np.array([[c, s], [-s, c]])
+    pts = (np.asarray(points, float).reshape(-1, 2) - np.asarray(translation, float)) / scale
+    return (pts @ rot.T).tolist()
+
+
+def zind_pano_column(local_xy, width: int = 1024) -> float:
+    """The panorama column that shows a local floor point, by ZInD's documented
+    ``TransformationSpherical``: azimuth theta = atan2(-x, y), column = (theta + pi) / 2pi * (W - 1)
+    (theta = 0, local +y, is the centre column; a smaller column is left of it)."""
+    x, y = float(local_xy[0]), float(local_xy[1])
+    return (np.arctan2(-x, y) + np.pi) / (2 * np.pi) * (width - 1)
+
+
+def zind_pano(
+    label: str,
+    pose,
+    vertices,
+    doors=(),
+    windows=(),
+    openings=(),
+    internal=(),
+    raw=None,
+    is_primary: bool = True,
+    image_path: str = "",
+) -> dict:
+    """A ZInD pano record with only documented fields. Geometry is given in the floor frame (ZInD
+    coordinates, as ZInD stores them: no flip) and stored in the pano's local frame; ``pose`` is
+    (tx, ty, rotation_deg, scale); doors/windows/openings are (a, b) end pairs stored as ZInD's
+    triplets (left end, right end, (bottom, top) heights); ``raw`` the partial room's own outline
+    (``layout_raw``, default the complete one)."""
+    tx, ty, rotation, scale = pose
+    t = {"rotation": rotation, "scale": scale, "translation": [tx, ty]}
+
+    def loc(pts):
+        return zind_local(pts, rotation, scale, (tx, ty))
+
+    def triplets(items, heights):
+        out = []
+        for a, b in items:
+            out += loc([a, b]) + [list(heights)]
+        return out
+
+    layout = {
+        "vertices": loc(vertices),
+        "doors": triplets(doors, (-1.0, 1.1)),
+        "windows": triplets(windows, (0.0, 0.8)),
+        "openings": triplets(openings, (-1.0, 1.3)),
+        "internal": [loc(p) for p in internal],
+    }
+    return {
+        "label": label,
+        "is_primary": is_primary,
+        "is_inside": True,
+        "camera_height": 1.0,
+        "ceiling_height": 2.5,
+        "floor_number": 1,
+        "image_path": image_path,
+        "floor_plan_transformation": t,
+        "layout_raw": {"vertices": loc(vertices if raw is None else raw), "doors": [], "windows": [], "openings": []},
+        "layout_complete": layout,
+    }
+
+
+def _box(x0, y0, x1, y1):
+    return [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
+
+
+#: Metres per ZInD coordinate of the two floors of ``zind_two_floor_home``.
+ZIND_SCALES = {"floor_01": 2.0, "floor_02": 0.5}
+
+
+def zind_two_floor_home() -> dict:
+    """A two-floor ZInD ``zind_data.json`` (as a dict) built from the documented fields only.
+
+    Floor-frame metres below (ZInD's frame, before the importer's y flip), stored divided by
+    ``ZIND_SCALES``. Floor 1 (``merger`` and ``redraw``): an open-plan room (0,0)-(6,4) of four
+    partial rooms labelled Kitchen 2 x 2 m, Living Room 4 x 4 m, Kitchen 2 x 2 m and Entry
+    0.6 x 0.6 m (the first label and the most frequent is Kitchen; by area the living room
+    wins); a bedroom (6.1,0)-(9,4) behind a 0.1 m wall gap; a bathroom (0,4.12)-(3,6) and a
+    hallway (3.15,4.15)-(9,6) behind 0.12-0.15 m gaps. Every door between two rooms is listed
+    by both rooms (a little apart, as annotators draw them); the open-plan room and the hallway
+    share an ``openings`` passage x 4-5.5; a kitchen island is an ``internal`` polygon.
+    ``redraw`` adds a closet (9.1,0)-(10.5,1.5) no panorama saw, pinned "Closet". Floor 2
+    (``merger`` only): two bedrooms (0,0)-(4,3.5) and (4.1,0)-(8,3.5), a door listed by both,
+    and a stair hall (0,3.6)-(8,5) with doors to both.
+    """
+    s1 = ZIND_SCALES["floor_01"]
+
+    def u1(pts):  # metres -> floor_01 coordinates
+        return (np.asarray(pts, float) / s1).tolist()
+
+    def pair1(items):
+        return [(u1(a), u1(b)) for a, b in items]
+
+    open_plan = _box(0, 0, 6, 4)
+    bedroom = _box(6.1, 0, 9, 4)
+    bath = _box(0, 4.12, 3, 6)
+    hall = _box(3.15, 4.15, 9, 6)
+    island = _box(4.5, 1.0, 5.5, 1.6)
+    door_ab = ([6.0, 1.0], [6.0, 1.9]), ([6.1, 1.02], [6.1, 1.92])
+    door_ac = ([1.0, 4.0], [1.8, 4.0]), ([1.02, 4.12], [1.82, 4.12])
+    door_bd = ([7.0, 4.0], [7.9, 4.0]), ([7.0, 4.15], [7.9, 4.15])
+    passage = ([4.0, 4.0], [5.5, 4.0]), ([4.0, 4.15], [5.5, 4.15])
+    window_a = ([1.0, 0.0], [3.0, 0.0])
+    window_b = ([9.0, 1.5], [9.0, 2.5])
+    common = dict(vertices=u1(open_plan), internal=[u1(island)])
+    open_plan_doors = pair1([door_ab[0], door_ac[0]])
+    parts = [  # (label, raw outline, pano position): partial rooms of the open-plan room
+        ("Kitchen", _box(4, 0, 6, 2), (5.0, 0.5)),
+        ("Living Room", _box(0, 0, 4, 4), (2.0, 2.0)),
+        ("Kitchen", _box(4, 2, 6, 4), (5.0, 3.0)),
+        ("Entry", _box(0, 0, 0.6, 0.6), (0.3, 0.3)),
+    ]
+    complete_01 = {}
+    for k, (label, raw, (px, py)) in enumerate(parts, start=1):
+        pano = zind_pano(
+            label,
+            (px / s1, py / s1, 25.0 * k, 1.0 + 0.1 * k),
+            doors=open_plan_doors,
+            windows=pair1([window_a]),
+            openings=pair1([passage[0]]),
+            raw=u1(raw),
+            is_primary=k == 2,
+            image_path=f"panos/floor_01_partial_room_0{k}_pano_{k}.jpg",
+            **common,
+        )
+        complete_01[f"partial_room_0{k}"] = {f"pano_{k}": pano}
+    floor_01 = {
+        "complete_room_01": complete_01,
+        "complete_room_02": {
+            "partial_room_05": {
+                "pano_5": zind_pano(
+                    "Primary Bedroom",
+                    (7.5 / s1, 2.0 / s1, -70.0, 0.9),
+                    u1(bedroom),
+                    doors=pair1([door_ab[1], door_bd[0]]),
+                    windows=pair1([window_b]),
+                    image_path="panos/floor_01_partial_room_05_pano_5.jpg",
+                )
+            }
+        },
+        "complete_room_03": {
+            "partial_room_06": {
+                "pano_6": zind_pano(
+                    "Bathroom",
+                    (1.5 / s1, 5.0 / s1, 180.0, 1.2),
+                    u1(bath),
+                    doors=pair1([door_ac[1]]),
+                    image_path="panos/floor_01_partial_room_06_pano_6.jpg",
+                )
+            }
+        },
+        "complete_room_04": {
+            "partial_room_07": {
+                "pano_7": zind_pano(
+                    "Hallway",
+                    (6.0 / s1, 5.0 / s1, 110.0, 1.0),
+                    u1(hall),
+                    doors=pair1([door_bd[1]]),
+                    openings=pair1([passage[1]]),
+                    image_path="panos/floor_01_partial_room_07_pano_7.jpg",
+                )
+            }
+        },
+    }
+    closet = _box(9.1, 0, 10.5, 1.5)
+    door_be = ([9.0, 0.3], [9.0, 1.1]), ([9.1, 0.3], [9.1, 1.1])
+    redraw_01 = {  # the final plan: ZInD floor coordinates directly, doors as point pairs
+        "room_01": {"vertices": u1(open_plan), "doors": [u1(door_ab[0]), u1(door_ac[0])], "windows": [u1(window_a)]},
+        "room_02": {
+            "vertices": u1(bedroom),
+            "doors": [u1(door_ab[1]), u1(door_bd[0]), u1(door_be[0])],
+            "windows": [u1(window_b)],
+            "pins": [{"position": u1([7.5, 2.0]), "label": "Bedroom"}],
+        },
+        "room_03": {"vertices": u1(bath), "doors": [u1(door_ac[1])], "windows": [], "pins": []},
+        "room_04": {"vertices": u1(hall), "doors": [u1(door_bd[1])], "windows": []},
+        "room_05": {
+            "vertices": u1(closet),
+            "doors": [u1(door_be[1])],
+            "windows": [],
+            "pins": [{"position": u1([9.8, 0.7]), "label": "Closet"}],
+        },
+    }
+    for room in redraw_01.values():
+        room.setdefault("pins", [])
+
+    s2 = ZIND_SCALES["floor_02"]
+
+    def u2(pts):
+        return (np.asarray(pts, float) / s2).tolist()
+
+    def pair2(items):
+        return [(u2(a), u2(b)) for a, b in items]
+
+    bed_1, bed_2, stairs = _box(0, 0, 4, 3.5), _box(4.1, 0, 8, 3.5), _box(0, 3.6, 8, 5)
+    door_12 = ([4.0, 1.0], [4.0, 1.8]), ([4.1, 1.0], [4.1, 1.8])
+    door_1s = ([1.0, 3.5], [1.9, 3.5]), ([1.0, 3.6], [1.9, 3.6])
+    door_2s = ([6.0, 3.5], [6.9, 3.5]), ([6.0, 3.6], [6.9, 3.6])
+    floor_02 = {
+        "complete_room_01": {
+            "partial_room_01": {
+                "pano_8": zind_pano(
+                    "Bedroom",
+                    (1.0 / s2, 1.5 / s2, 15.0, 1.0),
+                    u2(bed_1),
+                    doors=pair2([door_12[0], door_1s[0]]),
+                    windows=pair2([([0.0, 1.0], [0.0, 2.2])]),
+                    image_path="panos/floor_02_partial_room_01_pano_8.jpg",
+                )
+            }
+        },
+        "complete_room_02": {
+            "partial_room_02": {
+                "pano_9": zind_pano(
+                    "Bedroom 2",
+                    (6.0 / s2, 1.0 / s2, -135.0, 1.3),
+                    u2(bed_2),
+                    doors=pair2([door_12[1], door_2s[0]]),
+                    image_path="panos/floor_02_partial_room_02_pano_9.jpg",
+                )
+            }
+        },
+        "complete_room_03": {
+            "partial_room_03": {
+                "pano_10": zind_pano(
+                    "Stairs",
+                    (4.0 / s2, 4.3 / s2, 60.0, 0.8),
+                    u2(stairs),
+                    doors=pair2([door_1s[1], door_2s[1]]),
+                    image_path="panos/floor_02_partial_room_03_pano_10.jpg",
+                )
+            }
+        },
+    }
+    return {
+        "scale_meters_per_coordinate": dict(ZIND_SCALES),
+        "merger": {"floor_01": floor_01, "floor_02": floor_02},
+        "redraw": {"floor_01": redraw_01},
+        "floorplan_to_redraw_transformation": {
+            "floor_01": {
+                "translation": [0.0, 0.0],
+                "rotation": 0.0,
+                "scale": 1.0,
+                "image_path": "floor_plans/floor_01.png",
+            }
+        },
+    }

@@ -1,19 +1,18 @@
 """ZInD panoramas cut into perspective views at known headings.
 
 Conventions (REFERENCE.md §2, measured on ZInD's public sample tour): ZInD's global coordinates
-read as x right / y up give the *mirror image* of the house, so the plan is imported with
-``semtrack.floorplan.importers.zind`` and then mirrored with ``flip_plan_y`` (y negated). In
-ZInD's own frame a panorama's centre column looks along ``rotation + 90°`` (its
-``floor_plan_transformation.rotation``) and azimuth grows with the column index (360° across
-the width, equirectangular); after the flip the centre column's heading is
-``-(rotation + 90°)`` and columns to the right turn clockwise, as in any photo. The panorama
-stands at its transformation's ``translation`` (local origin), times the floor's
-``scale_meters_per_coordinate``. Camera heights are normalised in ZInD (unknown in metres).
+read as x right / y up give the *mirror image* of the house; ``semtrack.floorplan.importers.zind``
+negates y on import, so its plan and its panorama poses (``read_zind(...).poses``) are already
+right-handed and used here as they are (no second flip). In ZInD's own frame a panorama's centre
+column looks along ``rotation + 90°`` (its ``floor_plan_transformation.rotation``) and azimuth
+grows with the column index (360° across the width, equirectangular); after the flip the centre
+column's heading is ``-(rotation + 90°)`` and columns to the right turn clockwise, as in any
+photo. The panorama stands at its transformation's ``translation`` (local origin), times the
+floor's ``scale_meters_per_coordinate``. Camera heights are normalised in ZInD (unknown in metres).
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from collections.abc import Iterator, Sequence
@@ -22,7 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..floorplan.importers.zind import import_zind
+from ..floorplan.importers.zind import read_zind
 from ..floorplan.model import Floorplan, Opening, Room, Wall
 from ..rays.cast import DEFAULT_MAX_RANGE, RayCaster
 from .common import RealDataError, ground_truth_sample
@@ -32,7 +31,8 @@ if TYPE_CHECKING:
 
 
 def flip_plan_y(plan: Floorplan) -> Floorplan:
-    """The plan mirrored about the x axis (y -> -y): ZInD's frame made right-handed."""
+    """The plan mirrored about the x axis (y -> -y). ZInD imports need no flip any more (the
+    importer makes them right-handed); this mirrors any plan."""
 
     def f(p: Sequence[float]) -> tuple[float, float]:
         return (float(p[0]), -float(p[1]))
@@ -95,33 +95,27 @@ def zind_views(
     path = home_dir / "zind_data.json"
     if not path.exists():
         raise RealDataError(f"zind: {home_dir}: no zind_data.json")
-    plan = flip_plan_y(import_zind(path, floor=floor))
-    floor_id = plan.name.rsplit("/", 1)[-1]
+    result = read_zind(path, floor=floor)
+    plan = result.plan
     caster = RayCaster(plan, max_range=max_range)
-    data = json.loads(path.read_text())
-    metres = float(data["scale_meters_per_coordinate"][floor_id])
-    merger = data["merger"][floor_id]
-    for room_id in sorted(merger):
-        for partial_id in sorted(merger[room_id]):
-            for pano_id in sorted(merger[room_id][partial_id]):
-                pano = merger[room_id][partial_id][pano_id]
-                where = f"merger.{floor_id}.{room_id}.{partial_id}.{pano_id}"
-                rel = pano.get("image_path")
-                if not rel:
-                    continue
-                img_path = home_dir / rel
-                bgr = cv2.imread(str(img_path), cv2.IMREAD_COLOR)
-                if bgr is None:
-                    raise RealDataError(f"zind: {img_path}: missing or unreadable panorama ({where}.image_path)")
-                t = pano.get("floor_plan_transformation")
-                if not isinstance(t, dict) or "translation" not in t or "rotation" not in t:
-                    raise RealDataError(f"zind: {path}: {where} has no floor_plan_transformation")
-                x, y = float(t["translation"][0]) * metres, -float(t["translation"][1]) * metres
-                centre = -math.radians(float(t["rotation"]) + 90.0)
-                for k in range(headings):
-                    off = 2 * math.pi * k / headings
-                    yaw = (centre + off + math.pi) % (2 * math.pi) - math.pi
-                    img = pano_to_perspective(bgr, off, width, height, hfov_deg)[..., ::-1].copy()
-                    yield ground_truth_sample(
-                        plan, caster, img, View(x, y, yaw, 1.0), hfov_deg, f"zind:{rel}#heading{k}", num_rays
-                    )
+    for pose in result.poses:
+        if not pose.image_path:
+            continue
+        img_path = home_dir / pose.image_path
+        bgr = cv2.imread(str(img_path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            where = f"merger.{result.floor}.{pose.pano.replace('/', '.')}"
+            raise RealDataError(f"zind: {img_path}: missing or unreadable panorama ({where}.image_path)")
+        for k in range(headings):
+            off = 2 * math.pi * k / headings
+            yaw = (pose.heading + off + math.pi) % (2 * math.pi) - math.pi
+            img = pano_to_perspective(bgr, off, width, height, hfov_deg)[..., ::-1].copy()
+            yield ground_truth_sample(
+                plan,
+                caster,
+                img,
+                View(pose.x, pose.y, yaw, 1.0),
+                hfov_deg,
+                f"zind:{pose.image_path}#heading{k}",
+                num_rays,
+            )
