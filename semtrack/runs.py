@@ -456,3 +456,60 @@ def _jsonable(v: object) -> object:
         f = float(v)
         return f if math.isfinite(f) else None
     return v
+
+
+# =========================================================================== batch replay
+
+@dataclass(frozen=True)
+class ReplayTask:
+    """One recording of a batch replay and where its outputs go (``replay_one`` runs it)."""
+
+    input: str
+    output: str
+    json: str
+    plan: Floorplan | None = None
+    method: str | None = None
+    conf: dict[str, dict[str, object]] | None = None
+    seed: int = 0
+    tum_prefix: str | None = None
+    ros2_path: str | None = None
+    model: str | None = None
+    command: str | None = None
+
+
+def replay_one(task: ReplayTask) -> dict[str, object]:
+    """Replay one recording of a batch and write its metrics JSON; returns a short summary
+    (frames, fps, outputs, ATE when there is ground truth)."""
+    import json
+
+    from .atomic import write_atomic
+
+    m = replay(task.input, task.output, plan=task.plan, method=task.method, conf=task.conf, seed=task.seed,
+               progress=False, tum_prefix=task.tum_prefix, ros2_path=task.ros2_path, model=task.model,
+               command=task.command)
+    write_atomic(Path(task.json), (json.dumps(m, indent=1, sort_keys=True) + "\n").encode())
+    seq = m.get("sequential")
+    out: dict[str, object] = {"input": task.input, "output": task.output, "json": task.json, "frames": m["frames"],
+                              "fps": m["fps"]}
+    if isinstance(seq, Mapping) and "ate_rmse_m" in seq:
+        out["ate_rmse_m"] = seq["ate_rmse_m"]
+    return out
+
+
+def batch_tasks(inputs: Sequence[str | Path], out_dir: str | Path, *, tum: bool = False, ros2: bool = False,
+                **common: object) -> list[ReplayTask]:
+    """A ``ReplayTask`` per input: ``OUTDIR/<stem>.replay.mcap``, ``<stem>.metrics.json`` and, when
+    asked, ``<stem>.estimate.tum`` (...) and ``<stem>.ros2.mcap``. Two inputs of the same file name
+    are an error (their outputs would collide)."""
+    out = Path(out_dir)
+    stems: dict[str, str] = {}
+    for p in inputs:
+        stem = Path(p).stem
+        if stem in stems:
+            raise ReplayError(f"{p} and {stems[stem]} would write the same outputs in {out}/ ({stem}.*)")
+        stems[stem] = str(p)
+    return [ReplayTask(str(p), str(out / f"{Path(p).stem}.replay.mcap"), str(out / f"{Path(p).stem}.metrics.json"),
+                       tum_prefix=str(out / f"{Path(p).stem}.") if tum else None,
+                       ros2_path=str(out / f"{Path(p).stem}.ros2.mcap") if ros2 else None,
+                       **common)  # type: ignore[arg-type]
+            for p in inputs]

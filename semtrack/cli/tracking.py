@@ -39,6 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "localises through the ray networks)")
     p.add_argument("-o", "--output", required=True, help="output .mcap")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    add_live_options(p)
     add_config_options(p)
     p.set_defaults(func=_record)
 
@@ -59,8 +60,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "  semtrack import rosmap depot.yaml -o depot.json\n"
                     "  semtrack replay nav2_turtlebot.mcap --plan depot.json -o nav2.replay.mcap \\\n"
                     "      --odom-topic /odom --reference-topic /amcl_pose --json nav2.json")
-    p.add_argument("input", help="input .mcap (semtrack recording or ROS 2 bag)")
-    p.add_argument("-o", "--output", required=True, help="output .mcap")
+    p.add_argument("input", nargs="+",
+                   help="input .mcap (semtrack recording or ROS 2 bag); several, or a quoted glob ('logs/*.mcap'), "
+                        "replay them all into the folder -o OUTDIR/ (one task each: --workers N, --ray)")
+    p.add_argument("-o", "--output", required=True,
+                   help="output .mcap; with several inputs (or a name ending in /) a folder: OUTDIR/<name>.replay.mcap "
+                        "and <name>.metrics.json per input")
     p.add_argument("--plan", default=None, help="plan JSON; without it, the recording's floorplan.json attachment")
     p.add_argument("--json", default=None, help="write the metrics and skip counts to this JSON file")
     p.add_argument("--method", default=None, choices=("histogram", "particle", "hybrid"),
@@ -76,7 +81,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="ray networks for the recording's /camera/image: a checkpoint of semtrack train or "
                         "reference:DEPTH.ckpt,SEMANTIC.ckpt (default: the shipped model, when the recording has "
                         "images but no rays); with a model, images are used instead of recorded rays")
-    p.add_argument("--tum", default=None, metavar="PREFIX",
+    p.add_argument("--tum", nargs="?", const="", default=None, metavar="PREFIX",
                    help="also write TUM trajectories PREFIXestimate.tum (+ groundtruth.tum, reference.tum)")
     add_setting(p, "--frame-interval", key="input.frame_interval_s", type=float, metavar="SEC",
                    help="ROS 2 odometry-only: one tracker frame per SEC seconds, odometry in between composed "
@@ -85,10 +90,36 @@ def register(sub: argparse._SubParsersAction) -> None:
                 help="publish /belief every N frames (0: never)")
     add_setting(p, "--max-particles", key="output.max_particles", type=int,
                 help="particles published per frame (thinned)")
+    p.add_argument("--ros2", nargs="?", const="", default=None, metavar="PATH",
+                   help="also write /estimate (and /ground_truth, /reference) as geometry_msgs/msg/PoseStamped CDR "
+                        "to this MCAP, for ROS 2 tools and `evo_ape mcap PATH /ground_truth /estimate` "
+                        "(default path: OUTPUT with .ros2.mcap)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    add_live_options(p)
+    from ..parallel import add_parallel_options
+
+    add_parallel_options(p.add_argument_group("batch replay (several inputs: one task each)"))
     add_config_options(p)
     p.set_defaults(func=_replay)
+
+
+def add_live_options(p: argparse.ArgumentParser) -> None:
+    """``--live [PORT]`` and ``--live-wait SEC``: the Foxglove live view (``io.live.LiveSink``)."""
+    g = p.add_argument_group("live view (Foxglove app: Open connection, ws://localhost:PORT)")
+    g.add_argument("--live", nargs="?", type=int, const=8765, default=None, metavar="PORT",
+                   help="stream the run to the Foxglove app over WebSocket as it is computed (default port 8765)")
+    g.add_argument("--live-wait", type=float, default=0.0, metavar="SEC",
+                   help="with --live, wait up to SEC seconds for the app to subscribe before the run starts")
+
+
+def live_sinks(args: argparse.Namespace, child_frame: str = "camera") -> list:
+    """The live-view sink the command's ``--live`` asks for (none without it)."""
+    if getattr(args, "live", None) is None:
+        return []
+    from ..io.live import LiveSink
+
+    return [LiveSink(port=args.live, wait_s=args.live_wait, child_frame=child_frame)]
 
 
 def _record(args: argparse.Namespace) -> int:
@@ -104,7 +135,8 @@ def _record(args: argparse.Namespace) -> int:
     _, sensor, _ = sensor_choice(args, command_config(args), settings)
     settings.pop("sensor", None)
     info = record(out, plan=plan, seed=args.seed, num_frames=args.frames, sensor=sensor, fps=args.fps, conf=settings,
-                  images=args.images, rays=not args.no_rays, command=command_line(getattr(args, "argv", None)))
+                  images=args.images, rays=not args.no_rays, command=command_line(getattr(args, "argv", None)),
+                  sinks=live_sinks(args))
     print(f"recorded {info['frames']} frames ({info['bytes']} bytes, plan {info['plan']!r}) -> {out}")
     return 0
 
@@ -115,8 +147,15 @@ def _replay(args: argparse.Namespace) -> int:
     from ..runs import replay
     from . import command_settings
 
+    inputs = _expand_inputs(args.input)
+    if len(inputs) > 1 or args.output.endswith(("/", "\\")) or Path(args.output).is_dir():
+        return _replay_batch(args, inputs)
+    args.input = inputs[0]
     out = Path(args.output)
     check_output(out, args.force, [args.input, args.plan, args.json])
+    ros2 = None if args.ros2 is None else (args.ros2 or str(out.with_suffix("")) + ".ros2.mcap")
+    if ros2 is not None:
+        check_output(ros2, args.force, [args.input])
     if args.json and Path(args.json).resolve() == Path(args.input).resolve():
         from ..errors import ReplayError
 
@@ -124,8 +163,10 @@ def _replay(args: argparse.Namespace) -> int:
     conf = command_settings(args)  # --config, --set, and the flags: sugar for input.* and output.*
     plan = load_floorplan(args.plan) if args.plan else None
     metrics = replay(args.input, out, plan=plan, method=args.method, conf=conf, seed=args.seed,
-                     progress=not args.no_progress, tum_prefix=args.tum,
-                     command=command_line(getattr(args, "argv", None)), model=args.model)
+                     progress=not args.no_progress,
+                     tum_prefix=None if args.tum is None else (args.tum or str(out.with_suffix("")) + "."),
+                     command=command_line(getattr(args, "argv", None)), model=args.model,
+                     sinks=live_sinks(args), ros2_path=ros2)
     text = json.dumps(metrics, indent=1, sort_keys=True)
     if args.json:
         from ..atomic import write_atomic
@@ -133,6 +174,66 @@ def _replay(args: argparse.Namespace) -> int:
         write_atomic(Path(args.json), (text + "\n").encode())
     _print_summary(metrics, out, args.json)
     return 0
+
+
+def _expand_inputs(patterns: list[str]) -> list[str]:
+    """Inputs as given, a quoted glob expanded (sorted); a pattern matching nothing is an error."""
+    import glob
+
+    from ..errors import ReplayError
+
+    out: list[str] = []
+    for p in patterns:
+        if glob.has_magic(p):
+            hits = sorted(glob.glob(p, recursive=True))
+            if not hits:
+                raise ReplayError(f"no input matches {p!r}")
+            out += hits
+        else:
+            out.append(p)
+    return out
+
+
+def _replay_batch(args: argparse.Namespace, inputs: list[str]) -> int:
+    """Several recordings into the folder ``-o``: one task each (serial, --workers, --ray); a
+    failed input is reported with its name and the others finish (exit 1 if any failed)."""
+    from ..errors import ReplayError
+    from ..floorplan.io import load_floorplan
+    from ..parallel import map_tasks, report_failures
+    from ..provenance import command_line
+    from ..runs import batch_tasks, replay_one
+    from . import command_settings
+
+    if args.live is not None:
+        raise ReplayError("--live streams one run: give one input")
+    if args.json and not args.json.endswith(".json"):
+        raise ReplayError(f"--json {args.json}: with several inputs, a .json file for the batch summary")
+    out_dir = Path(args.output)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ReplayError(f"-o {out_dir}: with several inputs, the output is a folder")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    plan = load_floorplan(args.plan) if args.plan else None
+    tasks = batch_tasks(inputs, out_dir, tum=args.tum is not None, ros2=args.ros2 is not None, plan=plan,
+                        method=args.method, conf=command_settings(args), seed=args.seed, model=args.model,
+                        command=command_line(getattr(args, "argv", None)))
+    for t in tasks:
+        check_output(t.output, args.force, [t.input])
+    results = map_tasks(replay_one, tasks, workers=args.workers, ray=args.ray, desc="replay", unit="recording",
+                        progress=not args.no_progress, describe=lambda t: t.input)
+    for r in results:
+        if r.ok and r.value is not None:
+            v = r.value
+            ate = f", ATE {v['ate_rmse_m']:.3f} m" if "ate_rmse_m" in v else ""
+            print(f"{v['input']}: {v['frames']} frames{ate} -> {v['output']}, {v['json']}")
+    failed = report_failures(results, "recording")
+    if args.json:
+        from ..atomic import write_atomic
+
+        doc = {"inputs": len(tasks), "failed": failed, "results": [r.value for r in results if r.ok],
+               "failures": [{"input": r.input, "error": r.error} for r in results if not r.ok]}
+        write_atomic(Path(args.json), (json.dumps(doc, indent=1) + "\n").encode())
+    print(f"replayed {len(tasks) - failed} of {len(tasks)} recordings -> {out_dir}/")
+    return 1 if failed else 0
 
 
 def _print_summary(m: dict, out: Path, json_path) -> None:
