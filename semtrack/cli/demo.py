@@ -34,6 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--frames", type=int, default=60, help="frames of the simulated walks")
     p.add_argument("--model", default=None, metavar="PATH",
                    help="ray networks for the camera walk (default: the model shipped in semtrack/models/)")
+    from .tracking import add_live_options
+
+    add_live_options(p)  # --live streams the camera walk's tracking
     add_config_options(p)
     p.set_defaults(func=run)
 
@@ -118,8 +121,10 @@ def _camera_stage(plan: Floorplan, args: argparse.Namespace, out: Path, summary:
         p.unlink(missing_ok=True)
     record(walk, plan=plan, seed=args.seed, num_frames=args.frames, images=True, rays=False,
            command=command_line(getattr(args, "argv", None)))
+    from .tracking import live_sinks
+
     m = replay(walk, replayed, method="particle", seed=args.seed, progress=False, model=args.model,
-               command=command_line(getattr(args, "argv", None)))
+               command=command_line(getattr(args, "argv", None)), sinks=live_sinks(args))
     seq = m.get("sequential") or {}
     summary["camera_walk"] = {k: m[k] for k in ("frames", "fps", "method") if k in m} | {"sequential": seq}
     print(f"6. a {args.frames}-frame camera walk: rendered images + odometry -> {walk}; ray networks + particle "
@@ -145,19 +150,20 @@ def _camera_stage(plan: Floorplan, args: argparse.Namespace, out: Path, summary:
 
 def _estimates(path: Path) -> np.ndarray:
     """The /estimate track of a replay output."""
-    import json
-
     import numpy as np
     from mcap.reader import make_reader
 
     from ..io.foxglove import quaternion_to_yaw
+    from ..io.foxglove_sdk import ProtobufDecoder
 
     poses = []
+    decoder = ProtobufDecoder()  # the output's messages are foxglove-sdk protobuf
     with open(path, "rb") as f:
-        for _, _, msg in make_reader(f).iter_messages(topics=["/estimate"]):
-            p = json.loads(msg.data)["pose"]
-            q = p["orientation"]
-            poses.append((p["position"]["x"], p["position"]["y"], quaternion_to_yaw(q["x"], q["y"], q["z"], q["w"])))
+        for schema, _, msg in make_reader(f).iter_messages(topics=["/estimate"]):
+            assert schema is not None  # the replay output's channels all have schemas
+            p = decoder.decode(schema.name, schema.data, msg.data).pose  # type: ignore[attr-defined]
+            q = p.orientation
+            poses.append((p.position.x, p.position.y, quaternion_to_yaw(q.x, q.y, q.z, q.w)))
     return np.array(poses)
 
 
