@@ -126,6 +126,7 @@ def _camera_stage(plan: Floorplan, args: argparse.Namespace, out: Path, summary:
     m = replay(walk, replayed, method="particle", seed=args.seed, progress=False, model=args.model,
                command=command_line(getattr(args, "argv", None)), sinks=live_sinks(args))
     seq = m.get("sequential") or {}
+    assert isinstance(seq, dict)
     summary["camera_walk"] = {k: m[k] for k in ("frames", "fps", "method") if k in m} | {"sequential": seq}
     print(f"6. a {args.frames}-frame camera walk: rendered images + odometry -> {walk}; ray networks + particle "
           f"filter -> {replayed} ({m['fps']} frames/s)")
