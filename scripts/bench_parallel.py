@@ -1,0 +1,71 @@
+"""Benchmark: ``eval track`` serially vs on a local Ray cluster (and optionally a process pool).
+
+Prints one JSON line: the serial seconds, Ray's start-up seconds (``ray.init`` of a local
+cluster, reported separately), the seconds of the Ray run itself (tasks: worker start-up, imports,
+every walk), the speed-up serial / Ray run, and whether the two tables are identical. Each run
+gets a fresh ray-bank cache folder, so both build the same banks::
+
+    .venv/bin/python scripts/bench_parallel.py                       # 20 walks x 100 frames, 2 CPUs
+    .venv/bin/python scripts/bench_parallel.py --walks 6 --frames 30 --pool
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import tempfile
+import time
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--walks", type=int, default=20)
+    ap.add_argument("--frames", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--cpus", type=int, default=2, help="CPUs of the local Ray cluster (and pool processes)")
+    ap.add_argument("--pool", action="store_true", help="also time a local process pool of --cpus processes")
+    args = ap.parse_args()
+
+    from semtrack.eval.track import evaluate_tracking
+    from semtrack.parallel import ray_init, ray_shutdown
+
+    def timed(**kw: object) -> tuple[float, dict]:
+        with tempfile.TemporaryDirectory() as cache:
+            t0 = time.perf_counter()
+            table, _ = evaluate_tracking(args.walks, args.frames, seed=args.seed, progress=False, cache_dir=cache, **kw)  # type: ignore[arg-type]
+            return time.perf_counter() - t0, table
+
+    evaluate_tracking(1, 5, seed=args.seed + 999, progress=False)  # compile / load the numba kernels once
+    serial_s, serial = timed()
+    out: dict[str, object] = {
+        "benchmark": "eval track",
+        "walks": args.walks,
+        "frames": args.frames,
+        "seed": args.seed,
+        "cpus": args.cpus,
+        "machine_cpus": os.cpu_count(),
+        "python": platform.python_version(),
+        "serial_s": round(serial_s, 2),
+    }
+    if args.pool:
+        pool_s, pool = timed(workers=args.cpus)
+        out.update(pool_s=round(pool_s, 2), pool_speedup=round(serial_s / pool_s, 2), pool_identical=pool == serial)
+    ray_startup_s = ray_init(True, num_cpus=args.cpus)
+    try:
+        ray_s, on_ray = timed(ray=True)
+    finally:
+        ray_shutdown()
+    out.update(
+        ray_startup_s=round(ray_startup_s, 2),
+        ray_run_s=round(ray_s, 2),
+        ray_speedup=round(serial_s / ray_s, 2),
+        ray_speedup_with_startup=round(serial_s / (ray_s + ray_startup_s), 2),
+        ray_identical=on_ray == serial,
+    )
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
