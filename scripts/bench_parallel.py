@@ -1,8 +1,10 @@
-"""Benchmark: ``eval track`` serially vs on a local Ray cluster (and optionally a process pool).
+"""Benchmark: ``semtrack eval track`` serially vs ``--ray`` on a local Ray cluster (and optionally
+``--workers``), through the command line, with ``--json``.
 
 Prints one JSON line: the serial seconds, Ray's start-up seconds (``ray.init`` of a local
 cluster, reported separately), the seconds of the Ray run itself (tasks: worker start-up, imports,
-every walk), the speed-up serial / Ray run, and whether the two tables are identical. Each run
+every walk), the speed-up serial / Ray run, and whether the two JSON files are identical (but
+for the command line in their provenance). Each run
 gets a fresh ray-bank cache folder, so both build the same banks::
 
     .venv/bin/python scripts/bench_parallel.py                       # 20 walks x 100 frames, 2 CPUs
@@ -12,11 +14,14 @@ gets a fresh ray-bank cache folder, so both build the same banks::
 from __future__ import annotations
 
 import argparse
+import contextlib
+import io
 import json
 import os
 import platform
 import tempfile
 import time
+from pathlib import Path
 
 
 def main() -> None:
@@ -28,19 +33,44 @@ def main() -> None:
     ap.add_argument("--pool", action="store_true", help="also time a local process pool of --cpus processes")
     args = ap.parse_args()
 
+    from semtrack.cli import main as semtrack
     from semtrack.eval.track import evaluate_tracking
     from semtrack.parallel import ray_init, ray_shutdown
 
-    def timed(**kw: object) -> tuple[float, dict]:
-        with tempfile.TemporaryDirectory() as cache:
-            t0 = time.perf_counter()
-            table, _ = evaluate_tracking(args.walks, args.frames, seed=args.seed, progress=False, cache_dir=cache, **kw)  # type: ignore[arg-type]
-            return time.perf_counter() - t0, table
+    work = Path(tempfile.mkdtemp(prefix="bench_parallel."))
+
+    def timed(name: str, *extra: str) -> tuple[float, dict]:
+        """``semtrack eval track ... --json`` (a fresh ray-bank cache each), its seconds and JSON
+        without the command line (the only field that differs between the runs)."""
+        path = work / f"{name}.json"
+        argv = [
+            "eval",
+            "track",
+            "--walks",
+            str(args.walks),
+            "--frames",
+            str(args.frames),
+            "--seed",
+            str(args.seed),
+            "--no-progress",
+            "--cache-dir",
+            str(work / f"cache-{name}"),
+            "--json",
+            str(path),
+            *extra,
+        ]
+        t0 = time.perf_counter()
+        with contextlib.redirect_stdout(io.StringIO()):
+            assert semtrack(argv) == 0
+        seconds = time.perf_counter() - t0
+        doc = json.loads(path.read_text())
+        doc["provenance"].pop("command")
+        return seconds, doc
 
     evaluate_tracking(1, 5, seed=args.seed + 999, progress=False)  # compile / load the numba kernels once
-    serial_s, serial = timed()
+    serial_s, serial = timed("serial")
     out: dict[str, object] = {
-        "benchmark": "eval track",
+        "benchmark": "semtrack eval track",
         "walks": args.walks,
         "frames": args.frames,
         "seed": args.seed,
@@ -50,11 +80,11 @@ def main() -> None:
         "serial_s": round(serial_s, 2),
     }
     if args.pool:
-        pool_s, pool = timed(workers=args.cpus)
+        pool_s, pool = timed("pool", "--workers", str(args.cpus))
         out.update(pool_s=round(pool_s, 2), pool_speedup=round(serial_s / pool_s, 2), pool_identical=pool == serial)
-    ray_startup_s = ray_init(True, num_cpus=args.cpus)
+    ray_startup_s = ray_init(True, num_cpus=args.cpus)  # --ray then finds it running
     try:
-        ray_s, on_ray = timed(ray=True)
+        ray_s, on_ray = timed("ray", "--ray")
     finally:
         ray_shutdown()
     out.update(
@@ -62,7 +92,8 @@ def main() -> None:
         ray_run_s=round(ray_s, 2),
         ray_speedup=round(serial_s / ray_s, 2),
         ray_speedup_with_startup=round(serial_s / (ray_s + ray_startup_s), 2),
-        ray_identical=on_ray == serial,
+        ray_json_identical=on_ray == serial,
+        json=str(work),
     )
     print(json.dumps(out))
 

@@ -90,12 +90,9 @@ def _init_worker() -> None:
     """A pool worker: one compute thread (the pool is the parallelism)."""
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
         os.environ.setdefault(var, "1")
-    try:
-        import torch
-
+    torch = sys.modules.get("torch")  # only when already imported: importing it costs seconds
+    if torch is not None:
         torch.set_num_threads(1)
-    except Exception:  # pragma: no cover - torch is a dependency, but a worker must not die of it
-        pass
 
 
 # --------------------------------------------------------------------------- Ray
