@@ -70,6 +70,9 @@ def test_workers_share_the_ray_bank_cache_safely(tmp_path):
     cached = RayBank.load(tmp_path / files[0])
     fresh = build_raybank(plan, cache_dir=False)
     assert np.array_equal(cached.depth, fresh.depth) and np.array_equal(cached.cls, fresh.cls)
+    # every parameter the bank depends on is in its key: another door distance is another file
+    build_raybank(plan, door_min_dist=1.5, cache_dir=tmp_path)
+    assert len(list(tmp_path.iterdir())) == 2
 
 
 def _eval_track(tmp_path, name, *extra):

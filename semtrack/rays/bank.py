@@ -101,9 +101,17 @@ class RayBank:
             return cls(grid, z["depth"], z["cls"], z["inside"], float(z["max_range"]), str(z["plan_hash"]))
 
 
-def bank_filename(plan: Floorplan, resolution: float, num_headings: int, max_range: float) -> str:
-    """The cache file name of a bank: plan content hash and the parameters."""
-    return f"raybank-{plan.content_hash()}-g{resolution * 100:g}cm-h{num_headings}-r{max_range:g}m.npz"
+def bank_filename(
+    plan: Floorplan,
+    resolution: float,
+    num_headings: int,
+    max_range: float,
+    door_min_dist: float = DEFAULT_DOOR_MIN_DIST,
+) -> str:
+    """The cache file name of a bank: plan content hash and every parameter the bank depends on
+    (the door distance only when it is not the default, so existing cache files keep their names)."""
+    door = "" if door_min_dist == DEFAULT_DOOR_MIN_DIST else f"-d{door_min_dist:g}m"
+    return f"raybank-{plan.content_hash()}-g{resolution * 100:g}cm-h{num_headings}-r{max_range:g}m{door}.npz"
 
 
 def build_raybank(
@@ -133,7 +141,9 @@ def build_raybank(
         raise SemtrackError(f"heading step {heading_step_deg} deg does not divide 360")
     path = None
     if cache_dir is not False:
-        path = Path(cache_dir or default_cache_dir()) / bank_filename(plan, resolution, num_headings, max_range)
+        path = Path(cache_dir or default_cache_dir()) / bank_filename(
+            plan, resolution, num_headings, max_range, door_min_dist
+        )
         if path.exists() and not overwrite:
             logger.info("Skipping ray bank build, loading %s", path)
             try:
