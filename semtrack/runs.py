@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -38,7 +38,7 @@ if TYPE_CHECKING:
     from .floorplan.model import Floorplan
     from .localize.sensor import SensorConf
     from .track.tracker import Tracker
-    from .types import Frame, Observation
+    from .types import Estimate, Frame, Observation
 
 #: Configuration sections: the root schema's (``semtrack.config.SECTIONS``). A run reads
 #: ``tracker``, ``localizer`` (the tracker), ``drift``, ``walk`` (``record``), ``input`` (how
@@ -285,8 +285,11 @@ def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = N
         for f in rec.frames:
             if f.image is not None:
                 f.observation = None  # the networks see the image
-    if ros and method is None and not (sections.get("tracker") or {}).get("method"):
+    pdr = starts_at_ground_truth(rec)
+    if (ros or pdr) and method is None and not (sections.get("tracker") or {}).get("method"):
         method = "particle"  # odometry only: no volume to update a histogram with; particles are cheap
+    if pdr:  # odometry only on a large floor (a mall): no rays are scored, a coarser bank will do
+        sections.setdefault("localizer", {}).setdefault("resolution", PDR_RESOLUTION_M)
     tracker = make_tracker(plan, method, sections, seed)
     start_pose = None
     if ros:
@@ -295,6 +298,8 @@ def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = N
             raise ReplayError(f"{in_path}: odometry-only replay needs a start pose: no {in_conf.reference_topic!r} "
                               "pose and no map -> odom transform in the file")
         start_at(tracker, start_pose)
+    if pdr:
+        start_pose = start_at_ground_truth(rec, tracker, in_path)
     reference = Track(np.asarray(rec.reference["stamps_ns"]), np.asarray(rec.reference["poses"])) \
         if ros and rec.reference is not None else None
 
@@ -343,6 +348,8 @@ def _replay_metrics(rec: Recording, result: RunResult, in_path: Path, out_path: 
         from .eval.metrics import walk_metrics
 
         metrics["sequential"] = _jsonable(walk_metrics(result.estimates, result.ground_truth))
+    if starts_at_ground_truth(rec):
+        metrics.update(waypoint_errors(rec, result.estimates))
     if "tum" in result.summary:
         metrics["tum"] = result.summary["tum"]
     if rec.kind == "ros2":
@@ -363,7 +370,8 @@ def _check_replayable(rec: Recording, in_path: Path, in_conf: InputConf) -> Floo
     if not rec.frames:
         raise ReplayError(f"{in_path}: no replayable frames (skipped: {rec.report.get('skipped') or 'none'}; "
                           f"damage: {_damage(rec.report)})")
-    if rec.kind != "ros2" and not any(f.observation is not None or f.image is not None for f in rec.frames):
+    if rec.kind != "ros2" and not starts_at_ground_truth(rec) and \
+            not any(f.observation is not None or f.image is not None for f in rec.frames):
         raise ReplayError(f"{in_path}: nothing to localise with: neither rays ('/rays', semtrack.RayObservation) "
                           "nor images ('/camera/image', foxglove.CompressedImage) in the recording")
     return rec.plan
@@ -513,3 +521,86 @@ def batch_tasks(inputs: Sequence[str | Path], out_dir: str | Path, *, tum: bool 
                        ros2_path=str(out / f"{Path(p).stem}.ros2.mcap") if ros2 else None,
                        **common)  # type: ignore[arg-type]
             for p in inputs]
+
+
+# =========================================================================== odometry-only phone walks
+
+#: Odometry-only recordings that start at their first ground-truth pose (``semtrack import ilc``):
+#: the localizer's grid (the filter's free space) unless ``localizer.resolution`` is set.
+PDR_RESOLUTION_M = 0.2
+#: Their start: the first waypoint with this position spread (the survey's accuracy, metres) ...
+PDR_START_SIGMA_XY_M = 0.5
+#: ... and this heading spread around the phone's own heading (radians): the offset between the
+#: phone's rotation-vector heading and the map is left to the filter, which keeps the headings
+#: whose particles stay in the free space.
+PDR_START_SIGMA_YAW_RAD = 0.25
+
+
+def starts_at_ground_truth(rec: Recording) -> bool:
+    """An odometry-only semtrack recording that starts at its first ground-truth pose (metadata
+    ``start=ground_truth``, as ``semtrack import ilc`` writes): tracked with the map alone."""
+    return rec.kind != "ros2" and rec.metadata.get("start") == "ground_truth"
+
+
+def start_at_ground_truth(rec: Recording, tracker: Tracker, in_path: Path) -> np.ndarray:
+    """Start ``tracker`` at the first frame's ground-truth position and the recording's
+    ``start_heading_rad`` (the phone's heading, not the survey's), spread by ``PDR_START_SIGMA_*``,
+    and keep its particles on the free space after every step (the map is the only constraint).
+    Returns the start pose."""
+    gt = rec.frames[0].ground_truth
+    if gt is None:
+        raise ReplayError(f"{in_path}: an odometry-only recording must have ground truth on its first frame "
+                          "(the first waypoint) to start from")
+    try:
+        heading = float(rec.metadata.get("start_heading_rad", "0"))
+    except ValueError:
+        raise ReplayError(f"{in_path}: metadata start_heading_rad is not a number: "
+                          f"{rec.metadata.get('start_heading_rad')!r}") from None
+    pose = np.array([gt[0], gt[1], heading if math.isfinite(heading) else 0.0])
+    start_at(tracker, pose, PDR_START_SIGMA_XY_M, PDR_START_SIGMA_YAW_RAD)
+    tracker.hooks.insert(0, _free_space_weighting(tracker))
+    return pose
+
+
+def _free_space_weighting(tracker: Tracker) -> Callable[[Estimate], None]:
+    """A tracker hook: after each step, particles that moved off the free space get no weight
+    (then resampled); when none is left on it, the particles are kept as they are."""
+
+    def hook(_: Estimate) -> None:
+        pf = tracker.pf
+        if pf is None or not pf.initialized:
+            return
+        ij = tracker.grid.xy_to_ij(pf.poses[:, :2])
+        ok = tracker.grid.contains_ij(ij)
+        on = np.zeros(len(ok), dtype=bool)
+        on[ok] = tracker.support[ij[ok, 0], ij[ok, 1]]
+        if on.any():
+            pf.update(np.where(on, 0.0, -np.inf))
+
+    return hook
+
+
+def waypoint_errors(rec: Recording, estimates: np.ndarray) -> dict[str, object]:
+    """``waypoint_error_m`` (the track) and ``pdr_waypoint_error_m`` (the odometry alone, dead
+    reckoned from the first waypoint with the recording's ``start_heading_rad``): distances at the
+    frames that carry ground truth (the waypoints), each ``{mean, median, p90, n}``, and the
+    per-waypoint errors."""
+    idx = [k for k, f in enumerate(rec.frames) if f.ground_truth is not None]
+    if not idx or any(f.odom_pose is None for f in rec.frames):
+        return {}
+    gt = np.array([rec.frames[k].ground_truth for k in idx], dtype=np.float64)
+    heading = float(rec.metadata.get("start_heading_rad", "0") or 0)
+    start = np.array([gt[0, 0], gt[0, 1], heading])
+    odom = np.array([f.odom_pose for f in rec.frames], dtype=np.float64)
+    dead = compose(start, between(odom[0], odom))
+
+    def stats(track: np.ndarray) -> tuple[dict[str, float], list[float]]:
+        d = np.hypot(*(track[idx, :2] - gt[:, :2]).T)
+        return ({"mean": round(float(d.mean()), 3), "median": round(float(np.median(d)), 3),
+                 "p90": round(float(np.percentile(d, 90)), 3), "n": len(d)}, [round(float(v), 3) for v in d])
+
+    est, est_all = stats(np.asarray(estimates, dtype=np.float64))
+    pdr, pdr_all = stats(dead)
+    return {"waypoint_error_m": est, "pdr_waypoint_error_m": pdr,
+            "waypoints": {"frames": idx, "error_m": est_all, "pdr_error_m": pdr_all,
+                          "start_pose": [round(float(v), 4) for v in start]}}
