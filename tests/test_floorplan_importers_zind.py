@@ -289,6 +289,21 @@ def test_openings_are_passable_and_internal_walls_imported(two_floors):
         assert island <= ends
 
 
+def test_cli_imports_a_floor_and_writes_poses(two_floors, tmp_path, capsys):
+    from semtrack.cli import main
+
+    out, poses = tmp_path / "plan.json", tmp_path / "poses.json"
+    assert main(["import", "zind", str(two_floors), "-o", str(out), "--floor", "2", "--poses", str(poses)]) == 0
+    doc = json.loads(poses.read_text())
+    assert doc["format"] == "semtrack.zind_poses" and doc["floor"] == "floor_02" and len(doc["poses"]) == 3
+    assert "-(rotation + 90 deg)" in doc["heading_convention"] and "clockwise" in doc["heading_convention"]
+    assert {"x", "y", "heading", "pano", "image_path"} <= set(doc["poses"][0])
+    assert main(["import", "zind", str(two_floors), "-o", str(tmp_path / "x.json"), "--floor", "9"]) == 1
+    assert "--floor 'floor_09' is not in the file; floors: floor_01, floor_02" in capsys.readouterr().err
+    assert main(["import", "r2v", str(two_floors), "-o", str(tmp_path / "y.json"), "--floor", "1"]) == 1
+    assert "--floor applies to 'import zind' only" in capsys.readouterr().err
+
+
 def test_show_draws_zero_thickness_walls(two_floors):
     from semtrack.viz import MIN_WALL_POINTS, plot_floorplan
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from . import add_config_options, add_setting, check_output, command_config, command_provenance
 
-IMPORT_KINDS = ("r2v", "geojson", "zind", "s3d", "rosmap")
+IMPORT_KINDS = ("r2v", "geojson", "zind", "s3d", "rosmap", "ilc")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -41,10 +41,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Import a floorplan into semtrack's JSON format (metres).\n\n"
         "kinds:  r2v      Raster-to-Vector annotation .txt (pixels; --scale m/px)\n"
         "        geojson  GeoJSON floor (lon/lat; floor_info.json beside it gives metres)\n"
-        "        zind     ZInD zind_data.json\n"
+        "        zind     ZInD zind_data.json (--floor NAME; --poses PATH writes the panoramas' poses)\n"
         "        s3d      Structured3D annotation_3d.json\n"
-        "        rosmap   ROS map_server map .yaml (+ .pgm): occupied cells become walls\n\n"
-        "example:  semtrack import r2v 0001.txt -o plan.json",
+        "        rosmap   ROS map_server map .yaml (+ .pgm): occupied cells become walls\n"
+        "        ilc      an Indoor Location Competition 2.0 phone trace (.txt) -> a recording (.mcap):\n"
+        "                 /imu, pedestrian dead reckoning as /odom, waypoints as /ground_truth\n\n"
+        "example:  semtrack import r2v 0001.txt -o plan.json\n"
+        "          semtrack import geojson geojson_map.json --floor-info floor_info.json -o floor.json\n"
+        "          semtrack import ilc WALK.txt --plan floor.json -o walk.mcap",
     )
     p.add_argument("kind", choices=IMPORT_KINDS, help="input format")
     p.add_argument("input", help="input file")
@@ -54,6 +58,33 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         default=None,
         help="metres per input unit (default: the importer's own, e.g. R2V ~0.8 m doors)",
+    )
+    p.add_argument(
+        "--floor",
+        default=None,
+        metavar="NAME",
+        help="zind: the floor to import, e.g. floor_02 or 2 (default: the first; an unknown one lists the floors)",
+    )
+    p.add_argument(
+        "--poses",
+        default=None,
+        metavar="PATH",
+        help="zind: also write the panoramas' poses (x, y, heading in the plan's frame) as JSON",
+    )
+    p.add_argument(
+        "--floor-info",
+        default=None,
+        metavar="JSON",
+        help="geojson: floor_info.json with the floor's width and height in metres (the frame of the ILC "
+        "waypoints; default: the one beside the input, if any)",
+    )
+    p.add_argument("--plan", default=None, metavar="JSON", help="ilc: a plan to attach to the recording")
+    p.add_argument(
+        "--frame-interval",
+        type=float,
+        default=0.2,
+        metavar="SEC",
+        help="ilc: seconds between frames (each waypoint also gets a frame)",
     )
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.set_defaults(func=_import)
@@ -145,12 +176,44 @@ def _generate(args: argparse.Namespace) -> int:
 
 
 def _import(args: argparse.Namespace) -> int:
+    from ..errors import SemtrackError
     from ..floorplan.importers import import_plan
     from ..floorplan.io import save_floorplan
 
-    out = check_output(args.output, args.force, inputs=[args.input])
-    plan = import_plan(args.kind, args.input, scale=args.scale)
-    save_floorplan(plan, out)
+    out = check_output(args.output, args.force, inputs=[args.input, args.floor_info, args.plan])
+    if args.kind == "ilc":
+        from .ilc import import_ilc
+
+        return import_ilc(args, out)
+    for flag, value, kind in (("--floor-info", args.floor_info, "geojson"), ("--plan", args.plan, "ilc")):
+        if value is not None and args.kind != kind:
+            raise SemtrackError(f"{flag} applies to 'import {kind}' only, not {args.kind}")
+    poses = None
+    if args.kind == "zind":
+        from ..atomic import write_atomic
+        from ..floorplan.importers.zind import read_zind, zind_poses_to_dict
+
+        if args.poses is not None:
+            poses = check_output(args.poses, args.force, inputs=[args.input])
+            if poses.resolve() == out.resolve():
+                raise SemtrackError(f"--poses {poses} is the plan's output (-o); give it a path of its own")
+        result = read_zind(args.input, scale=args.scale, floor=args.floor)
+        plan = result.plan
+        save_floorplan(plan, out)
+        if poses is not None:
+            write_atomic(poses, (json.dumps(zind_poses_to_dict(result), indent=1) + "\n").encode())
+            print(f"wrote {poses}: {len(result.poses)} panorama poses ({result.floor}, {result.geometry} geometry)")
+    else:
+        for flag, value in (("--floor", args.floor), ("--poses", args.poses)):
+            if value is not None:
+                raise SemtrackError(f"{flag} applies to 'import zind' only, not {args.kind}")
+        if args.kind == "geojson":
+            from ..floorplan.importers.geojson import import_geojson
+
+            plan = import_geojson(args.input, scale=args.scale, floor_info=args.floor_info)
+        else:
+            plan = import_plan(args.kind, args.input, scale=args.scale)
+        save_floorplan(plan, out)
     x0, y0, x1, y1 = plan.bounds
     print(
         f"wrote {out}: {len(plan.walls)} walls, {len(plan.doors)} doors, {len(plan.windows)} windows, "
