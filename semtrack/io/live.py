@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING
 
 from foxglove.websocket import ServerListener
 
+from ..config import coerce
 from ..errors import SemtrackError
 from ..pipeline.base import RunContext, Step
 from .foxglove_sdk import SDK_ENCODING, require_sdk
@@ -104,7 +105,7 @@ class LiveSink:
     ) -> None:
         self.port = int(port)
         self.host = host
-        self.conf = conf or OutputConf()
+        self.conf = coerce(OutputConf, conf, "output")
         self.child_frame = child_frame
         self.wait_s = float(wait_s)
         self.floorplan_every = int(floorplan_every)
