@@ -39,13 +39,12 @@ from ..parallel import RayTarget, failures, map_tasks
 if TYPE_CHECKING:
     from collections.abc import Iterable, Sequence
 
-    from ..render import RenderConf
-
     from ..floorplan.model import Floorplan
     from ..localize.localizer import Localizer, LocalizerConf
     from ..localize.sensor import SensorConf
     from ..maps import PlanMaps
     from ..rays.bank import CacheDir
+    from ..render import RenderConf
     from ..types import Observation
 
 logger = logging.getLogger(__name__)

@@ -49,10 +49,10 @@ from .metrics import position_errors, reconverge_frames, summarize, walk_metrics
 
 if TYPE_CHECKING:
     from ..floorplan.model import Floorplan
-    from ..nets.predictor import NetworkPredictor
     from ..geometry import Grid
     from ..localize.localizer import Localizer
     from ..maps import PlanMaps
+    from ..nets.predictor import NetworkPredictor
     from ..sim.walk import Walk, WalkConf, WalkPlanner
 
 logger = logging.getLogger(__name__)
