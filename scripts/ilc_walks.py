@@ -3,7 +3,9 @@
 Imports the GeoJSON floor (``--floor-info``), turns each walk into a recording (``semtrack import
 ilc``), replays it (``semtrack replay --plan``) and prints a Markdown table of the waypoint errors
 (mean / median / p90, metres) of dead reckoning alone and of the filter; draws ``docs/ilc_walk.png``
-(the floor, the waypoints, PDR and the filter for every walk).
+(the floor, the waypoints, PDR and the filter for every walk). The filter is odometry-only
+(``semtrack.track.tracker``): walls as hard constraints, per-particle step-length scale (PDR's
+step-length error), the estimate following the odometry and the walls' shift of the belief.
 
     .venv/bin/python scripts/ilc_walks.py [--out out/ilc] [--png docs/ilc_walk.png] [--seed 0]
 """

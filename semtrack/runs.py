@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -38,7 +38,7 @@ if TYPE_CHECKING:
     from .floorplan.model import Floorplan
     from .localize.sensor import SensorConf
     from .track.tracker import Tracker
-    from .types import Estimate, Frame, Observation
+    from .types import Frame, Observation
 
 #: Configuration sections: the root schema's (``semtrack.config.SECTIONS``). A run reads
 #: ``tracker``, ``localizer`` (the tracker), ``drift``, ``walk`` (``record``), ``input`` (how
@@ -290,6 +290,7 @@ def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = N
         method = "particle"  # odometry only: no volume to update a histogram with; particles are cheap
     if pdr:  # odometry only on a large floor (a mall): no rays are scored, a coarser bank will do
         sections.setdefault("localizer", {}).setdefault("resolution", PDR_RESOLUTION_M)
+        _pdr_motion_defaults(sections)
     tracker = make_tracker(plan, method, sections, seed)
     start_pose = None
     if ros:
@@ -536,6 +537,25 @@ PDR_START_SIGMA_XY_M = 0.5
 PDR_START_SIGMA_YAW_RAD = 0.25
 
 
+def _pdr_motion_defaults(sections: dict[str, dict[str, object]]) -> None:
+    """The odometry-only motion model of a phone's dead reckoning (``sim.pdr.PdrConf``'s error
+    model), where not configured: the step-length model's error (``sigma_step_m``, a fraction of
+    the distance walked) is a per-walker constant, so it is each particle's translation scale
+    spread (``DriftMotionConf.scale_sigma``); steps counted while turning on the spot are
+    ``sigma_xy_rot`` (``sigma_turn_m``). The recording's per-frame covariance restates the same
+    step-length error as white noise, so it is not added on top (``use_odometry_cov``)."""
+    from .sim.pdr import PdrConf
+
+    pdr = PdrConf()
+    odo = sections.setdefault("tracker", {}).setdefault("odometry", {})
+    assert isinstance(odo, dict)
+    motion = odo.setdefault("motion", {})
+    assert isinstance(motion, dict)
+    motion.setdefault("scale_sigma", pdr.sigma_step_m)
+    motion.setdefault("sigma_xy_rot", pdr.sigma_turn_m)
+    motion.setdefault("use_odometry_cov", False)
+
+
 def starts_at_ground_truth(rec: Recording) -> bool:
     """An odometry-only semtrack recording that starts at its first ground-truth pose (metadata
     ``start=ground_truth``, as ``semtrack import ilc`` writes): tracked with the map alone."""
@@ -544,9 +564,9 @@ def starts_at_ground_truth(rec: Recording) -> bool:
 
 def start_at_ground_truth(rec: Recording, tracker: Tracker, in_path: Path) -> np.ndarray:
     """Start ``tracker`` at the first frame's ground-truth position and the recording's
-    ``start_heading_rad`` (the phone's heading, not the survey's), spread by ``PDR_START_SIGMA_*``,
-    and keep its particles on the free space after every step (the map is the only constraint).
-    Returns the start pose."""
+    ``start_heading_rad`` (the phone's heading, not the survey's), spread by ``PDR_START_SIGMA_*``.
+    From there the tracker is odometry-only (``track.tracker``: walls as hard constraints, the
+    estimate following the odometry). Returns the start pose."""
     gt = rec.frames[0].ground_truth
     if gt is None:
         raise ReplayError(f"{in_path}: an odometry-only recording must have ground truth on its first frame "
@@ -558,26 +578,7 @@ def start_at_ground_truth(rec: Recording, tracker: Tracker, in_path: Path) -> np
                           f"{rec.metadata.get('start_heading_rad')!r}") from None
     pose = np.array([gt[0], gt[1], heading if math.isfinite(heading) else 0.0])
     start_at(tracker, pose, PDR_START_SIGMA_XY_M, PDR_START_SIGMA_YAW_RAD)
-    tracker.hooks.insert(0, _free_space_weighting(tracker))
     return pose
-
-
-def _free_space_weighting(tracker: Tracker) -> Callable[[Estimate], None]:
-    """A tracker hook: after each step, particles that moved off the free space get no weight
-    (then resampled); when none is left on it, the particles are kept as they are."""
-
-    def hook(_: Estimate) -> None:
-        pf = tracker.pf
-        if pf is None or not pf.initialized:
-            return
-        ij = tracker.grid.xy_to_ij(pf.poses[:, :2])
-        ok = tracker.grid.contains_ij(ij)
-        on = np.zeros(len(ok), dtype=bool)
-        on[ok] = tracker.support[ij[ok, 0], ij[ok, 1]]
-        if on.any():
-            pf.update(np.where(on, 0.0, -np.inf))
-
-    return hook
 
 
 def waypoint_errors(rec: Recording, estimates: np.ndarray) -> dict[str, object]:

@@ -64,6 +64,9 @@ class PdrConf:
         metre, as a fraction (step-length model error).
     :param sigma_xy_floor_m: its floor per frame, metres.
     :param sigma_yaw_rad_per_s: heading noise per second (rotation-vector jitter and slow drift).
+    :param sigma_turn_m: position error per sqrt(radian) turned, metres: steps detected while the
+        walker turns on the spot are counted as walking forward (about two false steps of
+        0.4-0.5 m in a half turn); the odometry-only tracker's ``DriftMotionConf.sigma_xy_rot``.
     """
 
     rate_hz: float = 50.0
@@ -77,6 +80,7 @@ class PdrConf:
     sigma_step_m: float = 0.1
     sigma_xy_floor_m: float = 0.02
     sigma_yaw_rad_per_s: float = 0.02
+    sigma_turn_m: float = 0.3
 
     def __post_init__(self) -> None:
         lo, hi = self.band_hz

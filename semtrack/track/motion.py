@@ -18,6 +18,7 @@ times wider than the simulated drift, so that it covers heading-bin and sub-cell
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -167,3 +168,120 @@ def diffusion_sigmas(
         var_xy += max(c[0, 0], c[1, 1])
         var_yaw += c[2, 2]
     return float(np.sqrt(var_xy)), float(np.sqrt(var_yaw))
+
+
+@dataclass(frozen=True)
+class DriftMotionConf:
+    """Motion model of odometry-only tracking (no observation since ``Tracker.start_at``): the
+    odometry's real error, so that with a map that adds no information the particles stay
+    spread around dead reckoning as far as the odometry can actually be wrong, and no further.
+
+    Odometry error is mostly *systematic* (Borenstein's UMBmark for wheels: a wrong wheel
+    diameter scales every distance, a wrong wheel base every turn, unequal wheels bend every
+    straight line; a pedestrian's step-length model is off by a constant factor for a given
+    walker). AMCL's white per-step noise cannot represent that: its errors average out over
+    steps, so a particle cloud that covers a 10 % scale error after 100 m is far too wide after
+    10 m, and the cloud's width depends on the frame rate. Here every particle carries its own
+
+    * translation scale ``s ~ N(1, scale_sigma^2)``,
+    * rotation scale ``r ~ N(1, rot_scale_sigma^2)``,
+    * curvature ``k ~ N(0, curvature_sigma^2)`` (radians of heading per metre travelled),
+
+    drawn once and random-walking slowly (``state_walk`` x their prior std per sqrt(metre)), and a
+    motion (trans, dyaw) moves it by ``s * trans`` along its heading rotated by half of the heading
+    error ``e = (r - 1) * dyaw + k * s * trans + white``, then turns it by ``dyaw + e``. White noise
+    is a random walk in the distance and angle travelled (variance proportional to them, so it
+    does not depend on how finely a motion is split into frames): ``sigma_xy`` m per sqrt(m) and
+    ``sigma_xy_rot`` m per sqrt(rad) along and across the motion, ``sigma_yaw`` rad per sqrt(m),
+    ``sigma_yaw_rot`` rad per sqrt(rad), with
+    small per-step floors that keep resampled duplicates apart. The odometry's own covariance,
+    when it carries one and ``use_odometry_cov``, is added on top (its stated white error).
+
+    Defaults: about twice the error of semtrack's own simulated phone odometry
+    (``sim.odometry.DriftConf``: scale 1.2 %, heading 0.003 rad per sqrt(m), 1 % per radian
+    turned) and within the usual figures for calibrated wheel odometry (UMBmark: 1-3 % of
+    distance); a source known to be worse sets its own (``runs``: a phone's pedestrian dead
+    reckoning gets its step-length model error as ``scale_sigma``).
+
+    :param scale_sigma: std of the per-particle translation scale (fraction).
+    :param rot_scale_sigma: std of the per-particle rotation scale (fraction).
+    :param curvature_sigma: std of the per-particle curvature, rad per metre.
+    :param state_walk: random walk of each state, in units of its std, per sqrt(metre) travelled.
+    :param sigma_xy: white position noise along and across the motion, m per sqrt(m).
+    :param sigma_yaw: white heading noise, rad per sqrt(m) travelled.
+    :param sigma_yaw_rot: white heading noise, rad per sqrt(rad) turned.
+    :param sigma_xy_rot: white position noise along and across, m per sqrt(rad) turned (AMCL's
+        alpha4: turning makes the distance uncertain; a pedestrian's steps while turning on the
+        spot are counted as walking forward).
+    :param min_sigma_xy: position noise floor per step, metres.
+    :param min_sigma_yaw: heading noise floor per step, radians.
+    :param use_odometry_cov: add the covariance an ``Odometry`` carries.
+    """
+
+    scale_sigma: float = 0.03
+    rot_scale_sigma: float = 0.02
+    curvature_sigma: float = 0.003
+    state_walk: float = 0.05
+    sigma_xy: float = 0.01
+    sigma_yaw: float = 0.006
+    sigma_yaw_rot: float = 0.02
+    sigma_xy_rot: float = 0.05
+    min_sigma_xy: float = 0.003
+    min_sigma_yaw: float = 0.002
+    use_odometry_cov: bool = True
+
+
+def drift_states(n: int, conf: DriftMotionConf, rng: np.random.Generator) -> np.ndarray:
+    """(n, 3) per-particle odometry error states (translation scale, rotation scale, curvature)
+    drawn from ``conf``'s priors."""
+    z = rng.standard_normal((n, 3))
+    return np.column_stack(
+        [1.0 + conf.scale_sigma * z[:, 0], 1.0 + conf.rot_scale_sigma * z[:, 1], conf.curvature_sigma * z[:, 2]]
+    )
+
+
+def sample_drift_motion(
+    poses: ArrayLike,
+    states: ArrayLike,
+    delta: ArrayLike,
+    conf: DriftMotionConf,
+    rng: np.random.Generator,
+    cov: ArrayLike | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Move particles ``poses`` (N, 3) with error ``states`` (N, 3) by the odometry ``delta`` (3,)
+    (see ``DriftMotionConf``). Returns (new poses, new states); the inputs are not modified.
+
+    With every noise and state spread zero the result is exact dead reckoning."""
+    p = np.asarray(poses, dtype=np.float64)
+    st = np.asarray(states, dtype=np.float64)
+    d = np.asarray(delta, dtype=np.float64)
+    n = p.shape[0]
+    trans = float(np.hypot(d[0], d[1]))
+    dyaw = float(wrap_angle(d[2]))
+    heading = float(np.arctan2(d[1], d[0])) if trans > 0 else 0.0
+    z = rng.standard_normal((n, 6))
+    # The states' slow random walk (per sqrt(metre) travelled).
+    if conf.state_walk > 0 and trans > 0:
+        walk = conf.state_walk * np.sqrt(trans)
+        st = st + walk * z[:, :3] * np.array([conf.scale_sigma, conf.rot_scale_sigma, conf.curvature_sigma])
+    s, r, k = st[:, 0], st[:, 1], st[:, 2]
+    t = s * trans
+    sd_xy = math.sqrt(conf.sigma_xy**2 * trans + conf.sigma_xy_rot**2 * abs(dyaw) + conf.min_sigma_xy**2)
+    sd_yaw = math.sqrt(conf.sigma_yaw**2 * trans + conf.sigma_yaw_rot**2 * abs(dyaw) + conf.min_sigma_yaw**2)
+    e = (r - 1.0) * dyaw + k * t + sd_yaw * z[:, 3]
+    direction = p[:, 2] + heading + 0.5 * e
+    c, si = np.cos(direction), np.sin(direction)
+    along, across = sd_xy * z[:, 4], sd_xy * z[:, 5]
+    out = np.empty_like(p)
+    out[:, 0] = p[:, 0] + (t + along) * c - across * si
+    out[:, 1] = p[:, 1] + (t + along) * si + across * c
+    out[:, 2] = p[:, 2] + dyaw + e
+    if cov is not None and conf.use_odometry_cov:
+        cm = np.asarray(cov, dtype=np.float64)
+        noise = rng.multivariate_normal(np.zeros(3), cm, size=n, method="cholesky" if _is_pd(cm) else "eigh")
+        cy, sy = np.cos(p[:, 2]), np.sin(p[:, 2])
+        out[:, 0] += cy * noise[:, 0] - sy * noise[:, 1]
+        out[:, 1] += sy * noise[:, 0] + cy * noise[:, 1]
+        out[:, 2] += noise[:, 2]
+    out[:, 2] = wrap_angle(out[:, 2])
+    return out, st

@@ -20,6 +20,12 @@ One step (``predict`` then ``update``):
    the KLD bound for the number of 0.5 m x 0.5 m x 10 deg bins the first n resampled particles
    occupy, capped at ``max_particles``.
 
+Without observations (``Tracker`` odometry-only tracking): ``predict_drift`` moves the particles
+with per-particle odometry error states (``motion.DriftMotionConf``; ``drift`` holds them and is
+resampled with the poses) and ``constrain`` applies a hard constraint (walls): disallowed
+particles get no weight, and resampling happens on a low ESS only, with no injection and no
+change to the recovery statistics.
+
 Initialisation samples the first observation's volume (cells and heading bins, jittered inside)
 and then weights the samples by that observation's exact-pose likelihood, which counts the first
 frame twice (an importance-corrected weight, likelihood / proposal, is the textbook choice): on
@@ -54,7 +60,7 @@ from numpy.typing import ArrayLike
 
 from ..errors import TrackingError
 from ..geometry import Grid, wrap_angle
-from .motion import MotionConf, sample_motion
+from .motion import DriftMotionConf, MotionConf, drift_states, sample_drift_motion, sample_motion
 
 if TYPE_CHECKING:
     from ..types import Odometry
@@ -239,6 +245,11 @@ class ParticleFilter:
         self.rng = np.random.default_rng(seed)
         self.poses = np.zeros((0, 3))
         self.log_w = np.zeros(0)
+        #: (N, 3) per-particle odometry error states of odometry-only tracking (``predict_drift``:
+        #: translation scale, rotation scale, curvature), or None; resampled with the poses.
+        self.drift: np.ndarray | None = None
+        self.num_constrained = 0
+        self.num_constraint_rescues = 0
         self._l_slow: float | None = None  # log of AMCL's w_slow / w_fast
         self._l_fast: float | None = None
         self._n_avg = 0
@@ -286,6 +297,7 @@ class ParticleFilter:
                 self.sample_volume(v, n, self.conf.init_temperature) if v is not None else self.sample_uniform(n)
             )
         self.log_w = np.full(len(self.poses), -math.log(len(self.poses)))
+        self.drift = None
         self._l_slow = self._l_fast = None
 
     def sample_uniform(self, n: int) -> np.ndarray:
@@ -330,6 +342,54 @@ class ParticleFilter:
             return
         delta, cov = _delta_cov(odometry)
         self.poses = sample_motion(self.poses, delta, self.conf.motion, self.rng, cov)
+
+    def predict_drift(self, odometry: Odometry | ArrayLike, conf: DriftMotionConf) -> None:
+        """Odometry-only motion (``motion.sample_drift_motion``): every particle moves by the
+        odometry with its own systematic error states (drawn from ``conf``'s priors the first
+        time) and a white random walk."""
+        from .histogram import _delta_cov
+
+        if not self.initialized:
+            return
+        delta, cov = _delta_cov(odometry)
+        if self.drift is None or len(self.drift) != self.num_particles:
+            self.drift = drift_states(self.num_particles, conf, self.rng)
+        self.poses, self.drift = sample_drift_motion(self.poses, self.drift, delta, conf, self.rng, cov)
+
+    def constrain(self, allowed: np.ndarray) -> bool:
+        """A hard constraint without an observation: particles not ``allowed`` (N,) bool get no
+        weight; resampled (no injection: there is no observation to draw from) when the effective
+        sample size falls below ``resample_ess``. The recovery statistics are not touched (no
+        likelihood was observed). When no particle is allowed nothing changes and False is
+        returned (the caller decides what to do with an impossible belief)."""
+        ok = np.asarray(allowed, dtype=bool)
+        if ok.shape != (self.num_particles,):
+            raise TrackingError(f"constrain: expected {self.num_particles} flags, got shape {ok.shape}")
+        if not ok.any():
+            self.num_constraint_rescues += 1
+            return False
+        self.last_resampled = False
+        self.last_injected = 0
+        if ok.all():
+            return True
+        self.num_constrained += int((~ok).sum())
+        log_w = np.where(ok, self.log_w, -np.inf)
+        self.log_w = log_w - _logsumexp(log_w)
+        if self.ess < self.conf.resample_ess * self.num_particles:
+            idx = self._resample_indices(self.weights, self.conf.max_particles)
+            self.rng.shuffle(idx)
+            poses = self.poses[idx]
+            n = self._kld_size(poses)
+            self.poses = poses[:n]
+            if self.drift is not None:
+                self.drift = self.drift[idx[:n]]
+            self.log_w = np.full(n, -math.log(n))
+            self.last_resampled = True
+        return True
+
+    def on_support(self, poses: np.ndarray | None = None) -> np.ndarray:
+        """(N,) bool: the particles (or ``poses``) on the free space."""
+        return self._on_support(self.poses if poses is None else np.asarray(poses, dtype=np.float64))
 
     # ------------------------------------------------------------------ observation
     def update(
@@ -436,6 +496,8 @@ class ParticleFilter:
         poses = self.poses[idx]
         n = self._kld_size(poses)
         poses = poses[:n]
+        if self.drift is not None:
+            self.drift = self.drift[idx[:n]]
         n_inj = int(round(frac * n))
         if n_inj > 0:
             v = volume() if callable(volume) else volume
@@ -444,6 +506,8 @@ class ParticleFilter:
             else:
                 new = self.sample_uniform(n_inj)
             poses[n - n_inj :] = new
+            if self.drift is not None:  # injected poses have no error history: back to the mean
+                self.drift[n - n_inj :] = (1.0, 1.0, 0.0)
             self.last_injected = n_inj
         self.poses = poses
         self.log_w = np.full(n, -math.log(n))

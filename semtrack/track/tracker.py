@@ -40,6 +40,30 @@ Methods (``TrackerConf.method``):
   disagree and gives the continuous estimate; its recovery particles are drawn from the
   histogram posterior.
 
+Odometry-only tracking (``start_at`` and no observation since, e.g. a ROS 2 bag with odometry
+only or a phone's dead reckoning; ``TrackerConf.odometry``, ``OdometryOnlyConf``):
+
+* the particles move with ``motion.DriftMotionConf``, the odometry's real error (per-particle
+  scale, turn scale and curvature states plus a white random walk) instead of AMCL's wider white
+  noise, which the observations' heading bins need but dead reckoning does not;
+* walls are hard constraints on every step without an observation: a particle whose move
+  crosses a wall (a ray cast from its old position along the move, ``PlanMaps.caster``, hits
+  something closer than the move's length; open doors let it through) or that ends off the free
+  space gets no weight, and the particles are resampled only when the effective sample size
+  falls below ``particle.resample_ess``. If no particle moved legally, the belief is kept, with
+  the particles that would have crossed a wall left where they were (never beyond it);
+* the estimate follows the odometry: the previous estimate moved by this step's odometry and by
+  the shift the walls gave the belief around it (the kernel-weighted mean of the particles near
+  it, ``follow_sigma_*``, after the constraint minus before). Where the belief is
+  ``follow_jump_ratio`` times thinner there than at the heaviest cluster's mode, the estimate is
+  pulled (mean shift) to the nearest mode, and moved to the heaviest cluster's only when that
+  mode is thin too (the belief clearly disagrees). With a map that adds no information the
+  estimate is dead reckoning exactly, not the mean of a curved particle cloud (which lies off
+  the track) nor a heaviest cluster that jumps between hypotheses.
+
+Runs with observations never enter that mode (their first observation ends it), so their numbers
+do not change; steps without an observation in such runs get the wall constraint only.
+
 Smoothing: ``smooth()`` runs ``smoother.smooth_batch`` over the stored estimates and odometry at
 any time; with ``smoothing: true`` an ``IncrementalSmoother`` (iSAM2, optionally fixed-lag) is
 also updated at every step and ``tracker.smoothed`` holds its poses.
@@ -59,10 +83,11 @@ from numpy.typing import ArrayLike
 from ..config import coerce
 from ..errors import TrackingError
 from ..floorplan.model import Floorplan
-from ..geometry import angle_diff, wrap_angle
+from ..geometry import angle_diff, compose, wrap_angle
 from ..maps import PlanMaps
 from ..types import Estimate, Observation, Odometry
 from .histogram import HistogramConf, HistogramFilter
+from .motion import DriftMotionConf
 from .particle import ParticleConf, ParticleFilter
 from .smoother import IncrementalSmoother, SmootherConf, smooth_batch
 
@@ -76,6 +101,49 @@ class Method(str, Enum):
     HISTOGRAM = "histogram"
     PARTICLE = "particle"
     HYBRID = "hybrid"
+
+
+Hook = Callable[[Estimate], None]
+
+
+@dataclass(frozen=True)
+class OdometryOnlyConf:
+    """Tracking without observations (see the module docstring).
+
+    :param motion: the particles' motion model while no observation has been seen since
+        ``start_at`` (``DriftMotionConf``).
+    :param walls: steps without an observation: particles whose move crosses a wall or ends off
+        the free space get no weight.
+    :param follow: odometry-only: the estimate follows the odometry from the previous estimate
+        to the nearest particle mode (False: the heaviest cluster's mean, as with observations).
+    :param follow_sigma_xy: mean-shift kernel, metres: the resolution the particle set is sized
+        for (KLD bins of 0.5 m): narrower than the belief, so that the shift finds its mode, not
+        its mean (a curved cloud's mean lies off the odometry's track).
+    :param follow_sigma_yaw: mean-shift kernel, radians (the KLD bins' 10 deg).
+    :param follow_jump_ratio: leave the followed pose when the heaviest cluster's kernel density
+        is this many times the density there.
+    :param follow_mode: ``shift`` (the odometry plus the walls' shift of the belief, see the
+        module docstring) or ``mode`` (the odometry, then mean shift to the nearest mode at every
+        step: follows the belief more closely, and its bias in open space).
+    """
+
+    motion: DriftMotionConf = field(default_factory=DriftMotionConf)
+    walls: bool = True
+    follow: bool = True
+    follow_sigma_xy: float = 0.5
+    follow_sigma_yaw: float = 0.175
+    follow_jump_ratio: float = 10.0
+    follow_mode: str = "shift"
+
+    def __post_init__(self) -> None:
+        if self.follow_mode not in ("shift", "mode"):
+            from ..config import invalid
+
+            raise invalid(self, "follow_mode", f"'shift' or 'mode', got {self.follow_mode!r}")
+        if not (self.follow_sigma_xy > 0 and self.follow_sigma_yaw > 0 and self.follow_jump_ratio >= 1):
+            from ..config import invalid
+
+            raise invalid(self, "follow_sigma_xy", "need follow_sigma_xy, follow_sigma_yaw > 0, follow_jump_ratio >= 1")
 
 
 @dataclass(frozen=True)
@@ -100,6 +168,8 @@ class TrackerConf:
         when the two estimates are further apart than this ...
     :param hybrid_disagree_frames: ... for this many consecutive frames ...
     :param hybrid_min_mass: ... and the histogram's mode holds at least this mass.
+    :param odometry: ``OdometryOnlyConf``: steps without an observation, tracking from
+        ``start_at`` with odometry only.
     """
 
     method: Method = Method.HISTOGRAM
@@ -117,12 +187,10 @@ class TrackerConf:
     hybrid_disagree_m: float = 1.0
     hybrid_disagree_frames: int = 3
     hybrid_min_mass: float = 0.3
+    odometry: OdometryOnlyConf = field(default_factory=OdometryOnlyConf)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "method", Method(self.method))
-
-
-Hook = Callable[[Estimate], None]
 
 
 class Tracker:
@@ -179,6 +247,10 @@ class Tracker:
         self.smoothed: list[np.ndarray] = []
         self._inc = IncrementalSmoother(self.conf.smoother) if self.conf.smoothing else None
         self._initialized = False
+        #: started by ``start_at`` and no observation since (see the module docstring)
+        self.odometry_only = False
+        self._follow: np.ndarray | None = None  # odometry-only: the previous estimate's pose
+        self._map_shift = np.zeros(3)  # odometry-only: how far the walls moved the belief this step
         self._disagree = 0
         self.timings_ms: list[dict[str, float]] = []
 
@@ -225,13 +297,27 @@ class Tracker:
         frame = self.num_frames
         if frame > 0:
             self.odometry.append(odometry)
-        # Motion.
-        if self._initialized:
+        if observation is not None and self.odometry_only:
+            self._end_odometry_only()
+        # Motion (none on the first frame: a start_at belief is the first frame's).
+        if self._initialized and frame > 0:
             odo = odometry if odometry is not None else self._gap_odometry()
             if self.hf is not None:
                 self.hf.predict(odo)
-            if self.pf is not None and self.pf.initialized:
-                self.pf.predict(odo)
+            pf = self.pf
+            if pf is not None and pf.initialized:
+                before = pf.poses
+                if self.odometry_only and odometry is not None:
+                    pf.predict_drift(odo, self.conf.odometry.motion)
+                else:
+                    pf.predict(odo)
+                if observation is None and self.conf.odometry.walls:
+                    guess = self._follow_guess(odometry)
+                    m_before = self._kernel_mean(guess)
+                    self._constrain(pf, before)
+                    m_after = self._kernel_mean(guess)
+                    if m_before is not None and m_after is not None:
+                        self._map_shift = np.array([*(m_after[:2] - m_before[:2]), angle_diff(m_after[2], m_before[2])])
         t1 = time.perf_counter()
         # Observation.
         if observation is not None:
@@ -251,6 +337,9 @@ class Tracker:
             self._initialized = True
         t2 = time.perf_counter()
         est = self._estimate(frame)
+        if self.odometry_only:
+            est = self._follow_estimate(est, odometry if frame > 0 else None)
+        self._map_shift = np.zeros(3)
         t3 = time.perf_counter()
         self.timings_ms.append({"predict": (t1 - t0) * 1e3, "update": (t2 - t1) * 1e3, "estimate": (t3 - t2) * 1e3})
         self.estimates.append(est)
@@ -264,6 +353,82 @@ class Tracker:
         for h in self.hooks:
             h(est)
         return est
+
+    # ------------------------------------------------------------------ odometry only
+    def _end_odometry_only(self) -> None:
+        self.odometry_only = False
+        self._follow = None
+        if self.pf is not None:
+            self.pf.drift = None
+
+    def crosses_walls(self, start_xy: ArrayLike, end_xy: ArrayLike) -> np.ndarray:
+        """(N,) bool: the straight move from each ``start_xy`` (N, 2) to ``end_xy`` (N, 2) hits a
+        wall, window or closed door of the plan (open doorways let it through)."""
+        a = np.asarray(start_xy, dtype=np.float64).reshape(-1, 2)
+        b = np.asarray(end_xy, dtype=np.float64).reshape(-1, 2)
+        d = b - a
+        length = np.hypot(d[:, 0], d[:, 1])
+        out = np.zeros(len(a), dtype=bool)
+        moved = np.flatnonzero(length > 1e-9)
+        if len(moved) == 0:
+            return out
+        caster = self.maps.caster()
+        ang = np.arctan2(d[moved, 1], d[moved, 0])[:, None]
+        hits = caster.cast(a[moved], ang)
+        # A hit closer than the move's end; a move longer than the caster's range is checked
+        # only over that range.
+        out[moved] = hits.depth[:, 0] < np.minimum(length[moved], caster.max_range)
+        return out
+
+    def _constrain(self, pf: ParticleFilter, before: np.ndarray) -> None:
+        """Walls as hard constraints on a step without an observation (see the module docstring)."""
+        if before.shape != pf.poses.shape:
+            return
+        crossed = self.crosses_walls(before[:, :2], pf.poses[:, :2])
+        if not pf.constrain(pf.on_support() & ~crossed):
+            # No particle moved legally: keep the belief, but nothing goes through a wall.
+            logger.info("odometry-only: no particle moved legally; kept, stopped at the walls")
+            pf.poses[crossed, :2] = before[crossed, :2]
+
+    def _follow_guess(self, odometry: Odometry | None) -> np.ndarray | None:
+        """Odometry-only: the previous estimate moved by this step's odometry (None: not following)."""
+        if not self.odometry_only or not self.conf.odometry.follow or self._follow is None:
+            return None
+        return compose(self._follow, odometry.delta) if odometry is not None else self._follow.copy()
+
+    def _kernel_mean(self, at: np.ndarray | None) -> np.ndarray | None:
+        """Kernel-weighted mean of the particles around ``at`` (None where no particle is near)."""
+        pf = self.pf
+        if at is None or pf is None or not pf.initialized:
+            return None
+        c = self.conf.odometry
+        mean, dens = _mean_shift(at, pf.poses, pf.weights, c.follow_sigma_xy, c.follow_sigma_yaw, iterations=1)
+        return mean if dens > 1e-12 else None
+
+    def _follow_estimate(self, est: Estimate, odometry: Odometry | None) -> Estimate:
+        """Odometry-only estimate (see the module docstring): the previous one moved by the
+        odometry and by the shift the walls gave the belief around it this step; pulled to the
+        nearest particle mode when the belief there is ``follow_jump_ratio`` times thinner than at
+        the heaviest cluster's mode, and moved to that mode when the nearest one is too."""
+        c = self.conf.odometry
+        pf = self.pf
+        guess = self._follow_guess(odometry)
+        if guess is None or pf is None or not pf.initialized:
+            return est
+        w, p = pf.weights, pf.poses
+        pose = guess + self._map_shift
+        pose[2] = wrap_angle(pose[2])
+        glob, gdens = _mean_shift(est.pose, p, w, c.follow_sigma_xy, c.follow_sigma_yaw)
+        if c.follow_mode == "shift":
+            _, dens = _mean_shift(pose, p, w, c.follow_sigma_xy, c.follow_sigma_yaw, iterations=0)
+            if gdens > c.follow_jump_ratio * dens:
+                pose, dens = _mean_shift(pose, p, w, c.follow_sigma_xy, c.follow_sigma_yaw)
+        else:
+            pose, dens = _mean_shift(pose, p, w, c.follow_sigma_xy, c.follow_sigma_yaw)
+        if gdens > c.follow_jump_ratio * dens:
+            pose = glob
+        self._follow = pose
+        return Estimate(est.frame, pose, est.cov, est.modes, est.belief_xy, est.particles, est.weights)
 
     def _update_pf(self, pf: ParticleFilter, observation: Observation, vol_fn: Callable[[], np.ndarray]) -> None:
         def loglik(poses: np.ndarray) -> np.ndarray:
@@ -331,6 +496,8 @@ class Tracker:
             samples = pose + (rng.standard_normal((n, 3)) * np.sqrt(np.maximum(w, 0))) @ v.T
             samples[:, 2] = wrap_angle(samples[:, 2])
             self.pf.initialize(poses=samples)
+        self.odometry_only = True
+        self._follow = pose.copy()
         if self.hf is not None:
             g = self.grid
             xy = g.cell_centers()
@@ -361,6 +528,29 @@ class Tracker:
         return np.stack([e.pose for e in self.estimates]) if self.estimates else np.zeros((0, 3))
 
 
+def _mean_shift(
+    start: np.ndarray, poses: np.ndarray, w: np.ndarray, sigma_xy: float, sigma_yaw: float, iterations: int = 8
+) -> tuple[np.ndarray, float]:
+    """The mode of the weighted particles nearest ``start`` by mean shift with a Gaussian kernel
+    (x, y, circular yaw), and the kernel density there (sum of w * kernel)."""
+    x = np.asarray(start, dtype=np.float64).copy()
+    dens = 0.0
+    for it in range(iterations + 1):
+        d2 = ((poses[:, 0] - x[0]) ** 2 + (poses[:, 1] - x[1]) ** 2) / sigma_xy**2
+        d2 += (angle_diff(poses[:, 2], x[2]) / sigma_yaw) ** 2
+        k = w * np.exp(-0.5 * d2)
+        dens = float(k.sum())
+        if it == iterations or dens <= 1e-300:
+            break
+        k = k / dens
+        new = np.array([k @ poses[:, 0], k @ poses[:, 1], np.arctan2(k @ np.sin(poses[:, 2]), k @ np.cos(poses[:, 2]))])
+        if np.hypot(*(new[:2] - x[:2])) < 1e-4 and abs(float(angle_diff(new[2], x[2]))) < 1e-4:
+            x = new
+            continue
+        x = new
+    return x, dens
+
+
 def _localizer_maps(plan: PlanMaps | Floorplan, localizer: Localizer) -> PlanMaps:
     """``localizer.maps``, after checking that ``plan`` names the same maps or plan."""
     maps = localizer.maps
@@ -375,4 +565,4 @@ def _localizer_maps(plan: PlanMaps | Floorplan, localizer: Localizer) -> PlanMap
     return maps
 
 
-__all__ = ["Tracker", "TrackerConf", "Method"]
+__all__ = ["Tracker", "TrackerConf", "OdometryOnlyConf", "Method"]
