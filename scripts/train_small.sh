@@ -5,5 +5,5 @@ set -euo pipefail
 DATA=${DATA:-/tmp/renders10k}
 OUT=${OUT:-/tmp/train_small/run}
 mkdir -p "$(dirname "$OUT")"
-exec .venv/bin/semtrack -v train --data "$DATA" --model small -o "$OUT" --epochs 24 --seed 0 \
+exec .venv/bin/semtrack -v train --data "$DATA" --model small -o "$OUT" --epochs 12 --seed 0 \
   --set train.ray_class_weights='[1.0,1.5,1.5]' --set train.workers=1 --no-progress "$@"
