@@ -33,6 +33,9 @@ attribute                   from
 ``room_masks``              ``room_masks(plan, grid)`` (one mask per room)
 ``room_type_masks``         ``rooms_by_type(plan, room_masks)``
 ``room_type_index``         ``room_type_masks``
+``doorway_cells``           the door openings of ``plan``, each widened across its wall
+``room_type_masks_open``    ``room_masks`` grown through ``doorway_cells`` and wall gaps (the
+                            localizer's room mask)
 ``caster(r, d)``            ``RayCaster(segments, r, d)``, one per (max range, door distance)
 ``bank(step, r, d)``        ``build_raybank`` with the shared caster and ``inside``, one per
                             (heading step, max range, door distance); on-disk cache as always
@@ -183,6 +186,72 @@ class PlanMaps:
         for t in range(masks.shape[0]):
             idx[masks[t]] = t
         return _shared(idx)
+
+    @cached_property
+    def doorway_cells(self) -> np.ndarray:
+        """bool (H, W): cells inside the home whose centre lies in a door opening: the opening's
+        span along its wall, widened across it to half the wall's thickness plus one cell on
+        each side (a camera standing in the doorway has its nearest cell here)."""
+        g = self.grid
+        out = np.zeros(g.shape, bool)
+        for o in self.plan.openings:
+            if o.kind != "door":
+                continue
+            a, b = np.asarray(o.a, np.float64), np.asarray(o.b, np.float64)
+            length = float(np.hypot(*(b - a)))
+            if length == 0.0:
+                continue
+            u = (b - a) / length
+            half = self.plan.walls[o.wall].thickness / 2 + self.resolution
+            # the cells whose centre lies in the quad: along u within [0, length], across within half
+            lo, hi = np.minimum(a, b) - half, np.maximum(a, b) + half
+            (i0, j0), (i1, j1) = g.xy_to_ij(np.stack([lo, hi]))
+            i0, i1 = max(int(i0) - 1, 0), min(int(i1) + 2, g.shape[0])
+            j0, j1 = max(int(j0) - 1, 0), min(int(j1) + 2, g.shape[1])
+            if i0 >= i1 or j0 >= j1:
+                continue
+            ii, jj = np.mgrid[i0:i1, j0:j1]
+            d = g.ij_to_xy(np.stack([ii.ravel(), jj.ravel()], axis=1)) - a
+            along, across = d @ u, d @ np.array([-u[1], u[0]])
+            hit = (along >= 0) & (along <= length) & (np.abs(across) <= half)
+            out[ii.ravel()[hit], jj.ravel()[hit]] = True
+        return _shared(out & self.inside)
+
+    @cached_property
+    def room_type_masks_open(self) -> np.ndarray:
+        """bool (T, H, W): ``room_type_masks`` with every room grown through its doorways and
+        wall gaps, the room mask of the localizer.
+
+        A camera standing in a doorway or a wall gap is in one room, or (between polygons) in
+        none (type ``other``), while the cell nearest to it may belong to the neighbouring room
+        or to no room. So each room also owns the cells of ``doorway_cells`` and the cells inside
+        the home in no room (gaps, wall cores) within its walls' thickness plus two cells of it;
+        and when the plan has rooms of type ``other``, that type also owns every cell in no
+        room and the cells next to them. Nothing is taken away: each mask contains the
+        ``room_type_masks`` one.
+        """
+        import cv2
+
+        from .semantics import ROOM_TYPES
+
+        rooms = self.room_masks
+        exact = self.room_type_masks
+        if rooms.shape[0] == 0:
+            return exact
+        unassigned = self.inside & ~rooms.any(axis=0)
+        passable = (self.doorway_cells | unassigned).astype(bool)
+        thick = max((w.thickness for w in self.plan.walls), default=0.0)
+        r = int(np.ceil(min(thick + 2 * self.resolution, 1.0) / self.resolution))
+        disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        out = exact.copy()
+        for room, mask in zip(self.plan.rooms, rooms):
+            grown = cv2.dilate(mask.astype(np.uint8), disc).astype(bool)
+            out[ROOM_TYPES.index(room.type)] |= grown & passable
+        other = ROOM_TYPES.index("other")
+        if exact[other].any():
+            near = cv2.dilate(unassigned.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+            out[other] |= near & self.inside
+        return _shared(out)
 
     # ------------------------------------------------------------------ rays
     def caster(self, max_range: float = DEFAULT_MAX_RANGE, door_min_dist: float = DEFAULT_DOOR_MIN_DIST) -> RayCaster:

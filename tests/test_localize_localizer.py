@@ -169,3 +169,43 @@ def test_localize_is_deterministic(plan, loc):
         assert np.array_equal(r1.pose, r2.pose) and np.array_equal(r1.candidates, r2.candidates)
         assert set(r1.timings_ms) == {"interpolate", "volume", "topk", "refine", "total"}
         assert r1.candidates.shape == (5, 3) and np.all(np.diff(r1.candidate_scores) >= 0)
+
+
+def _gap_floorplan():
+    """Two rooms whose polygons stop at the faces of a 0.2 m wall, a 0.9 m door in it, and a
+    storage strip of type ``other`` (as ``tests/test_maps.py::gap_floorplan``)."""
+    from semtrack.floorplan.model import Floorplan, Opening, Room, Wall
+
+    walls = (
+        Wall((0, 0), (6, 0), 0.2),
+        Wall((6, 0), (6, 4), 0.2),
+        Wall((6, 4), (0, 4), 0.2),
+        Wall((0, 4), (0, 0), 0.2),
+        Wall((3, 0), (3, 3), 0.2),
+        Wall((0, 3), (6, 3), 0.2),
+    )
+    rooms = (
+        Room(((0.1, 0.1), (2.9, 0.1), (2.9, 2.9), (0.1, 2.9)), "living_room"),
+        Room(((3.1, 0.1), (5.9, 0.1), (5.9, 2.9), (3.1, 2.9)), "bedroom"),
+        Room(((0.1, 3.1), (5.9, 3.1), (5.9, 3.9), (0.1, 3.9)), "other"),
+    )
+    door = (Opening("door", 4, (3, 1.0), (3, 1.9), True),)
+    return Floorplan(walls, door, rooms, outline=((0, 0), (6, 0), (6, 4), (0, 4)), name="gap")
+
+
+def test_room_mask_keeps_the_true_cell_of_a_camera_in_a_doorway():
+    """A camera in a doorway (in no room: type ``other``; or just inside a room, its nearest cell
+    in the wall's gap) is masked to its room type, and its true cell stays in the volume."""
+    from semtrack.eval.single import sample_stratum
+    from semtrack.localize.localizer import Localizer
+
+    loc = Localizer(_gap_floorplan(), cache_dir=False)
+    oracle = SimulatedSensor(loc.maps, "oracle", seed=0)
+    masked = set()
+    for gt in sample_stratum(loc.plan, "doorway", 40, np.random.default_rng(3)):
+        res = loc.localize(oracle.observe(gt), refine=False)
+        assert res.room is not None  # the oracle's room head is confident
+        masked.add(ROOM_TYPES[res.room])
+        i, j = loc.grid.xy_to_ij(gt[:2])
+        assert np.isfinite(res.log_volume[:, i, j]).all()
+    assert "other" in masked and masked & {"living_room", "bedroom"}

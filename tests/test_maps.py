@@ -145,7 +145,7 @@ def test_localizer_tracker_sensor_and_walk_planner_share_one_maps(calls, house):
 
     maps = PlanMaps(house, 0.1, cache_dir=False)
     loc = Localizer(maps)
-    assert loc.maps is maps and loc.caster is maps.caster() and loc.room_masks is maps.room_type_masks
+    assert loc.maps is maps and loc.caster is maps.caster() and loc.room_masks is maps.room_type_masks_open
     for first in (house, maps):
         tracker = Tracker(first, loc, {"method": "hybrid", "room_weight": 0.5})
         assert tracker.maps is maps and tracker.support is maps.free_space(tracker.conf.support_clearance_m)
@@ -258,3 +258,83 @@ def test_a_replay_rasterises_each_mask_kind_once(calls, tmp_path, monkeypatch):
         plan_segments=1, rasterize_semantics=1, inside_mask=1, obstacle_distance=1, room_masks=1, RayCaster=1
     )
     assert len(list((tmp_path / "cache").glob("raybank-*.npz"))) == 2  # coarse and fine, built
+
+
+# --------------------------------------------------------------------------- room masks through doorways
+
+
+def gap_floorplan():
+    """Two rooms whose polygons stop at the faces of a 0.2 m wall (a ZInD-style plan: the wall's
+    core belongs to no room), joined by a 0.9 m door in it, and a storage strip of type
+    ``other`` along the top: a camera in the doorway is in no room (type ``other``, which the
+    plan has), and a camera just inside a room at the doorway has its nearest cell in the gap."""
+    from semtrack.floorplan.model import Floorplan, Opening, Room, Wall
+
+    walls = (
+        Wall((0, 0), (6, 0), 0.2),
+        Wall((6, 0), (6, 4), 0.2),
+        Wall((6, 4), (0, 4), 0.2),
+        Wall((0, 4), (0, 0), 0.2),
+        Wall((3, 0), (3, 3), 0.2),
+        Wall((0, 3), (6, 3), 0.2),
+    )
+    openings = (Opening("door", 4, (3, 1.0), (3, 1.9), True),)
+    rooms = (
+        Room(((0.1, 0.1), (2.9, 0.1), (2.9, 2.9), (0.1, 2.9)), "living_room"),
+        Room(((3.1, 0.1), (5.9, 0.1), (5.9, 2.9), (3.1, 2.9)), "bedroom"),
+        Room(((0.1, 3.1), (5.9, 3.1), (5.9, 3.9), (0.1, 3.9)), "other"),
+    )
+    return Floorplan(walls, openings, rooms, outline=((0, 0), (6, 0), (6, 4), (0, 4)), name="gap")
+
+
+def _excluded(maps, masks, poses):
+    """How many poses have the true cell outside the mask of the room type the sensor reports
+    there (types the plan lacks apply no mask)."""
+    from semtrack.localize.sensor import SimulatedSensor
+
+    sensor = SimulatedSensor(maps, "oracle", seed=0)
+    n = 0
+    for p in poses:
+        t = sensor.room_type_at(p[:2])
+        i, j = maps.grid.xy_to_ij(p[:2])
+        n += int(masks[t].any() and not masks[t][i, j])
+    return n
+
+
+def test_room_masks_grow_through_doorways_and_gaps_and_keep_every_room_cell():
+    from semtrack.semantics import ROOM_INDEX
+
+    maps = PlanMaps(gap_floorplan(), 0.1, cache_dir=False)
+    exact, open_ = maps.room_type_masks, maps.room_type_masks_open
+    assert open_.shape == exact.shape and np.all(open_ >= exact) and not open_.flags.writeable
+    # the door's cells (across the whole wall) are in both rooms it joins, and in `other`
+    door = maps.doorway_cells
+    i, j = maps.grid.xy_to_ij(np.array([[2.95, 1.45], [3.0, 1.45], [3.05, 1.45]])).T
+    assert door[i, j].all()
+    for t in ("living_room", "bedroom", "other"):
+        assert open_[ROOM_INDEX[t]][i, j].all() and not exact[ROOM_INDEX[t]][i, j].all()
+    # ... but a solid wall's core is not passed through to the other side
+    i, j = maps.grid.xy_to_ij(np.array([3.2, 2.5]))
+    assert not open_[ROOM_INDEX["living_room"]][i, j]
+    # a plan whose rooms cover every cell gets the same masks (generated homes: rooms meet on
+    # the wall centrelines), plus the doorways
+    gen = PlanMaps(generate_house(3), 0.1, cache_dir=False)
+    grown = gen.room_type_masks_open & ~gen.room_type_masks
+    assert grown.any() and np.all(grown.any(axis=0) <= gen.doorway_cells)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_room_mask_never_excludes_the_true_cell_of_a_camera_in_a_doorway(seed):
+    from semtrack.eval.single import sample_stratum
+
+    rng = np.random.default_rng(seed)
+    maps = PlanMaps(gap_floorplan(), 0.1, cache_dir=False)
+    poses = sample_stratum(maps.plan, "doorway", 300, rng)
+    assert len(poses) == 300
+    # the masks of the rooms alone exclude the true cell (the bug), the grown ones never do
+    assert _excluded(maps, maps.room_type_masks, poses) > 30
+    assert _excluded(maps, maps.room_type_masks_open, poses) == 0
+    for house in (generate_house(10 + seed), generate_house(20 + seed)):
+        maps = PlanMaps(house, 0.1, cache_dir=False)
+        poses = sample_stratum(house, "doorway", 200, rng)
+        assert _excluded(maps, maps.room_type_masks_open, poses) == 0

@@ -288,7 +288,9 @@ class Localizer:
         logger.info("Localizer conf: %s", dataclasses.asdict(conf))
         self.caster = self.maps.caster(conf.max_range, conf.door_min_dist)
         self.bank = self.maps.bank(conf.heading_step_deg, conf.max_range, conf.door_min_dist)
-        self.room_masks = self.maps.room_type_masks
+        # The rooms grown through their doorways and wall gaps: a camera in a doorway, or in a gap
+        # between room polygons (type ``other``), keeps its true cell under the mask.
+        self.room_masks = self.maps.room_type_masks_open
         self.builder = VolumeBuilder(self.bank, self.room_masks)
         self._fine: tuple[np.ndarray, np.ndarray, RayBank] | None = None
         self._norm_cache: tuple[Observation, tuple[float, float]] | None = None
