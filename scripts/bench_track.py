@@ -1,22 +1,36 @@
 #!/usr/bin/env python
-"""Benchmark the sequential tracker on one core; prints one JSON line.
+"""Benchmark the sequential tracker on one core, a new observation every frame; one JSON line.
 
-* ``histogram_step_ms``: one histogram-filter step (motion update + observation update with a
-  precomputed log-likelihood volume, i.e. excluding the networks and the volume) on a 20 m x 20 m
-  home at 0.1 m x 36 headings; ``histogram_estimate_ms`` the estimate (mode, covariance, modes,
-  belief) on top. Reference: the same step written plainly (``scipy.ndimage.shift`` +
-  ``gaussian_filter`` per heading slice, ``np.roll`` over headings, numpy log-sum-exp update).
-* ``particle_step_ms``: one particle-filter step with 2,000 particles (AMCL motion sampling,
-  ``Localizer.score_poses`` at every particle's exact pose, weights, ESS, systematic resampling,
-  estimate), the particle count held at 2,000. Reference: the same per particle in a Python loop.
+Every frame of the tracker benchmarks is a frame of a simulated walk (``sim.source.walk_frames``,
+seed 0, through the 20 m x 20 m home of 16 rooms at 0.1 m x 36 headings) with its own noisy
+simulated observation (``SimulatedSensor``; the rays are computed before timing: they stand in
+for the networks) and its odometry: what ``Tracker.step`` gets in a real run. Nothing computed
+from one observation is reused for another. Medians over ``--frames`` timed frames after
+``--warmup`` frames (the filter has converged by then).
+
+* ``histogram_step_ms``: ``Tracker.step`` of the ``histogram`` method without its estimate:
+  motion update + the frame's log-likelihood volume (``Localizer.log_likelihood``, default
+  tracker conf: no room mask) + observation update. ``histogram_volume_ms`` is the volume's
+  part, ``histogram_estimate_ms`` the estimate (mode, covariance, modes, belief) on top.
+  Reference: the same frame written plainly, on the same frames (float64 numpy volume
+  ``log_volume_reference``, ``scipy.ndimage`` motion update ``predict_reference``, numpy
+  log-sum-exp update).
+* ``particle_step_ms``: ``Tracker.step`` of the ``particle`` method with 2,000 particles held
+  (AMCL motion sampling, ``Localizer.score_poses`` at every particle's exact pose with whatever
+  per-observation work it needs, weights, recovery statistics, ESS, systematic resampling,
+  estimate). ``particle_score_poses_ms``: ``score_poses`` alone on a new observation.
+  Reference: the same per particle in a Python loop, with the per-observation normaliser from
+  the float64 numpy volume, on the same frames. ``particle_step_no_injection_ms``: the same
+  with ``max_injection`` 0, where the normaliser cancels and the tracker skips it
+  (``ParticleFilter.needs_likelihood_level``).
+* ``*_speedup``: reference / fast, medians of the same frames in the same run.
 * ``smooth_500_s``: GTSAM batch smoothing (robust priors + odometry, two LM starts) of a
   500-frame run. Reference: ``scipy.optimize.least_squares`` (Cauchy loss, finite-difference
   Jacobian with its sparsity pattern) on the same residuals.
 
-Pinned to one CPU (affinity, 1 thread for numba / OpenCV / BLAS) before numpy loads. Medians
-over ``--repeats`` after a warm-up.
+Pinned to one CPU (affinity, 1 thread for numba / OpenCV / BLAS) before numpy loads.
 
-    .venv/bin/python scripts/bench_track.py
+    .venv/bin/python scripts/bench_track.py [--frames 60 --warmup 15 --ref-frames 3]
 """
 
 from __future__ import annotations
@@ -25,7 +39,7 @@ import argparse
 import os
 import sys
 
-from benchcommon import benchmark_plan, median_ms, pin_one_core  # noqa: E402
+from benchcommon import benchmark_plan, pin_one_core  # noqa: E402
 
 pin_one_core()
 
@@ -39,89 +53,117 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 
-def bench_histogram(loc, plan, obs, true_pose, repeats):
-    from semtrack.floorplan.raster import free_space_mask
-    from semtrack.track.histogram import HistogramFilter, predict_reference
+def walk_inputs(loc, n_frames):
+    """(odometry, observation, true pose) of every frame of a simulated walk, observations new."""
+    from semtrack.localize.sensor import SimulatedSensor
+    from semtrack.sim.source import walk_frames
+
+    walk = walk_frames(loc.maps, seed=0, num_frames=n_frames)
+    sensor = SimulatedSensor(loc.maps, "noisy", seed=0)
+    return [(f.odometry, sensor.observe(f.ground_truth), f.ground_truth) for f in walk.frames]
+
+
+def _ms(times):
+    return 1e3 * statistics.median(times)
+
+
+def run_tracker(loc, frames, method, warmup, conf=None):
+    """Tracker.step over ``frames``; per-frame (predict + update) and estimate times after warm-up."""
+    from semtrack.track.tracker import Tracker
+
+    tr = Tracker(loc.maps, loc, {"method": method, **(conf or {})}, seed=0)
+    step, est, total = [], [], []
+    for k, (odo, obs, _) in enumerate(frames):
+        t0 = time.perf_counter()
+        tr.step(odo, obs)
+        t1 = time.perf_counter()
+        if k >= warmup:
+            t = tr.timings_ms[-1]
+            step.append((t["predict"] + t["update"]) / 1e3)
+            est.append(t["estimate"] / 1e3)
+            total.append(t1 - t0)
+    err = [float(np.hypot(*(e.pose[:2] - f[2][:2]))) for e, f in zip(tr.estimates[warmup:], frames[warmup:])]
+    return tr, _ms(step), _ms(est), _ms(total), float(np.median(err))
+
+
+def reference_volume(loc, obs):
+    """Float64 numpy log-volume of ``obs`` (no room mask) and its log-normaliser (reference)."""
+    from semtrack.localize.volume import cost_volumes_reference, semantic_cost_table
+
+    conf = loc.conf
+    rays = loc._coarse(obs, conf)
+    d, s = cost_volumes_reference(loc.bank, rays, semantic_cost_table(conf.semantic_score))
+    coef, _ = conf.volume_params.components()
+    inside = np.broadcast_to(loc.bank.inside, d.shape)
+    x = np.where(inside, -(coef[0, 0] * d + coef[0, 1] * s), -np.inf)
+    m = x.max()
+    lz = float(m + np.log(np.exp(x - m).sum()))
+    return x - lz, lz
+
+
+def bench_histogram(loc, frames, warmup, ref_frames):
+    from semtrack.track.histogram import predict_reference
     from semtrack.track.motion import diffusion_sigmas
 
+    tr, step_ms, est_ms, total_ms, err = run_tracker(loc, frames, "histogram", warmup)
+    vol_t = []
+    buf = np.empty((loc.num_headings, *loc.grid.shape), np.float32)  # as the tracker does
+    for _, obs, _ in frames[warmup:]:
+        t0 = time.perf_counter()
+        loc.log_likelihood(obs, use_room_mask=tr.conf.use_room_mask, out=buf)
+        vol_t.append(time.perf_counter() - t0)
+
+    hf = tr.hf
     grid = loc.grid
-    ll = loc.log_likelihood(obs, use_room_mask=False)
-    hf = HistogramFilter(grid, loc.num_headings, free_space_mask(plan, grid, 0.1))
-    hf.update(ll)
-    delta = np.array([0.6, 0.05, 0.12])
-    for _ in range(3):
-        hf.predict(delta)
-        hf.update(ll)
-
-    def step():
-        hf.predict(delta)
-        hf.update(ll)
-
-    step_ms = median_ms(step, repeats)
-    est_ms = median_ms(lambda: hf.estimate(), repeats)
-
-    sig_xy, sig_yaw = diffusion_sigmas(delta, hf.conf.diffusion, hf.heading_step)
+    tau = hf.conf.temperature
     logb = hf.log_belief.astype(np.float64)
-
-    def ref_step():
+    ref_t = []
+    for odo, obs, _ in frames[warmup : warmup + ref_frames]:  # the same work, plainly
+        t0 = time.perf_counter()
+        sig_xy, sig_yaw = diffusion_sigmas(odo.delta, hf.conf.diffusion, hf.heading_step, odo.cov)
+        ll, _ = reference_volume(loc, obs)
         b = np.exp(logb - logb.max())
-        p = predict_reference(b, delta, grid, sig_xy, sig_yaw)
+        p = predict_reference(b, odo.delta, grid, sig_xy, sig_yaw)
         p = 0.99 * p / p.sum() + 0.01 * hf._unif[None]
         with np.errstate(divide="ignore"):
-            a = np.log(p) + ll
+            a = np.log(p) + tau * ll
         m = a.max()
-        a -= m + np.log(np.exp(a - m).sum())
-        return a
-
-    ref_ms = median_ms(ref_step, max(3, repeats // 10))
+        logb = a - (m + np.log(np.exp(a - m).sum()))
+        ref_t.append(time.perf_counter() - t0)
+    ref_ms = _ms(ref_t)
     return {
         "histogram_step_ms": round(step_ms, 3),
+        "histogram_volume_ms": round(_ms(vol_t), 3),
         "histogram_estimate_ms": round(est_ms, 3),
+        "histogram_frame_ms": round(total_ms, 3),
         "histogram_grid": [loc.num_headings, *grid.shape],
+        "histogram_median_error_m": round(err, 3),
         "histogram_reference_ms": round(ref_ms, 1),
         "histogram_speedup": round(ref_ms / step_ms, 1),
     }
 
 
-def bench_particle(loc, plan, obs, true_pose, repeats):
-    from semtrack.floorplan.raster import free_space_mask
+def bench_particle(loc, frames, warmup, ref_frames):
     from semtrack.geometry import wrap_angle
     from semtrack.track.motion import MotionConf, motion_sigmas
-    from semtrack.track.particle import ParticleFilter
 
     n = 2000
-    pf = ParticleFilter(
-        loc.grid,
-        free_space_mask(plan, loc.grid, 0.1),
-        loc.num_headings,
-        conf={"min_particles": n, "max_particles": n, "resample_ess": 1.01},
-        seed=0,
-    )
+    conf = {"particle": {"min_particles": n, "max_particles": n}}
+    tr, step_ms, est_ms, total_ms, err = run_tracker(loc, frames, "particle", warmup, conf)
+    assert tr.pf is not None and tr.pf.num_particles == n
+    poses = tr.pf.poses.copy()
+    score_t = []
+    for _, obs, _ in frames[warmup:]:
+        t0 = time.perf_counter()
+        loc.score_poses(obs, poses)
+        score_t.append(time.perf_counter() - t0)
+
+    mconf = MotionConf()
     rng = np.random.default_rng(0)
-    start = true_pose + rng.normal(0, [0.3, 0.3, 0.1], (n, 3))
-    delta = np.array([0.6, 0.05, 0.12])
 
-    def loglik(p):
-        return loc.score_poses(obs, p)
-
-    def setup():
-        pf.initialize(poses=start)
-
-    def step():
-        pf.predict(delta)
-        pf.update(loglik)
-        pf.estimate()
-
-    setup()
-    step()
-    step_ms = median_ms(step, repeats, setup)
-    score_ms = median_ms(lambda: loglik(start), repeats)
-
-    conf = MotionConf()
-
-    def ref_step():  # the same work, one particle at a time
-        poses = start.copy()
-        s1, st, s2 = motion_sigmas(delta, conf)
+    def ref_step(delta, obs, poses):  # the same work, one particle at a time
+        _, lz = reference_volume(loc, obs)
+        s1, st, s2 = motion_sigmas(delta, mconf)
         rot1, trans = np.arctan2(delta[1], delta[0]), np.hypot(delta[0], delta[1])
         rot2 = delta[2] - rot1
         logw = np.empty(n)
@@ -131,11 +173,11 @@ def bench_particle(loc, plan, obs, true_pose, repeats):
             r2 = rot2 + rng.normal() * s2
             x, y, th = poses[i]
             poses[i] = (
-                x + t * np.cos(th + r1) + rng.normal() * conf.min_sigma_xy,
-                y + t * np.sin(th + r1) + rng.normal() * conf.min_sigma_xy,
-                wrap_angle(th + r1 + r2 + rng.normal() * conf.min_sigma_yaw),
+                x + t * np.cos(th + r1) + rng.normal() * mconf.min_sigma_xy,
+                y + t * np.sin(th + r1) + rng.normal() * mconf.min_sigma_xy,
+                wrap_angle(th + r1 + r2 + rng.normal() * mconf.min_sigma_yaw),
             )
-            logw[i] = loc.score_poses(obs, poses[i])[0]
+            logw[i] = loc.score_poses(obs, poses[i], normalize=False)[0] - lz
         w = np.exp(logw - logw.max())
         w /= w.sum()
         c = np.cumsum(w)
@@ -147,15 +189,29 @@ def bench_particle(loc, plan, obs, true_pose, repeats):
             while c[j] < pos and j < n - 1:
                 j += 1
             idx.append(j)
-        return poses[idx].mean(axis=0)
+        return poses[idx]
 
-    ref_ms = median_ms(ref_step, 3)
+    ref_t = []
+    for odo, obs, _ in frames[warmup : warmup + ref_frames]:
+        t0 = time.perf_counter()
+        poses = ref_step(odo.delta, obs, poses)
+        poses.mean(axis=0)
+        ref_t.append(time.perf_counter() - t0)
+    ref_ms = _ms(ref_t)
+    # Without injection nothing reads the likelihoods' level: the tracker skips the normaliser.
+    conf["particle"]["max_injection"] = 0.0
+    _, skip_ms, skip_est_ms, _, skip_err = run_tracker(loc, frames, "particle", warmup, conf)
     return {
-        "particle_step_ms": round(step_ms, 3),
-        "particle_score_poses_ms": round(score_ms, 3),
+        "particle_step_ms": round(step_ms + est_ms, 3),
+        "particle_estimate_ms": round(est_ms, 3),
+        "particle_score_poses_ms": round(_ms(score_t), 3),
+        "particle_frame_ms": round(total_ms, 3),
         "particles": n,
+        "particle_median_error_m": round(err, 3),
         "particle_reference_ms": round(ref_ms, 1),
-        "particle_speedup": round(ref_ms / step_ms, 1),
+        "particle_speedup": round(ref_ms / (step_ms + est_ms), 1),
+        "particle_step_no_injection_ms": round(skip_ms + skip_est_ms, 3),
+        "particle_no_injection_median_error_m": round(skip_err, 3),
     }
 
 
@@ -215,7 +271,10 @@ def bench_smoother(repeats):
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--repeats", type=int, default=50)
+    ap.add_argument("--frames", type=int, default=60, help="timed frames per tracker benchmark")
+    ap.add_argument("--warmup", type=int, default=15, help="untimed frames first (convergence, compilation)")
+    ap.add_argument("--ref-frames", type=int, default=3, help="frames of the plain references")
+    ap.add_argument("--repeats", type=int, default=30, help="smoother repeats (/ 10)")
     ap.add_argument("--cache-dir", default=None, help="ray-bank cache folder")
     args = ap.parse_args()
 
@@ -228,15 +287,18 @@ def main() -> int:
         sys.modules["torch"].set_num_threads(1)
 
     from semtrack.localize.localizer import Localizer
-    from semtrack.localize.sensor import SimulatedSensor
 
-    plan = benchmark_plan()
-    loc = Localizer(plan, cache_dir=args.cache_dir)
-    true_pose = np.array([7.3, 11.6, 0.8])
-    obs = SimulatedSensor(plan, "noisy", seed=0).observe(true_pose)
-    out = {"cpus": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None}
-    out.update(bench_histogram(loc, plan, obs, true_pose, args.repeats))
-    out.update(bench_particle(loc, plan, obs, true_pose, args.repeats))
+    loc = Localizer(benchmark_plan(), cache_dir=args.cache_dir)
+    loc.score_poses(walk_inputs(loc, 2)[0][1], np.zeros((1, 3)))  # fine bank built outside timing
+    frames = walk_inputs(loc, args.warmup + args.frames)
+    out = {
+        "cpus": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+        "load_avg_1min": round(os.getloadavg()[0], 2),  # other processes share the machine
+        "new_observation_every_frame": True,
+        "frames": args.frames,
+    }
+    out.update(bench_histogram(loc, frames, args.warmup, args.ref_frames))
+    out.update(bench_particle(loc, frames, args.warmup, args.ref_frames))
     out.update(bench_smoother(args.repeats))
     print(json.dumps(out))
     return 0

@@ -414,7 +414,10 @@ class Localizer:
         room when the room mask applies; pass ``use_room_mask=False`` to keep every room)."""
         self._check(obs)
         conf = self.conf if use_room_mask is None else dataclasses.replace(self.conf, use_room_mask=use_room_mask)
-        return self._volume(obs, conf, out)[0].log_volume
+        vol = self._volume(obs, conf, out)[0]
+        if vol.masked_room is None:  # the unmasked volume: its normalisers are score_poses'
+            self._norm_cache = (obs, vol.log_norms)
+        return vol.log_volume
 
     def _fine_bank(self) -> tuple[np.ndarray, np.ndarray, RayBank]:
         """The fine bank of ``score_poses`` (from the maps, built on first use), with its depth
@@ -431,14 +434,19 @@ class Localizer:
         return self._fine
 
     def log_normalizers(self, obs: Observation) -> tuple[float, float]:
-        """log Z of the volume's components for ``obs`` (cached for the last observation)."""
+        """log Z of the volume's components for ``obs``, over every inside cell (no room mask):
+        the same numbers as ``log_likelihood(obs, use_room_mask=False)``'s volume, without
+        writing a volume. Kept for the last observation (``score_poses`` calls it once per call,
+        a tracker once per frame; ``log_likelihood`` of an unmasked volume leaves its own)."""
         c = self._norm_cache
         if c is not None and c[0] is obs:
             return c[1]
         conf = self.conf
-        vol, _, _ = self._volume(obs, dataclasses.replace(conf, use_room_mask=False))
-        self._norm_cache = (obs, vol.log_norms)
-        return vol.log_norms
+        lz = self.builder.log_norms(
+            self._coarse(obs, conf), conf.volume_params, semantic_cost_table(conf.semantic_score)
+        )
+        self._norm_cache = (obs, lz)
+        return lz
 
     def score_poses(self, obs: Observation, poses: ArrayLike, normalize: bool = True) -> np.ndarray:
         """Log-likelihood of each pose (N, 3) with all rays cast at its exact pose (1-degree bank,

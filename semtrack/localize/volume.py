@@ -558,6 +558,7 @@ class VolumeBuilder:
         self._acc_d = np.empty(w, np.float32)
         self._acc_s = np.empty(w, np.uint8)
         self._scratch: np.ndarray | None = None
+        self._norm_buf: tuple[np.ndarray, np.ndarray] | None = None  # log_norms' scratch
 
     def semantic_planes(self, cost_table: np.ndarray) -> np.ndarray:
         """(3, O, H, W) uint8: the bank's classes mapped through each row of ``cost_table``
@@ -619,6 +620,31 @@ class VolumeBuilder:
             np.empty((1, 1), np.float32) if emin_xy is None else emin_xy,
         )
 
+    def _components(self, params: VolumeParams) -> tuple[np.ndarray, np.ndarray, int]:
+        coef, logw = params.components()
+        ncomp = params.num_components
+        if ncomp == 1 and Fusion(params.fusion) is Fusion.LINEAR:  # w_d in {0, 1}: one component
+            coef = coef[[0 if params.w_depth >= 1 else 1]]
+            coef = np.vstack([coef, np.zeros((1, 2))])
+            logw = np.zeros(2)
+        return coef, logw, ncomp
+
+    def log_norms(self, rays: CoarseRays, params: VolumeParams, cost_table: np.ndarray) -> tuple[float, float]:
+        """The log-normalisers ``build(rays, params, cost_table).log_norms`` (no room mask), bit
+        for bit (the same costs pass on the same cells), without the volume: no output pass and
+        no new arrays (the energies go to scratch buffers kept for the next call)."""
+        coef, _, ncomp = self._components(params)
+        if self._norm_buf is None:
+            self._norm_buf = (np.empty((self.num_headings, *self.shape), np.float32), np.empty(self.shape, np.float32))
+        out, emin = self._norm_buf
+        scratch = out
+        if ncomp == 2:
+            if self._scratch is None:
+                self._scratch = np.empty_like(out)
+            scratch = self._scratch
+        lz = self._run_costs(rays, cost_table, self.spans, coef, ncomp, out, scratch, emin)
+        return float(lz[0]), float(lz[1])
+
     def build(
         self,
         rays: CoarseRays,
@@ -639,12 +665,7 @@ class VolumeBuilder:
             rs = self.room_spans(int(room))
             if rs is not None:
                 spans, gaps, masked = rs[0], rs[1], int(room)
-        coef, logw = params.components()
-        ncomp = params.num_components
-        if ncomp == 1 and Fusion(params.fusion) is Fusion.LINEAR:  # w_d in {0, 1}: one component
-            coef = coef[[0 if params.w_depth >= 1 else 1]]
-            coef = np.vstack([coef, np.zeros((1, 2))])
-            logw = np.zeros(2)
+        coef, logw, ncomp = self._components(params)
         if out is None:
             out = np.empty((self.num_headings, *self.shape), np.float32)
         scratch = out

@@ -278,6 +278,21 @@ class ParticleFilter:
         return _normalise(self.log_w)
 
     @property
+    def needs_likelihood_level(self) -> bool:
+        """Whether ``update`` reads the level of the log-likelihoods, not only their differences.
+
+        A constant c added to every particle's log-likelihood cancels in the weights:
+        log w_i' = log w_i + tau (ll_i + c) - log sum_j exp(log w_j + tau (ll_j + c)) =
+        log w_i + tau ll_i - log sum_j exp(log w_j + tau ll_j) (the exp(tau c) factors out of the
+        sum), so the weights, the ESS, the resampling and the estimate are the same. Only the
+        recovery statistics (the predictive likelihood's w_slow / w_fast and the evidence ratio
+        of the ``lost`` gate) read the level, and they act only through injection. So an
+        observation model's per-observation normaliser (``Localizer.score_poses``'s volume
+        log-normaliser under log-linear fusion, a full coarse volume) can be skipped when no
+        particle can be injected (``max_injection`` 0); the statistics are then relative."""
+        return self.conf.max_injection > 0
+
+    @property
     def ess(self) -> float:
         w = self.weights
         return float(1.0 / np.sum(w * w)) if len(w) else 0.0

@@ -252,6 +252,7 @@ class Tracker:
         self._follow: np.ndarray | None = None  # odometry-only: the previous estimate's pose
         self._map_shift = np.zeros(3)  # odometry-only: how far the walls moved the belief this step
         self._disagree = 0
+        self._vol_buf: np.ndarray | None = None  # the frame's log-likelihood volume (see _volume)
         self.timings_ms: list[dict[str, float]] = []
 
     # ------------------------------------------------------------------ helpers
@@ -262,7 +263,11 @@ class Tracker:
     def _volume(self, obs: Observation, log_volume: np.ndarray | None) -> np.ndarray:
         if log_volume is not None:
             return np.asarray(log_volume, dtype=np.float32)
-        ll = self.localizer.log_likelihood(obs, use_room_mask=self.conf.use_room_mask)
+        # One volume per frame, used within the frame only: written into the same buffer every
+        # frame (a new 6 MB array per frame costs its page faults).
+        if self._vol_buf is None:
+            self._vol_buf = np.empty((self.num_headings, *self.grid.shape), np.float32)
+        ll = self.localizer.log_likelihood(obs, use_room_mask=self.conf.use_room_mask, out=self._vol_buf)
         if self._room_index is not None and obs.room_probs is not None:
             rp = np.log(np.asarray(obs.room_probs, dtype=np.float64) + self.conf.room_floor)
             rp -= rp.max()
@@ -431,8 +436,15 @@ class Tracker:
         return Estimate(est.frame, pose, est.cov, est.modes, est.belief_xy, est.particles, est.weights)
 
     def _update_pf(self, pf: ParticleFilter, observation: Observation, vol_fn: Callable[[], np.ndarray]) -> None:
+        # score_poses' normaliser (a full coarse volume per observation) is one constant per
+        # observation when the volume has one component (log-linear fusion, or one cue): it
+        # cancels in the weights, and is skipped where nothing reads the level (no injection;
+        # ParticleFilter.needs_likelihood_level). A linear mixture's two normalisers do not cancel.
+        one_component = self.localizer.conf.volume_params.num_components == 1
+        normalize = pf.needs_likelihood_level or not one_component
+
         def loglik(poses: np.ndarray) -> np.ndarray:
-            return self.localizer.score_poses(observation, poses)
+            return self.localizer.score_poses(observation, poses, normalize=normalize)
 
         hf = self.hf
         if hf is None:  # pure particle filter: volume for init / recovery
