@@ -14,11 +14,31 @@ from typing import Any
 
 from ..atomic import write_atomic
 from ..errors import FloorplanError
-from .model import DEFAULT_MAX_EXTENT_M, Floorplan, Opening, Point, Room, Wall
+from .model import (
+    DEFAULT_MAX_EXTENT_M,
+    MAX_NAME_CHARS,
+    MAX_OPENINGS,
+    MAX_POLYGON_POINTS,
+    MAX_ROOMS,
+    MAX_SOURCE_CHARS,
+    MAX_WALLS,
+    Floorplan,
+    Opening,
+    Point,
+    Room,
+    Wall,
+    _short,
+)
 
 FORMAT_NAME = "semtrack.floorplan"
 FORMAT_VERSION = 1
 SCHEMA_PATH = Path(__file__).with_name("floorplan.schema.json")
+#: Largest plan file a command reads, bytes (a plan at the element limits is well below it).
+MAX_FILE_BYTES = 64 * 2**20
+#: Deepest JSON nesting a plan file may have (a valid plan nests 5 deep: rooms[i].polygon[k][0]).
+MAX_JSON_DEPTH = 16
+#: Largest count of each element list, checked before any element is built.
+_MAX_ITEMS = {"walls": MAX_WALLS, "openings": MAX_OPENINGS, "rooms": MAX_ROOMS, "outline": MAX_POLYGON_POINTS}
 
 
 def floorplan_to_dict(plan: Floorplan) -> dict[str, object]:
@@ -43,21 +63,33 @@ def floorplan_from_dict(d: object, where: str = "floorplan", max_extent_m: float
     """Build and validate a plan from a dict in format version 1."""
     if not isinstance(d, dict):
         raise FloorplanError(f"{where}: expected a JSON object at the top level, got {type(d).__name__}")
-    if d.get("format", FORMAT_NAME) != FORMAT_NAME:
-        raise FloorplanError(f"{where}: 'format' is {d.get('format')!r}, expected {FORMAT_NAME!r}")
+    if "format" not in d:
+        raise FloorplanError(f"{where}: missing 'format' (must be {FORMAT_NAME!r})")
+    if d["format"] != FORMAT_NAME:
+        raise FloorplanError(f"{where}: 'format' is {_short(d['format'])}, expected {FORMAT_NAME!r}")
     version = d.get("version")
-    if version != FORMAT_VERSION:
-        raise FloorplanError(f"{where}: 'version' is {version!r}; this semtrack reads version {FORMAT_VERSION}")
+    if type(version) is not int or version != FORMAT_VERSION:  # not True, not 1.0
+        raise FloorplanError(
+            f"{where}: 'version' is {_short(version)}; this semtrack reads version {FORMAT_VERSION} (an integer)"
+        )
     if "units" not in d:
         raise FloorplanError(f"{where}: missing 'units' (must be \"m\")")
     if d["units"] != "m":
-        raise FloorplanError(f"{where}: 'units' is {d['units']!r}; semtrack plans are in metres (\"m\")")
+        raise FloorplanError(f"{where}: 'units' is {_short(d['units'])}; semtrack plans are in metres (\"m\")")
+    for key, limit in (("name", MAX_NAME_CHARS), ("source", MAX_SOURCE_CHARS)):
+        text = d.get(key, "")
+        if not isinstance(text, str):
+            raise FloorplanError(f"{where}: '{key}' must be a string, got {type(text).__name__}")
+        if len(text) > limit:
+            raise FloorplanError(f"{where}: '{key}' has {len(text)} characters; the limit is {limit}")
 
     # The elements are untrusted JSON values (Any): Floorplan.validate checks every field's type.
     def items(key: str) -> list[Any]:
         v = d.get(key, [])
         if not isinstance(v, list):
             raise FloorplanError(f"{where}: '{key}' must be a list, got {type(v).__name__}")
+        if len(v) > _MAX_ITEMS[key]:
+            raise FloorplanError(f"{where}: '{key}' has {len(v)} elements; the limit is {_MAX_ITEMS[key]}")
         for i, e in enumerate(v):
             if key != "outline" and not isinstance(e, dict):
                 raise FloorplanError(f"{where}: {key}[{i}] must be an object, got {type(e).__name__}")
@@ -70,7 +102,7 @@ def floorplan_from_dict(d: object, where: str = "floorplan", max_extent_m: float
 
     def point(v: object, name: str) -> Point:
         if not isinstance(v, list) or len(v) != 2:
-            raise FloorplanError(f"{where}: {name} must be a point [x, y], got {v!r}")
+            raise FloorplanError(f"{where}: {name} must be a point [x, y], got {_short(v)}")
         return (v[0], v[1])
 
     try:
@@ -86,7 +118,7 @@ def floorplan_from_dict(d: object, where: str = "floorplan", max_extent_m: float
         for i, e in enumerate(items("openings")):
             is_open = e.get("open", True)
             if not isinstance(is_open, bool):
-                raise FloorplanError(f"{where}: openings[{i}].open must be true or false, got {is_open!r}")
+                raise FloorplanError(f"{where}: openings[{i}].open must be true or false, got {_short(is_open)}")
             openings.append(
                 Opening(
                     need(e, "openings", i, "kind"),
@@ -101,11 +133,18 @@ def floorplan_from_dict(d: object, where: str = "floorplan", max_extent_m: float
             poly = need(e, "rooms", i, "polygon")
             if not isinstance(poly, list):
                 raise FloorplanError(f"{where}: rooms[{i}].polygon must be a list of points")
+            if len(poly) > MAX_POLYGON_POINTS:
+                raise FloorplanError(
+                    f"{where}: rooms[{i}].polygon has {len(poly)} points; the limit is {MAX_POLYGON_POINTS}"
+                )
+            room_name = e.get("name", "")
+            if not isinstance(room_name, str):
+                raise FloorplanError(f"{where}: rooms[{i}].name must be a string, got {type(room_name).__name__}")
             rooms.append(
                 Room(
                     tuple(point(p, f"rooms[{i}].polygon[{k}]") for k, p in enumerate(poly)),
                     need(e, "rooms", i, "type"),
-                    str(e.get("name", "")),
+                    room_name,
                 )
             )
         outline = tuple(point(p, f"outline[{k}]") for k, p in enumerate(items("outline")))
@@ -114,8 +153,8 @@ def floorplan_from_dict(d: object, where: str = "floorplan", max_extent_m: float
             tuple(openings),
             tuple(rooms),
             outline,
-            str(d.get("name", "")),
-            str(d.get("source", "")),
+            d.get("name", ""),
+            d.get("source", ""),
             max_extent_m=max_extent_m,
         )
     except FloorplanError as exc:
@@ -128,20 +167,58 @@ def load_floorplan(path: str | os.PathLike[str], max_extent_m: float = DEFAULT_M
     """Read and validate a plan JSON file."""
     path = Path(path)
     try:
+        if path.is_file() and path.stat().st_size > MAX_FILE_BYTES:
+            raise FloorplanError(
+                f"{path}: {path.stat().st_size} bytes; a floorplan file is at most {MAX_FILE_BYTES} bytes"
+            )
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise FloorplanError(f"{path}: no such floorplan file") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise FloorplanError(f"{path}: cannot read floorplan ({exc})") from None
+    return floorplan_from_dict(parse_plan_json(text, str(path)), where=str(path), max_extent_m=max_extent_m)
+
+
+def parse_plan_json(text: str | bytes, where: str) -> object:
+    """The JSON value of a plan file, or a ``FloorplanError`` naming ``where``: not JSON, nested
+    deeper than ``MAX_JSON_DEPTH``, or holding an integer too long to read."""
+    depth = _json_depth(text if isinstance(text, str) else text.decode("utf-8", "replace"))
+    if depth > MAX_JSON_DEPTH:
+        raise FloorplanError(f"{where}: JSON nested {depth} deep; a floorplan nests at most {MAX_JSON_DEPTH} deep")
     try:
-        d = json.loads(text)
+        return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise FloorplanError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
-    return floorplan_from_dict(d, where=str(path), max_extent_m=max_extent_m)
+        raise FloorplanError(f"{where}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    except ValueError as exc:  # an integer of thousands of digits (Python's int_max_str_digits)
+        raise FloorplanError(f"{where}: cannot read the JSON: a number with too many digits ({exc})") from None
+    except RecursionError:
+        raise FloorplanError(f"{where}: cannot read the JSON: nested too deep") from None
+
+
+def _json_depth(text: str) -> int:
+    """The deepest nesting of brackets outside strings (an upper bound for invalid JSON)."""
+    import re
+
+    deepest = level = 0
+    for m in re.finditer(r'"(?:[^"\\]|\\.)*"|[\[\]{}]', text):
+        c = m.group()
+        if c in "[{":
+            level += 1
+            deepest = max(deepest, level)
+        elif c in "]}":
+            level -= 1
+    return deepest
 
 
 def save_floorplan(plan: Floorplan, path: str | os.PathLike[str]) -> Path:
     """Write a plan as JSON, atomically (a crash never leaves a half-written file)."""
     path = Path(path)
+    x0, y0, x1, y1 = plan.bounds
+    extent = max(x1 - x0, y1 - y0)
+    if extent > DEFAULT_MAX_EXTENT_M:  # a plan built with a larger max_extent_m: no command could read it
+        raise FloorplanError(
+            f"{path}: floorplan extent {extent:.1f} m exceeds the limit of {DEFAULT_MAX_EXTENT_M:.0f} m "
+            "(wrong units or --scale?)"
+        )
     write_atomic(path, json.dumps(floorplan_to_dict(plan), indent=1).encode())
     return path

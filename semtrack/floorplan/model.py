@@ -26,8 +26,22 @@ Point = tuple[float, float]
 
 #: How far (metres) an opening's end may lie from its wall's centreline, beyond half the thickness.
 ON_WALL_TOLERANCE = 0.02
-#: Default limit on a plan's extent (metres along x or y); ``Floorplan(max_extent_m=...)`` changes it.
+#: Limit on a plan's extent (metres along x or y), documented in the README: every command reads
+#: and writes plans within it. ``Floorplan(max_extent_m=...)`` lets an importer build a larger plan
+#: in memory, which ``save_floorplan`` then refuses.
 DEFAULT_MAX_EXTENT_M = 500.0
+#: Limits on a plan's size (README, "The floorplan format"): a plan beyond them is refused before
+#: any command spends minutes on it.
+MAX_WALLS = 20_000
+MAX_OPENINGS = 20_000
+MAX_ROOMS = 5_000
+#: Points of one polygon (a room or the outline).
+MAX_POLYGON_POINTS = 10_000
+#: Characters of the plan's and a room's name, and of the plan's ``source``.
+MAX_NAME_CHARS = 256
+MAX_SOURCE_CHARS = 4096
+#: Largest magnitude of a coordinate or thickness (metres) before the extent check.
+MAX_COORDINATE = 1e9
 
 
 @dataclass(frozen=True)
@@ -133,6 +147,15 @@ class Floorplan:
         """Raise FloorplanError naming the element and field of the first problem found."""
         if not self.walls:
             raise FloorplanError("floorplan has no walls (empty plan)")
+        for what, items, limit in (
+            ("walls", self.walls, MAX_WALLS),
+            ("openings", self.openings, MAX_OPENINGS),
+            ("rooms", self.rooms, MAX_ROOMS),
+        ):
+            if len(items) > limit:
+                raise FloorplanError(f"{what}: {len(items)} elements exceed the limit of {limit}")
+        _check_text(self.name, "name", MAX_NAME_CHARS)
+        _check_text(self.source, "source", MAX_SOURCE_CHARS)
         for i, w in enumerate(self.walls):
             _check_point(w.a, f"walls[{i}].a")
             _check_point(w.b, f"walls[{i}].b")
@@ -143,7 +166,11 @@ class Floorplan:
             where = f"openings[{i}]"
             if o.kind not in ("window", "door"):
                 raise FloorplanError(f"{where}.kind: expected 'window' or 'door', got {o.kind!r}")
-            if not isinstance(o.wall, (int, np.integer)) or not 0 <= o.wall < len(self.walls):
+            if (
+                isinstance(o.wall, bool)
+                or not isinstance(o.wall, (int, np.integer))
+                or not 0 <= o.wall < len(self.walls)
+            ):
                 raise FloorplanError(f"{where}.wall: no wall with index {o.wall!r} ({len(self.walls)} walls)")
             _check_point(o.a, f"{where}.a")
             _check_point(o.b, f"{where}.b")
@@ -160,7 +187,8 @@ class Floorplan:
                     )
         for i, r in enumerate(self.rooms):
             _check_polygon(r.polygon, f"rooms[{i}].polygon")
-            if r.type not in ROOM_TYPES:
+            _check_text(r.name, f"rooms[{i}].name", MAX_NAME_CHARS)
+            if not isinstance(r.type, str) or r.type not in ROOM_TYPES:
                 raise FloorplanError(f"rooms[{i}].type: unknown room type {r.type!r}; known: {', '.join(ROOM_TYPES)}")
         if self.outline:
             _check_polygon(self.outline, "outline")
@@ -169,22 +197,33 @@ class Floorplan:
         if extent > self.max_extent_m:
             raise FloorplanError(
                 f"floorplan extent {extent:.1f} m exceeds the limit of {self.max_extent_m:.1f} m "
-                "(wrong units? raise max_extent_m for large buildings)"
+                "(wrong units or --scale?)"
             )
+
+
+def _check_text(v: object, where: str, limit: int) -> None:
+    if not isinstance(v, str):
+        raise FloorplanError(f"{where}: expected a string, got {type(v).__name__}")
+    if len(v) > limit:
+        raise FloorplanError(f"{where}: {len(v)} characters exceed the limit of {limit}")
 
 
 def _check_number(v: object, where: str, minimum: float | None = None) -> None:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
-        raise FloorplanError(f"{where}: expected a number, got {v!r}")
+        raise FloorplanError(f"{where}: expected a number, got {_short(v)}")
+    if isinstance(v, (int, np.integer)) and abs(int(v)) > MAX_COORDINATE:  # also ints no float holds
+        raise FloorplanError(f"{where}: {_short(v)} exceeds the limit of {MAX_COORDINATE:g}")
     if not math.isfinite(v):
         raise FloorplanError(f"{where}: not finite ({v})")
+    if abs(v) > MAX_COORDINATE:
+        raise FloorplanError(f"{where}: {v!r} exceeds the limit of {MAX_COORDINATE:g}")
     if minimum is not None and v < minimum:
         raise FloorplanError(f"{where}: must be >= {minimum}, got {v}")
 
 
 def _check_point(p: object, where: str) -> None:
     if not isinstance(p, (tuple, list, np.ndarray)) or len(p) != 2:
-        raise FloorplanError(f"{where}: expected a point [x, y], got {p!r}")
+        raise FloorplanError(f"{where}: expected a point [x, y], got {_short(p)}")
     _check_number(p[0], f"{where}[0] (x)")
     _check_number(p[1], f"{where}[1] (y)")
 
@@ -195,6 +234,8 @@ def _check_polygon(poly: Sequence[object], where: str) -> None:
 
     if len(poly) < 3:
         raise FloorplanError(f"{where}: a polygon needs at least 3 points, got {len(poly)}")
+    if len(poly) > MAX_POLYGON_POINTS:
+        raise FloorplanError(f"{where}: {len(poly)} points exceed the limit of {MAX_POLYGON_POINTS}")
     for k, p in enumerate(poly):
         _check_point(p, f"{where}[{k}]")
     shape = Polygon(poly)
@@ -202,6 +243,14 @@ def _check_polygon(poly: Sequence[object], where: str) -> None:
         raise FloorplanError(f"{where}: invalid polygon ({explain_validity(shape)})")
     if shape.area < 1e-6:
         raise FloorplanError(f"{where}: zero area")
+
+
+def _short(v: object, limit: int = 60) -> str:
+    """``repr(v)`` cut to ``limit`` characters (an error message never carries a huge value)."""
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) > 10**limit:
+        return f"an integer of about {int(v.bit_length() * 0.30103) + 1} digits"
+    text = repr(v)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _point_segment(p: Sequence[float], a: Sequence[float], b: Sequence[float]) -> tuple[float, float]:
