@@ -381,9 +381,12 @@ def _check_replayable(rec: Recording, in_path: Path, in_conf: InputConf) -> Floo
 def _damage(report: Mapping[str, object]) -> dict[str, object]:
     s = report.get("scan", {})
     assert isinstance(s, Mapping)
+    from .io.mcap_scan import is_complete
+
     out: dict[str, object] = {k: s[k] for k in ("truncated", "chunks_damaged", "bytes_unreadable", "messages_lost",
-                                                "messages_lost_estimate", "complete") if k in s}
+                                                "messages_lost_estimate", "footer_reached") if k in s}
     out["damaged_records"] = [{k: d[k] for k in ("offset", "bytes", "reason")} for d in s.get("damaged", [])][:20]
+    out["complete"] = is_complete(dict(s))  # never true when anything was lost, whatever the scan said
     return out
 
 

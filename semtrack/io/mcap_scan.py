@@ -126,7 +126,8 @@ class _ScanReportBase(TypedDict):
     damaged: list[Damage]  # the first hundred
     truncated: bool
     bytes_unreadable: int
-    complete: bool  # the walk reached the footer
+    footer_reached: bool  # the walk reached the footer
+    complete: bool  # the footer reached and nothing lost: no damaged chunk, record or byte, no message missing
     summary_schemas_used: int
 
 
@@ -149,6 +150,7 @@ def _new_report(file_bytes: int) -> ScanReport:
         "damaged": [],
         "truncated": False,
         "bytes_unreadable": 0,
+        "footer_reached": False,
         "complete": False,
         "summary_schemas_used": 0,
     }
@@ -432,7 +434,7 @@ class _Scanner:
             elif op == 0x0F:
                 self.in_summary = True
             elif op == 0x02:
-                self.rep["complete"] = True
+                self.rep["footer_reached"] = True
                 return True
         except _Bad as exc:
             self.damage(pos, end - pos, _opname(op), str(exc))
@@ -485,13 +487,29 @@ class _Scanner:
             res.channels.setdefault(cid, ch)
         rep["messages_read"] = len(res.messages)
         stats = self.stats
-        if stats is not None and rep["complete"]:
+        if stats is not None and rep["footer_reached"]:
             rep["messages_expected"] = stats["message_count"]
             rep["messages_lost"] = max(0, stats["message_count"] - len(res.messages))
         elif res.messages and self.good_chunk_bytes:
             per = self.good_chunk_bytes / len(res.messages)
             rep["messages_lost_estimate"] = int(round(rep["bytes_unreadable"] / per)) if rep["bytes_unreadable"] else 0
+        rep["complete"] = is_complete(rep)
         return res
+
+
+def is_complete(rep: object) -> bool:
+    """Whether a scan report says the file was read whole: the walk reached the footer and nothing
+    was lost (no damaged chunk, record, attachment or byte, no message missing or estimated lost)."""
+    if not isinstance(rep, dict):
+        return False
+    lost = ("chunks_damaged", "bytes_unreadable", "damaged_records", "messages_lost", "messages_lost_estimate")
+    return (
+        bool(rep.get("footer_reached"))
+        and not rep.get("truncated")
+        and not rep.get("damaged")
+        and not rep.get("attachments_damaged")
+        and all(not rep.get(k) for k in lost)
+    )
 
 
 def _opname(op: int) -> str:
