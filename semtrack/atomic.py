@@ -1,6 +1,8 @@
 """Atomic file output: write to a temporary sibling, rename into place only when complete.
 
-A crash, a full disk or an exception never leaves a half-written file where a good one was.
+A crash, a full disk or an exception never leaves a half-written file where a good one was. The
+``semtrack`` command turns SIGTERM into an exception, so a terminated run removes its temporary
+files too (``AtomicOutput.__exit__``, and ``remove_temporaries`` for any not yet discarded).
 """
 
 from __future__ import annotations
@@ -10,6 +12,23 @@ import tempfile
 from pathlib import Path
 from types import TracebackType
 from typing import Literal
+
+#: Temporary files of the AtomicOutputs neither committed nor discarded yet, in this process.
+_PENDING: set[str] = set()
+
+
+def remove_temporaries() -> int:
+    """Remove every temporary file of this process's unfinished AtomicOutputs (after a SIGTERM);
+    returns how many were removed. The targets are left as they were."""
+    removed = 0
+    for tmp in list(_PENDING):
+        _PENDING.discard(tmp)
+        try:
+            os.unlink(tmp)
+            removed += 1
+        except FileNotFoundError:
+            pass
+    return removed
 
 
 class AtomicOutput:
@@ -21,6 +40,7 @@ class AtomicOutput:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, self.tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
+        _PENDING.add(self.tmp)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(self.tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
@@ -32,6 +52,7 @@ class AtomicOutput:
             os.fsync(self.stream.fileno())
             self.stream.close()
             os.replace(self.tmp, self.path)
+            _PENDING.discard(self.tmp)
         except BaseException:
             self.discard()
             raise
@@ -41,6 +62,7 @@ class AtomicOutput:
         try:
             self.stream.close()
         finally:
+            _PENDING.discard(self.tmp)
             if os.path.exists(self.tmp):
                 os.unlink(self.tmp)
 

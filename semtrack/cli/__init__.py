@@ -13,7 +13,7 @@ import logging
 import sys
 from collections.abc import Iterable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 if TYPE_CHECKING:
     from ..config import SemtrackConf
@@ -38,6 +38,143 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
         value = default(key)
         shown = "none" if value is None else " ".join(map(str, value)) if isinstance(value, tuple) else value
         return f"{action.help} (default: {shown}; same as --set {key}=...)".replace("%", "%%")
+
+
+# =========================================================================== numeric arguments
+#
+# Every numeric option of every command is range-checked here, in one place: the commands' own
+# ``add_argument`` calls name one of these types, and ``enforce_ranges`` (run on the whole parser)
+# gives every option still declared with a bare ``int`` or ``float`` the check ``RANGES`` names for
+# its destination, or at least "an integer" / "a finite number". A bad value is one line on stderr
+# and exit 2: ``semtrack cast: error: argument --rays: must be a positive integer, got -3``.
+
+#: Largest integer any count or seed option takes (a seed is an unsigned 32-bit number).
+MAX_INT = 2**32 - 1
+
+
+def _number(text: str, kind: type) -> float:
+    """``text`` as a finite ``kind`` (int or float), or ArgumentTypeError."""
+    import math
+
+    try:
+        value = kind(text)
+    except (TypeError, ValueError, OverflowError):
+        what = "an integer" if kind is int else "a number"
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}") from None
+    if kind is float and not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
+    if kind is int and abs(value) > MAX_INT:
+        raise argparse.ArgumentTypeError(f"must be at most {MAX_INT} in magnitude, got {text}")
+    return value
+
+
+def int_range(low: int | None = None, high: int | None = None, what: str = "an integer") -> Any:
+    """An argparse type: an integer in ``[low, high]`` (either end open when None)."""
+
+    def parse(text: str) -> int:
+        value = int(_number(text, int))
+        if (low is not None and value < low) or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text}")
+        return value
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def float_range(
+    low: float | None = None,
+    high: float | None = None,
+    what: str = "a finite number",
+    low_open: bool = False,
+) -> Any:
+    """An argparse type: a finite float in ``[low, high]`` (``(low, high]`` with ``low_open``)."""
+
+    def parse(text: str) -> float:
+        value = float(_number(text, float))
+        if low is not None and (value < low or (low_open and value == low)):
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text}")
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
+integer = int_range()
+positive_int = int_range(1, MAX_INT, "a positive integer")
+nonneg_int = int_range(0, MAX_INT, "a non-negative integer")
+seed_int = int_range(0, MAX_INT, f"a seed in [0, {MAX_INT}]")
+port_int = int_range(1, 65535, "a port in [1, 65535]")
+finite_float = float_range()
+positive_float = float_range(0.0, None, "a positive number", low_open=True)
+nonneg_float = float_range(0.0, None, "a non-negative number")
+#: A field of view or an angular step: degrees in (0, 360].
+angle_deg = float_range(0.0, 360.0, "an angle in (0, 360] degrees", low_open=True)
+#: A tilt (pitch, roll): degrees in [-90, 90].
+tilt_deg = float_range(-90.0, 90.0, "an angle in [-90, 90] degrees")
+
+#: The check of each numeric option, by destination, for options declared with a bare int or
+#: float (the eval modules' ``--homes``, ``--poses``, ...); the first matching rule wins.
+RANGES: dict[str, Any] = {
+    "rays": int_range(1, 3600, "a positive integer (at most 3600)"),
+    "fov": angle_deg,
+    "heading_step": angle_deg,
+    "resolution": float_range(0.01, 10.0, "a cell size in [0.01, 10] metres"),
+    "max_range": float_range(0.0, 1000.0, "a range in (0, 1000] metres", low_open=True),
+    "seed": seed_int,
+    "data_seed": seed_int,
+    "homes": int_range(1, 100_000, "a positive integer (at most 100000)"),
+    "poses": int_range(1, 1_000_000, "a positive integer (at most 1000000)"),
+    "walks": int_range(1, 100_000, "a positive integer (at most 100000)"),
+    "frames": int_range(1, 1_000_000, "a positive integer (at most 1000000)"),
+    "views": int_range(1, 1_000_000, "a positive integer (at most 1000000)"),
+    "workers": int_range(1, 1024, "a positive integer (at most 1024)"),
+    "threads": int_range(1, 1024, "a positive integer (at most 1024)"),
+    "epochs": int_range(1, 100_000, "a positive integer (at most 100000)"),
+    "batch_size": int_range(1, 100_000, "a positive integer (at most 100000)"),
+    "top_k": int_range(1, 10_000, "a positive integer (at most 10000)"),
+    "rooms": int_range(2, 8, "a number of rooms in [2, 8]"),
+    "limit": nonneg_int,
+    "max_views": nonneg_int,
+    "belief_every": nonneg_int,
+    "max_particles": nonneg_int,
+    "live": port_int,
+    "live_wait": float_range(0.0, 3600.0, "a wait in [0, 3600] seconds"),
+    "fps": float_range(0.0, 1000.0, "a frame rate in (0, 1000] frames/s", low_open=True),
+    "frame_interval": float_range(0.0, 3600.0, "an interval in [0, 3600] seconds"),
+    "scale": float_range(0.0, 1e6, "a positive scale (metres per unit)", low_open=True),
+    "height": float_range(0.0, 100.0, "a height in (0, 100] metres", low_open=True),
+    "pitch": tilt_deg,
+    "roll": tilt_deg,
+    "pose": finite_float,
+    "truth": finite_float,
+}
+
+
+def _subparsers(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser]:
+    out = []
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            out += list(dict.fromkeys(action.choices.values()))
+    return out
+
+
+def enforce_ranges(parser: argparse.ArgumentParser) -> None:
+    """Give every numeric option of ``parser`` and its subcommands a range check: ``RANGES`` by
+    destination, else an integer / a finite number; options with a checked type keep it."""
+    for action in parser._actions:
+        if action.type is int or action.type is float:
+            action.type = RANGES.get(action.dest, integer if action.type is int else finite_float)
+    for sub in _subparsers(parser):
+        enforce_ranges(sub)
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser, whose usage error is one line (``PROG: error: MESSAGE``) and exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 # =========================================================================== configuration options
@@ -164,22 +301,57 @@ def command_provenance(
     )
 
 
-def check_output(path: str | Path, force: bool, inputs: Iterable[str | Path | None] = ()) -> Path:
-    """The output path of a command, refusing to overwrite one of its ``inputs`` ever, or an
-    existing file without ``--force``: nothing the user had is lost."""
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether two paths name one file (the same resolved path, or one file by two names)."""
+    import os
+
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_output(
+    path: str | Path,
+    force: bool,
+    inputs: Iterable[str | Path | None] = (),
+    outputs: Iterable[str | Path | None] = (),
+    folder: bool = False,
+) -> Path:
+    """The output path of a command, refusing to overwrite one of its ``inputs`` ever, to write
+    where another of its ``outputs`` goes, or an existing file without ``--force``: nothing the
+    user had is lost. Every file a command writes goes through here (``folder``: a folder)."""
     from ..errors import SemtrackError
 
     out = Path(path)
+    if not str(path):
+        raise SemtrackError("an output path is empty")
     for i in inputs:
-        if i is not None and Path(i).exists() and out.exists() and out.resolve() == Path(i).resolve():
+        if i is not None and str(i) and _same_file(out, Path(i)):
             raise SemtrackError(f"output {out} is the input file {i}; refusing to overwrite it")
-    if out.exists() and not force:
+    for o in outputs:
+        if o is not None and str(o) and _same_file(out, Path(o)):
+            raise SemtrackError(f"output {out} is also another output of this command ({o}); give each its own path")
+    if not folder and out.is_dir():
+        raise SemtrackError(f"output {out} is a folder; give a file name")
+    if folder and out.exists() and not out.is_dir():
+        raise SemtrackError(f"output {out} is a file; give a folder")
+    if not folder and out.exists() and not force:
         raise SemtrackError(f"output {out} exists; pass --force to overwrite it")
     return out
 
 
+def command_inputs(args: argparse.Namespace, *paths: str | Path | None) -> list[str | Path]:
+    """The files a command reads: ``paths`` and its ``--config`` file, if it names one."""
+    config = getattr(args, "config", None)
+    extra = [config] if config and Path(config).suffix in (".yaml", ".yml", ".json") else []
+    return [p for p in (*paths, *extra) if p]
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="semtrack",
         formatter_class=HelpFormatter,
         description="Localise and track a walking camera in a floorplan from depth and semantic rays.\n\n"
@@ -196,10 +368,23 @@ def build_parser() -> argparse.ArgumentParser:
                 continue
             raise
         module.register(sub)
+    enforce_ranges(parser)
     return parser
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread by ``main``'s handler so that every ``with`` block
+    unwinds: ``atomic.AtomicOutput`` removes its temporary file, nothing half-written stays."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
+    import signal
+    import threading
+
     from ..errors import SemtrackError
 
     parser = build_parser()
@@ -210,6 +395,8 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
     try:
         return int(args.func(args) or 0)
     except SemtrackError as exc:
@@ -220,6 +407,15 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        from ..atomic import remove_temporaries
+
+        remove_temporaries()
+        print(f"semtrack {args.command}: terminated (SIGTERM); partial outputs removed", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -22,18 +22,25 @@ def register(sub: argparse._SubParsersAction) -> None:
     from . import HelpFormatter, add_config_options
 
     p = sub.add_parser(
-        "demo", formatter_class=HelpFormatter, help="run the pipeline end to end on a generated house",
+        "demo",
+        formatter_class=HelpFormatter,
+        help="run the pipeline end to end on a generated house",
         description="Generate a house, build its ray bank, draw the plan with a fan of cast rays,\n"
-                    "localise single frames and track a simulated walk (simulated rays); then record a\n"
-                    "camera walk of rendered images, run the ray networks on it, and track it. Writes\n"
-                    "plan.json, plan.png, track.png, walk.mcap (images and odometry, as a phone records),\n"
-                    "walk.replay.mcap (opens in Foxglove), camera.png and summary.json to OUT.\n\n"
-                    "example:  semtrack demo -o out/")
+        "localise single frames and track a simulated walk (simulated rays); then record a\n"
+        "camera walk of rendered images, run the ray networks on it, and track it. Writes\n"
+        "plan.json, plan.png, track.png, walk.mcap (images and odometry, as a phone records),\n"
+        "walk.replay.mcap (opens in Foxglove), camera.png and summary.json to OUT.\n\n"
+        "example:  semtrack demo -o out/",
+    )
     p.add_argument("-o", "--output", default="out", help="output folder")
     p.add_argument("--seed", type=int, default=0, help="random seed (house, poses, walk)")
     p.add_argument("--frames", type=int, default=60, help="frames of the simulated walks")
-    p.add_argument("--model", default=None, metavar="PATH",
-                   help="ray networks for the camera walk (default: the model shipped in semtrack/models/)")
+    p.add_argument(
+        "--model",
+        default=None,
+        metavar="PATH",
+        help="ray networks for the camera walk (default: the model shipped in semtrack/models/)",
+    )
     from .tracking import add_live_options
 
     add_live_options(p)  # --live streams the camera walk's tracking
@@ -56,13 +63,22 @@ def run(args: argparse.Namespace) -> int:
     args.settings = command_settings(args)
     args.sensor_name, args.sensor_preset, args.conf = sensor_choice(args, command_config(args), args.settings)
     loc = args.conf.localizer
-    out = Path(args.output)
+    from . import check_output, command_inputs
+
+    out = check_output(args.output, True, folder=True)
+    for name in ("plan.json", "plan.png", "track.png", "walk.mcap", "walk.replay.mcap", "camera.png", "summary.json"):
+        check_output(out / name, True, inputs=command_inputs(args, args.model))
     out.mkdir(parents=True, exist_ok=True)
     summary: dict = {"seed": args.seed}
     plan = generate_house(args.seed)
     save_floorplan(plan, out / "plan.json")
-    summary["plan"] = {"rooms": len(plan.rooms), "area_m2": round(plan.outline_polygon().area, 1),
-                       "walls": len(plan.walls), "doors": len(plan.doors), "windows": len(plan.windows)}
+    summary["plan"] = {
+        "rooms": len(plan.rooms),
+        "area_m2": round(plan.outline_polygon().area, 1),
+        "walls": len(plan.walls),
+        "doors": len(plan.doors),
+        "windows": len(plan.windows),
+    }
     print(f"1. house: {summary['plan']['rooms']} rooms, {summary['plan']['area_m2']} m2 -> {out / 'plan.json'}")
 
     t0 = time.perf_counter()
@@ -71,8 +87,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"2. ray bank {bank.depth.shape} (headings, rows, cols) in {summary['raybank']['seconds']} s, cached")
 
     pose = tuple(float(v) for v in sample_poses(plan, 1, np.random.default_rng(args.seed), clearance=0.5)[0])
-    save_plan_figure(plan, out / "plan.png", pose, pose[2] + ray_angles(),
-                     title=f"{plan.name}: 40 rays, 80 deg field of view")
+    save_plan_figure(
+        plan, out / "plan.png", pose, pose[2] + ray_angles(), title=f"{plan.name}: 40 rays, 80 deg field of view"
+    )
     print(f"3. plan with the rays seen from {tuple(round(v, 2) for v in pose)} -> {out / 'plan.png'}")
 
     for step in _later_stages():
@@ -98,8 +115,16 @@ def _track_stage(plan: Floorplan, args: argparse.Namespace, out: Path, summary: 
     """Track one simulated walk with every method and plot it."""
     from ..eval.track import evaluate_tracking, format_table, plot_walk
 
-    table, runs = evaluate_tracking(1, args.frames, plans=[plan], sensor=args.sensor_preset, seed=args.seed,
-                                    conf=args.settings, progress=False, keep_runs=1)
+    table, runs = evaluate_tracking(
+        1,
+        args.frames,
+        plans=[plan],
+        sensor=args.sensor_preset,
+        seed=args.seed,
+        conf=args.settings,
+        progress=False,
+        keep_runs=1,
+    )
     summary["tracking"] = table
     plot_walk(runs[0], out / "track.png")
     print(f"5. tracking a {args.frames}-frame walk (0.5 s a frame), noisy rays, drifting odometry:")
@@ -119,19 +144,38 @@ def _camera_stage(plan: Floorplan, args: argparse.Namespace, out: Path, summary:
     walk, replayed = out / "walk.mcap", out / "walk.replay.mcap"
     for p in (walk, replayed):
         p.unlink(missing_ok=True)
-    record(walk, plan=plan, seed=args.seed, num_frames=args.frames, images=True, rays=False,
-           command=command_line(getattr(args, "argv", None)))
+    record(
+        walk,
+        plan=plan,
+        seed=args.seed,
+        num_frames=args.frames,
+        images=True,
+        rays=False,
+        command=command_line(getattr(args, "argv", None)),
+    )
     from .tracking import live_sinks
 
-    m = replay(walk, replayed, method="particle", seed=args.seed, progress=False, model=args.model,
-               command=command_line(getattr(args, "argv", None)), sinks=live_sinks(args))
+    m = replay(
+        walk,
+        replayed,
+        method="particle",
+        seed=args.seed,
+        progress=False,
+        model=args.model,
+        command=command_line(getattr(args, "argv", None)),
+        sinks=live_sinks(args),
+    )
     seq = m.get("sequential") or {}
     assert isinstance(seq, dict)
     summary["camera_walk"] = {k: m[k] for k in ("frames", "fps", "method") if k in m} | {"sequential": seq}
-    print(f"6. a {args.frames}-frame camera walk: rendered images + odometry -> {walk}; ray networks + particle "
-          f"filter -> {replayed} ({m['fps']} frames/s)")
-    print(f"   last 10 frames RMSE {seq.get('rmse_last_m', float('nan')):.2f} m, trajectory RMSE "
-          f"{seq.get('ate_rmse_m', float('nan')):.2f} m, within 1 m & 30 deg {seq.get('within_1m_30deg', 0):.2f}")
+    print(
+        f"6. a {args.frames}-frame camera walk: rendered images + odometry -> {walk}; ray networks + particle "
+        f"filter -> {replayed} ({m['fps']} frames/s)"
+    )
+    print(
+        f"   last 10 frames RMSE {seq.get('rmse_last_m', float('nan')):.2f} m, trajectory RMSE "
+        f"{seq.get('ate_rmse_m', float('nan')):.2f} m, within 1 m & 30 deg {seq.get('within_1m_30deg', 0):.2f}"
+    )
     from ..nets.predictor import NetworkPredictor
 
     rec = read_recording(walk)
@@ -144,8 +188,14 @@ def _camera_stage(plan: Floorplan, args: argparse.Namespace, out: Path, summary:
         assert image is not None
         obs = net.predict_image(image)
         shown.append((image, obs.depth, obs.sem_labels))
-    save_camera_walk_figure(plan, out / "camera.png", truth, est, shown,
-                            title=f"{plan.name}: tracked from {len(rec.frames)} rendered images")
+    save_camera_walk_figure(
+        plan,
+        out / "camera.png",
+        truth,
+        est,
+        shown,
+        title=f"{plan.name}: tracked from {len(rec.frames)} rendered images",
+    )
     print(f"   plot -> {out / 'camera.png'}")
 
 

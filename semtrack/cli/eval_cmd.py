@@ -17,9 +17,12 @@ EVALUATIONS = {
 def register(sub: argparse._SubParsersAction) -> None:
     from . import HelpFormatter, add_config_options, add_sensor_option
 
-    p = sub.add_parser("eval", help="evaluate single-frame localisation or tracking",
-                       description="Evaluation tables over generated homes or given plans.",
-                       formatter_class=HelpFormatter)
+    p = sub.add_parser(
+        "eval",
+        help="evaluate single-frame localisation or tracking",
+        description="Evaluation tables over generated homes or given plans.",
+        formatter_class=HelpFormatter,
+    )
     evals = p.add_subparsers(dest="evaluation", metavar="EVALUATION", required=True)
     for name, (module_name, help_text) in EVALUATIONS.items():
         try:
@@ -39,8 +42,14 @@ def _run(module: ModuleType, args: argparse.Namespace) -> int:
     """Resolve the configuration for the evaluation (the eval modules never import the CLI):
     ``args.conf`` (``SemtrackConf``), ``args.settings`` (what was given), ``args.sensor_name``,
     ``args.sensor_preset`` (what ``SimulatedSensor`` takes) and ``args.provenance``."""
-    from . import command_config, command_provenance, command_settings, sensor_choice
+    from . import check_output, command_config, command_inputs, command_provenance, command_settings, sensor_choice
 
+    inputs = command_inputs(args, *(getattr(args, "plans", None) or []))
+    outs: list[str] = []
+    for flag in ("json", "plot"):  # written whether or not they exist (as before); never over an input
+        path = getattr(args, flag, None)
+        if path:
+            outs.append(str(check_output(path, True, inputs=inputs, outputs=outs)))
     args.settings = command_settings(args)
     args.sensor_name, args.sensor_preset, args.conf = sensor_choice(args, command_config(args), args.settings)
     args.provenance = command_provenance(args, args.conf)

@@ -36,7 +36,7 @@ def import_ilc(args: argparse.Namespace, out: Path) -> int:
     for flag in ("floor", "poses", "floor_info"):
         if getattr(args, flag, None) is not None:
             raise SemtrackError(f"--{flag.replace('_', '-')} does not apply to 'import ilc'")
-    plan = load_floorplan(args.plan, max_extent_m=5000) if args.plan else None
+    plan = load_floorplan(args.plan) if args.plan else None
     trace = read_ilc(args.input)
     frame_ms = frame_times_ms(trace, int(round(interval * 1000)))
     t0 = int(frame_ms[0])

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from . import add_config_options
+from . import add_config_options, check_output, command_inputs
 
 
 def register(sub) -> None:
@@ -155,6 +155,9 @@ def _train(args) -> int:
     from ..nets.config import NetConf, TrainConf
     from ..nets.train import train
 
+    check_output(args.output, True, inputs=command_inputs(args, args.pretrained), folder=True)
+    if args.data != "render":
+        check_output(args.output, True, inputs=[args.data], folder=True)
     net, tr, rest = split_settings(args)
     net.setdefault("backbone", args.model)
     if args.model == "resnet50":
@@ -233,6 +236,8 @@ def _predict(args) -> int:
     from ..nets.predictor import NetworkPredictor, read_image
     from ..provenance import command_line, provenance
 
+    if args.json not in (None, "-"):
+        check_output(args.json, True, inputs=command_inputs(args, *args.images, args.model))
     pred = NetworkPredictor.load(args.model, threads=args.threads)
     images = [read_image(p) for p in args.images]
     t0 = time.perf_counter()
@@ -282,6 +287,8 @@ def _localize(args) -> int:
         raise SemtrackError(
             f"--truth given {len(truths)} times for {len(args.images)} images (give it once or per image)"
         )
+    if args.json not in (None, "-"):
+        check_output(args.json, True, inputs=command_inputs(args, args.plan, *args.images, args.model))
     conf = command_config(args)
     loc_conf = conf.localizer
     if args.top_k > loc_conf.top_k:
@@ -355,6 +362,8 @@ def _eval_nets(args) -> int:
     from ..nets.train import evaluate
     from ..provenance import command_line, provenance
 
+    if args.json not in (None, "-"):
+        check_output(args.json, True, inputs=command_inputs(args, args.data, args.model))
     if args.threads:
         torch.set_num_threads(args.threads)
     pred = NetworkPredictor.load(args.model)

@@ -7,7 +7,7 @@ import json
 import time
 from pathlib import Path
 
-from . import add_config_options, add_setting, check_output, command_config, command_provenance
+from . import add_config_options, add_setting, check_output, command_config, command_inputs, command_provenance
 
 IMPORT_KINDS = ("r2v", "geojson", "zind", "s3d", "rosmap", "ilc")
 
@@ -164,7 +164,7 @@ def _generate(args: argparse.Namespace) -> int:
     from ..floorplan.generator import generate_house
     from ..floorplan.io import save_floorplan
 
-    out = check_output(args.output, args.force)
+    out = check_output(args.output, args.force, inputs=command_inputs(args))
     plan = generate_house(args.seed, num_rooms=args.rooms, symmetric=args.symmetric)
     save_floorplan(plan, out)
     area = plan.outline_polygon().area
@@ -180,7 +180,8 @@ def _import(args: argparse.Namespace) -> int:
     from ..floorplan.importers import import_plan
     from ..floorplan.io import save_floorplan
 
-    out = check_output(args.output, args.force, inputs=[args.input, args.floor_info, args.plan])
+    inputs = command_inputs(args, args.input, args.floor_info, args.plan)
+    out = check_output(args.output, args.force, inputs=inputs)
     if args.kind == "ilc":
         from .ilc import import_ilc
 
@@ -194,9 +195,7 @@ def _import(args: argparse.Namespace) -> int:
         from ..floorplan.importers.zind import read_zind, zind_poses_to_dict
 
         if args.poses is not None:
-            poses = check_output(args.poses, args.force, inputs=[args.input])
-            if poses.resolve() == out.resolve():
-                raise SemtrackError(f"--poses {poses} is the plan's output (-o); give it a path of its own")
+            poses = check_output(args.poses, args.force, inputs=inputs, outputs=[out])
         result = read_zind(args.input, scale=args.scale, floor=args.floor)
         plan = result.plan
         save_floorplan(plan, out)
@@ -227,7 +226,7 @@ def _raybank(args: argparse.Namespace) -> int:
     from ..rays.bank import bank_filename, build_raybank, default_cache_dir
 
     c = command_config(args).localizer
-    plan = load_floorplan(args.plan, max_extent_m=5000)
+    plan = load_floorplan(args.plan)
     num = round(360 / c.heading_step_deg)
     cache = Path(args.cache_dir) if args.cache_dir else default_cache_dir()
     path = cache / bank_filename(plan, c.resolution, num, c.max_range)
@@ -260,7 +259,7 @@ def _cast(args: argparse.Namespace) -> int:
     from ..semantics import RayClass
 
     conf = command_config(args)
-    plan = load_floorplan(args.plan, max_extent_m=5000)
+    plan = load_floorplan(args.plan)
     caster = RayCaster(plan, max_range=conf.localizer.max_range, door_min_dist=conf.localizer.door_min_dist)
     angles, hits = caster.cast_fan(args.pose, args.rays, np.deg2rad(conf.sensor.fov_deg))
     rays = [{"angle": float(a), "depth": float(d), "class": int(c)} for a, d, c in zip(angles, hits.depth, hits.cls)]
@@ -280,9 +279,10 @@ def _show(args: argparse.Namespace) -> int:
     from ..rays.cast import fan_angles
     from ..viz import save_plan_figure
 
+    out = check_output(args.output, True, inputs=command_inputs(args, args.plan))
     sensor = command_config(args).sensor
-    plan = load_floorplan(args.plan, max_extent_m=5000)
+    plan = load_floorplan(args.plan)
     angles = None if args.pose is None else fan_angles(args.pose[2], sensor.num_rays, np.deg2rad(sensor.fov_deg))
-    save_plan_figure(plan, args.output, args.pose, angles, title=plan.name or Path(args.plan).name)
-    print(f"wrote {args.output}")
+    save_plan_figure(plan, out, args.pose, angles, title=plan.name or Path(args.plan).name)
+    print(f"wrote {out}")
     return 0

@@ -7,14 +7,20 @@ import json
 import re
 from pathlib import Path
 
-from . import add_config_options, add_setting, check_output
+from . import add_config_options, add_setting, check_output, command_inputs
+
+#: Largest image side a command renders, pixels.
+MAX_IMAGE_SIDE = 4096
 
 
 def _size(text: str) -> tuple[int, int]:
     m = re.fullmatch(r"(\d+)[xX](\d+)", text.strip())
     if not m:
         raise argparse.ArgumentTypeError(f"size must look like 320x180, got {text!r}")
-    return int(m.group(1)), int(m.group(2))
+    w, h = int(m.group(1)), int(m.group(2))
+    if not (1 <= w <= MAX_IMAGE_SIDE and 1 <= h <= MAX_IMAGE_SIDE):
+        raise argparse.ArgumentTypeError(f"size: each side must be 1 to {MAX_IMAGE_SIDE} pixels, got {text!r}")
+    return w, h
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -126,10 +132,15 @@ def _render(args: argparse.Namespace) -> int:
     from ..render.config import RenderError
     from . import command_config, command_provenance
 
-    out = check_output(args.output, args.force, inputs=[args.plan])
+    inputs = command_inputs(args, args.plan)
+    out = check_output(args.output, args.force, inputs=inputs)
     if out.suffix.lower() not in (".png", ".jpg", ".jpeg"):
         raise RenderError(f"output {out}: expected a .png or .jpg file name")
-    outs = [check_output(p, args.force, inputs=[args.plan]) for p in (args.json, args.depth) if p]
+    outs = [out]
+    for p in (args.json, args.depth):
+        if p:
+            outs.append(check_output(p, args.force, inputs=inputs, outputs=outs))
+    outs = outs[1:]
     plan = load_floorplan(args.plan)
     settings = command_config(args)
     conf = settings.render
@@ -175,6 +186,11 @@ def _render(args: argparse.Namespace) -> int:
 def _dataset_make(args: argparse.Namespace) -> int:
     from ..render.dataset import make_dataset
 
+    inputs = command_inputs(args, *(args.plans or []))
+    check_output(args.output, True, inputs=inputs, folder=True)
+    if args.stats:
+        check_output(args.stats, True, inputs=inputs, outputs=[args.output])
+
     summary = make_dataset(
         args.output,
         homes=args.homes,
@@ -201,6 +217,8 @@ def _dataset_make(args: argparse.Namespace) -> int:
 def _dataset_stats(args: argparse.Namespace) -> int:
     from ..render.dataset import dataset_stats
 
+    if args.json:
+        check_output(args.json, True, inputs=[args.root, Path(args.root) / "manifest.json"])
     stats = dataset_stats(args.root, args.split)
     text = json.dumps(stats, indent=1)
     if args.json:
