@@ -163,6 +163,26 @@ def _mutate_args(rng: random.Random, argv: list[str], inputs: list[str]) -> list
     return argv
 
 
+def _cheap(ns: object) -> bool:
+    """Whether a parsed command line asks for little enough work to run it in the fuzz test."""
+    g = vars(ns).get
+    cmd = g("command")
+    if g("live") is not None or (g("workers") or 1) > 1 or g("ray") is not None:
+        return False
+    if cmd == "raybank":
+        return (g("resolution") or 0.1) >= 0.1 and (g("max_range") or 15) <= 20 and (g("heading_step") or 10) >= 10
+    if cmd == "record":
+        return g("frames") <= 20 and not g("images")
+    if cmd == "eval":
+        many = g("homes") if g("evaluation") == "single" else g("walks")
+        size = g("poses") if g("evaluation") == "single" else g("frames")
+        return many <= 2 and size <= 10 and not g("plans")
+    if cmd == "render":
+        w, h = g("size") or (64, 36)
+        return w * h <= 64 * 36
+    return cmd == "import"
+
+
 def _check_parsed(ns: object) -> list[str]:
     """Numbers a parse let through that no command should see."""
     bad = []
@@ -210,8 +230,9 @@ def _check_run(argv, rc, out, err, written: list[Path], failures: list[str]) -> 
                 failures.append(f"{where}: {p.name} holds {exc}")
 
 
-def test_fuzz_cli_arguments(world):
+def test_fuzz_cli_arguments(world, monkeypatch):
     root, plan, rec, conf = world
+    monkeypatch.setenv("SEMTRACK_CACHE", str(root / "cache"))
     rng = random.Random(SEED)
     inputs = [str(plan), str(rec), str(conf)]
     bases = _bases(root, plan, rec, conf)
@@ -243,7 +264,13 @@ def test_fuzz_cli_arguments(world):
                 except BaseException as exc:  # noqa: BLE001
                     rc, err = -1, repr(exc)
             err = e.getvalue() if rc != -1 else err
-            _check_run(argv, rc, "", err, [], failures)
+            if rc == 0 and _cheap(ns):  # a light one: run it for real
+                _count(counts, "run_" + str(ns.command))
+                rc, out, err = _runs(argv)
+                written = [Path(str(v)) for k, v in vars(ns).items() if k in ("json", "plot", "stats") and v]
+                _check_run(argv, rc, out, err, written, failures)
+            else:
+                _check_run(argv, rc, "", err, [], failures)
             if rc == 0:
                 failures += [f"semtrack {' '.join(argv)}: parsed {b}" for b in _check_parsed(ns)]
         _count(counts, f"exit_{rc}")
