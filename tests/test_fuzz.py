@@ -102,6 +102,9 @@ def world(tmp_path_factory):
     rec.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 64)  # a recording's magic, then nothing readable
     conf = root / "mine.yaml"
     conf.write_text("localizer: {}\n")
+    from semtrack.runs import record
+
+    record(root / "walk.mcap", plan=generate_house(3), seed=1, num_frames=6)  # a real, short recording
     return root, plan, rec, conf
 
 
@@ -117,6 +120,8 @@ def _bases(root: Path, plan: Path, rec: Path, conf: Path) -> list[tuple[bool, li
         (True, ["generate-house", "--seed", "3", "--rooms", "4", "-o", o + ".json", "--force"]),
         (True, ["replay", R, "-o", o + ".mcap", "--json", o + ".metrics.json", "--belief-every", "5", "--force"]),
         (True, ["replay", R, "-o", o + ".mcap", "--tum", "--ros2", "--max-particles", "10", "--force"]),
+        (True, ["replay", str(root / "walk.mcap"), "-o", o + ".mcap", "--json", o + ".metrics.json", "--force",
+                "--no-progress", "--method", "particle", "--seed", "2", "--belief-every", "2"]),
         (False, ["raybank", P, "--resolution", "0.2", "--heading-step", "10", "--max-range", "15"]),
         (False, ["eval", "single", "--homes", "2", "--poses", "3", "--seed", "1", "--json", o + ".j"]),
         (False, ["eval", "track", "--walks", "1", "--frames", "10", "--workers", "2"]),
@@ -234,7 +239,8 @@ def test_fuzz_cli_arguments(world, monkeypatch):
     root, plan, rec, conf = world
     monkeypatch.setenv("SEMTRACK_CACHE", str(root / "cache"))
     rng = random.Random(SEED)
-    inputs = [str(plan), str(rec), str(conf)]
+    walk = root / "walk.mcap"
+    inputs = [str(plan), str(rec), str(conf), str(walk)]
     bases = _bases(root, plan, rec, conf)
     counts: dict[str, int] = {}
     failures: list[str] = []
@@ -245,7 +251,7 @@ def test_fuzz_cli_arguments(world, monkeypatch):
             break
         run, base = bases[case % len(bases)] if case < len(bases) else rng.choice(bases)
         argv = base if case < len(bases) else _mutate_args(rng, base, inputs)
-        world_files = [plan, rec, conf]
+        world_files = [plan, rec, conf, walk]
         original = _fingerprint(world_files)
         reads = _reads(argv, world_files)
         _count(counts, "inputs")
