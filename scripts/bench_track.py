@@ -23,6 +23,8 @@ from one observation is reused for another. Medians over ``--frames`` timed fram
   the float64 numpy volume, on the same frames. ``particle_step_no_injection_ms``: the same
   with ``max_injection`` 0, where the normaliser cancels and the tracker skips it
   (``ParticleFilter.needs_likelihood_level``).
+* ``*_frame_ms``: the whole ``Tracker.step`` (estimate included), wall time; ``*_frame_cpu_ms``
+  its CPU time (the process's thread), which other processes on a shared machine inflate less.
 * ``*_speedup``: reference / fast, medians of the same frames in the same run.
 * ``smooth_500_s``: GTSAM batch smoothing (robust priors + odometry, two LM starts) of a
   500-frame run. Reference: ``scipy.optimize.least_squares`` (Cauchy loss, finite-difference
@@ -72,18 +74,22 @@ def run_tracker(loc, frames, method, warmup, conf=None):
     from semtrack.track.tracker import Tracker
 
     tr = Tracker(loc.maps, loc, {"method": method, **(conf or {})}, seed=0)
-    step, est, total = [], [], []
+    step, est, total, cpu = [], [], [], []
     for k, (odo, obs, _) in enumerate(frames):
+        c0 = time.thread_time()
         t0 = time.perf_counter()
         tr.step(odo, obs)
         t1 = time.perf_counter()
+        c1 = time.thread_time()
         if k >= warmup:
             t = tr.timings_ms[-1]
             step.append((t["predict"] + t["update"]) / 1e3)
             est.append(t["estimate"] / 1e3)
             total.append(t1 - t0)
+            cpu.append(c1 - c0)
     err = [float(np.hypot(*(e.pose[:2] - f[2][:2]))) for e, f in zip(tr.estimates[warmup:], frames[warmup:])]
-    return tr, _ms(step), _ms(est), _ms(total), float(np.median(err))
+    # CPU time of the whole step: waiting for a shared core does not inflate it
+    return tr, _ms(step), _ms(est), _ms(total), float(np.median(err)), _ms(cpu)
 
 
 def reference_volume(loc, obs):
@@ -105,7 +111,7 @@ def bench_histogram(loc, frames, warmup, ref_frames):
     from semtrack.track.histogram import predict_reference
     from semtrack.track.motion import diffusion_sigmas
 
-    tr, step_ms, est_ms, total_ms, err = run_tracker(loc, frames, "histogram", warmup)
+    tr, step_ms, est_ms, total_ms, err, cpu_ms = run_tracker(loc, frames, "histogram", warmup)
     vol_t = []
     buf = np.empty((loc.num_headings, *loc.grid.shape), np.float32)  # as the tracker does
     for _, obs, _ in frames[warmup:]:
@@ -136,6 +142,7 @@ def bench_histogram(loc, frames, warmup, ref_frames):
         "histogram_volume_ms": round(_ms(vol_t), 3),
         "histogram_estimate_ms": round(est_ms, 3),
         "histogram_frame_ms": round(total_ms, 3),
+        "histogram_frame_cpu_ms": round(cpu_ms, 3),
         "histogram_grid": [loc.num_headings, *grid.shape],
         "histogram_median_error_m": round(err, 3),
         "histogram_reference_ms": round(ref_ms, 1),
@@ -149,7 +156,7 @@ def bench_particle(loc, frames, warmup, ref_frames):
 
     n = 2000
     conf = {"particle": {"min_particles": n, "max_particles": n}}
-    tr, step_ms, est_ms, total_ms, err = run_tracker(loc, frames, "particle", warmup, conf)
+    tr, step_ms, est_ms, total_ms, err, cpu_ms = run_tracker(loc, frames, "particle", warmup, conf)
     assert tr.pf is not None and tr.pf.num_particles == n
     poses = tr.pf.poses.copy()
     score_t = []
@@ -200,12 +207,13 @@ def bench_particle(loc, frames, warmup, ref_frames):
     ref_ms = _ms(ref_t)
     # Without injection nothing reads the likelihoods' level: the tracker skips the normaliser.
     conf["particle"]["max_injection"] = 0.0
-    _, skip_ms, skip_est_ms, _, skip_err = run_tracker(loc, frames, "particle", warmup, conf)
+    _, skip_ms, skip_est_ms, _, skip_err, _ = run_tracker(loc, frames, "particle", warmup, conf)
     return {
         "particle_step_ms": round(step_ms + est_ms, 3),
         "particle_estimate_ms": round(est_ms, 3),
         "particle_score_poses_ms": round(_ms(score_t), 3),
         "particle_frame_ms": round(total_ms, 3),
+        "particle_frame_cpu_ms": round(cpu_ms, 3),
         "particles": n,
         "particle_median_error_m": round(err, 3),
         "particle_reference_ms": round(ref_ms, 1),
