@@ -113,4 +113,6 @@ def test_dataset_command(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert out["homes"] == 1
     assert main(["dataset", "stats", str(tmp_path / "d"), "--split", "all"]) == 0
-    assert main(["dataset", "make", "--homes", "0", "--views", "2", "-o", str(tmp_path / "e")]) == 1
+    with pytest.raises(SystemExit) as exc:  # a count below 1: a usage error (semtrack.cli RANGES), exit 2
+        main(["dataset", "make", "--homes", "0", "--views", "2", "-o", str(tmp_path / "e")])
+    assert exc.value.code == 2
