@@ -9,6 +9,7 @@ and method failures. Prints a Markdown table per plan set and the comparison; ``
 everything::
 
     .venv/bin/python scripts/eval_strata.py --homes 40 --r2v 40 --poses 25 --seed 4711 --json strata.json
+    .venv/bin/python scripts/eval_strata.py --localizer '{"refine_polish": 10}'   # a localizer variant
 
 R2V plans come from the development folders 00-07 only (08, 09, 0a, 0c are held out and never
 read), every k-th file of the sorted list so that ``--r2v N`` spreads over all eight folders,
@@ -84,13 +85,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--poses", type=int, default=25, help="poses per plan and stratum")
     p.add_argument("--seed", type=int, default=4711, help="seed of the generated homes and of every pose")
     p.add_argument("--sensor", default="oracle", help="sensor preset (oracle: the classification is exact)")
+    p.add_argument(
+        "--localizer",
+        default=None,
+        metavar="JSON",
+        help="LocalizerConf overrides as a JSON object, e.g. '{\"refine_polish\": 10}' (default: none)",
+    )
     p.add_argument("--workers", type=int, default=None, help="plans on a local pool of this many processes")
     p.add_argument("--json", default=None, metavar="PATH", help="write the tables as JSON")
     args = p.parse_args(argv)
     if args.seed in TUNING_SEEDS:
         print(f"warning: seed {args.seed} tuned the defaults; the table is not a held-out one", file=sys.stderr)
     sets: dict[str, list[Floorplan]] = {}
-    info: dict[str, object] = {"seed": args.seed, "poses_per_plan_and_stratum": args.poses, "sensor": args.sensor}
+    conf = json.loads(args.localizer) if args.localizer else None
+    info: dict[str, object] = {
+        "seed": args.seed,
+        "poses_per_plan_and_stratum": args.poses,
+        "sensor": args.sensor,
+        "localizer": conf or {},
+    }
     if args.homes > 0:
         sets[f"generated homes (seeds {args.seed}..{args.seed + args.homes - 1})"] = [
             generate_house(args.seed + h) for h in range(args.homes)
@@ -103,7 +116,14 @@ def main(argv: list[str] | None = None) -> int:
     for name, plans in sets.items():
         t0 = time.perf_counter()
         res = evaluate_single(
-            plans, args.poses, args.sensor, args.seed, rows=(FAILURE_ROW,), strata=STRATA, workers=args.workers
+            plans,
+            args.poses,
+            args.sensor,
+            args.seed,
+            conf=conf,
+            rows=(FAILURE_ROW,),
+            strata=STRATA,
+            workers=args.workers,
         )
         strata = res["_strata"]
         out["sets"][name] = {"plans": len(plans), "strata": strata, "seconds": time.perf_counter() - t0}  # type: ignore[index]
