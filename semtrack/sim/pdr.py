@@ -41,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..config import coerce
 from ..errors import TrackingError
 from ..geometry import between
 from ..types import Odometry
@@ -119,11 +120,11 @@ def _check_samples(t_s: ArrayLike, values: ArrayLike, k: int, what: str) -> tupl
     return t, v[:, :k]
 
 
-def detect_steps(t_s: ArrayLike, acc: ArrayLike, conf: PdrConf | None = None) -> Steps:
+def detect_steps(t_s: ArrayLike, acc: ArrayLike, conf: PdrConf | dict[str, object] | None = None) -> Steps:
     """Steps in an accelerometer stream (``t_s`` (N,) seconds, ``acc`` (N, 3) m/s^2)."""
     from scipy.signal import butter, find_peaks, sosfiltfilt
 
-    conf = conf or PdrConf()
+    conf = coerce(PdrConf, conf, "pdr")
     t, a = _check_samples(t_s, acc, 3, "accelerometer")
     if t[-1] - t[0] < 1.0:
         return Steps(*(np.zeros(0) for _ in range(4)))
@@ -219,7 +220,7 @@ def pdr_track(
     acc: ArrayLike,
     t_rv: ArrayLike | None = None,
     rv: ArrayLike | None = None,
-    conf: PdrConf | None = None,
+    conf: PdrConf | dict[str, object] | None = None,
     *,
     t_gyro: ArrayLike | None = None,
     gyro: ArrayLike | None = None,
@@ -229,7 +230,7 @@ def pdr_track(
     """Dead-reckon: steps from the accelerometer, heading from the rotation vector (or the
     gyroscope, ``conf.heading_source``). Times in seconds on one clock. The track starts at (0, 0)
     at ``start_s`` (default: the first accelerometer sample) and ends at ``end_s``."""
-    conf = conf or PdrConf()
+    conf = coerce(PdrConf, conf, "pdr")
     ta, a = _check_samples(t_acc, acc, 3, "accelerometer")
     steps = detect_steps(ta, a, conf)
     if conf.heading_source == "gyroscope":
@@ -257,11 +258,11 @@ def pdr_track(
     return PdrTrack(knots, xy, th, heading, st)
 
 
-def frames_odometry(track: PdrTrack, frame_t_s: ArrayLike, conf: PdrConf | None = None) -> list[Odometry | None]:
+def frames_odometry(track: PdrTrack, frame_t_s: ArrayLike, conf: PdrConf | dict[str, object] | None = None) -> list[Odometry | None]:
     """One ``Odometry`` per frame time (None for the first): the track's motion since the
     previous frame in that frame's body frame (dx forward, dy left, dyaw), with a diagonal
     covariance ``(sigma_step_m * d + floor)^2`` in x and y and ``sigma_yaw_rad_per_s^2 * dt`` in yaw."""
-    conf = conf or PdrConf()
+    conf = coerce(PdrConf, conf, "pdr")
     t = np.asarray(frame_t_s, dtype=np.float64).reshape(-1)
     if len(t) and (not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0)):
         raise TrackingError("pdr: frame times must be finite and increasing")
