@@ -258,7 +258,9 @@ def pdr_track(
     return PdrTrack(knots, xy, th, heading, st)
 
 
-def frames_odometry(track: PdrTrack, frame_t_s: ArrayLike, conf: PdrConf | dict[str, object] | None = None) -> list[Odometry | None]:
+def frames_odometry(
+    track: PdrTrack, frame_t_s: ArrayLike, conf: PdrConf | dict[str, object] | None = None
+) -> list[Odometry | None]:
     """One ``Odometry`` per frame time (None for the first): the track's motion since the
     previous frame in that frame's body frame (dx forward, dy left, dyaw), with a diagonal
     covariance ``(sigma_step_m * d + floor)^2`` in x and y and ``sigma_yaw_rad_per_s^2 * dt`` in yaw."""
