@@ -283,7 +283,9 @@ DATASET_COMMANDS_START = re.compile(r'sub\.add_parser\(\s*"dataset"')
 def test_every_command_that_reads_settings_takes_config_and_set():
     names = {name for name, _ in _actions(build_parser())}
     assert {"raybank", "cast", "show", "eval single", "eval track", "record", "replay", "demo", "render"} <= names
-    no_settings = {"generate-house", "import"} | DATASET_COMMANDS
+    # commands that read no settings: plans in and out, and the networks (their settings live in
+    # the checkpoint)
+    no_settings = {"generate-house", "import", "predict", "eval-nets"} | DATASET_COMMANDS
     for name, p in _actions(build_parser()):
         dests = {a.dest for a in p._actions}
         if name in no_settings:
