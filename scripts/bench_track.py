@@ -113,10 +113,9 @@ def bench_histogram(loc, frames, warmup, ref_frames):
 
     tr, step_ms, est_ms, total_ms, err, cpu_ms = run_tracker(loc, frames, "histogram", warmup)
     vol_t = []
-    buf = np.empty((loc.num_headings, *loc.grid.shape), np.float32)  # as the tracker does
     for _, obs, _ in frames[warmup:]:
         t0 = time.perf_counter()
-        loc.log_likelihood(obs, use_room_mask=tr.conf.use_room_mask, out=buf)
+        loc.log_likelihood(obs, use_room_mask=tr.conf.use_room_mask)
         vol_t.append(time.perf_counter() - t0)
 
     hf = tr.hf

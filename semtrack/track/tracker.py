@@ -252,7 +252,6 @@ class Tracker:
         self._follow: np.ndarray | None = None  # odometry-only: the previous estimate's pose
         self._map_shift = np.zeros(3)  # odometry-only: how far the walls moved the belief this step
         self._disagree = 0
-        self._vol_buf: np.ndarray | None = None  # the frame's log-likelihood volume (see _volume)
         self.timings_ms: list[dict[str, float]] = []
 
     # ------------------------------------------------------------------ helpers
@@ -263,11 +262,7 @@ class Tracker:
     def _volume(self, obs: Observation, log_volume: np.ndarray | None) -> np.ndarray:
         if log_volume is not None:
             return np.asarray(log_volume, dtype=np.float32)
-        # One volume per frame, used within the frame only: written into the same buffer every
-        # frame (a new 6 MB array per frame costs its page faults).
-        if self._vol_buf is None:
-            self._vol_buf = np.empty((self.num_headings, *self.grid.shape), np.float32)
-        ll = self.localizer.log_likelihood(obs, use_room_mask=self.conf.use_room_mask, out=self._vol_buf)
+        ll = self.localizer.log_likelihood(obs, use_room_mask=self.conf.use_room_mask)
         if self._room_index is not None and obs.room_probs is not None:
             rp = np.log(np.asarray(obs.room_probs, dtype=np.float64) + self.conf.room_floor)
             rp -= rp.max()
