@@ -50,8 +50,14 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(args.recording) if args.recording else Path(tmp) / "walk.mcap"
         if not args.recording:
-            record(src, plan=generate_house(args.seed), seed=args.seed, num_frames=args.frames,
-                   images=args.images, rays=not args.images)
+            record(
+                src,
+                plan=generate_house(args.seed),
+                seed=args.seed,
+                num_frames=args.frames,
+                images=args.images,
+                rays=not args.images,
+            )
         read_s = []
         for _ in range(max(3, args.repeats)):
             t0 = time.perf_counter()
@@ -62,8 +68,9 @@ def main() -> int:
         for i in range(args.repeats + 1):  # run 0 warms up
             out = Path(tmp) / f"out{i}.mcap"
             t0 = time.perf_counter()
-            m = replay(src, out, method=args.method, seed=args.seed, progress=False,
-                       model=args.model if args.images else None)
+            m = replay(
+                src, out, method=args.method, seed=args.seed, progress=False, model=args.model if args.images else None
+            )
             total = time.perf_counter() - t0
             if i:
                 loop_fps.append(m["frames"] / m["seconds"])

@@ -77,10 +77,21 @@ def _sections(conf: Config | SemtrackConf | None) -> dict[str, dict[str, object]
 
 # =========================================================================== record
 
-def record(out_path: str | Path, plan: Floorplan | None = None, seed: int = 0, num_frames: int = 200,
-           sensor: str | SensorConf = "noisy", fps: float | None = None, conf: Config | None = None,
-           frames_per_chunk: int = 10, images: bool = False, rays: bool = True,
-           command: str | None = None, sinks: Sequence[Sink] = ()) -> dict[str, object]:
+
+def record(
+    out_path: str | Path,
+    plan: Floorplan | None = None,
+    seed: int = 0,
+    num_frames: int = 200,
+    sensor: str | SensorConf = "noisy",
+    fps: float | None = None,
+    conf: Config | None = None,
+    frames_per_chunk: int = 10,
+    images: bool = False,
+    rays: bool = True,
+    command: str | None = None,
+    sinks: Sequence[Sink] = (),
+) -> dict[str, object]:
     """Simulate a walk and write it as a recording. Returns {frames, bytes, plan, path}.
 
     :param sinks: sinks that see every frame as it is simulated (``io.live.LiveSink``): a
@@ -109,9 +120,13 @@ def record(out_path: str | Path, plan: Floorplan | None = None, seed: int = 0, n
     walk = walk_frames(maps, seed, num_frames, sections.get("walk"), sections.get("drift"), fps)
     predictor = SimulatedSensor(maps, sensor, seed)
     camera = _FrameCamera(plan, seed, sections.get("render"), walk.pitch_roll) if images else None
-    meta: dict[str, object] = {"frames": len(walk.frames), "seed": seed,
-                               "sensor": sensor if isinstance(sensor, str) else "custom", "plan": plan.name,
-                               "generator": "semtrack record"}
+    meta: dict[str, object] = {
+        "frames": len(walk.frames),
+        "seed": seed,
+        "sensor": sensor if isinstance(sensor, str) else "custom",
+        "plan": plan.name,
+        "generator": "semtrack record",
+    }
     used = {**sections, "sensor": dataclasses.asdict(predictor.conf)}  # the sensor actually simulated
     prov = provenance(used, seed=seed, plan=plan, command=command or "semtrack.runs.record()")
     meta.update(provenance_metadata(prov))
@@ -120,12 +135,21 @@ def record(out_path: str | Path, plan: Floorplan | None = None, seed: int = 0, n
         for f in walk.frames:
             jpeg = camera.jpeg(f) if camera is not None else None
             obs = observation_of(f, predictor) if rays else None
-            w.write_frame(f.stamp_ns, odometry=f.odometry, observation=obs,
-                          image=jpeg, ground_truth=f.ground_truth,
-                          fov_deg=camera.fov_deg if camera is not None else None)
+            w.write_frame(
+                f.stamp_ns,
+                odometry=f.odometry,
+                observation=obs,
+                image=jpeg,
+                ground_truth=f.ground_truth,
+                fov_deg=camera.fov_deg if camera is not None else None,
+            )
             live.write(f, obs, jpeg)
-    return {"frames": len(walk.frames), "bytes": Path(out_path).stat().st_size, "plan": plan.name,
-            "path": str(out_path)}
+    return {
+        "frames": len(walk.frames),
+        "bytes": Path(out_path).stat().st_size,
+        "plan": plan.name,
+        "path": str(out_path),
+    }
 
 
 class _StepFeed:
@@ -172,8 +196,9 @@ class _FrameCamera:
     recording, a camera height per walk drawn from the render settings, the walk's pitch and
     roll per frame, and seeded camera effects per frame."""
 
-    def __init__(self, plan: Floorplan, seed: int, render_conf: Mapping[str, object] | None,
-                 pitch_roll: np.ndarray) -> None:
+    def __init__(
+        self, plan: Floorplan, seed: int, render_conf: Mapping[str, object] | None, pitch_roll: np.ndarray
+    ) -> None:
         from .config import coerce
         from .render import RenderConf, Renderer, build_scene
 
@@ -191,16 +216,23 @@ class _FrameCamera:
         assert frame.ground_truth is not None  # a simulated walk's frames carry their true poses
         x, y, yaw = (float(v) for v in frame.ground_truth)
         pitch, roll = (float(v) for v in self.pitch_roll_deg[frame.index])
-        sample = self.renderer.render(self.scene, View(x, y, yaw, self.height, pitch, roll),
-                                      seed=self.seed * 100_003 + frame.index)
+        sample = self.renderer.render(
+            self.scene, View(x, y, yaw, self.height, pitch, roll), seed=self.seed * 100_003 + frame.index
+        )
         assert sample.jpeg is not None
         return sample.jpeg
 
 
 # =========================================================================== tracker glue
 
-def make_tracker(plan: Floorplan, method: str | None = None, conf: Config | None = None, seed: int = 0,
-                 cache_dir: str | Path | None = None) -> Tracker:
+
+def make_tracker(
+    plan: Floorplan,
+    method: str | None = None,
+    conf: Config | None = None,
+    seed: int = 0,
+    cache_dir: str | Path | None = None,
+) -> Tracker:
     """The Tracker of the configuration ``conf`` (sections ``tracker``, ``localizer``), with
     ``method`` overriding ``tracker.method``."""
     from .localize.localizer import Localizer
@@ -217,7 +249,7 @@ def make_tracker(plan: Floorplan, method: str | None = None, conf: Config | None
 def start_at(tracker: Tracker, pose: np.ndarray, sigma_xy: float = 0.2, sigma_yaw: float = 0.1) -> None:
     """Start ``tracker`` at a known pose with a Gaussian spread (odometry-only replays, where no
     observation ever initialises the filters)."""
-    cov = np.diag([sigma_xy ** 2, sigma_xy ** 2, sigma_yaw ** 2])
+    cov = np.diag([sigma_xy**2, sigma_xy**2, sigma_yaw**2])
     try:
         tracker.start_at(np.asarray(pose, dtype=np.float64), cov)
     except TrackingError as exc:
@@ -226,23 +258,42 @@ def start_at(tracker: Tracker, pose: np.ndarray, sigma_xy: float = 0.2, sigma_ya
 
 # =========================================================================== replay
 
+
 def read_input(in_path: str | Path, plan: Floorplan | None = None, conf: InputConf = InputConf()) -> Recording:
     """Read a semtrack recording or a ROS 2 bag (told apart by their schemas)."""
     from .io.ros2 import is_ros2, read_ros2
 
     scan = scan_mcap(in_path)
     if is_ros2(scan):
-        return read_ros2(in_path, odom_topic=conf.odometry_topic or "/odom", reference_topic=conf.reference_topic,
-                         image_topic=conf.image_topic, plan=plan, scan=scan, frame_interval_s=conf.frame_interval_s)
+        return read_ros2(
+            in_path,
+            odom_topic=conf.odometry_topic or "/odom",
+            reference_topic=conf.reference_topic,
+            image_topic=conf.image_topic,
+            plan=plan,
+            scan=scan,
+            frame_interval_s=conf.frame_interval_s,
+        )
     topics = {"odometry": conf.odometry_topic} if conf.odometry_topic else None
     return read_recording(in_path, topics=topics, plan=plan, scan=scan)
 
 
-def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = None, method: str | None = None,
-           conf: Config | None = None, seed: int = 0, progress: bool = True, *,
-           recording: Recording | None = None, tum_prefix: str | Path | None = None,
-           command: str | None = None, model: str | None = None, sinks: Sequence[Sink] = (),
-           ros2_path: str | Path | None = None) -> dict[str, object]:
+def replay(
+    in_path: str | Path,
+    out_path: str | Path,
+    plan: Floorplan | None = None,
+    method: str | None = None,
+    conf: Config | None = None,
+    seed: int = 0,
+    progress: bool = True,
+    *,
+    recording: Recording | None = None,
+    tum_prefix: str | Path | None = None,
+    command: str | None = None,
+    model: str | None = None,
+    sinks: Sequence[Sink] = (),
+    ros2_path: str | Path | None = None,
+) -> dict[str, object]:
     """Replay a recording through the tracker and write the output MCAP; returns the metrics dict.
 
     :param sinks: more sinks that see every step (e.g. ``io.live.LiveSink``, the live view).
@@ -296,22 +347,38 @@ def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = N
     if ros:
         start_pose = _ros_start_pose(rec)
         if start_pose is None:
-            raise ReplayError(f"{in_path}: odometry-only replay needs a start pose: no {in_conf.reference_topic!r} "
-                              "pose and no map -> odom transform in the file")
+            raise ReplayError(
+                f"{in_path}: odometry-only replay needs a start pose: no {in_conf.reference_topic!r} "
+                "pose and no map -> odom transform in the file"
+            )
         start_at(tracker, start_pose)
     if pdr:
         start_pose = start_at_ground_truth(rec, tracker, in_path)
-    reference = Track(np.asarray(rec.reference["stamps_ns"]), np.asarray(rec.reference["poses"])) \
-        if ros and rec.reference is not None else None
+    reference = (
+        Track(np.asarray(rec.reference["stamps_ns"]), np.asarray(rec.reference["poses"]))
+        if ros and rec.reference is not None
+        else None
+    )
 
     method_name = str(getattr(tracker.conf.method, "value", tracker.conf.method))
     prov = provenance(sections, seed=seed, plan=plan, command=command or "semtrack.runs.replay()")
     prov["config"] = {**prov["config"], "input": vars(in_conf), "output": vars(out_conf)}
     input_hash = hashlib.sha256(in_path.read_bytes()).hexdigest() if in_path.exists() else ""
-    record_meta = {"input_sha256": input_hash, "method": str(method or "config"), "seed": str(seed),
-                   "frames": str(len(rec.frames))}
-    all_sinks: list[Sink] = [McapSink(out_path, out_conf, child_frame="base_link" if ros else "camera",
-                                 records={"semtrack.replay": record_meta}, reference=reference)]
+    record_meta = {
+        "input_sha256": input_hash,
+        "method": str(method or "config"),
+        "seed": str(seed),
+        "frames": str(len(rec.frames)),
+    }
+    all_sinks: list[Sink] = [
+        McapSink(
+            out_path,
+            out_conf,
+            child_frame="base_link" if ros else "camera",
+            records={"semtrack.replay": record_meta},
+            reference=reference,
+        )
+    ]
     if tum_prefix is not None:
         all_sinks.append(TumSink(tum_prefix, reference))
     if ros2_path is not None:
@@ -326,23 +393,40 @@ def replay(in_path: str | Path, out_path: str | Path, plan: Floorplan | None = N
     return _replay_metrics(rec, result, in_path, out_path, method_name, seed, start_pose) | {"provenance": prov}
 
 
-def _replay_metrics(rec: Recording, result: RunResult, in_path: Path, out_path: Path, method: str, seed: int,
-                    start_pose: np.ndarray | None) -> dict[str, object]:
+def _replay_metrics(
+    rec: Recording,
+    result: RunResult,
+    in_path: Path,
+    out_path: Path,
+    method: str,
+    seed: int,
+    start_pose: np.ndarray | None,
+) -> dict[str, object]:
     """The replay's metrics dict (see ``replay``), without its provenance."""
     metrics: dict[str, object] = {
         "frames": result.frames,
         "skipped": dict(rec.report.get("skipped", {})),
         "frames_skipped": int(rec.report.get("frames_skipped", 0)),
         "damage": _damage(rec.report),
-        "input": str(in_path), "output": str(out_path), "kind": rec.kind,
-        "method": method, "seed": seed,
-        "seconds": round(result.seconds, 3), "fps": result.fps,
+        "input": str(in_path),
+        "output": str(out_path),
+        "kind": rec.kind,
+        "method": method,
+        "seed": seed,
+        "seconds": round(result.seconds, 3),
+        "fps": result.fps,
         "warnings": list(rec.report.get("warnings", []))[:50],
     }
     if result.observations_dropped:
         metrics["observations_dropped"] = result.observations_dropped
-    for key in ("frames_expected", "frames_lost", "odometry_bridged", "odometry_gap_unbridged", "out_of_order_messages",
-                "undecodable_messages"):
+    for key in (
+        "frames_expected",
+        "frames_lost",
+        "odometry_bridged",
+        "odometry_gap_unbridged",
+        "out_of_order_messages",
+        "undecodable_messages",
+    ):
         if rec.report.get(key):
             metrics[key] = rec.report[key]
     if rec.kind != "ros2" and result.ground_truth is not None:
@@ -366,15 +450,29 @@ def _check_replayable(rec: Recording, in_path: Path, in_conf: InputConf) -> Floo
     """The recording's plan, or a ReplayError saying why the recording cannot be replayed."""
     if rec.plan is None:
         why = rec.report.get("floorplan_error")
-        raise ReplayError(f"{in_path}: no floorplan: " + (f"its floorplan.json attachment is unusable ({why}); "
-                          if why else "the recording has no floorplan.json attachment; ") + "pass --plan")
+        raise ReplayError(
+            f"{in_path}: no floorplan: "
+            + (
+                f"its floorplan.json attachment is unusable ({why}); "
+                if why
+                else "the recording has no floorplan.json attachment; "
+            )
+            + "pass --plan"
+        )
     if not rec.frames:
-        raise ReplayError(f"{in_path}: no replayable frames (skipped: {rec.report.get('skipped') or 'none'}; "
-                          f"damage: {_damage(rec.report)})")
-    if rec.kind != "ros2" and not starts_at_ground_truth(rec) and \
-            not any(f.observation is not None or f.image is not None for f in rec.frames):
-        raise ReplayError(f"{in_path}: nothing to localise with: neither rays ('/rays', semtrack.RayObservation) "
-                          "nor images ('/camera/image', foxglove.CompressedImage) in the recording")
+        raise ReplayError(
+            f"{in_path}: no replayable frames (skipped: {rec.report.get('skipped') or 'none'}; "
+            f"damage: {_damage(rec.report)})"
+        )
+    if (
+        rec.kind != "ros2"
+        and not starts_at_ground_truth(rec)
+        and not any(f.observation is not None or f.image is not None for f in rec.frames)
+    ):
+        raise ReplayError(
+            f"{in_path}: nothing to localise with: neither rays ('/rays', semtrack.RayObservation) "
+            "nor images ('/camera/image', foxglove.CompressedImage) in the recording"
+        )
     return rec.plan
 
 
@@ -383,14 +481,25 @@ def _damage(report: Mapping[str, object]) -> dict[str, object]:
     assert isinstance(s, Mapping)
     from .io.mcap_scan import is_complete
 
-    out: dict[str, object] = {k: s[k] for k in ("truncated", "chunks_damaged", "bytes_unreadable", "messages_lost",
-                                                "messages_lost_estimate", "footer_reached") if k in s}
+    out: dict[str, object] = {
+        k: s[k]
+        for k in (
+            "truncated",
+            "chunks_damaged",
+            "bytes_unreadable",
+            "messages_lost",
+            "messages_lost_estimate",
+            "footer_reached",
+        )
+        if k in s
+    }
     out["damaged_records"] = [{k: d[k] for k in ("offset", "bytes", "reason")} for d in s.get("damaged", [])][:20]
     out["complete"] = is_complete(dict(s))  # never true when anything was lost, whatever the scan said
     return out
 
 
 # =========================================================================== ROS 2 reference track
+
 
 def _ros_start_pose(rec: Recording) -> np.ndarray | None:
     """Map pose of the first frame: first reference pose moved along the odometry to the first
@@ -424,8 +533,9 @@ def _track_times(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
     return np.array([f.stamp_ns for f in rec.frames], dtype=np.int64), np.asarray(ref["stamps_ns"], dtype=np.int64)
 
 
-def reference_distances(rec: Recording, estimates: np.ndarray, start_pose: np.ndarray | None = None
-                        ) -> dict[str, object]:
+def reference_distances(
+    rec: Recording, estimates: np.ndarray, start_pose: np.ndarray | None = None
+) -> dict[str, object]:
     """Distances between the tracker's track and the reference track at the reference's times
     (the track interpolated in log time; reference poses outside the replayed span are left out),
     and the same for plain odometry carried from the start pose (dead reckoning)."""
@@ -446,12 +556,23 @@ def reference_distances(rec: Recording, estimates: np.ndarray, start_pose: np.nd
     def r(v: float) -> float:
         return round(float(v), 4)
 
-    out: dict[str, object] = {"topic": ref["topic"], "note": "reference estimate (e.g. AMCL), not ground truth",
-                              "clock": clock, "compared": int(ok.sum()), "reference_poses": int(len(ref["poses"]))}
+    out: dict[str, object] = {
+        "topic": ref["topic"],
+        "note": "reference estimate (e.g. AMCL), not ground truth",
+        "clock": clock,
+        "compared": int(ok.sum()),
+        "reference_poses": int(len(ref["poses"])),
+    }
     if ok.any():
-        out.update(mean_distance_m=r(d.mean()), median_distance_m=r(np.median(d)), max_distance_m=r(d.max()),
-                   final_distance_m=r(d[-1]), mean_yaw_diff_deg=r(np.degrees(yaw.mean())),
-                   dead_reckoning_mean_distance_m=r(dd.mean()), dead_reckoning_final_distance_m=r(dd[-1]))
+        out.update(
+            mean_distance_m=r(d.mean()),
+            median_distance_m=r(np.median(d)),
+            max_distance_m=r(d.max()),
+            final_distance_m=r(d[-1]),
+            mean_yaw_diff_deg=r(np.degrees(yaw.mean())),
+            dead_reckoning_mean_distance_m=r(dd.mean()),
+            dead_reckoning_final_distance_m=r(dd[-1]),
+        )
     return out
 
 
@@ -471,6 +592,7 @@ def _jsonable(v: object) -> object:
 
 
 # =========================================================================== batch replay
+
 
 @dataclass(frozen=True)
 class ReplayTask:
@@ -496,20 +618,36 @@ def replay_one(task: ReplayTask) -> dict[str, object]:
 
     from .atomic import write_atomic
 
-    m = replay(task.input, task.output, plan=task.plan, method=task.method, conf=task.conf, seed=task.seed,
-               progress=False, tum_prefix=task.tum_prefix, ros2_path=task.ros2_path, model=task.model,
-               command=task.command)
+    m = replay(
+        task.input,
+        task.output,
+        plan=task.plan,
+        method=task.method,
+        conf=task.conf,
+        seed=task.seed,
+        progress=False,
+        tum_prefix=task.tum_prefix,
+        ros2_path=task.ros2_path,
+        model=task.model,
+        command=task.command,
+    )
     write_atomic(Path(task.json), (json.dumps(m, indent=1, sort_keys=True) + "\n").encode())
     seq = m.get("sequential")
-    out: dict[str, object] = {"input": task.input, "output": task.output, "json": task.json, "frames": m["frames"],
-                              "fps": m["fps"]}
+    out: dict[str, object] = {
+        "input": task.input,
+        "output": task.output,
+        "json": task.json,
+        "frames": m["frames"],
+        "fps": m["fps"],
+    }
     if isinstance(seq, Mapping) and "ate_rmse_m" in seq:
         out["ate_rmse_m"] = seq["ate_rmse_m"]
     return out
 
 
-def batch_tasks(inputs: Sequence[str | Path], out_dir: str | Path, *, tum: bool = False, ros2: bool = False,
-                **common: object) -> list[ReplayTask]:
+def batch_tasks(
+    inputs: Sequence[str | Path], out_dir: str | Path, *, tum: bool = False, ros2: bool = False, **common: object
+) -> list[ReplayTask]:
     """A ``ReplayTask`` per input: ``OUTDIR/<stem>.replay.mcap``, ``<stem>.metrics.json`` and, when
     asked, ``<stem>.estimate.tum`` (...) and ``<stem>.ros2.mcap``. Two inputs of the same file name
     are an error (their outputs would collide)."""
@@ -520,11 +658,17 @@ def batch_tasks(inputs: Sequence[str | Path], out_dir: str | Path, *, tum: bool 
         if stem in stems:
             raise ReplayError(f"{p} and {stems[stem]} would write the same outputs in {out}/ ({stem}.*)")
         stems[stem] = str(p)
-    return [ReplayTask(str(p), str(out / f"{Path(p).stem}.replay.mcap"), str(out / f"{Path(p).stem}.metrics.json"),
-                       tum_prefix=str(out / f"{Path(p).stem}.") if tum else None,
-                       ros2_path=str(out / f"{Path(p).stem}.ros2.mcap") if ros2 else None,
-                       **common)  # type: ignore[arg-type]
-            for p in inputs]
+    return [
+        ReplayTask(
+            str(p),
+            str(out / f"{Path(p).stem}.replay.mcap"),
+            str(out / f"{Path(p).stem}.metrics.json"),
+            tum_prefix=str(out / f"{Path(p).stem}.") if tum else None,
+            ros2_path=str(out / f"{Path(p).stem}.ros2.mcap") if ros2 else None,
+            **common,
+        )  # type: ignore[arg-type]
+        for p in inputs
+    ]
 
 
 # =========================================================================== odometry-only phone walks
@@ -572,13 +716,16 @@ def start_at_ground_truth(rec: Recording, tracker: Tracker, in_path: Path) -> np
     estimate following the odometry). Returns the start pose."""
     gt = rec.frames[0].ground_truth
     if gt is None:
-        raise ReplayError(f"{in_path}: an odometry-only recording must have ground truth on its first frame "
-                          "(the first waypoint) to start from")
+        raise ReplayError(
+            f"{in_path}: an odometry-only recording must have ground truth on its first frame "
+            "(the first waypoint) to start from"
+        )
     try:
         heading = float(rec.metadata.get("start_heading_rad", "0"))
     except ValueError:
-        raise ReplayError(f"{in_path}: metadata start_heading_rad is not a number: "
-                          f"{rec.metadata.get('start_heading_rad')!r}") from None
+        raise ReplayError(
+            f"{in_path}: metadata start_heading_rad is not a number: {rec.metadata.get('start_heading_rad')!r}"
+        ) from None
     pose = np.array([gt[0], gt[1], heading if math.isfinite(heading) else 0.0])
     start_at(tracker, pose, PDR_START_SIGMA_XY_M, PDR_START_SIGMA_YAW_RAD)
     return pose
@@ -600,11 +747,25 @@ def waypoint_errors(rec: Recording, estimates: np.ndarray) -> dict[str, object]:
 
     def stats(track: np.ndarray) -> tuple[dict[str, float], list[float]]:
         d = np.hypot(*(track[idx, :2] - gt[:, :2]).T)
-        return ({"mean": round(float(d.mean()), 3), "median": round(float(np.median(d)), 3),
-                 "p90": round(float(np.percentile(d, 90)), 3), "n": len(d)}, [round(float(v), 3) for v in d])
+        return (
+            {
+                "mean": round(float(d.mean()), 3),
+                "median": round(float(np.median(d)), 3),
+                "p90": round(float(np.percentile(d, 90)), 3),
+                "n": len(d),
+            },
+            [round(float(v), 3) for v in d],
+        )
 
     est, est_all = stats(np.asarray(estimates, dtype=np.float64))
     pdr, pdr_all = stats(dead)
-    return {"waypoint_error_m": est, "pdr_waypoint_error_m": pdr,
-            "waypoints": {"frames": idx, "error_m": est_all, "pdr_error_m": pdr_all,
-                          "start_pose": [round(float(v), 4) for v in start]}}
+    return {
+        "waypoint_error_m": est,
+        "pdr_waypoint_error_m": pdr,
+        "waypoints": {
+            "frames": idx,
+            "error_m": est_all,
+            "pdr_error_m": pdr_all,
+            "start_pose": [round(float(v), 4) for v in start],
+        },
+    }

@@ -59,9 +59,19 @@ def test_eval_track_with_the_model_sensor_renders_every_frame(tmp_path):
     from semtrack.eval.track import evaluate_tracking
 
     ckpt = str(tiny_checkpoint(tmp_path / "m.ckpt"))
-    a, runs = evaluate_tracking(1, 8, sensor="model", seed=3, methods=("single", "particle"), model=ckpt,
-                                cache_dir=tmp_path, progress=False, keep_runs=1)
-    b, _ = evaluate_tracking(1, 8, sensor="model", seed=3, methods=("single", "particle"), model=ckpt,
-                             cache_dir=tmp_path, progress=False)
+    a, runs = evaluate_tracking(
+        1,
+        8,
+        sensor="model",
+        seed=3,
+        methods=("single", "particle"),
+        model=ckpt,
+        cache_dir=tmp_path,
+        progress=False,
+        keep_runs=1,
+    )
+    b, _ = evaluate_tracking(
+        1, 8, sensor="model", seed=3, methods=("single", "particle"), model=ckpt, cache_dir=tmp_path, progress=False
+    )
     assert set(a) == {"single", "particle"} and a == b
     assert runs[0].estimates["particle"].shape == (8, 3)

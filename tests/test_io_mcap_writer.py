@@ -82,7 +82,9 @@ def test_images_are_rgb_in_and_out():
     buf = io.BytesIO()
     with RecordingWriter(buf, None) as w:
         for k in range(2):
-            w.write_frame(1_000_000_000 + k, odometry=Odometry(np.zeros(3)) if k else None, image=img, image_format="png")
+            w.write_frame(
+                1_000_000_000 + k, odometry=Odometry(np.zeros(3)) if k else None, image=img, image_format="png"
+            )
     rec = read_recording(buf.getvalue())
     out = rec.frames[0].image
     assert out is not None and out[..., 0].min() == 200 and out[..., 2].max() == 0

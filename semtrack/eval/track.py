@@ -100,16 +100,19 @@ def twin_house(seed: int, drop_windows: float = 0.5) -> Floorplan:
             return (round(2 * W - p[0], 6), round(h - p[1], 6))
 
         on_line = {i for i, w in enumerate(P.walls) if abs(w.a[0] - W) < 1e-6 and abs(w.b[0] - W) < 1e-6}
-        junctions = [pt[1] for i, w in enumerate(P.walls) if i not in on_line for pt in (w.a, w.b)
-                     if abs(pt[0] - W) < 0.2]
+        junctions = [
+            pt[1] for i, w in enumerate(P.walls) if i not in on_line for pt in (w.a, w.b) if abs(pt[0] - W) < 0.2
+        ]
         junctions += [h - y for y in junctions]
         d_ok = None
         for d in np.arange(0.0, h / 2 - 0.7, 0.1):
             if 0 < d < 0.5:
                 continue
             spans = [(h / 2 + d - 0.45, h / 2 + d + 0.45), (h / 2 - d - 0.45, h / 2 - d + 0.45)]
-            if all(lo >= 0.3 and hi <= h - 0.3 and all(y < lo - 0.25 or y > hi + 0.25 for y in junctions)
-                   for lo, hi in spans):
+            if all(
+                lo >= 0.3 and hi <= h - 0.3 and all(y < lo - 0.25 or y > hi + 0.25 for y in junctions)
+                for lo, hi in spans
+            ):
                 d_ok = float(d)
                 break
         if d_ok is None:
@@ -136,16 +139,28 @@ def twin_house(seed: int, drop_windows: float = 0.5) -> Floorplan:
         centres = [h / 2] if d_ok == 0 else [h / 2 + d_ok, h / 2 - d_ok]
         for c in centres:
             openings.append(Opening("door", shared, (W, round(c - 0.45, 6)), (W, round(c + 0.45, 6)), True))
-        rooms = list(P.rooms) + [Room(tuple(rot(p) for p in r.polygon), r.type, (r.name or r.type) + "-twin")
-                                 for r in P.rooms]
-        return Floorplan(tuple(walls), tuple(openings), tuple(rooms), outline=((0, 0), (2 * W, 0), (2 * W, h), (0, h)),
-                         name=f"twin-{seed}", source=f"twin_house({seed}) from {P.source}")
+        rooms = list(P.rooms) + [
+            Room(tuple(rot(p) for p in r.polygon), r.type, (r.name or r.type) + "-twin") for r in P.rooms
+        ]
+        return Floorplan(
+            tuple(walls),
+            tuple(openings),
+            tuple(rooms),
+            outline=((0, 0), (2 * W, 0), (2 * W, h), (0, h)),
+            name=f"twin-{seed}",
+            source=f"twin_house({seed}) from {P.source}",
+        )
     raise SemtrackError(f"twin_house({seed}): no layout with a free spot for the connecting doors")
 
 
-def make_walk(plan: Floorplan | PlanMaps, num_frames: int, seed: int, kidnap: bool = False,
-              walk_conf: WalkConf | dict[str, object] | None = None, planner: WalkPlanner | None = None
-              ) -> tuple[np.ndarray, np.ndarray, int | None, Walk]:
+def make_walk(
+    plan: Floorplan | PlanMaps,
+    num_frames: int,
+    seed: int,
+    kidnap: bool = False,
+    walk_conf: WalkConf | dict[str, object] | None = None,
+    planner: WalkPlanner | None = None,
+) -> tuple[np.ndarray, np.ndarray, int | None, Walk]:
     """Ground truth (T, 3), true-motion increments (T - 1, 3) the odometry sees, and the kidnap
     frame (or None). With ``kidnap`` the camera is teleported at T // 2 to a pose of another walk
     at least 3 m away, while the increments continue the first walk (odometry unaware)."""
@@ -163,17 +178,29 @@ def make_walk(plan: Floorplan | PlanMaps, num_frames: int, seed: int, kidnap: bo
             if np.hypot(*(w2.poses[k, :2] - gt[k - 1, :2])) >= 3.0:
                 break
         gt[k:] = w2.poses[k:]
-        motion[k:] = between(w2.poses[k:-1], w2.poses[k + 1:])
+        motion[k:] = between(w2.poses[k:-1], w2.poses[k + 1 :])
         # motion[k - 1] (frame k-1 -> k) stays the first walk's: the teleport is not in the odometry.
     return gt, motion, k, w
 
 
-def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequence[Floorplan] | None = None,
-                      sensor: str = "noisy", seed: int = 0, *, kidnap: bool = False, symmetric: bool | str = False,
-                      methods: Sequence[str] = METHODS, conf: Mapping[str, Mapping[str, object]] | None = None,
-                      cache_dir: str | Path | None = None, progress: bool = True, model: str | None = None,
-                      keep_runs: int = 0, workers: int | None = None,
-                      ray: RayTarget = None) -> tuple[dict[str, dict[str, float | None]], list[WalkRun]]:
+def evaluate_tracking(
+    num_walks: int = 20,
+    num_frames: int = 100,
+    plans: Sequence[Floorplan] | None = None,
+    sensor: str = "noisy",
+    seed: int = 0,
+    *,
+    kidnap: bool = False,
+    symmetric: bool | str = False,
+    methods: Sequence[str] = METHODS,
+    conf: Mapping[str, Mapping[str, object]] | None = None,
+    cache_dir: str | Path | None = None,
+    progress: bool = True,
+    model: str | None = None,
+    keep_runs: int = 0,
+    workers: int | None = None,
+    ray: RayTarget = None,
+) -> tuple[dict[str, dict[str, float | None]], list[WalkRun]]:
     """Run the evaluation; returns ({method: summary}, the first ``keep_runs`` WalkRuns).
 
     Each walk's frames (ground truth, drifting odometry, the simulated sensor's observations)
@@ -219,11 +246,36 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
     _CACHE.clear()
     if predictor is not None:
         _CACHE[("predictor", model)] = predictor  # the serial run (and forked workers) reuse it
-    tasks = [_WalkTask(w, seed * 1000 + w, plans[w % len(plans)] if plans else None,
-                       w % len(plans) if plans else None, num_frames, kidnap, symmetric, sensor, model, conf,
-                       methods, tuple(variants), cache_dir, resolution, w < keep_runs) for w in range(num_walks)]
-    results = map_tasks(_evaluate_walk, tasks, workers=workers, ray=ray, desc="walks", unit="walk",
-                        progress=progress, describe=lambda t: f"walk {t.w}, seed {t.wseed}")
+    tasks = [
+        _WalkTask(
+            w,
+            seed * 1000 + w,
+            plans[w % len(plans)] if plans else None,
+            w % len(plans) if plans else None,
+            num_frames,
+            kidnap,
+            symmetric,
+            sensor,
+            model,
+            conf,
+            methods,
+            tuple(variants),
+            cache_dir,
+            resolution,
+            w < keep_runs,
+        )
+        for w in range(num_walks)
+    ]
+    results = map_tasks(
+        _evaluate_walk,
+        tasks,
+        workers=workers,
+        ray=ray,
+        desc="walks",
+        unit="walk",
+        progress=progress,
+        describe=lambda t: f"walk {t.w}, seed {t.wseed}",
+    )
     failed = failures(results, "walk")
     if failed:
         for line in failed:
@@ -237,8 +289,9 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
         for name, traj in outcome.estimates.items():
             per_method.setdefault(name, []).append(outcome.metrics[name])
             if outcome.kidnap_frame is not None:
-                reconv.setdefault(name, []).append(reconverge_frames(position_errors(traj, outcome.gt),
-                                                                     outcome.kidnap_frame))
+                reconv.setdefault(name, []).append(
+                    reconverge_frames(position_errors(traj, outcome.gt), outcome.kidnap_frame)
+                )
         if outcome.run is not None:
             runs.append(outcome.run)
     order = [m + suffix for suffix, _ in variants for m in METHODS if m + suffix in per_method]
@@ -248,8 +301,9 @@ def evaluate_tracking(num_walks: int = 20, num_frames: int = 100, plans: Sequenc
         table[m]["kidnap_reconverged_20"] = float(np.mean(ok))
         fr = [x if x is not None else num_frames for x in r]
         table[m]["kidnap_reconverge_frames_median"] = float(np.median(fr))
-    logger.info("evaluate_tracking: %d walks x %d frames in %.1f s", num_walks, num_frames,
-                time.perf_counter() - t_start)
+    logger.info(
+        "evaluate_tracking: %d walks x %d frames in %.1f s", num_walks, num_frames, time.perf_counter() - t_start
+    )
     return table, runs
 
 
@@ -306,8 +360,10 @@ def _evaluate_walk(t: _WalkTask) -> _WalkOutcome:
         predictor = _cached(("predictor", t.model), lambda: NetworkPredictor.load(t.model, threads=1))
     if t.plan is not None:
         plan = t.plan
-        maps = _cached(("maps", plan.content_hash(), t.resolution, str(t.cache_dir)),
-                       lambda: PlanMaps(plan, t.resolution, t.cache_dir))
+        maps = _cached(
+            ("maps", plan.content_hash(), t.resolution, str(t.cache_dir)),
+            lambda: PlanMaps(plan, t.resolution, t.cache_dir),
+        )
     else:
         plan, _ = _walk_plan(t.w, t.wseed, None, t.symmetric)
         maps = PlanMaps(plan, t.resolution, t.cache_dir)
@@ -325,8 +381,9 @@ def _evaluate_walk(t: _WalkTask) -> _WalkOutcome:
                 _CACHE[key] = loc
         assert isinstance(loc, Localizer)
         grid = loc.grid if grid is None else grid
-        est, b = _track_walk(plan, loc, frames, t.methods, suffix, dict(t.conf.get("tracker") or {}), t.wseed,
-                             keep_beliefs=t.keep)
+        est, b = _track_walk(
+            plan, loc, frames, t.methods, suffix, dict(t.conf.get("tracker") or {}), t.wseed, keep_beliefs=t.keep
+        )
         run_est.update(est)
         beliefs = beliefs if b is None else b
     metrics = {name: walk_metrics(traj, gt) for name, traj in run_est.items()}
@@ -335,8 +392,9 @@ def _evaluate_walk(t: _WalkTask) -> _WalkOutcome:
     return _WalkOutcome(run_est, metrics, gt, k_kid, walk_run)
 
 
-def _walk_plan(w: int, wseed: int, plans: Sequence[Floorplan] | None,
-               symmetric: bool | str) -> tuple[Floorplan, int | None]:
+def _walk_plan(
+    w: int, wseed: int, plans: Sequence[Floorplan] | None, symmetric: bool | str
+) -> tuple[Floorplan, int | None]:
     """The plan of walk ``w`` and its key for sharing localizers (None: a plan of its own)."""
     from ..floorplan.generator import generate_house
 
@@ -347,9 +405,15 @@ def _walk_plan(w: int, wseed: int, plans: Sequence[Floorplan] | None,
     return generate_house(wseed, symmetric=bool(symmetric)), None
 
 
-def _walk_frames(maps: PlanMaps, num_frames: int, wseed: int, kidnap: bool, sensor: str,
-                 conf: Mapping[str, Mapping[str, object] | None],
-                 predictor: NetworkPredictor | None = None) -> tuple[list[Frame], int | None]:
+def _walk_frames(
+    maps: PlanMaps,
+    num_frames: int,
+    wseed: int,
+    kidnap: bool,
+    sensor: str,
+    conf: Mapping[str, Mapping[str, object] | None],
+    predictor: NetworkPredictor | None = None,
+) -> tuple[list[Frame], int | None]:
     """A walk's frames: ground truth, drifting odometry of the true motion (0.5 s a frame) and the
     sensor's observations; and the kidnap frame (or None). The walk is planned on ``maps`` when
     its grid has the walk's resolution. With ``predictor`` (``sensor == "model"``) every frame is
@@ -383,9 +447,16 @@ def _walk_frames(maps: PlanMaps, num_frames: int, wseed: int, kidnap: bool, sens
     return frames, k_kid
 
 
-def _track_walk(plan: Floorplan, loc: Localizer, frames: list[Frame], methods: tuple[str, ...], suffix: str,
-                tconf: dict[str, object], wseed: int, keep_beliefs: bool
-                ) -> tuple[dict[str, np.ndarray], list[np.ndarray | None] | None]:
+def _track_walk(
+    plan: Floorplan,
+    loc: Localizer,
+    frames: list[Frame],
+    methods: tuple[str, ...],
+    suffix: str,
+    tconf: dict[str, object],
+    wseed: int,
+    keep_beliefs: bool,
+) -> tuple[dict[str, np.ndarray], list[np.ndarray | None] | None]:
     """Every method's estimates (T, 3) on one walk with one localizer (``suffix`` names its
     variant), each tracker run through the pipeline on volumes computed once; and the
     histogram's beliefs when ``keep_beliefs``."""
@@ -419,18 +490,28 @@ def _observation(frame: Frame) -> Observation:
 
 
 # ----------------------------------------------------------------------------- output
-COLUMNS = (("success_1m", "S@1m", "{:.2f}"), ("success_0.5m", "S@.5m", "{:.2f}"), ("success_0.3m", "S@.3m", "{:.2f}"),
-           ("success_0.2m", "S@.2m", "{:.2f}"), ("rmse_last10_succeeded_m", "RMSE(S)", "{:.3f}"),
-           ("rmse_last10_all_m", "RMSE(A)", "{:.3f}"), ("ate_rmse_m", "ATE", "{:.3f}"),
-           ("converge_frames_median", "conv", "{:.1f}"), ("frames_within_1m_30deg", "1m30", "{:.2f}"),
-           ("kidnap_reconverged_20", "kid<=20", "{:.2f}"), ("kidnap_reconverge_frames_median", "kid.fr", "{:.1f}"))
+COLUMNS = (
+    ("success_1m", "S@1m", "{:.2f}"),
+    ("success_0.5m", "S@.5m", "{:.2f}"),
+    ("success_0.3m", "S@.3m", "{:.2f}"),
+    ("success_0.2m", "S@.2m", "{:.2f}"),
+    ("rmse_last10_succeeded_m", "RMSE(S)", "{:.3f}"),
+    ("rmse_last10_all_m", "RMSE(A)", "{:.3f}"),
+    ("ate_rmse_m", "ATE", "{:.3f}"),
+    ("converge_frames_median", "conv", "{:.1f}"),
+    ("frames_within_1m_30deg", "1m30", "{:.2f}"),
+    ("kidnap_reconverged_20", "kid<=20", "{:.2f}"),
+    ("kidnap_reconverge_frames_median", "kid.fr", "{:.1f}"),
+)
 
 
 def format_table(table: Mapping[str, Mapping[str, float | None]]) -> str:
     cols = [c for c in COLUMNS if any(c[0] in row for row in table.values())]
     w0 = max([len("method")] + [len(m) for m in table])
-    lines = ["| " + "method".ljust(w0) + " | " + " | ".join(c[1] for c in cols) + " |",
-             "|" + "-" * (w0 + 2) + "|" + "|".join("-" * (len(c[1]) + 2) for c in cols) + "|"]
+    lines = [
+        "| " + "method".ljust(w0) + " | " + " | ".join(c[1] for c in cols) + " |",
+        "|" + "-" * (w0 + 2) + "|" + "|".join("-" * (len(c[1]) + 2) for c in cols) + "|",
+    ]
     for m, row in table.items():
         cells = []
         for key, head, fmt in cols:
@@ -479,8 +560,17 @@ def plot_walk(run: WalkRun, path: str | Path, frame_belief: int | None = None) -
             b = run.beliefs[f]
             if b is not None:
                 v = np.sqrt(b / max(float(b.max()), 1e-30))  # sqrt: secondary modes stay visible
-                ax.imshow(np.ma.masked_less(v, 0.03), origin="lower", extent=(ext[0], ext[2], ext[1], ext[3]),
-                          cmap="viridis", vmin=0, vmax=1, alpha=0.9, zorder=5, interpolation="nearest")
+                ax.imshow(
+                    np.ma.masked_less(v, 0.03),
+                    origin="lower",
+                    extent=(ext[0], ext[2], ext[1], ext[3]),
+                    cmap="viridis",
+                    vmin=0,
+                    vmax=1,
+                    alpha=0.9,
+                    zorder=5,
+                    interpolation="nearest",
+                )
                 ax.plot(*run.gt[f, :2], "c+", ms=14, mew=2, zorder=6)
     import io
 
@@ -494,25 +584,38 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The evaluation's own options; ``semtrack.cli.eval_cmd`` adds ``--sensor``, ``--config``
     and ``--set`` and resolves them into ``args.conf`` (``SemtrackConf``), ``args.settings`` (the
     settings given), ``args.sensor_name``, ``args.sensor_preset`` and ``args.provenance``."""
-    parser.epilog = ("example:  semtrack eval track --walks 20 --frames 100 --seed 1 --methods histogram particle "
-                     "--set tracker.histogram.temperature=0.5 --json track.json")
+    parser.epilog = (
+        "example:  semtrack eval track --walks 20 --frames 100 --seed 1 --methods histogram particle "
+        "--set tracker.histogram.temperature=0.5 --json track.json"
+    )
     g = parser.add_argument_group("data")
     g.add_argument("--walks", type=int, default=20, help="number of walks (one generated home each)")
     g.add_argument("--frames", type=int, default=100, help="frames per walk (0.5 s apart)")
-    g.add_argument("--plans", nargs="+", default=None, metavar="FILE",
-                   help="plan JSON files to walk instead of generated homes")
+    g.add_argument(
+        "--plans", nargs="+", default=None, metavar="FILE", help="plan JSON files to walk instead of generated homes"
+    )
     g.add_argument("--seed", type=int, default=0, help="seed of homes, walks, odometry and sensor noise")
-    g.add_argument("--kidnap", action="store_true",
-                   help="teleport the camera mid-walk (odometry unaware) and report re-convergence")
-    g.add_argument("--symmetric", nargs="?", const="mirror", default=None, choices=("mirror", "rotational"),
-                   help="symmetric homes: mirror-symmetric generated ones (default), or point-symmetric twins "
-                        "(depth alone truly ambiguous); also runs the trackers with a depth-only likelihood")
+    g.add_argument(
+        "--kidnap",
+        action="store_true",
+        help="teleport the camera mid-walk (odometry unaware) and report re-convergence",
+    )
+    g.add_argument(
+        "--symmetric",
+        nargs="?",
+        const="mirror",
+        default=None,
+        choices=("mirror", "rotational"),
+        help="symmetric homes: mirror-symmetric generated ones (default), or point-symmetric twins "
+        "(depth alone truly ambiguous); also runs the trackers with a depth-only likelihood",
+    )
     g = parser.add_argument_group("tracker options")
     g.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS, help="methods to evaluate")
     g.add_argument("--cache-dir", default=None, help="ray-bank cache folder")
     g = parser.add_argument_group("output options")
-    g.add_argument("--json", default=None, metavar="PATH",
-                   help="write {method: metrics, ..., provenance: {...}} as JSON")
+    g.add_argument(
+        "--json", default=None, metavar="PATH", help="write {method: metrics, ..., provenance: {...}} as JSON"
+    )
     g.add_argument("--plot", default=None, metavar="PATH", help="PNG of the first walk")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     from ..parallel import add_parallel_options
@@ -529,14 +632,28 @@ def run(args) -> int:
 
         plans = [load_floorplan(p) for p in args.plans]
     t0 = time.perf_counter()
-    table, runs = evaluate_tracking(args.walks, args.frames, plans, args.sensor_preset, args.seed, kidnap=args.kidnap,
-                                    symmetric=args.symmetric or False, methods=args.methods, conf=args.settings,
-                                    cache_dir=args.cache_dir, progress=not args.no_progress,
-                                    keep_runs=1 if args.plot else 0, model=getattr(args, "model", None),
-                                    workers=args.workers, ray=args.ray)
-    print(f"semtrack eval track: {args.walks} walks x {args.frames} frames, sensor {args.sensor_name}, seed {args.seed}"
-          f"{', kidnap' if args.kidnap else ''}{f', {args.symmetric}-symmetric homes' if args.symmetric else ''}"
-          f" ({time.perf_counter() - t0:.1f} s)")
+    table, runs = evaluate_tracking(
+        args.walks,
+        args.frames,
+        plans,
+        args.sensor_preset,
+        args.seed,
+        kidnap=args.kidnap,
+        symmetric=args.symmetric or False,
+        methods=args.methods,
+        conf=args.settings,
+        cache_dir=args.cache_dir,
+        progress=not args.no_progress,
+        keep_runs=1 if args.plot else 0,
+        model=getattr(args, "model", None),
+        workers=args.workers,
+        ray=args.ray,
+    )
+    print(
+        f"semtrack eval track: {args.walks} walks x {args.frames} frames, sensor {args.sensor_name}, seed {args.seed}"
+        f"{', kidnap' if args.kidnap else ''}{f', {args.symmetric}-symmetric homes' if args.symmetric else ''}"
+        f" ({time.perf_counter() - t0:.1f} s)"
+    )
     print(format_table(table))
     if args.json:
         write_atomic(args.json, (json.dumps({**table, "provenance": args.provenance}, indent=1) + "\n").encode())

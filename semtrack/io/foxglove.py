@@ -48,22 +48,45 @@ PoseLike = Sequence[float] | np.ndarray
 
 # --------------------------------------------------------------------------- JSON Schema parts
 
-_TIME = {"type": "object", "title": "time", "properties": {
-    "sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
-_DURATION = {"type": "object", "title": "duration", "properties": {
-    "sec": {"type": "integer"}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
-_VECTOR2 = {"type": "object", "title": "foxglove.Vector2",
-            "properties": {"x": {"type": "number"}, "y": {"type": "number"}}}
-_VECTOR3 = {"type": "object", "title": "foxglove.Vector3",
-            "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}}
-_POINT3 = {"type": "object", "title": "foxglove.Point3",
-           "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}}}
-_QUATERNION = {"type": "object", "title": "foxglove.Quaternion", "properties": {
-    "x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}, "w": {"type": "number"}}}
-_POSE = {"type": "object", "title": "foxglove.Pose",
-         "properties": {"position": _VECTOR3, "orientation": _QUATERNION}}
-_COLOR = {"type": "object", "title": "foxglove.Color", "properties": {
-    "r": {"type": "number"}, "g": {"type": "number"}, "b": {"type": "number"}, "a": {"type": "number"}}}
+_TIME = {
+    "type": "object",
+    "title": "time",
+    "properties": {
+        "sec": {"type": "integer", "minimum": 0},
+        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
+    },
+}
+_DURATION = {
+    "type": "object",
+    "title": "duration",
+    "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
+}
+_VECTOR2 = {
+    "type": "object",
+    "title": "foxglove.Vector2",
+    "properties": {"x": {"type": "number"}, "y": {"type": "number"}},
+}
+_VECTOR3 = {
+    "type": "object",
+    "title": "foxglove.Vector3",
+    "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}},
+}
+_POINT3 = {
+    "type": "object",
+    "title": "foxglove.Point3",
+    "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}},
+}
+_QUATERNION = {
+    "type": "object",
+    "title": "foxglove.Quaternion",
+    "properties": {"x": {"type": "number"}, "y": {"type": "number"}, "z": {"type": "number"}, "w": {"type": "number"}},
+}
+_POSE = {"type": "object", "title": "foxglove.Pose", "properties": {"position": _VECTOR3, "orientation": _QUATERNION}}
+_COLOR = {
+    "type": "object",
+    "title": "foxglove.Color",
+    "properties": {"r": {"type": "number"}, "g": {"type": "number"}, "b": {"type": "number"}, "a": {"type": "number"}},
+}
 _BYTES = {"type": "string", "contentEncoding": "base64"}
 _NUMBERS = {"type": "array", "items": {"type": "number"}}
 
@@ -77,92 +100,181 @@ def _enum(title: str, *names: str) -> dict:
 
 
 _PACKED_ELEMENT_FIELD = _obj(
-    "foxglove.PackedElementField", "A field present within each element in a byte array of packed elements.",
-    name={"type": "string"}, offset={"type": "integer", "minimum": 0},
-    type=_enum("foxglove.NumericType", "UNKNOWN", "UINT8", "INT8", "UINT16", "INT16", "UINT32", "INT32",
-               "FLOAT32", "FLOAT64"))
+    "foxglove.PackedElementField",
+    "A field present within each element in a byte array of packed elements.",
+    name={"type": "string"},
+    offset={"type": "integer", "minimum": 0},
+    type=_enum(
+        "foxglove.NumericType", "UNKNOWN", "UINT8", "INT8", "UINT16", "INT16", "UINT32", "INT32", "FLOAT32", "FLOAT64"
+    ),
+)
 _LINE_PRIMITIVE = _obj(
-    "foxglove.LinePrimitive", "A primitive representing a series of points connected by lines",
-    type=_enum("foxglove.LineType", "LINE_STRIP", "LINE_LOOP", "LINE_LIST"), pose=_POSE,
-    thickness={"type": "number", "minimum": 0}, scale_invariant={"type": "boolean"},
-    points={"type": "array", "items": _POINT3}, color=_COLOR, colors={"type": "array", "items": _COLOR},
-    indices={"type": "array", "items": {"type": "integer", "minimum": 0}})
+    "foxglove.LinePrimitive",
+    "A primitive representing a series of points connected by lines",
+    type=_enum("foxglove.LineType", "LINE_STRIP", "LINE_LOOP", "LINE_LIST"),
+    pose=_POSE,
+    thickness={"type": "number", "minimum": 0},
+    scale_invariant={"type": "boolean"},
+    points={"type": "array", "items": _POINT3},
+    color=_COLOR,
+    colors={"type": "array", "items": _COLOR},
+    indices={"type": "array", "items": {"type": "integer", "minimum": 0}},
+)
 _TEXT_PRIMITIVE = _obj(
-    "foxglove.TextPrimitive", "A primitive representing a text label", pose=_POSE, billboard={"type": "boolean"},
-    font_size={"type": "number"}, scale_invariant={"type": "boolean"}, color=_COLOR, text={"type": "string"})
+    "foxglove.TextPrimitive",
+    "A primitive representing a text label",
+    pose=_POSE,
+    billboard={"type": "boolean"},
+    font_size={"type": "number"},
+    scale_invariant={"type": "boolean"},
+    color=_COLOR,
+    text={"type": "string"},
+)
 _ARROW_PRIMITIVE = _obj(
-    "foxglove.ArrowPrimitive", "A primitive representing an arrow", pose=_POSE,
-    shaft_length={"type": "number"}, shaft_diameter={"type": "number"}, head_length={"type": "number"},
-    head_diameter={"type": "number"}, color=_COLOR)
-_KEY_VALUE = _obj("foxglove.KeyValuePair", "A key with its associated value",
-                  key={"type": "string"}, value={"type": "string"})
+    "foxglove.ArrowPrimitive",
+    "A primitive representing an arrow",
+    pose=_POSE,
+    shaft_length={"type": "number"},
+    shaft_diameter={"type": "number"},
+    head_length={"type": "number"},
+    head_diameter={"type": "number"},
+    color=_COLOR,
+)
+_KEY_VALUE = _obj(
+    "foxglove.KeyValuePair", "A key with its associated value", key={"type": "string"}, value={"type": "string"}
+)
 _SCENE_ENTITY = _obj(
-    "foxglove.SceneEntity", "A visual element in a 3D scene",
-    timestamp=_TIME, frame_id={"type": "string"}, id={"type": "string"}, lifetime=_DURATION,
-    frame_locked={"type": "boolean"}, metadata={"type": "array", "items": _KEY_VALUE},
-    arrows={"type": "array", "items": _ARROW_PRIMITIVE}, cubes={"type": "array", "items": {"type": "object"}},
-    spheres={"type": "array", "items": {"type": "object"}}, cylinders={"type": "array", "items": {"type": "object"}},
-    lines={"type": "array", "items": _LINE_PRIMITIVE}, triangles={"type": "array", "items": {"type": "object"}},
-    texts={"type": "array", "items": _TEXT_PRIMITIVE}, models={"type": "array", "items": {"type": "object"}})
+    "foxglove.SceneEntity",
+    "A visual element in a 3D scene",
+    timestamp=_TIME,
+    frame_id={"type": "string"},
+    id={"type": "string"},
+    lifetime=_DURATION,
+    frame_locked={"type": "boolean"},
+    metadata={"type": "array", "items": _KEY_VALUE},
+    arrows={"type": "array", "items": _ARROW_PRIMITIVE},
+    cubes={"type": "array", "items": {"type": "object"}},
+    spheres={"type": "array", "items": {"type": "object"}},
+    cylinders={"type": "array", "items": {"type": "object"}},
+    lines={"type": "array", "items": _LINE_PRIMITIVE},
+    triangles={"type": "array", "items": {"type": "object"}},
+    texts={"type": "array", "items": _TEXT_PRIMITIVE},
+    models={"type": "array", "items": {"type": "object"}},
+)
 _SCENE_ENTITY_DELETION = _obj(
-    "foxglove.SceneEntityDeletion", "Command to remove previously published entities",
-    timestamp=_TIME, type=_enum("foxglove.SceneEntityDeletionType", "MATCHING_ID", "ALL"), id={"type": "string"})
+    "foxglove.SceneEntityDeletion",
+    "Command to remove previously published entities",
+    timestamp=_TIME,
+    type=_enum("foxglove.SceneEntityDeletionType", "MATCHING_ID", "ALL"),
+    id={"type": "string"},
+)
 
 #: name -> JSON Schema of every schema semtrack writes.
 SCHEMAS: dict[str, dict] = {
     "foxglove.CompressedImage": _obj(
-        "foxglove.CompressedImage", "A compressed image", timestamp=_TIME, frame_id={"type": "string"},
-        data=_BYTES, format={"type": "string", "description": "jpeg, png, webp or avif"}),
+        "foxglove.CompressedImage",
+        "A compressed image",
+        timestamp=_TIME,
+        frame_id={"type": "string"},
+        data=_BYTES,
+        format={"type": "string", "description": "jpeg, png, webp or avif"},
+    ),
     "foxglove.CameraCalibration": _obj(
-        "foxglove.CameraCalibration", "Camera calibration parameters", timestamp=_TIME,
-        frame_id={"type": "string"}, width={"type": "integer", "minimum": 0},
-        height={"type": "integer", "minimum": 0}, distortion_model={"type": "string"},
-        D=_NUMBERS, K=dict(_NUMBERS, minItems=9, maxItems=9), R=dict(_NUMBERS, minItems=9, maxItems=9),
-        P=dict(_NUMBERS, minItems=12, maxItems=12)),
+        "foxglove.CameraCalibration",
+        "Camera calibration parameters",
+        timestamp=_TIME,
+        frame_id={"type": "string"},
+        width={"type": "integer", "minimum": 0},
+        height={"type": "integer", "minimum": 0},
+        distortion_model={"type": "string"},
+        D=_NUMBERS,
+        K=dict(_NUMBERS, minItems=9, maxItems=9),
+        R=dict(_NUMBERS, minItems=9, maxItems=9),
+        P=dict(_NUMBERS, minItems=12, maxItems=12),
+    ),
     "foxglove.PoseInFrame": _obj(
-        "foxglove.PoseInFrame", "A timestamped pose for an object or reference frame in 3D space",
-        timestamp=_TIME, frame_id={"type": "string"}, pose=_POSE),
+        "foxglove.PoseInFrame",
+        "A timestamped pose for an object or reference frame in 3D space",
+        timestamp=_TIME,
+        frame_id={"type": "string"},
+        pose=_POSE,
+    ),
     "foxglove.PosesInFrame": _obj(
-        "foxglove.PosesInFrame", "An array of timestamped poses for an object or reference frame in 3D space",
-        timestamp=_TIME, frame_id={"type": "string"}, poses={"type": "array", "items": _POSE}),
+        "foxglove.PosesInFrame",
+        "An array of timestamped poses for an object or reference frame in 3D space",
+        timestamp=_TIME,
+        frame_id={"type": "string"},
+        poses={"type": "array", "items": _POSE},
+    ),
     "foxglove.FrameTransform": _obj(
-        "foxglove.FrameTransform", "A transform between two reference frames in 3D space", timestamp=_TIME,
-        parent_frame_id={"type": "string"}, child_frame_id={"type": "string"}, translation=_VECTOR3,
-        rotation=_QUATERNION),
+        "foxglove.FrameTransform",
+        "A transform between two reference frames in 3D space",
+        timestamp=_TIME,
+        parent_frame_id={"type": "string"},
+        child_frame_id={"type": "string"},
+        translation=_VECTOR3,
+        rotation=_QUATERNION,
+    ),
     "foxglove.Grid": _obj(
-        "foxglove.Grid", "A 2D grid of data", timestamp=_TIME, frame_id={"type": "string"}, pose=_POSE,
-        column_count={"type": "integer", "minimum": 0}, cell_size=_VECTOR2,
-        row_stride={"type": "integer", "minimum": 0}, cell_stride={"type": "integer", "minimum": 0},
+        "foxglove.Grid",
+        "A 2D grid of data",
+        timestamp=_TIME,
+        frame_id={"type": "string"},
+        pose=_POSE,
+        column_count={"type": "integer", "minimum": 0},
+        cell_size=_VECTOR2,
+        row_stride={"type": "integer", "minimum": 0},
+        cell_stride={"type": "integer", "minimum": 0},
         fields={"type": "array", "items": _PACKED_ELEMENT_FIELD},
-        data=dict(_BYTES, description="Grid cell data, interpreted using `fields`, in row-major (y-major) order")),
+        data=dict(_BYTES, description="Grid cell data, interpreted using `fields`, in row-major (y-major) order"),
+    ),
     "foxglove.SceneUpdate": _obj(
-        "foxglove.SceneUpdate", "An update to the entities displayed in a 3D scene",
+        "foxglove.SceneUpdate",
+        "An update to the entities displayed in a 3D scene",
         deletions={"type": "array", "items": _SCENE_ENTITY_DELETION},
-        entities={"type": "array", "items": _SCENE_ENTITY}),
+        entities={"type": "array", "items": _SCENE_ENTITY},
+    ),
     "semtrack.Odometry": _obj(
         "semtrack.Odometry",
         "Relative planar motion of the camera since the previous frame, expressed in the previous camera "
         "frame (dx forward, dy left, dyaw counter-clockwise), with its covariance, plus the integrated pose "
         "in the odometry frame (lets a reader bridge frames lost from a damaged file).",
-        timestamp=_TIME, previous_timestamp={"oneOf": [_TIME, {"type": "null"}]},
+        timestamp=_TIME,
+        previous_timestamp={"oneOf": [_TIME, {"type": "null"}]},
         frame_id={"type": "string", "description": "odometry frame of `pose` (odom)"},
         child_frame_id={"type": "string", "description": "moving frame (camera)"},
-        delta=_obj("semtrack.Pose2", "dx, dy metres, dyaw radians", x={"type": ["number", "null"]},
-                   y={"type": ["number", "null"]}, yaw={"type": ["number", "null"]}),
-        covariance={"oneOf": [dict(_NUMBERS, minItems=9, maxItems=9), {"type": "null"}],
-                    "description": "row-major 3x3 covariance of delta (x, y, yaw), or null for the default"},
-        pose=_obj("semtrack.Pose2", "x, y metres, yaw radians in frame_id", x={"type": ["number", "null"]},
-                  y={"type": ["number", "null"]}, yaw={"type": ["number", "null"]})),
+        delta=_obj(
+            "semtrack.Pose2",
+            "dx, dy metres, dyaw radians",
+            x={"type": ["number", "null"]},
+            y={"type": ["number", "null"]},
+            yaw={"type": ["number", "null"]},
+        ),
+        covariance={
+            "oneOf": [dict(_NUMBERS, minItems=9, maxItems=9), {"type": "null"}],
+            "description": "row-major 3x3 covariance of delta (x, y, yaw), or null for the default",
+        },
+        pose=_obj(
+            "semtrack.Pose2",
+            "x, y metres, yaw radians in frame_id",
+            x={"type": ["number", "null"]},
+            y={"type": ["number", "null"]},
+            yaw={"type": ["number", "null"]},
+        ),
+    ),
     "semtrack.RayObservation": _obj(
         "semtrack.RayObservation",
         "One image's predicted rays: ray 0 is the image's left column; ray angles follow "
         "semtrack.types.ray_angles(num_rays, fov_deg).",
-        timestamp=_TIME, frame_id={"type": "string"}, fov_deg={"type": "number"},
+        timestamp=_TIME,
+        frame_id={"type": "string"},
+        fov_deg={"type": "number"},
         depth=dict(_NUMBERS, description="(R,) metres, Euclidean along each ray"),
         classes={"type": "array", "items": {"type": "string"}},
         sem_probs=dict(_NUMBERS, description="(R, C) row-major class probabilities"),
         room_types={"type": "array", "items": {"type": "string"}},
-        room_probs={"oneOf": [_NUMBERS, {"type": "null"}]}),
+        room_probs={"oneOf": [_NUMBERS, {"type": "null"}]},
+    ),
 }
 
 FOXGLOVE_SCHEMAS = tuple(n for n in SCHEMAS if n.startswith("foxglove."))
@@ -179,6 +291,7 @@ def schema_bytes(name: str) -> bytes:
 
 
 # --------------------------------------------------------------------------- encode / decode
+
 
 @overload
 def _clean(v: dict) -> dict: ...
@@ -233,6 +346,7 @@ def unb64(text: str) -> bytes:
 
 # --------------------------------------------------------------------------- small parts
 
+
 def time_msg(stamp_ns: int) -> dict:
     """Integer nanoseconds -> Foxglove time ``{"sec", "nsec"}`` (stamps are >= 0)."""
     stamp_ns = int(stamp_ns)
@@ -274,8 +388,14 @@ def pose_msg(pose: PoseLike, z: float = 0.0, ndigits: int | None = None) -> dict
 def parse_pose(p: dict) -> np.ndarray:
     """``foxglove.Pose`` dict -> (x, y, yaw); raises ValueError if malformed (values may be NaN)."""
     pos, q = p["position"], p["orientation"]
-    vals = [_num(pos.get("x")), _num(pos.get("y")), _num(q.get("x", 0.0)), _num(q.get("y", 0.0)),
-            _num(q.get("z")), _num(q.get("w"))]
+    vals = [
+        _num(pos.get("x")),
+        _num(pos.get("y")),
+        _num(q.get("x", 0.0)),
+        _num(q.get("y", 0.0)),
+        _num(q.get("z")),
+        _num(q.get("w")),
+    ]
     if not all(math.isfinite(v) for v in vals):
         return np.array([vals[0], vals[1], math.nan])
     return np.array([vals[0], vals[1], quaternion_to_yaw(*vals[2:])])
@@ -295,6 +415,7 @@ def _num(v: object) -> float:
 
 # --------------------------------------------------------------------------- Foxglove messages
 
+
 def pose_in_frame(stamp_ns: int, frame_id: str, pose: PoseLike, ndigits: int | None = None) -> dict:
     return {"timestamp": time_msg(stamp_ns), "frame_id": frame_id, "pose": pose_msg(pose, ndigits=ndigits)}
 
@@ -307,8 +428,10 @@ def poses_in_frame(stamp_ns: int, frame_id: str, poses: ArrayLike, ndigits: int 
     qz, qw = np.sin(0.5 * p[:, 2]), np.cos(0.5 * p[:, 2])
     if ndigits is not None:
         qz, qw = np.round(qz, ndigits), np.round(qw, ndigits)
-    out = [{"position": {"x": x, "y": y, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": z, "w": w}}
-           for x, y, z, w in zip(xs.tolist(), ys.tolist(), qz.tolist(), qw.tolist())]
+    out = [
+        {"position": {"x": x, "y": y, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": z, "w": w}}
+        for x, y, z, w in zip(xs.tolist(), ys.tolist(), qz.tolist(), qw.tolist())
+    ]
     return {"timestamp": time_msg(stamp_ns), "frame_id": frame_id, "poses": out}
 
 
@@ -330,12 +453,23 @@ def encode_poses_in_frame(stamp_ns: int, frame_id: str, poses: ArrayLike) -> byt
     return (head + ',"poses":[' + body + "]}").encode()
 
 
-def frame_transform(stamp_ns: int, parent: str, child: str, pose: PoseLike = (0.0, 0.0, 0.0), z: float = 0.0,
-                    rotation: dict | None = None) -> dict:
+def frame_transform(
+    stamp_ns: int,
+    parent: str,
+    child: str,
+    pose: PoseLike = (0.0, 0.0, 0.0),
+    z: float = 0.0,
+    rotation: dict | None = None,
+) -> dict:
     """Transform placing ``child`` at planar ``pose`` in ``parent`` (or an explicit ``rotation``)."""
     p = pose_msg(pose, z=z)
-    return {"timestamp": time_msg(stamp_ns), "parent_frame_id": parent, "child_frame_id": child,
-            "translation": p["position"], "rotation": rotation if rotation is not None else p["orientation"]}
+    return {
+        "timestamp": time_msg(stamp_ns),
+        "parent_frame_id": parent,
+        "child_frame_id": child,
+        "translation": p["position"],
+        "rotation": rotation if rotation is not None else p["orientation"],
+    }
 
 
 #: Rotation from a camera body frame (x forward, y left, z up) to its optical frame
@@ -354,10 +488,13 @@ def grid_msg(stamp_ns: int, frame_id: str, values: ArrayLike, grid: Grid, z: flo
         raise ValueError(f"grid values of shape {v.shape} do not match the grid's {tuple(grid.shape)}")
     h, w = v.shape
     return {
-        "timestamp": time_msg(stamp_ns), "frame_id": frame_id,
+        "timestamp": time_msg(stamp_ns),
+        "frame_id": frame_id,
         "pose": pose_msg((grid.origin_xy[0], grid.origin_xy[1], 0.0), z=z),
-        "column_count": int(w), "cell_size": {"x": float(grid.resolution), "y": float(grid.resolution)},
-        "row_stride": int(4 * w), "cell_stride": 4,
+        "column_count": int(w),
+        "cell_size": {"x": float(grid.resolution), "y": float(grid.resolution)},
+        "row_stride": int(4 * w),
+        "cell_stride": 4,
         "fields": [{"name": "belief", "offset": 0, "type": 7}],  # FLOAT32
         "data": b64(v.tobytes()),
     }
@@ -371,11 +508,17 @@ def camera_calibration(stamp_ns: int, frame_id: str, width: int, height: int, fo
     """A distortion-free pinhole calibration of horizontal field of view ``fov_deg``."""
     fx = width / (2.0 * math.tan(math.radians(fov_deg) / 2.0))
     cx, cy = width / 2.0, height / 2.0
-    return {"timestamp": time_msg(stamp_ns), "frame_id": frame_id, "width": int(width), "height": int(height),
-            "distortion_model": "plumb_bob", "D": [0.0] * 5,
-            "K": [fx, 0.0, cx, 0.0, fx, cy, 0.0, 0.0, 1.0],
-            "R": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-            "P": [fx, 0.0, cx, 0.0, 0.0, fx, cy, 0.0, 0.0, 0.0, 1.0, 0.0]}
+    return {
+        "timestamp": time_msg(stamp_ns),
+        "frame_id": frame_id,
+        "width": int(width),
+        "height": int(height),
+        "distortion_model": "plumb_bob",
+        "D": [0.0] * 5,
+        "K": [fx, 0.0, cx, 0.0, fx, cy, 0.0, 0.0, 1.0],
+        "R": [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+        "P": [fx, 0.0, cx, 0.0, 0.0, fx, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+    }
 
 
 def _color(r: float, g: float, b: float, a: float = 1.0) -> dict:
@@ -387,15 +530,42 @@ CLASS_COLORS = (_color(0.85, 0.85, 0.85), _color(0.2, 0.6, 1.0), _color(1.0, 0.5
 
 
 def _line(points: list[dict], color: dict, thickness: float = 0.05, kind: int = 2) -> dict:
-    return {"type": kind, "pose": pose_msg((0.0, 0.0, 0.0)), "thickness": thickness, "scale_invariant": False,
-            "points": points, "color": color, "colors": [], "indices": []}
+    return {
+        "type": kind,
+        "pose": pose_msg((0.0, 0.0, 0.0)),
+        "thickness": thickness,
+        "scale_invariant": False,
+        "points": points,
+        "color": color,
+        "colors": [],
+        "indices": [],
+    }
 
 
-def _entity(stamp_ns: int, frame_id: str, eid: str, lines: Iterable[dict] = (), texts: Iterable[dict] = (),
-            frame_locked: bool = False) -> dict:
-    return {"timestamp": time_msg(stamp_ns), "frame_id": frame_id, "id": eid, "lifetime": {"sec": 0, "nsec": 0},
-            "frame_locked": frame_locked, "metadata": [], "arrows": [], "cubes": [], "spheres": [],
-            "cylinders": [], "lines": list(lines), "triangles": [], "texts": list(texts), "models": []}
+def _entity(
+    stamp_ns: int,
+    frame_id: str,
+    eid: str,
+    lines: Iterable[dict] = (),
+    texts: Iterable[dict] = (),
+    frame_locked: bool = False,
+) -> dict:
+    return {
+        "timestamp": time_msg(stamp_ns),
+        "frame_id": frame_id,
+        "id": eid,
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": frame_locked,
+        "metadata": [],
+        "arrows": [],
+        "cubes": [],
+        "spheres": [],
+        "cylinders": [],
+        "lines": list(lines),
+        "triangles": [],
+        "texts": list(texts),
+        "models": [],
+    }
 
 
 def _p3(x: float, y: float, z: float = 0.0) -> dict:
@@ -415,13 +585,28 @@ def floorplan_entity(stamp_ns: int, plan: Floorplan, frame_id: str = "map") -> d
     texts: list[dict] = []
     for r in plan.rooms:
         c = np.mean(np.asarray(r.polygon, dtype=np.float64), axis=0)
-        texts.append({"pose": pose_msg((c[0], c[1], 0.0), z=0.05), "billboard": True, "font_size": 14.0,
-                      "scale_invariant": True, "color": _color(1, 1, 1, 0.8), "text": r.name or r.type})
+        texts.append(
+            {
+                "pose": pose_msg((c[0], c[1], 0.0), z=0.05),
+                "billboard": True,
+                "font_size": 14.0,
+                "scale_invariant": True,
+                "color": _color(1, 1, 1, 0.8),
+                "text": r.name or r.type,
+            }
+        )
     return _entity(stamp_ns, frame_id, "floorplan", lines, texts)
 
 
-def rays_entity(stamp_ns: int, pose: PoseLike, depth: ArrayLike, angles: ArrayLike, labels: ArrayLike,
-                frame_id: str = "map", eid: str = "rays") -> dict:
+def rays_entity(
+    stamp_ns: int,
+    pose: PoseLike,
+    depth: ArrayLike,
+    angles: ArrayLike,
+    labels: ArrayLike,
+    frame_id: str = "map",
+    eid: str = "rays",
+) -> dict:
     """Rays from planar ``pose`` along ``angles`` (relative to the heading) with lengths ``depth``,
     coloured by class ``labels`` (one LINE_LIST per class)."""
     x, y, yaw = (float(v) for v in pose[:3])
@@ -447,21 +632,32 @@ def scene_update(entities: Iterable[dict] = (), deletions: Iterable[dict] = ()) 
 
 # --------------------------------------------------------------------------- semtrack messages
 
-def odometry_msg(stamp_ns: int, delta: ArrayLike, cov: ArrayLike | None = None, pose: ArrayLike = (0.0, 0.0, 0.0),
-                 previous_stamp_ns: int | None = None, frame_id: str = "odom",
-                 child_frame_id: str = "camera") -> dict:
+
+def odometry_msg(
+    stamp_ns: int,
+    delta: ArrayLike,
+    cov: ArrayLike | None = None,
+    pose: ArrayLike = (0.0, 0.0, 0.0),
+    previous_stamp_ns: int | None = None,
+    frame_id: str = "odom",
+    child_frame_id: str = "camera",
+) -> dict:
     """``semtrack.Odometry``: ``delta`` (dx, dy, dyaw) since ``previous_stamp_ns`` in the previous
     camera frame, its (3, 3) covariance or None, and the integrated ``pose`` in ``frame_id``."""
     d = [float(v) for v in np.asarray(delta, dtype=np.float64).reshape(3)]
     p = [float(v) for v in np.asarray(pose, dtype=np.float64).reshape(3)]
     c = None if cov is None else [float(v) for v in np.asarray(cov, dtype=np.float64).reshape(9)]
-    return _clean({
-        "timestamp": time_msg(stamp_ns),
-        "previous_timestamp": None if previous_stamp_ns is None else time_msg(previous_stamp_ns),
-        "frame_id": frame_id, "child_frame_id": child_frame_id,
-        "delta": {"x": d[0], "y": d[1], "yaw": d[2]}, "covariance": c,
-        "pose": {"x": p[0], "y": p[1], "yaw": p[2]},
-    })
+    return _clean(
+        {
+            "timestamp": time_msg(stamp_ns),
+            "previous_timestamp": None if previous_stamp_ns is None else time_msg(previous_stamp_ns),
+            "frame_id": frame_id,
+            "child_frame_id": child_frame_id,
+            "delta": {"x": d[0], "y": d[1], "yaw": d[2]},
+            "covariance": c,
+            "pose": {"x": p[0], "y": p[1], "yaw": p[2]},
+        }
+    )
 
 
 def parse_odometry(msg: dict) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, int | None]:
@@ -485,7 +681,9 @@ def ray_observation_msg(stamp_ns: int, obs: Observation, frame_id: str = "camera
     from ..semantics import NUM_SEMANTIC_CLASSES, ROOM_TYPES, RayClass
 
     return {
-        "timestamp": time_msg(stamp_ns), "frame_id": frame_id, "fov_deg": float(obs.fov_deg),
+        "timestamp": time_msg(stamp_ns),
+        "frame_id": frame_id,
+        "fov_deg": float(obs.fov_deg),
         "depth": obs.depth.tolist(),
         "classes": [RayClass(k).name.lower() for k in range(NUM_SEMANTIC_CLASSES)],
         "sem_probs": obs.sem_probs.reshape(-1).tolist(),
@@ -513,5 +711,9 @@ def parse_ray_observation(msg: dict, max_rays: int = 4096) -> Observation:
             raise ValueError("room_types differ from semtrack's ROOM_TYPES")
         room = np.array([_num(v) for v in room])
     fov = _num(msg.get("fov_deg"))
-    return Observation(np.array([_num(v) for v in depth]),
-                       np.array([_num(v) for v in sem]).reshape(len(depth), NUM_SEMANTIC_CLASSES), room, fov)
+    return Observation(
+        np.array([_num(v) for v in depth]),
+        np.array([_num(v) for v in sem]).reshape(len(depth), NUM_SEMANTIC_CLASSES),
+        room,
+        fov,
+    )

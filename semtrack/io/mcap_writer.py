@@ -326,7 +326,9 @@ class RecordingWriter(_CloseOrAbort):
         if ext is None:
             raise ReplayError(f"cannot encode images as {fmt!r}; use jpeg, png or webp")
         params = [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality] if fmt == "jpeg" else []
-        ok, buf = cv2.imencode(ext, np.ascontiguousarray(arr[..., ::-1]) if arr.ndim == 3 else arr, params)  # RGB -> BGR
+        ok, buf = cv2.imencode(
+            ext, np.ascontiguousarray(arr[..., ::-1]) if arr.ndim == 3 else arr, params
+        )  # RGB -> BGR
         if not ok:
             raise ReplayError(f"could not encode a {arr.shape} image as {fmt}")
         return buf.tobytes(), arr.shape[:2]

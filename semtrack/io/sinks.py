@@ -78,8 +78,15 @@ class McapSink:
     :param reference: a track written to ``/reference`` interleaved by time, or None.
     """
 
-    def __init__(self, path: str | Path, conf: OutputConf = OutputConf(), *, child_frame: str = "camera",
-                 records: dict[str, dict[str, str]] | None = None, reference: Track | None = None) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        conf: OutputConf = OutputConf(),
+        *,
+        child_frame: str = "camera",
+        records: dict[str, dict[str, str]] | None = None,
+        reference: Track | None = None,
+    ) -> None:
         self.path = Path(path)
         self.conf = conf
         self.child_frame = child_frame
@@ -96,8 +103,11 @@ class McapSink:
             out.metadata(name, data)
         if context.metadata:
             out.metadata("semtrack.provenance", context.metadata)
-        out.attach(FLOORPLAN_ATTACHMENT, "application/json",
-                   json.dumps(floorplan_to_dict(context.plan), separators=(",", ":")).encode())
+        out.attach(
+            FLOORPLAN_ATTACHMENT,
+            "application/json",
+            json.dumps(floorplan_to_dict(context.plan), separators=(",", ":")).encode(),
+        )
 
     def write(self, step: Step) -> None:
         out, ctx = self._out, self._context
@@ -124,8 +134,15 @@ class McapSink:
             self._out = None
 
 
-def step_messages(step: Step, ctx: RunContext, conf: OutputConf, child_frame: str = "camera", *,
-                  images: bool = False, floorplan_every: int = 0) -> list[tuple[str, int, SdkMessage]]:
+def step_messages(
+    step: Step,
+    ctx: RunContext,
+    conf: OutputConf,
+    child_frame: str = "camera",
+    *,
+    images: bool = False,
+    floorplan_every: int = 0,
+) -> list[tuple[str, int, SdkMessage]]:
     """The Foxglove SDK messages of one step, as (topic, stamp ns, message), in the order written:
     ``/estimate``, ``/particles``, ``/belief``, ``/floorplan`` (first step, and every
     ``floorplan_every`` steps when > 0), ``/scene`` (rays), ``/tf`` (map -> odom -> child),
@@ -195,8 +212,9 @@ class TumSink:
             written.append(str(write_tum(self.prefix + "groundtruth.tum", se2_to_tum(stamps, np.array(self._truth)))))
         ref = self.reference
         if ref is not None and len(ref.poses):
-            written.append(str(write_tum(self.prefix + "reference.tum",
-                                         se2_to_tum(np.asarray(ref.stamps_ns) * 1e-9, ref.poses))))
+            written.append(
+                str(write_tum(self.prefix + "reference.tum", se2_to_tum(np.asarray(ref.stamps_ns) * 1e-9, ref.poses)))
+            )
         return {"tum": written}
 
     def abort(self) -> None:

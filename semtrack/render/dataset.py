@@ -112,21 +112,48 @@ def _homes(homes: int | None, plans: Sequence[PathArg] | None, seed: int) -> lis
         for k, p in enumerate(plans):
             plan = load_floorplan(p)
             key = plan.content_hash()
-            out.append({"index": k, "seed": seed * HOME_STRIDE + k, "name": Path(p).stem, "plan": str(p),
-                        "plan_hash": key, "split": split_of(key), "shard": _shard_name(k)})
+            out.append(
+                {
+                    "index": k,
+                    "seed": seed * HOME_STRIDE + k,
+                    "name": Path(p).stem,
+                    "plan": str(p),
+                    "plan_hash": key,
+                    "split": split_of(key),
+                    "shard": _shard_name(k),
+                }
+            )
         return out[:homes] if homes else out
     n = 10 if homes is None else homes
     if n < 1:
         raise DatasetError(f"--homes must be at least 1, got {n}")
-    return [{"index": k, "seed": seed * HOME_STRIDE + k, "name": f"house-{seed * HOME_STRIDE + k}",
-             "plan": None, "split": split_of(str(seed * HOME_STRIDE + k)), "shard": _shard_name(k)}
-            for k in range(n)]
+    return [
+        {
+            "index": k,
+            "seed": seed * HOME_STRIDE + k,
+            "name": f"house-{seed * HOME_STRIDE + k}",
+            "plan": None,
+            "split": split_of(str(seed * HOME_STRIDE + k)),
+            "shard": _shard_name(k),
+        }
+        for k in range(n)
+    ]
 
 
-def make_dataset(out: PathArg, homes: int | None = None, views: int = 50, seed: int = 0,
-                 plans: Sequence[PathArg] | None = None, workers: int = 1, size: tuple[int, int] = (320, 180),
-                 fov: float = 80.0, depth_maps: bool = False, conf: RenderConf | dict[str, object] | None = None,
-                 progress: bool = False, ray: bool | str | None = None) -> dict[str, object]:
+def make_dataset(
+    out: PathArg,
+    homes: int | None = None,
+    views: int = 50,
+    seed: int = 0,
+    plans: Sequence[PathArg] | None = None,
+    workers: int = 1,
+    size: tuple[int, int] = (320, 180),
+    fov: float = 80.0,
+    depth_maps: bool = False,
+    conf: RenderConf | dict[str, object] | None = None,
+    progress: bool = False,
+    ray: bool | str | None = None,
+) -> dict[str, object]:
     """Render a dataset into folder ``out`` (see the module docstring); returns a summary.
 
     Homes are rendered by ``semtrack.parallel.map_tasks``: serially, on ``workers`` processes, or
@@ -146,18 +173,29 @@ def make_dataset(out: PathArg, homes: int | None = None, views: int = 50, seed: 
     if seed < 0:
         raise DatasetError(f"--seed must be non-negative, got {seed}")
     base = coerce(RenderConf, conf, "render")
-    rconf = RenderConf(**{**{f: getattr(base, f) for f in base.__dataclass_fields__},
-                          "camera": CameraConf(int(size[0]), int(size[1]), float(fov))})
+    rconf = RenderConf(
+        **{
+            **{f: getattr(base, f) for f in base.__dataclass_fields__},
+            "camera": CameraConf(int(size[0]), int(size[1]), float(fov)),
+        }
+    )
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     home_list = _homes(homes, plans, seed)
     settings: dict[str, object] = {
-        "format": FORMAT, "version": VERSION, "renderer_version": RENDERER_VERSION,
+        "format": FORMAT,
+        "version": VERSION,
+        "renderer_version": RENDERER_VERSION,
         "generator": "semtrack.floorplan.generator.generate_house" if not plans else "plans",
-        "generator_source_hash": _source_hash(generator.__file__), "seed": seed,
-        "views_per_home": views, "depth_maps": depth_maps, "camera": rconf.camera.intrinsics,
-        "render": to_dict(rconf), "split_rule": "sha256(home seed or plan hash) % 10: 0-7 train, 8 val, 9 test",
-        "home_seed_rule": f"seed * {HOME_STRIDE} + index"}
+        "generator_source_hash": _source_hash(generator.__file__),
+        "seed": seed,
+        "views_per_home": views,
+        "depth_maps": depth_maps,
+        "camera": rconf.camera.intrinsics,
+        "render": to_dict(rconf),
+        "split_rule": "sha256(home seed or plan hash) % 10: 0-7 train, 8 val, 9 test",
+        "home_seed_rule": f"seed * {HOME_STRIDE} + index",
+    }
     mpath = root / "manifest.json"
     if mpath.exists():
         old = json.loads(mpath.read_text())
@@ -165,8 +203,9 @@ def make_dataset(out: PathArg, homes: int | None = None, views: int = 50, seed: 
         theirs = {k: old.get(k) for k in settings}
         if json.loads(json.dumps(mine)) != theirs:
             diff = [k for k in settings if json.loads(json.dumps(mine[k])) != theirs[k]]
-            raise DatasetError(f"{root} holds a dataset made with other settings ({', '.join(diff)}); "
-                               "use another folder")
+            raise DatasetError(
+                f"{root} holds a dataset made with other settings ({', '.join(diff)}); use another folder"
+            )
         known = {h["index"]: h for h in old.get("homes", [])}
         for h in home_list:
             if h["index"] in known and known[h["index"]]["seed"] != h["seed"]:
@@ -177,18 +216,35 @@ def make_dataset(out: PathArg, homes: int | None = None, views: int = 50, seed: 
     jobs: list[_Job] = [(str(root), h, views, rconf, depth_maps) for h in todo]
     from ..parallel import map_tasks, report_failures
 
-    results = map_tasks(_render_home, jobs, workers=workers, ray=ray, desc="shards", unit="home", progress=progress,
-                        describe=lambda j: f"home {j[1]['index']}, seed {j[1]['seed']}")
+    results = map_tasks(
+        _render_home,
+        jobs,
+        workers=workers,
+        ray=ray,
+        desc="shards",
+        unit="home",
+        progress=progress,
+        describe=lambda j: f"home {j[1]['index']}, seed {j[1]['seed']}",
+    )
     if report_failures(results, "home"):
         bad = [r for r in results if not r.ok]
-        raise DatasetError(f"{len(bad)} of {len(jobs)} homes failed (the others are written; rerun to resume); "
-                           f"the first: {bad[0].input}: {bad[0].error}")
+        raise DatasetError(
+            f"{len(bad)} of {len(jobs)} homes failed (the others are written; rerun to resume); "
+            f"the first: {bad[0].input}: {bad[0].error}"
+        )
     elapsed = time.perf_counter() - t0
     counts = {s: sum(views for h in home_list if h["split"] == s) for s in SPLITS}
     _write_manifest(mpath, {**settings, "homes": home_list, "complete": True, "views": counts})
-    return {"dataset": str(root), "homes": len(home_list), "rendered_homes": len(todo),
-            "kept_homes": len(home_list) - len(todo), "views": counts, "seconds": round(elapsed, 2), "workers": workers,
-            "views_per_s": round(len(todo) * views / elapsed, 1) if todo and elapsed > 0 else None}
+    return {
+        "dataset": str(root),
+        "homes": len(home_list),
+        "rendered_homes": len(todo),
+        "kept_homes": len(home_list) - len(todo),
+        "views": counts,
+        "seconds": round(elapsed, 2),
+        "workers": workers,
+        "views_per_s": round(len(todo) * views / elapsed, 1) if todo and elapsed > 0 else None,
+    }
 
 
 def _init_worker() -> None:
@@ -260,12 +316,19 @@ def _render_home(job: _Job) -> str:
     offsets = np.zeros(views + 1, np.int64)
     offsets[1:] = np.cumsum([len(b) for b in blobs])
     intr = conf.camera.intrinsics
-    arrays = {"jpeg": np.concatenate(blobs), "offsets": offsets, "depth": np.stack(depth).astype(np.float32),
-              "classes": np.stack(classes).astype(np.int8), "occluded": np.stack(occl).astype(np.int8),
-              "room": np.asarray(room, np.int16), "pose": np.asarray(pose, np.float32),
-              "camera": np.asarray(cam, np.float32), "strategy": np.asarray(strat, np.int8),
-              "intrinsics": np.array([intr["fx"], intr["fy"], intr["cx"], intr["cy"], W, H], np.float64),
-              "home": np.array([home["index"], home["seed"]], np.int64)}
+    arrays = {
+        "jpeg": np.concatenate(blobs),
+        "offsets": offsets,
+        "depth": np.stack(depth).astype(np.float32),
+        "classes": np.stack(classes).astype(np.int8),
+        "occluded": np.stack(occl).astype(np.int8),
+        "room": np.asarray(room, np.int16),
+        "pose": np.asarray(pose, np.float32),
+        "camera": np.asarray(cam, np.float32),
+        "strategy": np.asarray(strat, np.int8),
+        "intrinsics": np.array([intr["fx"], intr["fy"], intr["cx"], intr["cy"], W, H], np.float64),
+        "home": np.array([home["index"], home["seed"]], np.int64),
+    }
     if depth_maps:
         arrays["depth_map"] = np.stack(dmaps)
         arrays["class_map"] = np.stack(cmaps)
@@ -300,8 +363,11 @@ def split_shards(root: PathArg, split: str = "train") -> list[Path]:
     if split not in SPLITS + ("all",):
         raise DatasetError(f"split must be one of {', '.join(SPLITS + ('all',))}, got {split!r}")
     doc = read_manifest(root)
-    return [Path(root) / h["shard"] for h in doc["homes"]
-            if (split == "all" or h["split"] == split) and (Path(root) / h["shard"]).exists()]
+    return [
+        Path(root) / h["shard"]
+        for h in doc["homes"]
+        if (split == "all" or h["split"] == split) and (Path(root) / h["shard"]).exists()
+    ]
 
 
 def load_shard(path: PathArg) -> dict[str, np.ndarray]:
@@ -321,7 +387,7 @@ def decode_jpeg(shard: Mapping[str, np.ndarray], i: int) -> np.ndarray:
     import cv2
 
     o = shard["offsets"]
-    img = cv2.imdecode(shard["jpeg"][o[i]:o[i + 1]], cv2.IMREAD_COLOR)
+    img = cv2.imdecode(shard["jpeg"][o[i] : o[i + 1]], cv2.IMREAD_COLOR)
     if img is None:
         raise DatasetError(f"view {i}: its bytes ({o[i]}..{o[i + 1]}) are not a JPEG image")
     return np.asarray(img)[..., ::-1]
@@ -348,22 +414,35 @@ def dataset_stats(root: PathArg, split: str = "train") -> dict[str, object]:
     edges = np.r_[np.arange(0, 4, 0.25), np.arange(4, 15.01, 1.0)]
     hist, _ = np.histogram(depth, bins=edges)
     rooms = {ROOM_TYPES[k]: int((room == k).sum()) for k in range(len(ROOM_TYPES)) if (room == k).any()}
-    return {"split": split, "views": n, "homes": len(shards), "rays": int(depth.size),
-            "class_frequency": {c: round(float((classes == k).mean()), 4) for k, c in enumerate(names)},
-            "class_frequency_per_ray": per_ray,
-            "depth_m": {"median": round(float(np.median(depth)), 3), "mean": round(float(depth.mean()), 3),
-                        "under_0.5": round(float((depth < 0.5).mean()), 4),
-                        "under_0.7": round(float((depth < 0.7).mean()), 4),
-                        "under_1": round(float((depth < 1.0).mean()), 4),
-                        "over_5": round(float((depth > 5.0).mean()), 4),
-                        "histogram_edges": [round(float(e), 2) for e in edges],
-                        "histogram_counts": [int(c) for c in hist]},
-            "room_types": rooms,
-            "furniture_occluded": {"any": round(float((occl > 0).mean()), 4),
-                                   "at_eye_height": round(float((occl == 2).mean()), 4)},
-            "strategies": {s: int((strat == k).sum()) for k, (s, _) in enumerate(STRATEGIES)},
-            "camera_height_m": {"p5": round(float(np.percentile(cam[:, 0], 5)), 3),
-                                "median": round(float(np.median(cam[:, 0])), 3),
-                                "p95": round(float(np.percentile(cam[:, 0], 95)), 3)},
-            "ceiling_m": {"min": round(float(cam[:, 3].min()), 3), "max": round(float(cam[:, 3].max()), 3)},
-            "pitch_deg_std": round(float(cam[:, 1].std()), 3), "roll_deg_std": round(float(cam[:, 2].std()), 3)}
+    return {
+        "split": split,
+        "views": n,
+        "homes": len(shards),
+        "rays": int(depth.size),
+        "class_frequency": {c: round(float((classes == k).mean()), 4) for k, c in enumerate(names)},
+        "class_frequency_per_ray": per_ray,
+        "depth_m": {
+            "median": round(float(np.median(depth)), 3),
+            "mean": round(float(depth.mean()), 3),
+            "under_0.5": round(float((depth < 0.5).mean()), 4),
+            "under_0.7": round(float((depth < 0.7).mean()), 4),
+            "under_1": round(float((depth < 1.0).mean()), 4),
+            "over_5": round(float((depth > 5.0).mean()), 4),
+            "histogram_edges": [round(float(e), 2) for e in edges],
+            "histogram_counts": [int(c) for c in hist],
+        },
+        "room_types": rooms,
+        "furniture_occluded": {
+            "any": round(float((occl > 0).mean()), 4),
+            "at_eye_height": round(float((occl == 2).mean()), 4),
+        },
+        "strategies": {s: int((strat == k).sum()) for k, (s, _) in enumerate(STRATEGIES)},
+        "camera_height_m": {
+            "p5": round(float(np.percentile(cam[:, 0], 5)), 3),
+            "median": round(float(np.median(cam[:, 0])), 3),
+            "p95": round(float(np.percentile(cam[:, 0], 95)), 3),
+        },
+        "ceiling_m": {"min": round(float(cam[:, 3].min()), 3), "max": round(float(cam[:, 3].max()), 3)},
+        "pitch_deg_std": round(float(cam[:, 1].std()), 3),
+        "roll_deg_std": round(float(cam[:, 2].std()), 3),
+    }
