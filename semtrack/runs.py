@@ -665,8 +665,8 @@ def batch_tasks(
             str(out / f"{Path(p).stem}.metrics.json"),
             tum_prefix=str(out / f"{Path(p).stem}.") if tum else None,
             ros2_path=str(out / f"{Path(p).stem}.ros2.mcap") if ros2 else None,
-            **common,
-        )  # type: ignore[arg-type]
+            **common,  # type: ignore[arg-type]
+        )
         for p in inputs
     ]
 
