@@ -9,48 +9,13 @@ import cv2
 import numpy as np
 import pytest
 
+from builders import s3d_annotation
 from semtrack.datasets import pano_to_perspective, read_s3d_camera_pose, structured3d_views, zind_views
 from semtrack.datasets.common import RealDataError
 from semtrack.types import ray_angles
 
 
 # ----------------------------------------------------------------------------- Structured3D
-def s3d_annotation(faces, semantics) -> dict:
-    """annotation_3d.json from plane faces (type, corner loop in mm) and semantics (type, face ids)."""
-    junctions, lines, line_of, plane_lines = [], [], {}, []
-
-    def junction(p):
-        if p not in junctions:
-            junctions.append(p)
-        return junctions.index(p)
-
-    for _, loop in faces:
-        ids = [junction(p) for p in loop]
-        row = set()
-        for a, b in zip(ids, ids[1:] + ids[:1]):
-            key = (min(a, b), max(a, b))
-            if key not in line_of:
-                line_of[key] = len(lines)
-                lines.append(key)
-            row.add(line_of[key])
-        plane_lines.append(row)
-    return {
-        "junctions": [{"ID": k, "coordinate": list(p)} for k, p in enumerate(junctions)],
-        "lines": [
-            {
-                "ID": k,
-                "point": list(junctions[a]),
-                "direction": [float(q - p) for p, q in zip(junctions[a], junctions[b])],
-            }
-            for k, (a, b) in enumerate(lines)
-        ],
-        "planes": [{"ID": k, "type": t, "normal": [0, 0, 1], "offset": 0} for k, (t, _) in enumerate(faces)],
-        "semantics": [{"ID": k, "type": t, "planeID": ids} for k, (t, ids) in enumerate(semantics)],
-        "planeLineMatrix": [[int(j in row) for j in range(len(lines))] for row in plane_lines],
-        "lineJunctionMatrix": [[int(j in pair) for j in range(len(junctions))] for pair in lines],
-    }
-
-
 def s3d_scene(root, pose_line: str):
     """A 4 x 3 m bedroom and a study behind a 100 mm wall with a 0.9 m door at x = 4 m, one
     perspective view with the given camera_pose.txt line and a 128 x 72 image."""

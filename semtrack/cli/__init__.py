@@ -420,3 +420,14 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())
+
+
+def add_pose_option(
+    parser: argparse.ArgumentParser,
+    required: bool = True,
+    help: str = "camera position in metres and heading in radians (CCW from +x)",
+) -> None:
+    """``--pose X Y THETA``: a camera pose in the plan's frame (the README's conventions)."""
+    parser.add_argument(
+        "--pose", nargs=3, type=float, required=required, default=None, metavar=("X", "Y", "THETA"), help=help
+    )

@@ -7,7 +7,15 @@ import json
 import time
 from pathlib import Path
 
-from . import add_config_options, add_setting, check_output, command_config, command_inputs, command_provenance
+from . import (
+    add_config_options,
+    add_pose_option,
+    add_setting,
+    check_output,
+    command_config,
+    command_inputs,
+    command_provenance,
+)
 
 IMPORT_KINDS = ("r2v", "geojson", "zind", "s3d", "rosmap", "ilc")
 
@@ -119,14 +127,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "example:  semtrack cast plan.json --pose 2.0 1.5 0.0 --rays 9 --fov 80 --json",
     )
     p.add_argument("plan", help="plan JSON")
-    p.add_argument(
-        "--pose",
-        nargs=3,
-        type=float,
-        required=True,
-        metavar=("X", "Y", "THETA"),
-        help="camera position in metres and heading in radians (CCW from +x)",
-    )
+    add_pose_option(p)
     p.add_argument("--rays", type=int, default=1, help="number of rays")
     add_setting(p, "--fov", key="sensor.fov_deg", type=float, help="field of view, degrees")
     add_setting(p, "--max-range", key="localizer.max_range", type=float, help="maximum ray length, metres")
@@ -146,14 +147,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("plan", help="plan JSON")
     p.add_argument("-o", "--output", required=True, help="output PNG")
-    p.add_argument(
-        "--pose",
-        nargs=3,
-        type=float,
-        default=None,
-        metavar=("X", "Y", "THETA"),
-        help="also draw rays cast from this pose",
-    )
+    add_pose_option(p, required=False, help="also draw rays cast from this pose")
     add_setting(p, "--rays", key="sensor.num_rays", type=int, help="number of rays with --pose")
     add_setting(p, "--fov", key="sensor.fov_deg", type=float, help="field of view with --pose, degrees")
     add_config_options(p)

@@ -7,7 +7,7 @@ import json
 import re
 from pathlib import Path
 
-from . import add_config_options, add_setting, check_output, command_inputs
+from . import add_config_options, add_pose_option, add_setting, check_output, command_inputs
 
 #: Largest image side a command renders, pixels.
 MAX_IMAGE_SIDE = 4096
@@ -37,14 +37,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "example:  semtrack render plan.json --pose 2.0 1.5 0.3 --height 1.5 -o view.png --json rays.json",
     )
     p.add_argument("plan", help="plan JSON")
-    p.add_argument(
-        "--pose",
-        nargs=3,
-        type=float,
-        required=True,
-        metavar=("X", "Y", "THETA"),
-        help="camera position in metres and heading in radians (CCW from +x)",
-    )
+    add_pose_option(p)
     p.add_argument("--height", type=float, default=1.55, help="camera height above the floor, metres")
     p.add_argument("--pitch", type=float, default=0.0, help="pitch, degrees (positive looks up)")
     p.add_argument("--roll", type=float, default=0.0, help="roll, degrees (positive: right side down)")
