@@ -361,8 +361,8 @@ def replay(
     )
 
     method_name = str(getattr(tracker.conf.method, "value", tracker.conf.method))
-    prov = provenance(sections, seed=seed, plan=plan, command=command or "semtrack.runs.replay()")
-    prov["config"] = {**prov["config"], "input": vars(in_conf), "output": vars(out_conf)}
+    used = {**sections, "input": dataclasses.asdict(in_conf), "output": dataclasses.asdict(out_conf)}
+    prov = provenance(used, seed=seed, plan=plan, command=command or "semtrack.runs.replay()")
     input_hash = hashlib.sha256(in_path.read_bytes()).hexdigest() if in_path.exists() else ""
     record_meta = {
         "input_sha256": input_hash,
