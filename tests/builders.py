@@ -79,6 +79,20 @@ def random_observation(rng: np.random.Generator, rays: int = 40) -> Observation:
     return Observation(rng.random(rays) * 5 + 0.2, s, room / room.sum())
 
 
+def chunk_records(data: bytes) -> list[tuple[int, int]]:
+    """(offset, length) of every MCAP Chunk record (opcode 0x06) before the footer, in file order:
+    where a test damages a chunk."""
+    chunks, pos = [], 8
+    while pos < len(data):
+        op, length = data[pos], int.from_bytes(data[pos + 1 : pos + 9], "little")
+        if op == 0x06:
+            chunks.append((pos, length))
+        if op == 0x02:
+            break
+        pos += 9 + length
+    return chunks
+
+
 def make_recording(
     num_frames=40, seed=0, plan=None, frames_per_chunk=4, compression="zstd", images=False, hook=None, output=None
 ):

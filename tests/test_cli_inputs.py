@@ -202,22 +202,14 @@ def test_sigterm_removes_temporary_files(tmp_path):
 
 
 def test_a_replay_that_lost_chunks_is_not_complete():
-    from builders import make_recording
+    from builders import chunk_records, make_recording
     from semtrack.io.mcap_reader import read_recording
     from semtrack.runs import _damage
 
     data, _ = make_recording()
     whole = read_recording(data)
     assert _damage(whole.report)["complete"] is True
-    chunks, pos = [], 8
-    while pos < len(data):
-        op, length = data[pos], int.from_bytes(data[pos + 1 : pos + 9], "little")
-        if op == 0x06:
-            chunks.append((pos, length))
-        if op == 0x02:
-            break
-        pos += 9 + length
-    at, length = chunks[2]
+    at, length = chunk_records(data)[2]
     bad = bytearray(data)
     bad[at + 9 + length - 20] ^= 0x5A  # a CRC mismatch: the chunk is lost, the footer is still there
     rec = read_recording(bytes(bad))

@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from builders import s3d_annotation
+from builders import s3d_two_rooms
 from semtrack.datasets import pano_to_perspective, read_s3d_camera_pose, structured3d_views, zind_views
 from semtrack.datasets.common import RealDataError
 from semtrack.types import ray_angles
@@ -20,20 +20,7 @@ def s3d_scene(root, pose_line: str):
     """A 4 x 3 m bedroom and a study behind a 100 mm wall with a 0.9 m door at x = 4 m, one
     perspective view with the given camera_pose.txt line and a 128 x 72 image."""
 
-    def floor(x0, x1):
-        return ("floor", [(x0, 0, 0), (x1, 0, 0), (x1, 3000, 0), (x0, 3000, 0)])
-
-    def vertical(x, y0, y1, z0, z1):
-        return ("wall", [(x, y0, z0), (x, y1, z0), (x, y1, z1), (x, y0, z1)])
-
-    faces = [
-        floor(0, 4000),
-        floor(4100, 7000),
-        vertical(4000, 1000, 1900, 0, 2000),
-        vertical(4100, 1000, 1900, 0, 2000),
-        vertical(7000, 1000, 2000, 900, 1900),
-    ]
-    ann = s3d_annotation(faces, [("bedroom", [0]), ("study", [1]), ("door", [2, 3]), ("window", [4]), ("outwall", [])])
+    ann = s3d_two_rooms()
     (root / "annotation_3d.json").write_text(json.dumps(ann))
     view = root / "2D_rendering" / "123" / "perspective" / "full" / "0"
     view.mkdir(parents=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from builders import make_recording
+from builders import chunk_records, make_recording
 from semtrack.io.mcap_reader import read_recording
 from semtrack.io.mcap_scan import scan_mcap
 
@@ -32,16 +32,7 @@ def test_crc_mismatch_skips_only_that_chunk(compression):
     scan = scan_mcap(data)
     assert scan.report["chunks_damaged"] == 0
     # flip one byte near the end of the 5th chunk's data
-    chunks = []
-    pos = 8
-    while pos < len(data):
-        op, length = data[pos], int.from_bytes(data[pos + 1 : pos + 9], "little")
-        if op == 0x06:
-            chunks.append((pos, length))
-        if op == 0x02:
-            break
-        pos += 9 + length
-    at, length = chunks[4]
+    at, length = chunk_records(data)[4]
     bad = bytearray(data)
     bad[at + 9 + length - 20] ^= 0x5A
     rec = read_recording(bytes(bad))
