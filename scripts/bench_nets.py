@@ -14,6 +14,7 @@ Prints one JSON line. Usage:  python scripts/bench_nets.py [--repeats 50 --refer
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 
 from benchcommon import median_ms, pin_one_core  # noqa: E402
@@ -44,8 +45,10 @@ def main() -> None:
         for _ in range(5):
             pred.model(x)
         net_ms = median_ms(lambda: pred.model(x), args.repeats)
-        small_ms = median_ms(lambda: pred.model(pred.to_batch([img])), args.repeats)
-    predict_ms = median_ms(lambda: pred.predict_image(img), args.repeats)
+        # a new image every call, as every frame of a real run brings one
+        frames = itertools.cycle(np.random.default_rng(1).integers(0, 255, (16, 180, 320, 3), dtype=np.uint8))
+        small_ms = median_ms(lambda: pred.model(pred.to_batch([next(frames)])), args.repeats)
+    predict_ms = median_ms(lambda: pred.predict_image(next(frames)), args.repeats)
     ref = RayNet(reference_conf()).eval()
     xr = torch.rand(1, 3, 360, 640)
     with torch.no_grad():
