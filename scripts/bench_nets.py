@@ -2,7 +2,9 @@
 
 * ``small_ms``: the shipped small model (semtrack/models/small.ckpt, or --model), image decode
   excluded, resize to its input size included (from a 320 x 180 render), batch of one;
-* ``small_net_only_ms``: the network's forward pass alone;
+  through ``NetworkPredictor.forward`` (the frozen, inference-optimised copy, as every command
+  runs it); ``small_eager_ms``: the same with the eager network (``optimize=False``);
+* ``small_net_only_ms``: the network's forward pass alone (frozen copy, the same image);
 * ``predict_ms``: ``NetworkPredictor.predict_image`` end to end (resize, network, calibrated
   softmax, Observation);
 * ``reference_ms``: the simple reference: the paper's two networks (ResNet-50, 640 x 360, two
@@ -43,11 +45,13 @@ def main() -> None:
     x = pred.to_batch([img])
     with torch.no_grad():
         for _ in range(5):
+            pred.forward(x)
             pred.model(x)
-        net_ms = median_ms(lambda: pred.model(x), args.repeats)
+        net_ms = median_ms(lambda: pred.forward(x), args.repeats)
         # a new image every call, as every frame of a real run brings one
         frames = itertools.cycle(np.random.default_rng(1).integers(0, 255, (16, 180, 320, 3), dtype=np.uint8))
-        small_ms = median_ms(lambda: pred.model(pred.to_batch([next(frames)])), args.repeats)
+        small_ms = median_ms(lambda: pred.forward(pred.to_batch([next(frames)])), args.repeats)
+        eager_ms = median_ms(lambda: pred.model(pred.to_batch([next(frames)])), args.repeats)
     predict_ms = median_ms(lambda: pred.predict_image(next(frames)), args.repeats)
     ref = RayNet(reference_conf()).eval()
     xr = torch.rand(1, 3, 360, 640)
@@ -63,6 +67,8 @@ def main() -> None:
                 "input": f"{pred.conf.input_width}x{pred.conf.input_height}",
                 "parameters": sum(p.numel() for p in pred.model.parameters()),
                 "small_ms": round(small_ms, 2),
+                "small_eager_ms": round(eager_ms, 2),
+                "optimized_speedup": round(eager_ms / small_ms, 2),
                 "small_net_only_ms": round(net_ms, 2),
                 "predict_ms": round(predict_ms, 2),
                 "reference_ms": round(ref_ms, 1),

@@ -234,6 +234,17 @@ def test_checkpoints_round_trip_with_hyperparameters(tiny_data, tmp_path):
         )
     with pytest.raises(NetError, match="pass --resume"):
         train(str(tiny_data), tmp_path / "run", net, tc, progress=False)
+    # --init starts a new run from a model's weights (here with a vanishing lr, so they stay as loaded)
+    frozen = dataclasses.replace(tc, lr=1e-30, seed=9)
+    train(str(tiny_data), tmp_path / "tuned", net, frozen, init=str(tmp_path / "run" / "model.ckpt"), progress=False)
+    start, tuned = read_checkpoint(tmp_path / "run" / "model.ckpt"), read_checkpoint(tmp_path / "tuned" / "last.ckpt")
+    assert all(torch.allclose(start["state_dict"][k], v, atol=1e-20) for k, v in tuned["state_dict"].items())
+    assert json.loads((tmp_path / "tuned" / "run.json").read_text())["init"]["epoch"] == start["epoch"]
+    init = str(tmp_path / "run" / "model.ckpt")
+    with pytest.raises(NetError, match=r"--init: .* other net settings \(norm"):
+        train(str(tiny_data), tmp_path / "t2", tiny_conf(), tc, init=init, progress=False)
+    with pytest.raises(NetError, match="pass one"):
+        train(str(tiny_data), tmp_path / "run", net, tc, resume=True, init=init)
     bad = {k: v for k, v in doc2["state_dict"].items() if not k.startswith("sem_head.ray_branch.mlp")}
     with pytest.raises(NetError, match=r"missing keys \[sem_head.ray_branch.mlp"):
         load_model({**doc2, "state_dict": bad})
@@ -338,6 +349,30 @@ def test_predictor_api_and_errors(tmp_path):
 
     with pytest.raises(ObservationError, match="no image"):
         pred.predict(SensorFrame())
+
+
+def test_frozen_network_agrees_with_the_eager_one():
+    """The predictor runs a frozen, inference-optimised copy per input shape; same outputs."""
+    from semtrack.nets.predictor import NetworkPredictor
+
+    torch.manual_seed(0)
+    conf = tiny_conf(input_width=160, input_height=90)  # 64 x 36 has no oneDNN pooling: eager
+    model = RayNet(conf)
+    with torch.no_grad():  # non-trivial batch-norm statistics, so that folding them matters
+        for mod in model.modules():
+            if isinstance(mod, torch.nn.BatchNorm2d):
+                mod.running_mean.uniform_(-0.5, 0.5)
+                mod.running_var.uniform_(0.5, 2.0)
+    fast, eager = NetworkPredictor(model, conf), NetworkPredictor(model, conf, optimize=False)
+    imgs = list(np.random.default_rng(3).integers(0, 255, (3, 90, 160, 3), dtype=np.uint8))
+    for batch in (imgs[:1], imgs):  # one frozen copy per shape
+        a, b = fast.run(batch), eager.run(batch)
+        for k in b:
+            assert np.allclose(a[k], b[k], atol=1e-4), k
+    assert set(fast._frozen) == {(1, 3, 90, 160), (3, 3, 90, 160)} and all(v is not None for v in fast._frozen.values())
+    tiny = NetworkPredictor(RayNet(tiny_conf()), tiny_conf())
+    tiny.run(imgs[:1])  # resized to 64 x 36: the frozen run fails, the eager network answers
+    assert tiny._frozen == {(1, 3, 36, 64): None}
 
 
 def test_predict_command(tmp_path, capsys):

@@ -26,7 +26,8 @@ def register(sub) -> None:
         "  semtrack train --data data/renders --model small -o runs/small --epochs 30\n"
         "  semtrack train --data render --homes 200 --views 20 --model small -o runs/otf\n"
         "  torchrun --nproc_per_node 2 --no-python semtrack train --data data/renders -o runs/ddp\n"
-        "  semtrack train --data data/renders -o runs/small --resume",
+        "  semtrack train --data data/renders -o runs/small --resume\n"
+        "  semtrack train --data data/renders -o runs/more --init runs/small/model.ckpt --set train.lr=5e-4",
     )
     p.add_argument(
         "--data", required=True, help="dataset folder (semtrack dataset make), or 'render' to render on the fly"
@@ -41,6 +42,12 @@ def register(sub) -> None:
     p.add_argument("--resume", action="store_true", help="continue the run in the output folder from last.ckpt")
     p.add_argument(
         "--pretrained", default=None, help="torchvision ResNet-50 ImageNet weights (.pth) for --model resnet50"
+    )
+    p.add_argument(
+        "--init",
+        default=None,
+        metavar="CKPT",
+        help="start from the weights of a semtrack checkpoint (fine-tuning: a new run, new optimizer and schedule)",
     )
     p.add_argument("--homes", type=int, default=100, help="with --data render: generated homes (all splits)")
     p.add_argument("--views", type=int, default=20, help="with --data render: views per home and epoch")
@@ -155,7 +162,7 @@ def _train(args) -> int:
     from ..nets.config import NetConf, TrainConf
     from ..nets.train import train
 
-    check_output(args.output, True, inputs=command_inputs(args, args.pretrained), folder=True)
+    check_output(args.output, True, inputs=command_inputs(args, args.pretrained, args.init), folder=True)
     if args.data != "render":
         check_output(args.output, True, inputs=[args.data], folder=True)
     net, tr, rest = split_settings(args)
@@ -182,6 +189,7 @@ def _train(args) -> int:
         views=args.views,
         data_seed=args.data_seed,
         pretrained=args.pretrained,
+        init=args.init,
         progress=not args.no_progress,
         limit=args.limit,
         command=command,

@@ -19,6 +19,7 @@ rays as walls); a room head over Structured3D's 16 types (the reference) is summ
 
 from __future__ import annotations
 
+import logging
 import threading
 from pathlib import Path
 
@@ -29,6 +30,8 @@ from ..localize.sensor import SensorFrame
 from ..semantics import NUM_SEMANTIC_CLASSES, ROOM_INDEX, ROOM_TYPES, S3D_ROOM_MAP
 from ..types import Observation
 from .config import NetConf, NetError
+
+logger = logging.getLogger(__name__)
 
 MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
 DEFAULT_MODEL = MODELS_DIR / "small.ckpt"
@@ -51,6 +54,12 @@ class NetworkPredictor:
         (Structured3D's types for the reference).
     :param source: what was loaded (for messages and JSON).
     :param threads: torch threads for inference (None: leave torch's setting).
+    :param optimize: on the CPU, run a frozen TorchScript copy of the network made for each input
+        shape on first use (``torch.jit.optimize_for_inference``: batch norm folded into the
+        convolutions, which run on oneDNN with pre-packed weights). For a single 160 x 90 image
+        eager PyTorch picks its slow reference convolution for the small low-resolution layers;
+        the frozen copy takes about 0.7 of the time (``scripts/bench_nets.py``). Outputs agree
+        with the eager network to float rounding; where tracing fails it falls back to eager.
     """
 
     def __init__(
@@ -62,8 +71,11 @@ class NetworkPredictor:
         source: str = "",
         threads: int | None = None,
         device: str = "cpu",
+        optimize: bool = True,
     ):
         self.model = model.eval()
+        self.optimize = optimize and torch.device(device).type == "cpu"
+        self._frozen: dict[tuple[int, ...], torch.nn.Module | None] = {}
         self.conf = conf
         cal = calibration or {}
         self.ray_temperature = float(cal.get("ray_temperature", 1.0))
@@ -84,7 +96,9 @@ class NetworkPredictor:
 
             d, s = parse_reference_spec(str(spec))
             model, conf, info = load_reference(d, s, device)
-            return cls(model, conf, None, info["room_order"], str(spec), threads, device)
+            # eager: the frozen copy's oneDNN arithmetic moves a ResNet-50's outputs by ~1e-4, and
+            # these must reproduce the reference code's (../shared/reference-nets) within 1e-4
+            return cls(model, conf, None, info["room_order"], str(spec), threads, device, optimize=False)
         from .checkpoint import load_model
 
         path = default_model_path() if spec is None else Path(spec)
@@ -135,11 +149,22 @@ class NetworkPredictor:
             if self.threads:
                 torch.set_num_threads(self.threads)
             try:
-                out = self.model(x)
+                out = self.forward(x)
             finally:
                 if self.threads:
                     torch.set_num_threads(old)
         return {k: v.float().cpu().numpy() for k, v in out.items()}
+
+    @torch.no_grad()
+    def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The network on a batch (``to_batch``): the frozen copy for its shape (see ``optimize``)."""
+        if not self.optimize:
+            return self.model(x)
+        key = tuple(x.shape)
+        if key not in self._frozen:
+            self._frozen[key] = _freeze(self.model, x)
+        frozen = self._frozen[key]
+        return self.model(x) if frozen is None else frozen(x)
 
     def observations(self, out: dict[str, np.ndarray]) -> list[Observation]:
         """Calibrated observations from raw outputs (``run``)."""
@@ -177,6 +202,28 @@ class NetworkPredictor:
             "room_temperature": self.room_temperature,
             "parameters": sum(p.numel() for p in self.model.parameters()),
         }
+
+
+def _freeze(model: torch.nn.Module, x: torch.Tensor) -> torch.nn.Module | None:
+    """A frozen, inference-optimised TorchScript trace of ``model`` at ``x``'s shape, checked
+    against the eager model on ``x``; None where tracing, the frozen run or the check fails (the
+    caller then runs the eager model: some shapes have no oneDNN kernel, e.g. an adaptive
+    pooling whose input is not a multiple of its output)."""
+    import warnings
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # trace-time constants (shapes) are right for one shape
+            traced = torch.jit.trace(model, x, strict=False, check_trace=False)
+            frozen = torch.jit.optimize_for_inference(torch.jit.freeze(traced.eval()))
+            got, want = frozen(x), model(x)
+        bad = [k for k in want if not torch.allclose(got[k], want[k], rtol=1e-3, atol=1e-4)]
+        if bad:
+            raise NetError(f"the frozen network's {', '.join(bad)} differ from the eager network's")
+        return frozen
+    except Exception as exc:  # noqa: BLE001 - any failure means: run eager
+        logger.debug("input %s: no frozen network (%s); running it eagerly", tuple(x.shape), exc)
+        return None
 
 
 def read_image(path) -> np.ndarray:

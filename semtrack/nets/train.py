@@ -273,6 +273,7 @@ def train(
     views: int = 20,
     data_seed: int = 0,
     pretrained: str | None = None,
+    init: str | None = None,
     progress: bool = True,
     limit: int = 0,
     command: str | None = None,
@@ -309,6 +310,15 @@ def train(
         best = float(state.get("metrics", {}).get("best_val_loss", math.inf))
     elif last.exists():
         raise NetError(f"{out} holds a training run (last.ckpt); pass --resume to continue it or use another folder")
+    start = None
+    if init:
+        if resume:
+            raise NetError("--init starts a new run from a model's weights; --resume continues a run: pass one")
+        start = read_checkpoint(init)
+        init_net = coerce(NetConf, start["net"], "net")
+        if init_net != net:
+            diff = [k for k in to_dict(net) if to_dict(net)[k] != to_dict(init_net)[k]]
+            raise NetError(f"--init: {init} has other net settings ({', '.join(diff)}); pass the same --set net.*")
 
     seed_everything(tc.seed + rank)
     train_ds, val_ds, desc = make_datasets(data, net, tc, rank, world, render_conf, homes, views, data_seed, limit)
@@ -327,6 +337,8 @@ def train(
         trunks = [model.trunk] if net.shared_trunk else [model.depth_trunk, model.sem_trunk]
         for tr in trunks:
             load_torchvision_weights(tr.backbone, pretrained)  # type: ignore[arg-type]
+    if start is not None:
+        model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in start["state_dict"].items()})
     if state is not None:
         model.load_state_dict(state["state_dict"])
     model.to(device)
@@ -356,6 +368,7 @@ def train(
         "train_views": len(train_ds),
         "val_views": len(val_ds),
         "command": command,
+        "init": None if start is None else {"path": str(init), **{k: start.get(k) for k in ("epoch", "step")}},
         "torch": str(torch.__version__),
         "threads": torch.get_num_threads(),
     }
