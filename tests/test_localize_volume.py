@@ -120,6 +120,65 @@ def test_volume_matches_brute_force(plan_fn, score):
             assert res.masked_room == r
 
 
+def test_unnormalised_volume_differs_by_the_normaliser_only():
+    """build(normalize=False): one component, the volume plus its log Z (the same -inf cells,
+    the same max over heading plus log Z); a linear mixture is normalised anyway."""
+    from semtrack.floorplan.raster import room_type_masks
+
+    p = asymmetric_plan()
+    bank = build_raybank(p, 0.1, 10.0, cache_dir=False)
+    builder = VolumeBuilder(bank, room_type_masks(p, bank.grid))
+    rng = np.random.default_rng(4)
+    table = semantic_cost_table("l1")
+    rays = CoarseSampler(ray_angles(), coarse_angles())(rng.uniform(0.3, 4.0, 40), rng.integers(0, 3, 40))
+    room = ROOM_INDEX[p.rooms[0].type]
+    for fusion in Fusion:
+        params = VolumeParams(fusion, 0.6, 0.7, 0.8, 0.9)
+        for r in (None, room):
+            norm = builder.build(rays, params, table, room=r)
+            raw = builder.build(rays, params, table, room=r, normalize=False)
+            fin = np.isfinite(norm.log_volume)
+            assert np.array_equal(np.isfinite(raw.log_volume), fin)
+            if params.num_components == 2:
+                assert raw.normalized and np.array_equal(raw.log_volume, norm.log_volume)
+                continue
+            assert not raw.normalized and np.isnan(raw.log_norms[0])
+            lz = np.logaddexp.reduce(raw.log_volume[fin].astype(np.float64))
+            np.testing.assert_allclose(raw.log_volume[fin] - lz, norm.log_volume[fin], atol=2e-5)
+            cells = fin.any(0)
+            np.testing.assert_allclose(raw.max_xy[cells] - lz, norm.max_xy[cells], atol=2e-5)
+            assert np.all(raw.max_xy[~cells] == -np.inf)
+
+
+def test_sub_lattice_normaliser_estimates_log_z():
+    """log_norms(stride=n): every n-th cell, rescaled; close to the exact log Z on a real-sized
+    home, exact (all cells) where the sub-lattice has no inside cell."""
+    from semtrack.floorplan.generator import generate_grid_house
+
+    bank = build_raybank(generate_grid_house(seed=0, size_m=10.0, rooms_per_side=3), 0.1, 10.0, cache_dir=False)
+    builder = VolumeBuilder(bank)
+    rng = np.random.default_rng(5)
+    table = semantic_cost_table("l1")
+    sampler = CoarseSampler(ray_angles(), coarse_angles())
+    params = VolumeParams(Fusion.LOGLINEAR, 0.6, 0.7, 0.8, 0.9)
+    errors = []
+    for _ in range(8):
+        rays = sampler(rng.uniform(0.3, 4.0, 40), rng.integers(0, 3, 40))
+        exact = builder.log_norms(rays, params, table)[0]
+        errors.append(builder.log_norms(rays, params, table, stride=2)[0] - exact)
+        assert builder.log_norms(rays, params, table, stride=1)[0] == exact
+    assert 0 < np.max(np.abs(errors)) < 0.7  # an estimate, not the exact number, and a close one
+    sub, log_ratio = builder._sub_lattice(2)
+    assert sub.shape == bank.inside[::2, ::2].shape
+    assert log_ratio == pytest.approx(np.log(bank.inside.sum() / bank.inside[::2, ::2].sum()))
+    np.testing.assert_allclose(sub.bank.grid.ij_to_xy([1, 2]), bank.grid.ij_to_xy([2, 4]))
+    tiny = build_raybank(tiny_plan(), 0.1, 10.0, cache_dir=False)
+    tb = VolumeBuilder(tiny)
+    rays = sampler(rng.uniform(0.3, 4.0, 40), rng.integers(0, 3, 40))
+    big = max(tiny.inside.shape) + 1  # one sub-lattice cell, outside the home
+    assert tb.log_norms(rays, params, table, stride=big) == tb.log_norms(rays, params, table)
+
+
 def test_costs_are_sums_over_rays(plan):
     bank = build_raybank(plan, 0.1, 10.0, cache_dir=False)
     builder = VolumeBuilder(bank)

@@ -146,3 +146,73 @@ def test_tracker_skips_the_normaliser_only_without_injection(loc, monkeypatch):
     assert n_full == len(frames) - 1
     np.testing.assert_allclose(skip.trajectory(), full.trajectory(), atol=1e-9)
     np.testing.assert_allclose(skip.pf.weights, full.pf.weights, rtol=1e-9, atol=1e-15)
+
+
+def test_histogram_tracker_skips_the_volume_normaliser(loc):
+    """The histogram filter gets the volume without its log Z (it cancels): the same estimates
+    and evidence as with the normalised volume."""
+    from semtrack.localize.sensor import SimulatedSensor
+    from semtrack.sim.source import walk_frames
+    from semtrack.track.tracker import Tracker
+
+    walk = walk_frames(loc.maps, seed=6, num_frames=10)
+    sen = SimulatedSensor(loc.maps, "noisy", seed=6)
+    frames = [(f.odometry, sen.observe(f.ground_truth)) for f in walk.frames]
+    seen = []
+    real = loc.log_likelihood
+
+    def run(force):
+        def spy(obs, use_room_mask=None, out=None, normalize=True):
+            seen.append(normalize)
+            return real(obs, use_room_mask, out, normalize or force)
+
+        tr = Tracker(loc.maps, loc, {"method": "histogram"}, seed=0)
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(loc, "log_likelihood", spy)
+            evidence = []
+            for odo, obs in frames:
+                tr.step(odo, obs)
+                evidence.append(tr.hf.last_log_evidence)
+        return tr, np.array(evidence)
+
+    fast, ev_fast = run(False)
+    assert seen and not any(seen)  # the tracker asked for the unnormalised volume
+    full, ev_full = run(True)
+    np.testing.assert_allclose(fast.trajectory(), full.trajectory(), atol=1e-5)
+    np.testing.assert_allclose(ev_fast, ev_full, atol=1e-3)
+
+
+def test_particle_level_comes_from_the_sub_lattice(loc, monkeypatch):
+    """Default particle filter: the likelihood level from every 2nd cell (close to the exact
+    level); normaliser_stride 1 gives the exact one; bad strides are configuration errors."""
+    from semtrack.errors import ConfigError
+    from semtrack.localize.sensor import SimulatedSensor
+    from semtrack.sim.source import walk_frames
+    from semtrack.track.tracker import Tracker
+
+    walk = walk_frames(loc.maps, seed=7, num_frames=8)
+    sen = SimulatedSensor(loc.maps, "noisy", seed=7)
+    frames = [(f.odometry, sen.observe(f.ground_truth)) for f in walk.frames]
+    strides = []
+    real = loc.builder.log_norms
+    monkeypatch.setattr(loc.builder, "log_norms", lambda *a: strides.append(a[3] if len(a) > 3 else 1) or real(*a))
+
+    def run(stride):
+        particle = {"max_particles": 400, "min_particles": 100}
+        conf = {"method": "particle", "normaliser_stride": stride, "particle": particle}
+        tr = Tracker(loc.maps, loc, conf, seed=5)
+        strides.clear()
+        evidence = []
+        for odo, obs in frames:
+            tr.step(odo, obs)
+            evidence.append(tr.pf.last_log_evidence)
+        return list(strides), np.array(evidence)
+
+    s2, ev2 = run(2)
+    s1, ev1 = run(1)
+    assert s2 == [2] * (len(frames) - 1) and s1 == [1] * (len(frames) - 1)
+    assert ev2[0] == ev1[0]  # the first frame's volume leaves the exact level
+    assert np.max(np.abs(ev2 - ev1)) < 0.7 and np.any(ev2 != ev1)
+    for bad in (0, 1.5, True):
+        with pytest.raises(ConfigError, match="normaliser_stride"):
+            Tracker(loc.maps, loc, {"normaliser_stride": bad})

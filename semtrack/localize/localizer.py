@@ -294,6 +294,7 @@ class Localizer:
         self.builder = VolumeBuilder(self.bank, self.room_masks)
         self._fine: tuple[np.ndarray, np.ndarray, RayBank] | None = None
         self._norm_cache: tuple[Observation, tuple[float, float]] | None = None
+        self._sub_norm_cache: tuple[Observation, int, tuple[float, float]] | None = None
         self._samplers: dict[tuple[int, float, int, float, int], CoarseSampler] = {}
         self._coarse(_dummy_observation(conf.num_rays), conf)  # validates the coarse-ray geometry
 
@@ -341,13 +342,18 @@ class Localizer:
         return t if self.builder.room_spans(t) is not None else None
 
     def _volume(
-        self, obs: Observation, conf: LocalizerConf, out: np.ndarray | None = None
+        self, obs: Observation, conf: LocalizerConf, out: np.ndarray | None = None, normalize: bool = True
     ) -> tuple[VolumeResult, CoarseRays, float]:
         t0 = time.perf_counter()
         rays = self._coarse(obs, conf)
         t1 = time.perf_counter()
         vol = self.builder.build(
-            rays, conf.volume_params, semantic_cost_table(conf.semantic_score), room=self.room_of(obs, conf), out=out
+            rays,
+            conf.volume_params,
+            semantic_cost_table(conf.semantic_score),
+            room=self.room_of(obs, conf),
+            out=out,
+            normalize=normalize,
         )
         return vol, rays, (t1 - t0) * 1e3
 
@@ -407,15 +413,23 @@ class Localizer:
         )
 
     def log_likelihood(
-        self, obs: Observation, use_room_mask: bool | None = None, out: np.ndarray | None = None
+        self,
+        obs: Observation,
+        use_room_mask: bool | None = None,
+        out: np.ndarray | None = None,
+        normalize: bool = True,
     ) -> np.ndarray:
         """The tracker's observation model: the calibrated, normalised log-volume (O, H, W)
         float32 on ``grid`` x ``num_headings`` (-inf outside the home, and outside the predicted
-        room when the room mask applies; pass ``use_room_mask=False`` to keep every room)."""
+        room when the room mask applies; pass ``use_room_mask=False`` to keep every room).
+
+        ``normalize=False``: for log-linear fusion (one component), the same up to the
+        observation's constant log Z, which a Bayes filter's normalisation cancels, at about
+        two thirds of the cost (``VolumeBuilder.build``); a linear mixture is normalised anyway."""
         self._check(obs)
         conf = self.conf if use_room_mask is None else dataclasses.replace(self.conf, use_room_mask=use_room_mask)
-        vol = self._volume(obs, conf, out)[0]
-        if vol.masked_room is None:  # the unmasked volume: its normalisers are score_poses'
+        vol = self._volume(obs, conf, out, normalize)[0]
+        if vol.masked_room is None and vol.normalized:  # the unmasked volume: score_poses' normalisers
             self._norm_cache = (obs, vol.log_norms)
         return vol.log_volume
 
@@ -433,15 +447,25 @@ class Localizer:
             )
         return self._fine
 
-    def log_normalizers(self, obs: Observation) -> tuple[float, float]:
+    def log_normalizers(self, obs: Observation, stride: int = 1) -> tuple[float, float]:
         """log Z of the volume's components for ``obs``, over every inside cell (no room mask):
         the same numbers as ``log_likelihood(obs, use_room_mask=False)``'s volume, without
         writing a volume. Kept for the last observation (``score_poses`` calls it once per call,
-        a tracker once per frame; ``log_likelihood`` of an unmasked volume leaves its own)."""
+        a tracker once per frame; ``log_likelihood`` of an unmasked volume leaves its own).
+
+        ``stride`` n > 1: the estimate from every n-th cell in x and y (``VolumeBuilder.log_norms``),
+        at 1 / n^2 of the cost, unless the exact numbers are already kept for ``obs``."""
         c = self._norm_cache
         if c is not None and c[0] is obs:
             return c[1]
         conf = self.conf
+        if stride > 1:
+            sc = self._sub_norm_cache
+            if sc is None or sc[0] is not obs or sc[1] != stride:
+                rays, table = self._coarse(obs, conf), semantic_cost_table(conf.semantic_score)
+                lz_sub = self.builder.log_norms(rays, conf.volume_params, table, stride)
+                sc = self._sub_norm_cache = (obs, stride, lz_sub)
+            return sc[2]
         lz = self.builder.log_norms(
             self._coarse(obs, conf), conf.volume_params, semantic_cost_table(conf.semantic_score)
         )

@@ -60,6 +60,7 @@ from numba.extending import intrinsic
 from numpy.typing import ArrayLike
 
 from ..errors import ConfigError
+from ..geometry import Grid
 from ..semantics import NUM_SEMANTIC_CLASSES, RayClass
 
 if TYPE_CHECKING:
@@ -349,11 +350,16 @@ def _costs_pass(
     acc_d: np.ndarray,
     acc_s: np.ndarray,
     emin_xy: np.ndarray,
+    unnormalised: bool = False,
 ) -> np.ndarray:
     """Energies E_c = coef[c, 0] * D + coef[c, 1] * S of span cells into out_a (c = 0) and out_b
     (c = 1, if ncomp == 2), the log-normaliser log sum exp(-E_c) of each (online: rescaled when
     a smaller minimum appears, so every exponent is <= 0), and, for one component, the minimum
     energy over heading per cell into emin_xy.
+
+    ``unnormalised`` (one component only): out_a gets -E (the log-likelihood up to the
+    observation's constant), no normaliser is accumulated (no exp), and the returned "log
+    normalisers" are (min E, inf): -min E is the volume's maximum.
 
     ``planes[l]`` is the bank's class volume mapped through row l of the semantic cost table
     (uint8), so the semantic cost of ray v is a plain load from ``planes[labels[v]]``. Rays are
@@ -414,6 +420,14 @@ def _costs_pass(
                 out = out_a if comp == 0 else out_b
                 row = out[k, i, j0:j1]
                 lo = np.float32(np.inf)
+                if unnormalised:
+                    for j in range(n):
+                        e = a * acc_d[j] + b * np.float32(acc_s[j])
+                        row[j] = -e
+                        lo = min(lo, e)
+                        erow[j] = min(erow[j], e)
+                    ref[0] = min(ref[0], lo)
+                    continue
                 if ncomp == 1:
                     for j in range(n):
                         e = a * acc_d[j] + b * np.float32(acc_s[j])
@@ -435,6 +449,9 @@ def _costs_pass(
                     acc += exp_f32(r - row[j])
                 z[comp] += acc
     lz = np.empty(2)
+    if unnormalised:
+        lz[0], lz[1] = ref[0], np.inf
+        return lz
     for comp in range(2):
         lz[comp] = -ref[comp] + np.log(z[comp]) if z[comp] > 0 else np.inf
     return lz
@@ -494,6 +511,23 @@ def _output_pass(
                 mrow[j] = max(mrow[j], ra[j])
 
 
+@numba.njit(cache=True, fastmath=True)
+def _gaps_pass(spans: np.ndarray, gaps: np.ndarray, out: np.ndarray, max_xy: np.ndarray) -> None:
+    """The unnormalised volume's finish: -inf in the gaps; max_xy (the minimum energy per cell)
+    becomes the maximum log-volume per cell, -inf in the gaps."""
+    n_o = out.shape[0]
+    ninf = np.float32(-np.inf)
+    for g in range(gaps.shape[0]):
+        i, j0, j1 = gaps[g, 0], gaps[g, 1], gaps[g, 2]
+        for k in range(n_o):
+            out[k, i, j0:j1] = ninf
+        max_xy[i, j0:j1] = ninf
+    for s in range(spans.shape[0]):
+        i, j0, j1 = spans[s, 0], spans[s, 1], spans[s, 2]
+        for j in range(j0, j1):
+            max_xy[i, j] = -max_xy[i, j]
+
+
 @dataclass
 class VolumeResult:
     """A log-volume and what top-K needs.
@@ -502,12 +536,14 @@ class VolumeResult:
     :param max_xy: (H, W) float32 max over heading (-inf outside).
     :param log_norms: log-normalisers of the component energies (for ``score_poses``).
     :param masked_room: room type index whose mask was applied, or None.
+    :param normalized: False for ``build(normalize=False)``'s volume (log Z not subtracted).
     """
 
     log_volume: np.ndarray
     max_xy: np.ndarray
     log_norms: tuple[float, float]
     masked_room: int | None = None
+    normalized: bool = True
 
 
 @dataclass(frozen=True)
@@ -559,6 +595,7 @@ class VolumeBuilder:
         self._acc_s = np.empty(w, np.uint8)
         self._scratch: np.ndarray | None = None
         self._norm_buf: tuple[np.ndarray, np.ndarray] | None = None  # log_norms' scratch
+        self._sub: dict[int, tuple[VolumeBuilder, float] | None] = {}  # log_norms(stride=)
 
     def semantic_planes(self, cost_table: np.ndarray) -> np.ndarray:
         """(3, O, H, W) uint8: the bank's classes mapped through each row of ``cost_table``
@@ -600,6 +637,7 @@ class VolumeBuilder:
         out: np.ndarray,
         scratch: np.ndarray,
         emin_xy: np.ndarray | None = None,
+        unnormalised: bool = False,
     ) -> np.ndarray:
         planes = self.semantic_planes(cost_table)
         if rays.num_rays * int(np.max(cost_table)) > 255:
@@ -618,6 +656,7 @@ class VolumeBuilder:
             self._acc_d,
             self._acc_s,
             np.empty((1, 1), np.float32) if emin_xy is None else emin_xy,
+            unnormalised,
         )
 
     def _components(self, params: VolumeParams) -> tuple[np.ndarray, np.ndarray, int]:
@@ -629,10 +668,48 @@ class VolumeBuilder:
             logw = np.zeros(2)
         return coef, logw, ncomp
 
-    def log_norms(self, rays: CoarseRays, params: VolumeParams, cost_table: np.ndarray) -> tuple[float, float]:
+    def _sub_lattice(self, stride: int) -> tuple[VolumeBuilder, float] | None:
+        """A builder on every ``stride``-th cell in x and y, and log (inside cells / its inside
+        cells); None when the sub-lattice has no inside cell (a tiny plan: use all cells)."""
+        if stride not in self._sub:
+            from dataclasses import replace
+
+            bank = self.bank
+            inside = np.ascontiguousarray(self.inside[::stride, ::stride])
+            if not inside.any():
+                self._sub[stride] = None
+            else:
+                g = bank.grid
+                shift = 0.5 * g.resolution * (1 - stride)  # cell (k, l) is the bank's (k n, l n)
+                sub = replace(
+                    bank,
+                    grid=Grid((g.origin_xy[0] + shift, g.origin_xy[1] + shift), g.resolution * stride, inside.shape),
+                    depth=np.ascontiguousarray(self._bank_d[:, ::stride, ::stride]),
+                    cls=np.ascontiguousarray(self._bank_c[:, ::stride, ::stride]),
+                    inside=inside,
+                )
+                self._sub[stride] = (VolumeBuilder(sub), float(np.log(self.inside.sum() / inside.sum())))
+        return self._sub[stride]
+
+    def log_norms(
+        self, rays: CoarseRays, params: VolumeParams, cost_table: np.ndarray, stride: int = 1
+    ) -> tuple[float, float]:
         """The log-normalisers ``build(rays, params, cost_table).log_norms`` (no room mask), bit
         for bit (the same costs pass on the same cells), without the volume: no output pass and
-        no new arrays (the energies go to scratch buffers kept for the next call)."""
+        no new arrays (the energies go to scratch buffers kept for the next call).
+
+        ``stride`` n > 1: an estimate from every n-th cell in x and y (a sub-lattice of the bank
+        built once per stride, 1 / n^2 of the cells and of the cost): log sum over the
+        sub-lattice + log (inside cells / inside sub-lattice cells). For the particle filter's
+        recovery statistics, which read the likelihood level only through a smoothed average
+        against a threshold of 1 nat: on the benchmark walk (``scripts/bench_track.py``'s plan,
+        40 noisy frames) stride 2 is off by a median 0.02 nats, p90 0.18, max 0.59."""
+        if stride > 1:
+            sub = self._sub_lattice(stride)
+            if sub is not None:
+                builder, log_ratio = sub
+                sub_lz = builder.log_norms(rays, params, cost_table)
+                return sub_lz[0] + log_ratio, sub_lz[1] + log_ratio
         coef, _, ncomp = self._components(params)
         if self._norm_buf is None:
             self._norm_buf = (np.empty((self.num_headings, *self.shape), np.float32), np.empty(self.shape, np.float32))
@@ -652,12 +729,18 @@ class VolumeBuilder:
         cost_table: np.ndarray,
         room: int | None = None,
         out: np.ndarray | None = None,
+        normalize: bool = True,
     ) -> VolumeResult:
         """The normalised log-volume of ``rays``; restricted to room type ``room``'s cells when
         given and that mask is not empty.
 
         :param cost_table: (3, 4) semantic cost (``semantic_cost_table``).
         :param out: optional (O, H, W) float32 array to write into (avoids an allocation).
+        :param normalize: False: where the volume has one component (log-linear fusion, or one
+            cue), the log-volume up to the observation's constant log Z, which a Bayes filter's
+            normalisation cancels: -E, with no normaliser (no exp per cell) and no output pass
+            (``log_norms`` is then NaN). A linear mixture's two normalisers do not cancel: it
+            is normalised whatever ``normalize`` says.
         """
         spans, gaps = self.spans, self.gaps
         masked = None
@@ -674,6 +757,10 @@ class VolumeBuilder:
                 self._scratch = np.empty_like(out)
             scratch = self._scratch
         max_xy = np.empty(self.shape, np.float32)
+        if not normalize and ncomp == 1:
+            self._run_costs(rays, cost_table, spans, coef, ncomp, out, scratch, max_xy, unnormalised=True)
+            _gaps_pass(spans, gaps, out, max_xy)
+            return VolumeResult(out, max_xy, (np.nan, np.nan), masked, normalized=False)
         lz = self._run_costs(rays, cost_table, spans, coef, ncomp, out, scratch, max_xy)
         _output_pass(
             spans,

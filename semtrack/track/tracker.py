@@ -80,7 +80,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..config import coerce
+from ..config import coerce, invalid
 from ..errors import TrackingError
 from ..floorplan.model import Floorplan
 from ..geometry import angle_diff, compose, wrap_angle
@@ -170,6 +170,9 @@ class TrackerConf:
     :param hybrid_min_mass: ... and the histogram's mode holds at least this mass.
     :param odometry: ``OdometryOnlyConf``: steps without an observation, tracking from
         ``start_at`` with odometry only.
+    :param normaliser_stride: the particle filter's likelihood level (log-linear fusion, recovery
+        statistics only): the volume's log-normaliser from every n-th cell in x and y, 1 / n^2
+        of its cost (``VolumeBuilder.log_norms``; 1: every cell, exact).
     """
 
     method: Method = Method.HISTOGRAM
@@ -188,9 +191,14 @@ class TrackerConf:
     hybrid_disagree_frames: int = 3
     hybrid_min_mass: float = 0.3
     odometry: OdometryOnlyConf = field(default_factory=OdometryOnlyConf)
+    normaliser_stride: int = 2
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "method", Method(self.method))
+        if isinstance(self.normaliser_stride, bool) or not isinstance(self.normaliser_stride, int):
+            raise invalid(self, "normaliser_stride", f"must be an integer >= 1, got {self.normaliser_stride!r}")
+        if self.normaliser_stride < 1:
+            raise invalid(self, "normaliser_stride", f"must be >= 1, got {self.normaliser_stride}")
 
 
 class Tracker:
@@ -262,7 +270,12 @@ class Tracker:
     def _volume(self, obs: Observation, log_volume: np.ndarray | None) -> np.ndarray:
         if log_volume is not None:
             return np.asarray(log_volume, dtype=np.float32)
-        ll = self.localizer.log_likelihood(obs, use_room_mask=self.conf.use_room_mask)
+        # The histogram update, its evidence ratio and volume sampling are invariant to a constant
+        # per observation, so the volume's normaliser (an exp per cell and an output pass) is
+        # needed only where the particles read the likelihood level: there it is score_poses'
+        # normaliser too (left for it by log_likelihood), so it costs no extra pass.
+        normalize = self.pf is not None and self.pf.needs_likelihood_level
+        ll = self.localizer.log_likelihood(obs, use_room_mask=self.conf.use_room_mask, normalize=normalize)
         if self._room_index is not None and obs.room_probs is not None:
             rp = np.log(np.asarray(obs.room_probs, dtype=np.float64) + self.conf.room_floor)
             rp -= rp.max()
@@ -435,11 +448,23 @@ class Tracker:
         # observation when the volume has one component (log-linear fusion, or one cue): it
         # cancels in the weights, and is skipped where nothing reads the level (no injection;
         # ParticleFilter.needs_likelihood_level). A linear mixture's two normalisers do not cancel.
+        # With injection on, the level is read only through the recovery statistics (a smoothed
+        # average against a 1-nat threshold), so a one-component normaliser is estimated on a
+        # sub-lattice of cells (``normaliser_stride``; exact when a volume left it anyway).
         one_component = self.localizer.conf.volume_params.num_components == 1
-        normalize = pf.needs_likelihood_level or not one_component
+        stride = self.conf.normaliser_stride
+        if one_component and pf.needs_likelihood_level and stride > 1:
 
-        def loglik(poses: np.ndarray) -> np.ndarray:
-            return self.localizer.score_poses(observation, poses, normalize=normalize)
+            def loglik(poses: np.ndarray) -> np.ndarray:
+                # after the volume of an initialisation, if any: then it holds the exact level
+                lz = self.localizer.log_normalizers(observation, stride=stride)[0]
+                return self.localizer.score_poses(observation, poses, normalize=False) - lz
+
+        else:
+            normalize = pf.needs_likelihood_level or not one_component
+
+            def loglik(poses: np.ndarray) -> np.ndarray:
+                return self.localizer.score_poses(observation, poses, normalize=normalize)
 
         hf = self.hf
         if hf is None:  # pure particle filter: volume for init / recovery
