@@ -10,8 +10,10 @@ from one observation is reused for another. Medians over ``--frames`` timed fram
 
 * ``histogram_step_ms``: ``Tracker.step`` of the ``histogram`` method without its estimate:
   motion update + the frame's log-likelihood volume (``Localizer.log_likelihood``, default
-  tracker conf: no room mask) + observation update. ``histogram_volume_ms`` is the volume's
-  part, ``histogram_estimate_ms`` the estimate (mode, covariance, modes, belief) on top.
+  tracker conf: no room mask; without its normaliser, which the filter's normalisation
+  cancels) + observation update. ``histogram_volume_ms`` is the volume's part (as the tracker
+  asks for it), ``histogram_normalised_volume_ms`` the normalised volume,
+  ``histogram_estimate_ms`` the estimate (mode, covariance, modes, belief) on top.
   Reference: the same frame written plainly, on the same frames (float64 numpy volume
   ``log_volume_reference``, ``scipy.ndimage`` motion update ``predict_reference``, numpy
   log-sum-exp update).
@@ -20,8 +22,11 @@ from one observation is reused for another. Medians over ``--frames`` timed fram
   per-observation work it needs, weights, recovery statistics, ESS, systematic resampling,
   estimate). ``particle_score_poses_ms``: ``score_poses`` alone on a new observation.
   Reference: the same per particle in a Python loop, with the per-observation normaliser from
-  the float64 numpy volume, on the same frames. ``particle_step_no_injection_ms``: the same
-  with ``max_injection`` 0, where the normaliser cancels and the tracker skips it
+  the float64 numpy volume, on the same frames. The recovery statistics read the likelihood
+  level, whose normaliser the tracker estimates from every 2nd cell in x and y
+  (``TrackerConf.normaliser_stride`` 2); ``particle_step_exact_level_ms``: the same with the
+  exact normaliser over every cell (stride 1). ``particle_step_no_injection_ms``: with
+  ``max_injection`` 0, where nothing reads the level and the tracker skips the normaliser
   (``ParticleFilter.needs_likelihood_level``).
 * ``*_frame_ms``: the whole ``Tracker.step`` (estimate included), wall time; ``*_frame_cpu_ms``
   its CPU time (the process's thread), which other processes on a shared machine inflate less.
@@ -112,11 +117,14 @@ def bench_histogram(loc, frames, warmup, ref_frames):
     from semtrack.track.motion import diffusion_sigmas
 
     tr, step_ms, est_ms, total_ms, err, cpu_ms = run_tracker(loc, frames, "histogram", warmup)
-    vol_t = []
+    vol_t, norm_t = [], []
     for _, obs, _ in frames[warmup:]:
         t0 = time.perf_counter()
+        loc.log_likelihood(obs, use_room_mask=tr.conf.use_room_mask, normalize=False)
+        t1 = time.perf_counter()
         loc.log_likelihood(obs, use_room_mask=tr.conf.use_room_mask)
-        vol_t.append(time.perf_counter() - t0)
+        vol_t.append(t1 - t0)
+        norm_t.append(time.perf_counter() - t1)
 
     hf = tr.hf
     grid = loc.grid
@@ -139,6 +147,7 @@ def bench_histogram(loc, frames, warmup, ref_frames):
     return {
         "histogram_step_ms": round(step_ms, 3),
         "histogram_volume_ms": round(_ms(vol_t), 3),
+        "histogram_normalised_volume_ms": round(_ms(norm_t), 3),
         "histogram_estimate_ms": round(est_ms, 3),
         "histogram_frame_ms": round(total_ms, 3),
         "histogram_frame_cpu_ms": round(cpu_ms, 3),
@@ -204,6 +213,9 @@ def bench_particle(loc, frames, warmup, ref_frames):
         poses.mean(axis=0)
         ref_t.append(time.perf_counter() - t0)
     ref_ms = _ms(ref_t)
+    # The exact level (the normaliser over every cell) instead of the sub-lattice's.
+    exact = {**conf, "normaliser_stride": 1}
+    _, exact_ms, exact_est_ms, _, exact_err, _ = run_tracker(loc, frames, "particle", warmup, exact)
     # Without injection nothing reads the likelihoods' level: the tracker skips the normaliser.
     conf["particle"]["max_injection"] = 0.0
     _, skip_ms, skip_est_ms, _, skip_err, _ = run_tracker(loc, frames, "particle", warmup, conf)
@@ -217,6 +229,8 @@ def bench_particle(loc, frames, warmup, ref_frames):
         "particle_median_error_m": round(err, 3),
         "particle_reference_ms": round(ref_ms, 1),
         "particle_speedup": round(ref_ms / (step_ms + est_ms), 1),
+        "particle_step_exact_level_ms": round(exact_ms + exact_est_ms, 3),
+        "particle_exact_level_median_error_m": round(exact_err, 3),
         "particle_step_no_injection_ms": round(skip_ms + skip_est_ms, 3),
         "particle_no_injection_median_error_m": round(skip_err, 3),
     }
