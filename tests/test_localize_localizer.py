@@ -110,6 +110,32 @@ def test_subcell_refinement_beats_cell_quantisation(loc, oracle, plan):
     assert np.median(fine[ok]) < 0.5 * np.median(coarse[ok])
 
 
+def test_converging_the_contenders_reaches_the_exact_pose(loc, oracle):
+    """converge_candidates: from 1-2 cm and 1 deg off, oracle rays are matched to a millimetre;
+    no score ever rises. The localizer runs it on its contenders: off, its poses stay at the
+    stages' last step."""
+    from semtrack.localize.extract import converge_candidates, ray_scores
+
+    rng = np.random.default_rng(11)
+    truth = np.array([[3.62, 1.14, -2.2], [5.9, 4.3, 1.4], [2.55, 2.48, -1.3]])
+    obs = [oracle.observe(p) for p in truth]
+    for p, o in zip(truth, obs):
+        start = p + np.r_[rng.uniform(-0.02, 0.02, 2), np.deg2rad(1.0)]
+        hits = loc.caster.cast(start[None, :2], start[2] + o.angles[None])
+        s0 = ray_scores(o.depth, o.sem_labels, hits.depth, hits.cls, loc.conf.alpha)
+        args = (o.angles, o.depth, o.sem_labels, loc.conf.alpha, 0.0125, np.deg2rad(0.625), 0.0015)
+        pose, score = converge_candidates(loc.caster, start[None], s0, *args)
+        assert score[0] <= s0[0] and score[0] < 2e-3
+        assert np.hypot(*(pose[0, :2] - p[:2])) < 0.004 and abs(np.rad2deg(angle_diff(pose[0, 2], p[2]))) < 0.15
+    fine = [loc.localize(o).pose for o in obs]
+    staged = [loc.localize(o, refine_converge_m=0.0).pose for o in obs]
+    err = lambda est: [np.hypot(*(e[:2] - p[:2])) for e, p in zip(est, truth)]  # noqa: E731
+    assert max(err(fine)) < 0.005 and np.mean(err(fine)) < np.mean(err(staged))
+    for bad in ({"refine_converge_m": -0.1}, {"refine_contend": [2.0]}, {"refine_contend": [1.0, -1.0]}):
+        with pytest.raises(ConfigError, match="refine_con"):
+            from_dict(LocalizerConf, bad)
+
+
 def test_score_poses_peaks_at_truth(loc, oracle):
     pose = np.array([3.3, 4.1, 0.6])
     obs = oracle.observe(pose)

@@ -181,3 +181,51 @@ def refine_candidates(
             base[top], best[top] = cand[m], score[m]
     base[:, 2] = wrap_angle(base[:, 2])
     return base, best
+
+
+def converge_candidates(
+    caster: RayCaster,
+    poses: np.ndarray,
+    scores: np.ndarray,
+    angles_rad: np.ndarray,
+    depth_pred: np.ndarray,
+    labels_pred: np.ndarray,
+    alpha: float,
+    xy_step_m: float,
+    yaw_step_rad: float,
+    min_xy_step_m: float,
+    repeats: int = 6,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A pattern search of every candidate down to ``min_xy_step_m``: the pose, its eight
+    neighbours +-``xy_step_m`` in x and y (diagonals included: the valleys of the score run
+    obliquely) and its two neighbours +-``yaw_step_rad`` in heading, repeated (at most
+    ``repeats`` times) while some candidate moves, then both steps halved.
+
+    The stages of ``refine_candidates`` end at a fixed step, where the scores of the candidates
+    differ by how close each ended to its own optimum: between the truth and a near-twin of it
+    in another room (look-alike rooms, or a camera by a wall, where rays graze the wall), that
+    leftover decides. Converged, they differ by how well each pose explains the rays. Moves
+    only where the score drops; returns (poses, scores)."""
+    base = np.asarray(poses, dtype=np.float64).copy()
+    best = np.asarray(scores, dtype=np.float64).copy()
+    lab = np.asarray(labels_pred)
+    rows = np.arange(base.shape[0])
+    step, yaw = float(xy_step_m), float(yaw_step_rad)
+    while base.shape[0] and step >= min_xy_step_m:
+        off = np.zeros((11, 3))  # the zero offset first, the 3 x 3 positions, then the two headings
+        off[:9, :2] = RefineStage(step, np.zeros(1)).offsets()[:, :2]
+        off[9:, 2] = (-yaw, yaw)
+        for _ in range(max(1, repeats)):
+            cand = base[:, None, :] + off[None, :, :]
+            flat = cand.reshape(-1, 3)
+            hits = caster.cast(flat[:, :2], flat[:, 2:3] + angles_rad[None, :])
+            score = ray_scores(depth_pred, lab, hits.depth, hits.cls, alpha).reshape(cand.shape[:2])
+            m = np.argmin(score, axis=1)  # the zero offset first: no move without a gain
+            better = score[rows, m] < best
+            if not better.any():
+                break
+            base[better] = cand[rows, m][better]
+            best[better] = score[rows, m][better]
+        step, yaw = step / 2, yaw / 2
+    base[:, 2] = wrap_angle(base[:, 2])
+    return base, best

@@ -28,7 +28,7 @@ from ..maps import PlanMaps
 from ..rays.bank import DEFAULT_HEADING_STEP_DEG, DEFAULT_RESOLUTION, CacheDir, RayBank
 from ..rays.cast import DEFAULT_DOOR_MIN_DIST, DEFAULT_MAX_RANGE
 from ..types import DEFAULT_NUM_RAYS, Observation
-from .extract import default_stages, refine_candidates, topk_candidates
+from .extract import converge_candidates, default_stages, refine_candidates, topk_candidates
 from .volume import (
     CoarseRays,
     CoarseSampler,
@@ -96,6 +96,15 @@ class LocalizerConf:
     :param refine_fine_yaw_deg: heading steps of the stages after the first.
     :param refine_keep: candidates still refined in each stage (the best so far).
     :param refine_polish: repeats of the last stage around the best candidate while it moves.
+    :param refine_converge_m: after the stages, the contenders (refinement score <=
+        ``refine_contend[0]`` x the best + ``refine_contend[1]``) are refined further by a
+        pattern search with halving steps down to this position step (``converge_candidates``;
+        0: off). On oracle rays near walls it separates the truth from near-twins that the
+        stages' last step (2.5 cm, 1.25 deg) leaves tied.
+    :param refine_contend: (factor, margin) of that selection.
+    :param refine_converge_below: ... and only when the best score is below this: where the rays
+        match some pose almost exactly, the stages' leftover decides between near-twins; with
+        noisy rays (best scores ~0.1) it is below the noise and the search would only cost time.
     :param refine_alpha: alpha of the refinement score; None = w_depth (the paper).
 
     Particle scoring:
@@ -127,6 +136,9 @@ class LocalizerConf:
     refine_fine_yaw_deg: tuple[float, ...] = (2.5, 1.25)
     refine_keep: tuple[int, ...] = (5, 3, 2)
     refine_polish: int = 3
+    refine_converge_m: float = 0.0015
+    refine_contend: tuple[float, float] = (2.0, 0.005)
+    refine_converge_below: float = 0.03
     refine_alpha: float | None = None
     fine_heading_step_deg: float = 1.0
 
@@ -156,6 +168,14 @@ class LocalizerConf:
         object.__setattr__(self, "refine_xy_steps_m", tuple(float(v) for v in self.refine_xy_steps_m))
         object.__setattr__(self, "refine_fine_yaw_deg", tuple(float(v) for v in self.refine_fine_yaw_deg))
         object.__setattr__(self, "refine_keep", tuple(int(v) for v in self.refine_keep))
+        if not (self.refine_converge_m >= 0 and np.isfinite(self.refine_converge_m)):
+            raise invalid(self, "refine_converge_m", f"must be >= 0 (0: off), got {self.refine_converge_m}")
+        if not self.refine_converge_below >= 0:
+            raise invalid(self, "refine_converge_below", f"must be >= 0, got {self.refine_converge_below}")
+        contend = tuple(float(v) for v in self.refine_contend)
+        if len(contend) != 2 or not all(v >= 0 and np.isfinite(v) for v in contend):
+            raise invalid(self, "refine_contend", f"must be (factor, margin), both >= 0, got {self.refine_contend}")
+        object.__setattr__(self, "refine_contend", contend)
 
     @property
     def volume_params(self) -> VolumeParams:
@@ -398,6 +418,25 @@ class Localizer:
             )
             order = np.argsort(scores, kind="stable")
             poses, scores = poses[order], scores[order]
+            if conf.refine_converge_m > 0 and stages and scores[0] < conf.refine_converge_below:
+                factor, margin = conf.refine_contend
+                sel = np.flatnonzero(scores <= factor * scores[0] + margin)
+                last = stages[-1]
+                yaw = float(np.max(np.abs(last.yaw_offsets_rad))) if len(last.yaw_offsets_rad) else 0.0
+                poses[sel], scores[sel] = converge_candidates(
+                    self.caster,
+                    poses[sel],
+                    scores[sel],
+                    obs.angles,
+                    obs.depth,
+                    obs.sem_labels,
+                    conf.alpha,
+                    last.xy_step_m / 2,
+                    yaw / 2,
+                    conf.refine_converge_m,
+                )
+                order = np.argsort(scores, kind="stable")
+                poses, scores = poses[order], scores[order]
         else:
             poses, scores = coarse.copy(), -logp.astype(np.float64)
         t3 = time.perf_counter()
