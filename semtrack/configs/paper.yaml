@@ -14,3 +14,4 @@ localizer:
   refine_fine_yaw_deg: []
   refine_keep: [5]
   refine_polish: 0
+  refine_converge_m: 0.0
