@@ -130,7 +130,7 @@ def test_shared_volumes_give_the_same_track(house, walk):
     frames = [Frame(f.index, f.stamp_ns, f.odometry, None, None, f.ground_truth) for f in walk]
     for f in frames:
         f.observation = observation_of(f, sensor)
-    vols = [loc.log_likelihood(f.observation, use_room_mask=False) for f in frames]
+    vols = [loc.log_likelihood(f.observation, use_room_mask=False, normalize=False) for f in frames]
     a = run(frames, Tracker(house, loc, {"method": "histogram"}, seed=1), RunContext(house))
     b = run(frames, Tracker(house, loc, {"method": "histogram"}, seed=1), RunContext(house), volumes=vols)
     assert np.array_equal(a.estimates, b.estimates)

@@ -464,7 +464,10 @@ def _track_walk(
     from ..track.tracker import Tracker
 
     obs = [_observation(f) for f in frames]
-    vols = [loc.log_likelihood(o, use_room_mask=bool(tconf.get("use_room_mask", False))) for o in obs]
+    # As the histogram tracker asks for them (without the normaliser, which it cancels); the
+    # particle filter only samples them (initialisation, injection), which a constant leaves alone.
+    mask = bool(tconf.get("use_room_mask", False))
+    vols = [loc.log_likelihood(o, use_room_mask=mask, normalize=False) for o in obs]
     out: dict[str, np.ndarray] = {}
     beliefs = None
     if "single" in methods and not suffix:
