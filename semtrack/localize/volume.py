@@ -457,6 +457,17 @@ def _costs_pass(
     return lz
 
 
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _fill_gaps(gaps: np.ndarray, out: np.ndarray, max_xy: np.ndarray) -> None:
+    """-inf in the gap cells (outside the home, or outside the room mask) of a volume and its max."""
+    ninf = np.float32(-np.inf)
+    for g in range(gaps.shape[0]):
+        i, j0, j1 = gaps[g, 0], gaps[g, 1], gaps[g, 2]
+        for k in range(out.shape[0]):
+            out[k, i, j0:j1] = ninf
+        max_xy[i, j0:j1] = ninf
+
+
 @numba.njit(cache=True, fastmath=True)
 def _output_pass(
     spans: np.ndarray,
@@ -474,13 +485,8 @@ def _output_pass(
     is left to top-K, for its few cells: a per-cell select on int lanes costs as much as the
     fusion itself.)"""
     n_o = out_a.shape[0]
-    ninf = np.float32(-np.inf)
     sa, sb = np.float32(shift_a), np.float32(shift_b)
-    for g in range(gaps.shape[0]):
-        i, j0, j1 = gaps[g, 0], gaps[g, 1], gaps[g, 2]
-        for k in range(n_o):
-            out_a[k, i, j0:j1] = ninf
-        max_xy[i, j0:j1] = ninf
+    _fill_gaps(gaps, out_a, max_xy)
     for s in range(spans.shape[0]):
         i, j0, j1 = spans[s, 0], spans[s, 1], spans[s, 2]
         n = j1 - j0
@@ -515,13 +521,7 @@ def _output_pass(
 def _gaps_pass(spans: np.ndarray, gaps: np.ndarray, out: np.ndarray, max_xy: np.ndarray) -> None:
     """The unnormalised volume's finish: -inf in the gaps; max_xy (the minimum energy per cell)
     becomes the maximum log-volume per cell, -inf in the gaps."""
-    n_o = out.shape[0]
-    ninf = np.float32(-np.inf)
-    for g in range(gaps.shape[0]):
-        i, j0, j1 = gaps[g, 0], gaps[g, 1], gaps[g, 2]
-        for k in range(n_o):
-            out[k, i, j0:j1] = ninf
-        max_xy[i, j0:j1] = ninf
+    _fill_gaps(gaps, out, max_xy)
     for s in range(spans.shape[0]):
         i, j0, j1 = spans[s, 0], spans[s, 1], spans[s, 2]
         for j in range(j0, j1):
