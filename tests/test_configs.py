@@ -19,7 +19,17 @@ def test_every_preset_builds_a_tracker_and_localises(name, tmp_path):
 
 
 def test_presets_exist():
-    assert {"paper", "particle", "hybrid"} <= set(preset_names())
+    assert {"paper", "particle", "hybrid", "images"} <= set(preset_names())
+
+
+def test_images_preset_tempers_the_likelihood_more():
+    """The networks' rays are noisier than the simulated sensor's: both filters temper more."""
+    from semtrack.track.tracker import TrackerConf
+
+    images, default = load_config("images").tracker, TrackerConf()
+    assert images.histogram.temperature < default.histogram.temperature
+    assert images.particle.temperature < default.particle.temperature
+    assert images.method == default.method  # only the temperatures change
 
 
 def test_paper_preset_refines_heading_only():

@@ -188,7 +188,7 @@ def add_config_options(parser: argparse.ArgumentParser) -> None:
         "--config",
         default=None,
         metavar="NAME|FILE",
-        help="a preset shipped with semtrack (paper, particle, hybrid) or a YAML file "
+        help="a preset shipped with semtrack (paper, particle, hybrid, images) or a YAML file "
         "(e.g. configs/mine.yaml); without it, the defaults",
     )
     g.add_argument(
