@@ -65,7 +65,8 @@ def test_wheel_installs_and_replays_with_a_shipped_preset(tmp_path):
         [py, "-c", "import semtrack.config as c; print(c.__file__); print(','.join(c.preset_names()))"], work, env
     ).split()
     assert Path(where[0]).is_relative_to(venv), f"semtrack imported from {where[0]}, not the wheel"
-    assert where[1] == "hybrid,paper,particle"
+    shipped = sorted(f.stem for f in (Path(__file__).resolve().parents[1] / "semtrack" / "configs").glob("*.yaml"))
+    assert where[1] == ",".join(shipped)  # every preset of the source tree is in the wheel
 
     shutil.copy2(ROOT / "logs" / "sample_walk.mcap", work / "walk.mcap")
     exe = venv / ("Scripts/semtrack.exe" if os.name == "nt" else "bin/semtrack")
