@@ -358,8 +358,8 @@ def _costs_pass(
     energy over heading per cell into emin_xy.
 
     ``unnormalised`` (one component only): out_a gets -E (the log-likelihood up to the
-    observation's constant), no normaliser is accumulated (no exp), and the returned "log
-    normalisers" are (min E, inf): -min E is the volume's maximum.
+    observation's constant), no normaliser is accumulated (no exp), and the returned log
+    normalisers are NaN.
 
     ``planes[l]`` is the bank's class volume mapped through row l of the semantic cost table
     (uint8), so the semantic cost of ray v is a plain load from ``planes[labels[v]]``. Rays are
@@ -424,9 +424,7 @@ def _costs_pass(
                     for j in range(n):
                         e = a * acc_d[j] + b * np.float32(acc_s[j])
                         row[j] = -e
-                        lo = min(lo, e)
                         erow[j] = min(erow[j], e)
-                    ref[0] = min(ref[0], lo)
                     continue
                 if ncomp == 1:
                     for j in range(n):
@@ -450,7 +448,7 @@ def _costs_pass(
                 z[comp] += acc
     lz = np.empty(2)
     if unnormalised:
-        lz[0], lz[1] = ref[0], np.inf
+        lz[:] = np.nan
         return lz
     for comp in range(2):
         lz[comp] = -ref[comp] + np.log(z[comp]) if z[comp] > 0 else np.inf
@@ -758,9 +756,9 @@ class VolumeBuilder:
             scratch = self._scratch
         max_xy = np.empty(self.shape, np.float32)
         if not normalize and ncomp == 1:
-            self._run_costs(rays, cost_table, spans, coef, ncomp, out, scratch, max_xy, unnormalised=True)
+            lz = self._run_costs(rays, cost_table, spans, coef, ncomp, out, scratch, max_xy, unnormalised=True)
             _gaps_pass(spans, gaps, out, max_xy)
-            return VolumeResult(out, max_xy, (np.nan, np.nan), masked, normalized=False)
+            return VolumeResult(out, max_xy, (float(lz[0]), float(lz[1])), masked, normalized=False)
         lz = self._run_costs(rays, cost_table, spans, coef, ncomp, out, scratch, max_xy)
         _output_pass(
             spans,
