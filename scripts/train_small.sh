@@ -1,9 +1,17 @@
 #!/usr/bin/env bash
-# Trains the shipped small model (semtrack/models/small.ckpt) on the CPU; see semtrack/models/MODEL.md.
+# Trains the shipped small model (semtrack/models/small.ckpt) on the CPU, in the two runs that
+# semtrack/models/MODEL.md records: from scratch (seed 0), then fine-tuned from that model for 24
+# epochs with a fresh schedule (seed 1). The shipped file is RUN2/model.ckpt.
 # Data: semtrack dataset make --homes 250 --views 50 --seed 0 -o /tmp/renders10k --workers 2
+# Only the second run:  INIT=semtrack/models/small.ckpt scripts/train_small.sh
 set -euo pipefail
 DATA=${DATA:-/tmp/renders10k}
-OUT=${OUT:-/tmp/train_small/run}
-mkdir -p "$(dirname "$OUT")"
-exec .venv/bin/semtrack -v train --data "$DATA" --model small -o "$OUT" --epochs 12 --seed 0 \
-  --set train.ray_class_weights='[1.0,1.5,1.5]' --set train.workers=1 --no-progress "$@"
+RUN1=${RUN1:-/tmp/train_small/run}
+RUN2=${RUN2:-/tmp/train_small/ft}
+COMMON=(--data "$DATA" --model small --set train.ray_class_weights='[1.0,1.5,1.5]' --set train.workers=1 --no-progress)
+mkdir -p "$(dirname "$RUN1")" "$(dirname "$RUN2")"
+if [ -z "${INIT:-}" ]; then
+  .venv/bin/semtrack -v train "${COMMON[@]}" -o "$RUN1" --epochs 16 --seed 0
+  INIT="$RUN1/model.ckpt"
+fi
+.venv/bin/semtrack -v train "${COMMON[@]}" -o "$RUN2" --epochs 24 --seed 1 --init "$INIT"
