@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Trains the shipped small model (semtrack/models/small.ckpt) on the CPU, in the two runs that
-# semtrack/models/MODEL.md records: from scratch (seed 0), then fine-tuned from that model for 24
+# Trains the shipped small model (semtrack/models/small.ckpt) on the CPU in the two runs of
+# semtrack/models/MODEL.md: from scratch (seed 0, 16 epochs; the shipped run 1 was stopped and
+# resumed with other schedule lengths, see MODEL.md's history), then fine-tuned from it for 24
 # epochs with a fresh schedule (seed 1). The shipped file is RUN2/model.ckpt.
 # Data: semtrack dataset make --homes 250 --views 50 --seed 0 -o /tmp/renders10k --workers 2
 # Only the second run:  INIT=semtrack/models/small.ckpt scripts/train_small.sh
