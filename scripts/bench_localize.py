@@ -14,8 +14,9 @@ Reported:
   the same observations: Python loops for interpolation and voting, the float64 numpy volume
   over all cells (``log_volume_reference``), a full argsort with a Python separation loop for
   top-K, and Python loops over candidates and offsets casting each ray with
-  ``semtrack.rays.cast_reference``; ``results_agree`` checks poses, candidates and volumes;
-- ``bandwidth``: bytes the coarse stage moves (bank depth float32 + semantic cost plane uint8
+  ``semtrack.rays.cast_reference``; ``results_agree`` checks poses, candidates and volumes
+  (the volume within ``volume_tolerance``: 2 V energy quanta, the fast volume's depth rounding);
+- ``bandwidth``: bytes the coarse stage moves (bank depth uint16 + semantic cost plane uint8
   read once per cell and heading, the volume written, then read and written once more) over its
   median time, against a numpy copy of a 256 MB array measured in the same run (read + write).
 
@@ -183,6 +184,7 @@ def main() -> None:
     from semtrack.eval.single import sample_poses
     from semtrack.localize.localizer import Localizer
     from semtrack.localize.sensor import SimulatedSensor
+    from semtrack.localize.volume import semantic_cost_table
 
     plan = benchmark_plan()
     with tempfile.TemporaryDirectory() as cache:
@@ -215,12 +217,19 @@ def main() -> None:
         agree &= bool(np.array_equal(fin, np.isfinite(res.log_volume)))
         max_vol_err = max(max_vol_err, float(np.max(np.abs(vol[fin] - res.log_volume[fin]))))
         agree &= bool(np.allclose(cand, res.candidates, atol=1e-6))
-    agree &= max_vol_err < 1e-4
+    # The fast volume rounds depths to the energy quantum (``VolumeBuilder.quantiser``): a cell
+    # is off by at most 2 V quanta (each ray's cost by one quantum, and log Z by as much).
+    coef, _, ncomp = loc.builder._components(loc.conf.volume_params)
+    n_coarse = loc.conf.num_coarse_rays
+    cmax = int(semantic_cost_table(loc.conf.semantic_score).max())
+    quantum = max(loc.builder.quantiser(c, n_coarse, cmax).quantum for c in coef[:ncomp])
+    volume_tolerance = 2 * n_coarse * quantum + 1e-4
+    agree &= max_vol_err < volume_tolerance
     base_median = {k: float(np.median(v)) for k, v in base_t.items()}
 
     n_cells = int(loc.bank.inside.sum())
     o = loc.num_headings
-    bytes_moved = o * n_cells * (4 + 1 + 4 + 4 + 4)  # bank depth + plane read; volume w, r, w
+    bytes_moved = o * n_cells * (2 + 1 + 4 + 4 + 4)  # bank depth (uint16) + plane read; volume w, r, w
     bw = bytes_moved / (median["volume"] * 1e-3) / 1e9
     copy_bw = copy_bandwidth_gbps()
     out = {
@@ -243,6 +252,7 @@ def main() -> None:
         "speedup": {k: round(base_median[k] / median[k], 1) for k in stages},
         "results_agree": agree,
         "max_volume_abs_err": max_vol_err,
+        "volume_tolerance": volume_tolerance,
         "coarse_bytes_moved_mb": round(bytes_moved / 1e6, 2),
         "coarse_bandwidth_gbps": round(bw, 2),
         "copy_bandwidth_gbps": round(copy_bw, 2),

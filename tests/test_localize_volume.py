@@ -3,6 +3,8 @@ fast math, likelihood volumes against brute force, per-pose costs and ``coarse_r
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -91,6 +93,18 @@ def test_fast_math_accuracy():
 
 
 # ----------------------------------------------------------------------------- volumes
+def _as_quantised(builder, rays, params, table):
+    """The bank and rays with their depths rounded as the volume's integer energies round them
+    (the one component with a depth term), in metres: the brute force on these is exact."""
+    coef, _, ncomp = builder._components(params)
+    depth = [c for c in coef[:ncomp] if c[0] > 0]
+    if not depth:
+        return builder.bank, rays
+    qz = builder.quantiser(depth[0], rays.num_rays, int(table.max()))
+    bank = dataclasses.replace(builder.bank, depth=qz.depth / qz.per_metre)
+    return bank, dataclasses.replace(rays, depth=qz.quantise(rays.depth) / qz.per_metre)
+
+
 @pytest.mark.parametrize("plan_fn", [tiny_plan, asymmetric_plan])
 @pytest.mark.parametrize("score", ["l1", "mismatch"])
 def test_volume_matches_brute_force(plan_fn, score):
@@ -110,7 +124,7 @@ def test_volume_matches_brute_force(plan_fn, score):
         for r in (None, room):
             res = builder.build(rays, params, table, room=r)
             mask = bank.inside if r is None else bank.inside & masks[r]
-            ref = log_volume_reference(bank, rays, params, table, mask)
+            ref = log_volume_reference(*_as_quantised(builder, rays, params, table), params, table, mask)
             fin = np.isfinite(ref)
             assert np.array_equal(np.isfinite(res.log_volume), fin)
             assert res.log_volume.dtype == np.float32
@@ -118,6 +132,14 @@ def test_volume_matches_brute_force(plan_fn, score):
             assert abs(np.exp(ref[fin]).sum() - 1) < 1e-9
             np.testing.assert_allclose(res.max_xy, np.max(np.where(fin, ref, -np.inf), axis=0), atol=2e-5)
             assert res.masked_room == r
+            # Against the unrounded depths: each ray's cost is off by at most one quantum, so a
+            # normalised cell by at most 2 V quanta.
+            exact = log_volume_reference(bank, rays, params, table, mask)
+            coef, _, ncomp = builder._components(params)
+            quantum = max(builder.quantiser(c, rays.num_rays, int(table.max())).quantum for c in coef[:ncomp])
+            err = np.abs(res.log_volume[fin] - exact[fin]).max()
+            assert err <= 2 * rays.num_rays * quantum + 2e-5
+            assert fusion is Fusion.SEMANTIC or err > 0  # the depths were rounded
 
 
 def test_unnormalised_volume_differs_by_the_normaliser_only():
@@ -187,8 +209,41 @@ def test_costs_are_sums_over_rays(plan):
     k, i, j = 7, 20, 30
     assert bank.inside[i, j]
     idx = (k + rays.bin_offsets) % 36
-    assert d[k, i, j] == pytest.approx(np.abs(2.0 - bank.depth[idx, i, j]).sum(), rel=1e-5)
+    qz = builder.quantiser(np.array([1.0, 0.0]), rays.num_rays, 1)
+    assert qz.quantum == pytest.approx(9 * bank.max_range / (65535 - 9))
+    assert qz.per_metre == pytest.approx(1 / qz.quantum)
+    # D: the sum of whole quanta between the rounded depths; within a quantum a ray of the exact sum
+    quanta = np.abs(qz.quantise(np.full(9, 2.0)).astype(int) - qz.depth[idx, i, j].astype(int)).sum()
+    assert d[k, i, j] == pytest.approx(quanta * qz.quantum, rel=1e-6)
+    assert abs(d[k, i, j] - np.abs(2.0 - bank.depth[idx, i, j]).sum()) <= 9 * qz.quantum
     assert s[k, i, j] == (bank.cls[idx, i, j] != 0).sum()
+
+
+def test_quantiser_fits_the_largest_energy_and_keeps_semantics_exact(plan):
+    """Every energy fits a uint16 lane (depths clipped to the bank's range); the semantic cost
+    is a whole number of quanta (exact); a semantic weight below one quantum is dropped."""
+    bank = build_raybank(plan, 0.1, 10.0, cache_dir=False)
+    builder = VolumeBuilder(bank)
+    for coef in ([0.95, 0.556], [1.3, 0.0], [0.0, 0.7], [1.0, 1e-9]):
+        qz = builder.quantiser(np.array(coef), 9, 2)
+        largest = 9 * (int(qz.quantise([1e9])[0]) + qz.semantic * 2)
+        assert largest <= 65535
+        assert qz.quantise([-1.0, np.inf])[0] == 0 and qz.quantise([np.inf])[0] == qz.quantise([bank.max_range])[0]
+        if coef[0] > 0:
+            assert qz.depth.max() <= qz.quantise([bank.max_range])[0]
+            assert qz.per_metre * qz.quantum == pytest.approx(coef[0])
+        if coef[1] >= qz.quantum:
+            assert qz.semantic * qz.quantum == pytest.approx(coef[1], rel=1e-12)
+        else:
+            assert qz.semantic == 0
+    # the energies of the extreme observation: every ray at the range, every label the costliest
+    rays = CoarseSampler(ray_angles(), coarse_angles())(np.full(40, 50.0), np.full(40, 2))
+    params = VolumeParams(Fusion.LOGLINEAR, 0.6, 0.7, 0.8, 0.9)
+    res = builder.build(rays, params, semantic_cost_table("l1"), normalize=False)
+    exact = log_volume_reference(bank, rays, params, semantic_cost_table("l1"))
+    lz = np.logaddexp.reduce(res.log_volume[bank.inside[None].repeat(36, 0)].astype(np.float64))
+    fin = np.isfinite(exact)
+    assert np.abs(res.log_volume[fin] - lz - exact[fin]).max() < 0.05  # no lane wrapped around
 
 
 def test_coarse_rays_function_matches_sampler():

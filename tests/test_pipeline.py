@@ -121,7 +121,9 @@ def test_a_tracker_error_names_the_source_and_the_frame(house, walk, tracker):
 
 
 def test_shared_volumes_give_the_same_track(house, walk):
-    """``volumes=`` (eval track shares them between trackers) is the same as the tracker asking."""
+    """``volumes=`` (eval track shares them between trackers) is the same as the tracker asking,
+    to float32 rounding: the tracker alone fuses the volume into its update (``update_energies``),
+    a shared volume goes through ``update``."""
     from semtrack.localize.localizer import Localizer
     from semtrack.track.tracker import Tracker
 
@@ -133,4 +135,4 @@ def test_shared_volumes_give_the_same_track(house, walk):
     vols = [loc.log_likelihood(f.observation, use_room_mask=False, normalize=False) for f in frames]
     a = run(frames, Tracker(house, loc, {"method": "histogram"}, seed=1), RunContext(house))
     b = run(frames, Tracker(house, loc, {"method": "histogram"}, seed=1), RunContext(house), volumes=vols)
-    assert np.array_equal(a.estimates, b.estimates)
+    np.testing.assert_allclose(a.estimates, b.estimates, rtol=0, atol=1e-6)

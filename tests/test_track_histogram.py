@@ -159,3 +159,80 @@ def test_histogram_tracks_a_synthetic_walk_and_recovers_from_a_kidnap():
     errs = np.array(errs)
     assert errs[10:25].max() < 0.3
     assert errs[36:].max() < 0.3  # re-converged within ~10 frames of the kidnap
+
+
+@pytest.mark.parametrize("delta", [(0.04, 0.01, 0.02), (2.37, -0.55, 0.4), (-30.0, 12.0, 1.0), (0.0, 25.0, 0.0)])
+def test_three_tap_shift_matches_the_cv2_slices(delta):
+    """The predict's kernel for 3-tap blurs (``_shift_filter_3tap``) is the per-slice
+    ``cv2.sepFilter2D`` (``_shift_filter_slice``), shifts beyond the grid included."""
+    from semtrack.track.histogram import _shift_filter_3tap, _shift_filter_slice
+
+    g = make_grid(50, 61)
+    conf = {"diffusion": dict(NO_DIFFUSION["diffusion"], sigma_xy0=0.02)}
+    hf = HistogramFilter(g, 36, inner_support(g), conf)
+    (co, cw), (ro, rw), _ = hf.motion_kernels(delta)
+    assert cw.shape[1] == 3 and rw.shape[1] == 3
+    P = np.random.default_rng(1).random((36, *g.shape)).astype(np.float32)
+    a, b = np.full_like(P, np.nan), np.full_like(P, np.nan)
+    _shift_filter_3tap(P, a, co, cw, ro, rw)
+    for k in range(36):
+        _shift_filter_slice(P[k], b[k], int(co[k]), cw[k], int(ro[k]), rw[k])
+    np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-7)
+    assert (a.sum() > 0) == (math.hypot(delta[0], delta[1]) < 5)  # beyond the grid nothing is left
+
+
+def test_update_energies_is_the_update_from_the_volume():
+    """``update_energies`` (the volume fused into the update) gives the belief and evidence of
+    ``update(ll + extra)`` with ll the unnormalised volume: after predicts with a 3-tap and with
+    a wide heading blur, without a predict, with a room mask and with room evidence; a frame
+    whose energies lie far from the reference (the last frame's minimum) runs again with its own."""
+    from builders import asymmetric_plan
+    from semtrack.floorplan.raster import room_type_masks
+    from semtrack.localize import ray_angles
+    from semtrack.localize.volume import (
+        CoarseSampler,
+        Fusion,
+        VolumeBuilder,
+        VolumeParams,
+        coarse_angles,
+        semantic_cost_table,
+    )
+    from semtrack.rays import build_raybank
+    from semtrack.semantics import ROOM_INDEX
+
+    p = asymmetric_plan()
+    bank = build_raybank(p, 0.1, 10.0, cache_dir=False)
+    builder = VolumeBuilder(bank, room_type_masks(p, bank.grid))
+    table = semantic_cost_table("l1")
+    params = VolumeParams(Fusion.LOGLINEAR, 0.6, 0.6, 0.7, 0.7)
+    sampler = CoarseSampler(ray_angles(), coarse_angles())
+    rng = np.random.default_rng(3)
+    a = HistogramFilter(bank.grid, 36, bank.inside, {"temperature": 0.3})
+    b = HistogramFilter(bank.grid, 36, bank.inside, {"temperature": 0.3})
+    room = ROOM_INDEX[p.rooms[0].type]
+    steps = [(None, None, None), ((0.1, 0.02, 0.05), None, None), ((0.2, 0.0, 0.1), room, None)]
+    steps += [((0.0, 0.1, 0.0), None, "extra"), ("wide", None, None), ((0.05, 0.0, 0.0), None, None)]
+    refs = []
+    for n, (delta, r, extra) in enumerate(steps):
+        if n in (1, 4):  # a reference far off: exp would overflow (1) or underflow (4)
+            b._energy_ref = 1e3 if n == 1 else -1e3
+        rays = sampler(rng.uniform(0.5, 5.0, 40), rng.integers(0, 3, 40))
+        ex = (-rng.random(bank.grid.shape) * 2).astype(np.float32) if extra else None
+        if delta is not None:
+            odo = Odometry(np.array([0.1, 0.0, 0.3]), np.diag([1e-4, 1e-4, 0.5])) if delta == "wide" else delta
+            a.predict(odo)
+            b.predict(odo)
+            if delta == "wide":
+                assert len(a._pending[2]) > 3
+        ll = builder.build(rays, params, table, room=r, normalize=False).log_volume
+        ev_a = a.update(ll if ex is None else ll + ex[None])
+        ev_b = b.update_energies(builder.energy_rows(rays, params, table, room=r), ex)
+        refs.append(b._energy_ref)
+        assert ev_b == pytest.approx(ev_a, abs=1e-3)
+        np.testing.assert_allclose(b.belief, a.belief, rtol=2e-3, atol=1e-8)
+        assert np.all(b.belief[np.isneginf(ll)] == 0)
+        # the reference is this frame's minimum energy: the volume's maximum
+        assert refs[-1] == pytest.approx(-float(ll.max()), abs=1e-4)
+    assert builder.energy_rows(rays, VolumeParams(Fusion.LINEAR, 0.6, 0.6, 0.7, 0.7), table) is None
+    with pytest.raises(TrackingError, match="extra_xy"):
+        b.update_energies(builder.energy_rows(rays, params, table), np.zeros((3, 3)))

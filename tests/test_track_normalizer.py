@@ -148,9 +148,10 @@ def test_tracker_skips_the_normaliser_only_without_injection(loc, monkeypatch):
     np.testing.assert_allclose(skip.pf.weights, full.pf.weights, rtol=1e-9, atol=1e-15)
 
 
-def test_histogram_tracker_skips_the_volume_normaliser(loc):
-    """The histogram filter gets the volume without its log Z (it cancels): the same estimates
-    and evidence as with the normalised volume."""
+def test_histogram_tracker_fuses_the_volume_into_its_update(loc):
+    """The histogram tracker alone never writes the volume: it updates from the volume's
+    energies (``update_energies``), which gives the estimates and evidence of the update from
+    the normalised volume (the normaliser cancels), room evidence included."""
     from semtrack.localize.sensor import SimulatedSensor
     from semtrack.sim.source import walk_frames
     from semtrack.track.tracker import Tracker
@@ -158,28 +159,28 @@ def test_histogram_tracker_skips_the_volume_normaliser(loc):
     walk = walk_frames(loc.maps, seed=6, num_frames=10)
     sen = SimulatedSensor(loc.maps, "noisy", seed=6)
     frames = [(f.odometry, sen.observe(f.ground_truth)) for f in walk.frames]
-    seen = []
-    real = loc.log_likelihood
-
-    def run(force):
-        def spy(obs, use_room_mask=None, out=None, normalize=True):
-            seen.append(normalize)
-            return real(obs, use_room_mask, out, normalize or force)
-
-        tr = Tracker(loc.maps, loc, {"method": "histogram"}, seed=0)
-        with pytest.MonkeyPatch.context() as mp:
-            mp.setattr(loc, "log_likelihood", spy)
-            evidence = []
-            for odo, obs in frames:
-                tr.step(odo, obs)
-                evidence.append(tr.hf.last_log_evidence)
-        return tr, np.array(evidence)
-
-    fast, ev_fast = run(False)
-    assert seen and not any(seen)  # the tracker asked for the unnormalised volume
-    full, ev_full = run(True)
-    np.testing.assert_allclose(fast.trajectory(), full.trajectory(), atol=1e-5)
-    np.testing.assert_allclose(ev_fast, ev_full, atol=1e-3)
+    conf = {"method": "histogram", "room_weight": 0.5}
+    calls = []
+    with pytest.MonkeyPatch.context() as mp:
+        real = loc.energy_rows
+        mp.setattr(loc, "log_likelihood", lambda *a, **k: calls.append("volume"))
+        mp.setattr(loc, "energy_rows", lambda *a, **k: calls.append("energies") or real(*a, **k))
+        fused = Tracker(loc.maps, loc, conf, seed=0)
+        ev_fused = []
+        for odo, obs in frames:
+            fused.step(odo, obs)
+            ev_fused.append(fused.hf.last_log_evidence)
+    assert calls == ["energies"] * len(frames)
+    assert frames[0][1].room_probs is not None  # the room evidence is part of both updates
+    full = Tracker(loc.maps, loc, conf, seed=0)
+    ev_full = []
+    for odo, obs in frames:
+        vol = loc.log_likelihood(obs, use_room_mask=full.conf.use_room_mask) + full._room_evidence(obs)[None]
+        full.step(odo, obs, log_volume=vol)
+        ev_full.append(full.hf.last_log_evidence)
+    np.testing.assert_allclose(fused.trajectory(), full.trajectory(), atol=1e-5)
+    np.testing.assert_allclose(ev_fused, ev_full, atol=1e-3)
+    np.testing.assert_allclose(fused.hf.belief, full.hf.belief, rtol=1e-3, atol=1e-9)
 
 
 def test_particle_level_comes_from_the_sub_lattice(loc, monkeypatch):

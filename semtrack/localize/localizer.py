@@ -32,6 +32,7 @@ from .extract import converge_candidates, default_stages, refine_candidates, top
 from .volume import (
     CoarseRays,
     CoarseSampler,
+    EnergyRows,
     Fusion,
     SemanticScore,
     VolumeBuilder,
@@ -471,6 +472,19 @@ class Localizer:
         if vol.masked_room is None and vol.normalized:  # the unmasked volume: score_poses' normalisers
             self._norm_cache = (obs, vol.log_norms)
         return vol.log_volume
+
+    def energy_rows(self, obs: Observation, use_room_mask: bool | None = None) -> EnergyRows | None:
+        """``log_likelihood(obs, use_room_mask, normalize=False)`` as the inputs of its integer
+        energies (``VolumeBuilder.energy_rows``), for a filter that fuses the volume into its
+        update; None where the fusion has two components (``linear``)."""
+        self._check(obs)
+        conf = self.conf if use_room_mask is None else dataclasses.replace(self.conf, use_room_mask=use_room_mask)
+        return self.builder.energy_rows(
+            self._coarse(obs, conf),
+            conf.volume_params,
+            semantic_cost_table(conf.semantic_score),
+            room=self.room_of(obs, conf),
+        )
 
     def _fine_bank(self) -> tuple[np.ndarray, np.ndarray, RayBank]:
         """The fine bank of ``score_poses`` (from the maps, built on first use), with its depth

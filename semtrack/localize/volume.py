@@ -335,124 +335,160 @@ def log1p_unit_f32(u: np.float32) -> np.float32:
 
 
 # ----------------------------------------------------------------------------- kernels
+@numba.njit(cache=True, fastmath=True, inline="always")
+def row_energies(
+    acc: np.ndarray,
+    bank_q: np.ndarray,
+    planes: np.ndarray,
+    labels: np.ndarray,
+    d_q: np.ndarray,
+    offs: np.ndarray,
+    sem_q: np.uint16,
+    k: int,
+    i: int,
+    j0: int,
+    j1: int,
+) -> None:
+    """acc[:j1 - j0] = the integer energies (quanta) of cells (i, j0..j1) at heading bin k:
+    sum_v |d_q[v] - bank_q[k + offs[v], i, j]| + sem_q * planes[labels[v], k + offs[v], i, j].
+    The inner loop of every volume pass (``_costs_pass``) and of the histogram filter's fused
+    observation update; a component without depth has an empty ``bank_q``, one without
+    semantics ``sem_q`` 0, and their loops are skipped. Rays are accumulated three at a time
+    (one load/store of the accumulator per three rays). ``sem_q`` must arrive as a uint16:
+    converting an int inside made the fused depth + semantic loop 4x slower."""
+    n_o = planes.shape[1]
+    n_v = labels.shape[0]
+    n3 = n_v - n_v % 3
+    n = j1 - j0
+    use_d = bank_q.shape[0] > 0
+    use_s = sem_q > 0
+    sq = sem_q
+    for j in range(n):
+        acc[j] = 0
+    for v in range(0, n3, 3):  # three rays at a time
+        k0, k1, k2 = (k + offs[v]) % n_o, (k + offs[v + 1]) % n_o, (k + offs[v + 2]) % n_o
+        d0, d1, d2 = d_q[v], d_q[v + 1], d_q[v + 2]
+        c0 = planes[labels[v], k0, i, j0:j1]
+        c1 = planes[labels[v + 1], k1, i, j0:j1]
+        c2 = planes[labels[v + 2], k2, i, j0:j1]
+        if use_d and use_s:  # one loop: one load/store of the accumulator
+            r0, r1, r2 = bank_q[k0, i, j0:j1], bank_q[k1, i, j0:j1], bank_q[k2, i, j0:j1]
+            for j in range(n):
+                x0, x1, x2 = r0[j], r1[j], r2[j]
+                acc[j] += np.uint16(
+                    (max(d0, x0) - min(d0, x0))
+                    + (max(d1, x1) - min(d1, x1))
+                    + (max(d2, x2) - min(d2, x2))
+                    + sq * np.uint16(c0[j] + c1[j] + c2[j])
+                )
+        elif use_d:
+            r0, r1, r2 = bank_q[k0, i, j0:j1], bank_q[k1, i, j0:j1], bank_q[k2, i, j0:j1]
+            for j in range(n):
+                x0, x1, x2 = r0[j], r1[j], r2[j]
+                acc[j] += np.uint16(
+                    (max(d0, x0) - min(d0, x0)) + (max(d1, x1) - min(d1, x1)) + (max(d2, x2) - min(d2, x2))
+                )
+        else:
+            for j in range(n):
+                acc[j] += sq * np.uint16(c0[j] + c1[j] + c2[j])
+    for v in range(n3, n_v):  # the rest, one at a time
+        k0 = (k + offs[v]) % n_o
+        rc = planes[labels[v], k0, i, j0:j1]
+        for j in range(n):
+            acc[j] += sq * np.uint16(rc[j])
+        if use_d:
+            dv = d_q[v]
+            rd = bank_q[k0, i, j0:j1]
+            for j in range(n):
+                x = rd[j]
+                acc[j] += np.uint16(max(dv, x) - min(dv, x))
+
+
+#: ``_costs_pass`` modes: write E and return log Z; write -E (no normaliser); only log Z.
+_ENERGY, _NEG_ENERGY, _NORM_ONLY = 0, 1, 2
+#: The largest integer energy a uint16 lane holds.
+_MAX_QUANTA = 65535
+
+
 @numba.njit(cache=True, fastmath=True)
 def _costs_pass(
-    bank_d: np.ndarray,
+    bank_q: np.ndarray,
     planes: np.ndarray,
     labels: np.ndarray,
     spans: np.ndarray,
-    d_obs: np.ndarray,
+    d_q: np.ndarray,
     offs: np.ndarray,
-    coef: np.ndarray,
-    ncomp: int,
-    out_a: np.ndarray,
-    out_b: np.ndarray,
-    acc_d: np.ndarray,
-    acc_s: np.ndarray,
+    sem_q: np.uint16,
+    quantum: float,
+    out: np.ndarray,
     emin_xy: np.ndarray,
-    unnormalised: bool = False,
-) -> np.ndarray:
-    """Energies E_c = coef[c, 0] * D + coef[c, 1] * S of span cells into out_a (c = 0) and out_b
-    (c = 1, if ncomp == 2), the log-normaliser log sum exp(-E_c) of each (online: rescaled when
-    a smaller minimum appears, so every exponent is <= 0), and, for one component, the minimum
-    energy over heading per cell into emin_xy.
+    mode: int,
+) -> float:
+    """One component's energies E = quantum * sum_v (|d_q[v] - bank_q| + sem_q * planes[label_v])
+    of the span cells (integer quanta, uint16 lanes: ``VolumeBuilder._quantiser`` sizes the
+    quantum so that no sum can overflow), written by ``mode``:
 
-    ``unnormalised`` (one component only): out_a gets -E (the log-likelihood up to the
-    observation's constant), no normaliser is accumulated (no exp), and the returned log
-    normalisers are NaN.
+    * ``_ENERGY``: out = E, returns the log-normaliser log sum exp(-E) (online: rescaled when a
+      smaller minimum appears, so every exponent is <= 0);
+    * ``_NEG_ENERGY``: out = -E (the log-likelihood up to the observation's constant; no exp),
+      returns NaN;
+    * ``_NORM_ONLY``: nothing written to ``out`` (the energies stay in a row buffer), returns
+      the log-normaliser.
 
-    ``planes[l]`` is the bank's class volume mapped through row l of the semantic cost table
-    (uint8), so the semantic cost of ray v is a plain load from ``planes[labels[v]]``. Rays are
-    accumulated three at a time: one load/store of the accumulators per three rays."""
-    n_o = bank_d.shape[0]
-    n_v = d_obs.shape[0]
-    ref = np.full(2, np.inf)  # current minimum energy per component
-    z = np.zeros(2)  # sum exp(-(E - ref))
+    ``emin_xy`` (if not (1, 1)) gets the minimum energy over heading per cell. The energies
+    come from ``row_energies``."""
+    n_o = planes.shape[1]
+    # Row buffers allocated here, not passed in: LLVM then knows they alias no input, and
+    # vectorises the loops without runtime overlap checks (a passed-in accumulator made the
+    # fused depth + semantic loop 2.4x slower).
+    w = planes.shape[3]
+    acc = np.empty(w, np.uint16)
+    emin_q = np.empty(w, np.uint16)
+    ebuf = np.empty(w, np.float32)
+    track = emin_xy.shape[0] > 1
+    ref = np.inf  # current minimum energy
+    z = 0.0  # sum exp(-(E - ref))
+    q = np.float32(quantum)
     for s in range(spans.shape[0]):
         i, j0, j1 = spans[s, 0], spans[s, 1], spans[s, 2]
         n = j1 - j0
-        if ncomp == 1:
+        if track:
+            for j in range(n):
+                emin_q[j] = 65535
+        for k in range(n_o):
+            row_energies(acc, bank_q, planes, labels, d_q, offs, sem_q, k, i, j0, j1)
+            if track:
+                for j in range(n):
+                    emin_q[j] = min(emin_q[j], acc[j])
+            if mode == _NEG_ENERGY:
+                row = out[k, i, j0:j1]
+                for j in range(n):
+                    row[j] = -q * np.float32(acc[j])
+                continue
+            lo = acc[0]
+            for j in range(1, n):
+                lo = min(lo, acc[j])
+            elo = float(q * np.float32(lo))
+            if elo < ref:
+                if np.isfinite(ref):
+                    z *= np.exp(elo - ref)
+                ref = elo
+            r = np.float32(ref)
+            a = np.float32(0.0)
+            # _NORM_ONLY: the same code on a row buffer, so its normaliser is the volume's bit for bit
+            row = out[k, i, j0:j1] if mode == _ENERGY else ebuf[:n]
+            for j in range(n):
+                e = q * np.float32(acc[j])
+                row[j] = e
+                a += exp_f32(r - e)
+            z += a
+        if track:
             erow = emin_xy[i, j0:j1]
             for j in range(n):
-                erow[j] = np.float32(np.inf)
-        for k in range(n_o):
-            v = 0
-            if n_v >= 3:  # the first three rays initialise the accumulators
-                k0, k1, k2 = (k + offs[0]) % n_o, (k + offs[1]) % n_o, (k + offs[2]) % n_o
-                d0, d1, d2 = d_obs[0], d_obs[1], d_obs[2]
-                r0, r1, r2 = bank_d[k0, i, j0:j1], bank_d[k1, i, j0:j1], bank_d[k2, i, j0:j1]
-                for j in range(n):
-                    acc_d[j] = abs(d0 - r0[j]) + abs(d1 - r1[j]) + abs(d2 - r2[j])
-                c0 = planes[labels[0], k0, i, j0:j1]
-                c1 = planes[labels[1], k1, i, j0:j1]
-                c2 = planes[labels[2], k2, i, j0:j1]
-                for j in range(n):
-                    acc_s[j] = c0[j] + c1[j] + c2[j]
-                v = 3
-            else:
-                for j in range(n):
-                    acc_d[j] = np.float32(0.0)
-                    acc_s[j] = 0
-            while v + 3 <= n_v:
-                k0, k1, k2 = (k + offs[v]) % n_o, (k + offs[v + 1]) % n_o, (k + offs[v + 2]) % n_o
-                d0, d1, d2 = d_obs[v], d_obs[v + 1], d_obs[v + 2]
-                r0, r1, r2 = bank_d[k0, i, j0:j1], bank_d[k1, i, j0:j1], bank_d[k2, i, j0:j1]
-                for j in range(n):
-                    acc_d[j] += abs(d0 - r0[j]) + abs(d1 - r1[j]) + abs(d2 - r2[j])
-                c0 = planes[labels[v], k0, i, j0:j1]
-                c1 = planes[labels[v + 1], k1, i, j0:j1]
-                c2 = planes[labels[v + 2], k2, i, j0:j1]
-                for j in range(n):
-                    acc_s[j] += c0[j] + c1[j] + c2[j]
-                v += 3
-            while v < n_v:
-                kk = (k + offs[v]) % n_o
-                dv = d_obs[v]
-                rd = bank_d[kk, i, j0:j1]
-                for j in range(n):
-                    acc_d[j] += abs(dv - rd[j])
-                rc = planes[labels[v], kk, i, j0:j1]
-                for j in range(n):
-                    acc_s[j] += rc[j]
-                v += 1
-            for comp in range(ncomp):
-                a, b = np.float32(coef[comp, 0]), np.float32(coef[comp, 1])
-                out = out_a if comp == 0 else out_b
-                row = out[k, i, j0:j1]
-                lo = np.float32(np.inf)
-                if unnormalised:
-                    for j in range(n):
-                        e = a * acc_d[j] + b * np.float32(acc_s[j])
-                        row[j] = -e
-                        erow[j] = min(erow[j], e)
-                    continue
-                if ncomp == 1:
-                    for j in range(n):
-                        e = a * acc_d[j] + b * np.float32(acc_s[j])
-                        row[j] = e
-                        lo = min(lo, e)
-                        erow[j] = min(erow[j], e)
-                else:
-                    for j in range(n):
-                        e = a * acc_d[j] + b * np.float32(acc_s[j])
-                        row[j] = e
-                        lo = min(lo, e)
-                if lo < ref[comp]:
-                    if np.isfinite(ref[comp]):
-                        z[comp] *= np.exp(lo - ref[comp])
-                    ref[comp] = lo
-                r = np.float32(ref[comp])
-                acc = np.float32(0.0)
-                for j in range(n):
-                    acc += exp_f32(r - row[j])
-                z[comp] += acc
-    lz = np.empty(2)
-    if unnormalised:
-        lz[:] = np.nan
-        return lz
-    for comp in range(2):
-        lz[comp] = -ref[comp] + np.log(z[comp]) if z[comp] > 0 else np.inf
-    return lz
+                erow[j] = q * np.float32(emin_q[j])
+    if mode == _NEG_ENERGY:
+        return np.nan
+    return -ref + np.log(z) if z > 0 else np.inf
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
@@ -574,6 +610,44 @@ class VolumeParams:
         return 2 if Fusion(self.fusion) is Fusion.LINEAR and 0 < self.w_depth < 1 else 1
 
 
+@dataclass(frozen=True)
+class Quantiser:
+    """Integer energies of one volume component (``VolumeBuilder.quantiser``): E = quantum *
+    sum_v (|d_v - r| + semantic * cost) with depths d_v, r in quanta (``per_metre`` quanta per
+    metre, clipped to ``max_range``), ``depth`` the bank's (O, H, W) uint16 ((0, 1, 1) when the
+    component has no depth term)."""
+
+    quantum: float
+    per_metre: float
+    semantic: int
+    max_range: float
+    depth: np.ndarray
+
+    def quantise(self, depth_m: ArrayLike) -> np.ndarray:
+        """Observed depths (metres) in quanta, clipped to [0, max_range] (the bank sees no
+        farther)."""
+        d = np.clip(np.asarray(depth_m, np.float32), np.float32(0.0), np.float32(self.max_range))
+        return np.rint(d * np.float32(self.per_metre)).astype(np.uint16)
+
+
+@dataclass(frozen=True)
+class EnergyRows:
+    """What ``row_energies`` needs for one observation's one-component volume, without the
+    volume (``VolumeBuilder.energy_rows``): the log-likelihood of a cell is -quantum * its
+    integer energy (up to the observation's constant), -inf off ``spans``. ``row_start[i]`` is
+    the first span of grid row i (spans are row-major), ``row_start[H]`` their number."""
+
+    bank_q: np.ndarray
+    planes: np.ndarray
+    labels: np.ndarray
+    d_q: np.ndarray
+    offs: np.ndarray
+    sem_q: np.uint16
+    quantum: float
+    spans: np.ndarray
+    row_start: np.ndarray
+
+
 class VolumeBuilder:
     """Builds coarse log-volumes on one ray bank. Holds scratch buffers: not thread-safe (use one
     builder per thread)."""
@@ -584,15 +658,14 @@ class VolumeBuilder:
         self._bank_d = np.ascontiguousarray(bank.depth, dtype=np.float32)
         self._bank_c = np.ascontiguousarray(bank.cls, dtype=np.int8)
         self._planes: dict[bytes, np.ndarray] = {}
+        self._quantised: dict[tuple[float, float, int, int], Quantiser] = {}
         self.inside = np.asarray(bank.inside, bool)
         self.spans, self.gaps = mask_spans(self.inside)
         self.room_masks = room_masks  # (T, H, W) bool or None
         self._room_spans: dict[int, tuple[np.ndarray, np.ndarray] | None] = {}
-        w = self.shape[1]
-        self._acc_d = np.empty(w, np.float32)
-        self._acc_s = np.empty(w, np.uint8)
         self._scratch: np.ndarray | None = None
-        self._norm_buf: tuple[np.ndarray, np.ndarray] | None = None  # log_norms' scratch
+        self._unused = np.empty((1, 1, 1), np.float32)  # the output of a pass that writes none
+        self._row_start: tuple[int, np.ndarray, np.ndarray] | None = None  # energy_rows' (key, spans, starts)
         self._sub: dict[int, tuple[VolumeBuilder, float] | None] = {}  # log_norms(stride=)
 
     def semantic_planes(self, cost_table: np.ndarray) -> np.ndarray:
@@ -618,12 +691,39 @@ class VolumeBuilder:
         return self._room_spans[room]
 
     def costs(self, rays: CoarseRays, cost_table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Raw summed costs D (metres) and S of every inside cell, (O, H, W) float32 each
-        (cells outside the home hold arbitrary values): for calibration and tests."""
+        """Summed costs D (metres, depth quantised as the volume's, see ``quantiser``) and S of
+        every inside cell, (O, H, W) float32 each (cells outside the home hold arbitrary
+        values): for calibration and tests."""
         d = np.empty((self.num_headings, *self.shape), np.float32)
         s = np.empty_like(d)
-        self._run_costs(rays, cost_table, self.spans, np.eye(2), 2, d, s)
+        for c, out in ((np.array([1.0, 0.0]), d), (np.array([0.0, 1.0]), s)):
+            self._run_costs(rays, cost_table, self.spans, c, out, _ENERGY)
         return d, s
+
+    def quantiser(self, coef: np.ndarray, num_rays: int, cost_max: int) -> Quantiser:
+        """The integer form of energy ``coef . (D, S)`` for ``num_rays`` rays (built once per
+        component): the largest possible energy, num_rays * (coef_d * max_range + coef_s *
+        cost_max), fits 65535 quanta, with the semantic cost an exact number of quanta where
+        the semantic weight is at least one quantum (below, the semantics weigh less than the
+        depth's rounding and are dropped). The bank's depths (clipped to its range) are
+        rounded to quanta once."""
+        cd, cs = float(coef[0]), float(coef[1])
+        key = (cd, cs, int(num_rays), int(cost_max))
+        if key not in self._quantised:
+            r = float(self.bank.max_range)
+            q = num_rays * (cd * r + cs * cost_max) / (_MAX_QUANTA - num_rays)  # margin: rounding
+            if cd == 0.0:
+                q, sem = cs, 1
+            else:
+                sem = int(cs // q) if cs > 0 else 0
+                if sem >= 1:
+                    q = cs / sem
+            per_m = cd / q
+            depth = np.empty((0, 1, 1), np.uint16)
+            if cd > 0:
+                depth = np.rint(np.minimum(self._bank_d, np.float32(r)) * np.float32(per_m)).astype(np.uint16)
+            self._quantised[key] = Quantiser(q, per_m, sem, r, depth)
+        return self._quantised[key]
 
     def _run_costs(
         self,
@@ -631,30 +731,30 @@ class VolumeBuilder:
         cost_table: np.ndarray,
         spans: np.ndarray,
         coef: np.ndarray,
-        ncomp: int,
         out: np.ndarray,
-        scratch: np.ndarray,
+        mode: int,
         emin_xy: np.ndarray | None = None,
-        unnormalised: bool = False,
-    ) -> np.ndarray:
+    ) -> float:
+        """One component's energy pass (``_costs_pass``); its log-normaliser, or NaN."""
         planes = self.semantic_planes(cost_table)
-        if rays.num_rays * int(np.max(cost_table)) > 255:
+        cmax = int(np.max(cost_table))
+        if rays.num_rays * cmax > 255:
             raise ConfigError(f"{rays.num_rays} coarse rays overflow the uint8 semantic cost")
-        return _costs_pass(
-            self._bank_d,
-            planes,
-            np.asarray(rays.labels, np.int64),
-            spans,
-            np.asarray(rays.depth, np.float32),
-            np.asarray(rays.bin_offsets, np.int64),
-            np.asarray(coef, np.float64),
-            ncomp,
-            out,
-            scratch,
-            self._acc_d,
-            self._acc_s,
-            np.empty((1, 1), np.float32) if emin_xy is None else emin_xy,
-            unnormalised,
+        qz = self.quantiser(coef, rays.num_rays, cmax)
+        return float(
+            _costs_pass(
+                qz.depth,
+                planes,
+                np.asarray(rays.labels, np.int64),
+                spans,
+                qz.quantise(rays.depth),
+                np.asarray(rays.bin_offsets, np.int64),
+                np.uint16(qz.semantic),
+                qz.quantum,
+                out,
+                np.empty((1, 1), np.float32) if emin_xy is None else emin_xy,
+                mode,
+            )
         )
 
     def _components(self, params: VolumeParams) -> tuple[np.ndarray, np.ndarray, int]:
@@ -709,16 +809,45 @@ class VolumeBuilder:
                 sub_lz = builder.log_norms(rays, params, cost_table)
                 return sub_lz[0] + log_ratio, sub_lz[1] + log_ratio
         coef, _, ncomp = self._components(params)
-        if self._norm_buf is None:
-            self._norm_buf = (np.empty((self.num_headings, *self.shape), np.float32), np.empty(self.shape, np.float32))
-        out, emin = self._norm_buf
-        scratch = out
-        if ncomp == 2:
-            if self._scratch is None:
-                self._scratch = np.empty_like(out)
-            scratch = self._scratch
-        lz = self._run_costs(rays, cost_table, self.spans, coef, ncomp, out, scratch, emin)
-        return float(lz[0]), float(lz[1])
+        lz = [np.inf, np.inf]
+        for c in range(ncomp):
+            lz[c] = self._run_costs(rays, cost_table, self.spans, coef[c], self._unused, _NORM_ONLY)
+        return lz[0], lz[1]
+
+    def energy_rows(
+        self, rays: CoarseRays, params: VolumeParams, cost_table: np.ndarray, room: int | None = None
+    ) -> EnergyRows | None:
+        """The volume of ``build(rays, params, cost_table, room, normalize=False)`` as its
+        integer energies' inputs (``EnergyRows``), for a consumer that fuses the volume into
+        its own pass (the histogram filter's update); None where the volume has two components
+        (a linear mixture, whose normalisers do not cancel)."""
+        coef, _, ncomp = self._components(params)
+        if ncomp != 1:
+            return None
+        spans = self.spans
+        if room is not None:
+            rs = self.room_spans(int(room))
+            if rs is not None:
+                spans = rs[0]
+        cmax = int(np.max(cost_table))
+        if rays.num_rays * cmax > 255:
+            raise ConfigError(f"{rays.num_rays} coarse rays overflow the uint8 semantic cost")
+        qz = self.quantiser(coef[0], rays.num_rays, cmax)
+        key = spans.ctypes.data
+        if self._row_start is None or self._row_start[0] != key:
+            starts = np.searchsorted(spans[:, 0], np.arange(self.shape[0] + 1)).astype(np.int64)
+            self._row_start = (key, spans, starts)
+        return EnergyRows(
+            qz.depth,
+            self.semantic_planes(cost_table),
+            np.asarray(rays.labels, np.int64),
+            qz.quantise(rays.depth),
+            np.asarray(rays.bin_offsets, np.int64),
+            np.uint16(qz.semantic),
+            qz.quantum,
+            spans,
+            self._row_start[2],
+        )
 
     def build(
         self,
@@ -755,11 +884,14 @@ class VolumeBuilder:
                 self._scratch = np.empty_like(out)
             scratch = self._scratch
         max_xy = np.empty(self.shape, np.float32)
+        emin = max_xy if ncomp == 1 else None
         if not normalize and ncomp == 1:
-            lz = self._run_costs(rays, cost_table, spans, coef, ncomp, out, scratch, max_xy, unnormalised=True)
+            self._run_costs(rays, cost_table, spans, coef[0], out, _NEG_ENERGY, emin)
             _gaps_pass(spans, gaps, out, max_xy)
-            return VolumeResult(out, max_xy, (float(lz[0]), float(lz[1])), masked, normalized=False)
-        lz = self._run_costs(rays, cost_table, spans, coef, ncomp, out, scratch, max_xy)
+            return VolumeResult(out, max_xy, (np.nan, np.nan), masked, normalized=False)
+        lz = [self._run_costs(rays, cost_table, spans, coef[0], out, _ENERGY, emin), np.inf]
+        if ncomp == 2:
+            lz[1] = self._run_costs(rays, cost_table, spans, coef[1], scratch, _ENERGY)
         _output_pass(
             spans,
             gaps,

@@ -53,6 +53,7 @@ from numpy.typing import ArrayLike
 
 from ..errors import TrackingError
 from ..geometry import Grid, heading_bins, wrap_angle
+from ..localize.volume import EnergyRows, exp_f32, row_energies
 from .motion import DiffusionConf, diffusion_sigmas
 
 if TYPE_CHECKING:
@@ -217,6 +218,56 @@ def _shift_filter_slice(src: np.ndarray, dst: np.ndarray, o0c: int, wc: np.ndarr
     )
 
 
+@numba.njit(cache=True, fastmath={"contract", "arcp", "nsz", "reassoc"})
+def _shift_filter_3tap(
+    P: np.ndarray, T: np.ndarray, co: np.ndarray, cw: np.ndarray, ro: np.ndarray, rw: np.ndarray
+) -> None:
+    """``_shift_filter_slice`` of every heading slice k of P into T, for 3-tap kernels (the
+    usual small blur): T[k, i, j] = sum_{p,q} rw[k, p] cw[k, q] P[k, i - (ro[k] + p), j - (co[k] + q)],
+    zero beyond the grid. Per output row, the column taps combine three source rows (a zero
+    row beyond the grid), then the row taps run over the interior in one loop and over the few
+    edge cells one at a time. 3-4x faster than one ``cv2.sepFilter2D`` per slice, whose
+    per-call cost dominates on 200 x 200 slices."""
+    O, H, W = P.shape
+    tmp = np.empty(W, np.float32)
+    zrow = np.zeros(W, np.float32)
+    for k in range(O):
+        src = P[k]
+        dst = T[k]
+        oc, orr = co[k], ro[k]
+        v0, v1, v2 = rw[k, 0], rw[k, 1], rw[k, 2]
+        h0, h1, h2 = cw[k, 0], cw[k, 1], cw[k, 2]
+        jlo, jhi = max(0, oc + 2), min(W, W + oc)  # cells whose three taps all lie on the grid
+        if jlo >= jhi:  # no such cell: the whole row is edge
+            jlo = jhi = W
+        for i in range(H):
+            d = dst[i]
+            r0 = i - orr
+            if r0 < 0 or r0 - 2 >= H:  # every source row beyond the grid
+                for j in range(W):
+                    d[j] = 0.0
+                continue
+            a = src[r0] if r0 < H else zrow
+            b = src[r0 - 1] if 0 <= r0 - 1 < H else zrow
+            c = src[r0 - 2] if r0 - 2 >= 0 else zrow
+            for j in range(W):
+                tmp[j] = v0 * a[j] + v1 * b[j] + v2 * c[j]
+            if jlo < jhi:
+                a0, m = jlo - oc, jhi - jlo  # tap 0's first tmp index; interior cells
+                t0, t1, t2 = tmp[a0 : a0 + m], tmp[a0 - 1 : a0 - 1 + m], tmp[a0 - 2 : a0 - 2 + m]
+                dv = d[jlo:jhi]
+                for j in range(m):
+                    dv[j] = h0 * t0[j] + h1 * t1[j] + h2 * t2[j]
+            for e in range(jlo + W - jhi):  # the edges (all of the row where it has no interior)
+                j = e if e < jlo else jhi + e - jlo
+                acc = np.float32(0.0)
+                for q in range(3):
+                    x = j - oc - q
+                    if 0 <= x < W:
+                        acc += cw[k, q] * tmp[x]
+                d[j] = acc
+
+
 def _axis_plan(o0: int, L: int, n: int) -> tuple[int, int, int, int]:
     """For taps w[q] at source offsets o0 + q (q < L) along an axis of length n: the source view
     [s0, s1), the view offset D (output index = source-view index + D) and the cv2 anchor."""
@@ -262,23 +313,29 @@ def _mix_headings(
 def _mix_multiply_sum(
     T: np.ndarray,
     out: np.ndarray,
-    lik: np.ndarray,
+    ll: np.ndarray,
     floor: np.ndarray,
     supp: np.ndarray,
     head_o0: int,
     head_w: np.ndarray,
     scale: float | np.float32,
+    tau: float | np.float32,
+    m: float | np.float32,
 ) -> tuple[float, float, float, int]:
-    """Fused pending heading mix and observation update:
-    prior = floor + scale * sum_h head_w[h] T[k' - head_o0 - h]; out = prior * lik (a NaN or
-    negative likelihood counts as 0). Returns (sum out, sum prior, sum lik * supp, NaN count).
-    One pass per row for up to three heading taps (the usual case), the general loop otherwise."""
+    """Fused pending heading mix, likelihood and observation update:
+    prior = floor + scale * sum_h head_w[h] T[k' - head_o0 - h]; lik = exp(tau (ll - m)) (0 for
+    -inf and NaN); out = prior * lik. Returns (sum out, sum prior, sum lik * supp, NaN count).
+    One pass per row for up to three heading taps (the usual case), the general loop otherwise;
+    the exp is ``exp_f32`` (vectorised), so the likelihood never goes through memory."""
     O, H, W = T.shape
     Lh = head_w.shape[0]
     s_post = 0.0
     s_prior = 0.0
     s_unif = 0.0
     nan = 0
+    ninf = np.float32(-np.inf)
+    t = np.float32(tau)
+    mm = np.float32(m)
     w3 = np.zeros(3, np.float32)
     for h in range(min(Lh, 3)):
         w3[h] = head_w[h] * scale
@@ -289,15 +346,29 @@ def _mix_multiply_sum(
         for i in range(H):
             o = out[kk, i]
             f = floor[i]
-            e = lik[kk, i]
+            e = ll[kk, i]
             sp = supp[i]
-            if Lh <= 3:
+            a_post = np.float32(0.0)
+            a_prior = np.float32(0.0)
+            a_u = np.float32(0.0)
+            # A float counter: an int one beside the float sums stopped LLVM vectorising (2x).
+            n_bad = np.float32(0.0)
+            if Lh <= 3:  # one loop: prior, likelihood, posterior
                 s0 = T[k0, i]
                 s1 = T[k1, i]
                 s2 = T[k2, i]
                 w0, w1, w2 = w3[0], w3[1], w3[2]
                 for j in range(W):
-                    o[j] = f[j] + w0 * s0[j] + w1 * s1[j] + w2 * s2[j]
+                    p = f[j] + w0 * s0[j] + w1 * s1[j] + w2 * s2[j]
+                    x = e[j]
+                    n_bad += np.float32(0.0) if x == x else np.float32(1.0)
+                    ej = exp_f32(t * (x - mm))
+                    ej = ej if x > ninf else np.float32(0.0)  # -inf and NaN: impossible
+                    a_prior += p
+                    v = p * ej
+                    o[j] = v
+                    a_post += v
+                    a_u += ej * sp[j]
             else:
                 for j in range(W):
                     o[j] = f[j]
@@ -306,35 +377,107 @@ def _mix_multiply_sum(
                     src = T[(kk - head_o0 - h) % O, i]
                     for j in range(W):
                         o[j] += w * src[j]
-            a_post = np.float32(0.0)
-            a_prior = np.float32(0.0)
-            a_u = np.float32(0.0)
-            n_bad = 0
-            for j in range(W):
-                ej = e[j]
-                ok = ej >= 0.0
-                n_bad += 0 if ok else 1
-                ej = ej if ok else np.float32(0.0)
-                p = o[j]
-                a_prior += p
-                v = p * ej
-                o[j] = v
-                a_post += v
-                a_u += ej * sp[j]
+                for j in range(W):
+                    p = o[j]
+                    x = e[j]
+                    n_bad += np.float32(0.0) if x == x else np.float32(1.0)
+                    ej = exp_f32(t * (x - mm))
+                    ej = ej if x > ninf else np.float32(0.0)
+                    a_prior += p
+                    v = p * ej
+                    o[j] = v
+                    a_post += v
+                    a_u += ej * sp[j]
             s_post += float(a_post)
             s_prior += float(a_prior)
             s_unif += float(a_u)
-            nan += n_bad
+            nan += int(n_bad)
     return s_post, s_prior, s_unif, nan
 
 
 @numba.njit(cache=True, fastmath={"contract", "arcp", "nsz", "reassoc"})
-def _scaled_arg(ll: np.ndarray, tau: float | np.float32, m: float | np.float32, arg: np.ndarray) -> None:
-    """arg = tau * (ll - m); -inf stays -inf (no 'ninf' fast-math flag)."""
-    a = ll.ravel()
-    o = arg.ravel()
-    for c in range(a.size):
-        o[c] = tau * (a[c] - m)
+def _mix_observe(
+    T: np.ndarray,
+    out: np.ndarray,
+    floor: np.ndarray,
+    supp: np.ndarray,
+    head_o0: int,
+    head_w: np.ndarray,
+    scale: float | np.float32,
+    tau: float | np.float32,
+    ref: float | np.float32,
+    extra: np.ndarray,
+    bank_q: np.ndarray,
+    planes: np.ndarray,
+    labels: np.ndarray,
+    d_q: np.ndarray,
+    offs: np.ndarray,
+    sem_q: np.uint16,
+    quantum: float | np.float32,
+    spans: np.ndarray,
+    row_start: np.ndarray,
+) -> tuple[float, float, float, int]:
+    """``_mix_multiply_sum`` with the likelihood computed in the same pass from the volume's
+    integer energies (``localize.volume.row_energies``, ``EnergyRows``), so the volume is never
+    written: prior = floor + scale * sum_h head_w[h] T[k' - head_o0 - h] (up to three taps);
+    lik = exp(tau (ref - quantum E + extra[i, j])) on the span cells, 0 elsewhere;
+    out = prior * lik. Row by row of the grid, every heading in turn, so the bank's rows of
+    that grid row stay in cache. Returns (sum out, sum prior, sum lik * supp, min E in quanta)."""
+    O, H, W = T.shape
+    acc = np.empty(W, np.uint16)
+    t = np.float32(tau)
+    r = np.float32(ref)
+    q = np.float32(quantum)
+    w3 = np.zeros(3, np.float32)
+    for h in range(head_w.shape[0]):
+        w3[h] = head_w[h] * scale
+    w0, w1, w2 = w3[0], w3[1], w3[2]
+    s_post = 0.0
+    s_prior = 0.0
+    s_unif = 0.0
+    emin = 65535
+    for i in range(H):
+        f = floor[i]
+        sp = supp[i]
+        ex = extra[i]
+        for kk in range(O):
+            o = out[kk, i]
+            s0 = T[(kk - head_o0) % O, i]
+            s1 = T[(kk - head_o0 - 1) % O, i]
+            s2 = T[(kk - head_o0 - 2) % O, i]
+            a_prior = np.float32(0.0)
+            for j in range(W):
+                p = f[j] + w0 * s0[j] + w1 * s1[j] + w2 * s2[j]
+                o[j] = p
+                a_prior += p
+            a_post = np.float32(0.0)
+            a_u = np.float32(0.0)
+            prev = 0
+            for si in range(row_start[i], row_start[i + 1]):
+                j0, j1 = spans[si, 1], spans[si, 2]
+                for j in range(prev, j0):  # off the spans: impossible
+                    o[j] = 0.0
+                prev = j1
+                row_energies(acc, bank_q, planes, labels, d_q, offs, sem_q, kk, i, j0, j1)
+                ov = o[j0:j1]
+                spv = sp[j0:j1]
+                exv = ex[j0:j1]
+                lo = acc[0]
+                for j in range(j1 - j0):
+                    a = acc[j]
+                    lo = min(lo, a)
+                    lik = exp_f32(t * (r - q * np.float32(a) + exv[j]))
+                    v = ov[j] * lik
+                    ov[j] = v
+                    a_post += v
+                    a_u += lik * spv[j]
+                emin = min(emin, int(lo))
+            for j in range(prev, W):
+                o[j] = 0.0
+            s_post += float(a_post)
+            s_prior += float(a_prior)
+            s_unif += float(a_u)
+    return s_post, s_prior, s_unif, emin
 
 
 # ----------------------------------------------------------------------------- the filter
@@ -379,7 +522,6 @@ class HistogramFilter:
         shape = (self.num_headings, *grid.shape)
         self._P = np.empty(shape, np.float32)  # unnormalised belief, total mass self._mass
         self._T = np.empty(shape, np.float32)  # shifted slices awaiting the heading mix
-        self._arg = np.empty(shape, np.float32)  # likelihood workspace
         # (floor (H, W), head_o0, head_w, scale) of a predict not yet mixed
         self._pending: tuple[np.ndarray, int, np.ndarray, np.float32] | None = None
         # Uniform density per cell (sums to 1 over support x headings) and the support weights.
@@ -389,6 +531,7 @@ class HistogramFilter:
         self._one = np.ones(1, np.float32)
         self._eps = self.conf.mix_uniform
         self._evidence_avg = 0.0
+        self._energy_ref = 0.0  # update_energies' reference energy (the last frame's minimum)
         self.num_resets = 0
         self.last_log_evidence = 0.0
         self.reset()
@@ -471,8 +614,11 @@ class HistogramFilter:
         (co, cw), (ro, rw), (ho, hw) = self.motion_kernels(delta, cov)
         self._materialise()
         P, T = self._P, self._T
-        for k in range(self.num_headings):
-            _shift_filter_slice(P[k], T[k], int(co[k]), cw[k], int(ro[k]), rw[k])
+        if cw.shape[1] == 3 and rw.shape[1] == 3:
+            _shift_filter_3tap(P, T, co, cw, ro, rw)
+        else:  # a wide blur: cv2's separable filter, one slice at a time
+            for k in range(self.num_headings):
+                _shift_filter_slice(P[k], T[k], int(co[k]), cw[k], int(ro[k]), rw[k])
         eps = self._eps
         self._pending = (
             self._unif * np.float32(eps),
@@ -503,37 +649,96 @@ class HistogramFilter:
             logger.warning("histogram update: the likelihood volume has no finite value; frame ignored")
             self.last_log_evidence = 0.0
             return 0.0
-        arg = self._arg
-        a2 = arg.reshape(-1, arg.shape[-1])
-        if tau == 1.0 and -20.0 <= m <= 80.0:
-            # exp(LL) directly: no overflow (LL <= 80), and what underflows (LL < -87) is more
-            # than 67 nats below the peak: exp(LL - m) differs only by the constant exp(-m),
-            # which the normalisation (and the evidence ratio) cancels. Saves a pass.
-            cv2.exp(ll.reshape(-1, ll.shape[-1]), a2)
-        else:
-            _scaled_arg(ll, np.float32(tau), np.float32(m), arg)
-            cv2.exp(a2, a2)
-        if self._pending is not None:
-            floor, ho, hw, scale = self._pending
-            src = self._T
-        else:  # update without a predict: the prior is the current belief
-            floor, ho, hw, scale, src = self._zeros, 0, self._one, np.float32(1.0 / self._mass), self._P
-            self._T, self._P = self._P, self._T  # write the posterior into the other buffer
-        s_post, s_prior, s_unif, nan = _mix_multiply_sum(src, self._P, arg, floor, self._supp_w, ho, hw, scale)
-        self._pending = None
+        floor, ho, hw, scale, src = self._prior_terms()
+        s_post, s_prior, s_unif, nan = _mix_multiply_sum(
+            src, self._P, ll, floor, self._supp_w, ho, hw, scale, np.float32(tau), np.float32(m)
+        )
         if nan:
             logger.warning("histogram update: %d NaN cells in the likelihood treated as impossible", nan)
         if not (s_post > 0 and np.isfinite(s_post)):
             # Nothing survived (the likelihood is zero wherever the prior has mass, e.g. outside
-            # the support): restart from the likelihood alone.
-            self.num_resets += 1
-            logger.warning("histogram update: empty posterior; restarting from the likelihood")
-            np.multiply(np.nan_to_num(arg, nan=0.0), self._unif[None] > 0, out=self._P)
-            s_post = float(self._P.sum(dtype=np.float64))
-            if not (s_post > 0 and np.isfinite(s_post)):
-                self.reset()
+            # the support): restart from the likelihood alone (a uniform prior).
+            s_post = _mix_multiply_sum(src, self._P, ll, self._unif, self._supp_w, 0, self._one, 0.0, tau, m)[0]
+            if self._reset_count(s_post):
                 return 0.0
             s_prior = s_unif = 1.0
+        return self._finish_update(s_post, s_prior, s_unif)
+
+    def update_energies(
+        self, energies: EnergyRows, extra_xy: np.ndarray | None = None, temperature: float | None = None
+    ) -> float:
+        """``update(ll)`` with ll = -E + ``extra_xy`` (up to a constant), straight from the volume's
+        integer energies (``Localizer.energy_rows``): the volume is computed inside the update's
+        pass and never written (one pass over the belief instead of four).
+
+        :param extra_xy: optional (H, W) log-term added to every heading of a cell (room
+            evidence), <= 0 and finite.
+        :returns: the log evidence ratio of this frame.
+        """
+        tau = self.conf.temperature if temperature is None else float(temperature)
+        if not (tau > 0 and np.isfinite(tau)):
+            raise TrackingError(f"update: temperature must be positive and finite, got {tau}")
+        if extra_xy is None:
+            extra = self._zeros
+        else:
+            extra = np.ascontiguousarray(extra_xy, dtype=np.float32)
+            if extra.shape != self._zeros.shape:
+                raise TrackingError(f"extra_xy: expected shape {self._zeros.shape}, got {extra.shape}")
+        e = energies
+        if e.planes.shape[1:] != self._P.shape:
+            raise TrackingError(f"energies: the bank is {e.planes.shape[1:]}, the belief {self._P.shape}")
+        if self._pending is not None and len(self._pending[2]) > 3:  # a wide heading blur first
+            self._materialise()
+        floor, ho, hw, scale, src = self._prior_terms()
+        rows = (e.bank_q, e.planes, e.labels, e.d_q, e.offs, e.sem_q, e.quantum, e.spans, e.row_start)
+
+        def run(floor: np.ndarray, scale: float | np.float32, ref: float) -> tuple[float, float, float, int]:
+            return _mix_observe(src, self._P, floor, self._supp_w, ho, hw, scale, tau, ref, extra, *rows)
+
+        # The likelihood exp(tau (ref - E)) with ref the last frame's minimum energy: its max
+        # is exp(tau (ref - E_min)), checked afterwards; far off (overflow ahead, or float32
+        # range lost below the peak), the pass runs again with this frame's minimum.
+        if e.spans.shape[0] == 0:
+            logger.warning("histogram update: the observation has no possible cell; frame ignored")
+            self.last_log_evidence = 0.0
+            return 0.0
+        ref = self._energy_ref
+        s_post, s_prior, s_unif, emin = run(floor, scale, ref)
+        e_min = float(np.float32(e.quantum) * np.float32(emin))
+        if not -20.0 <= tau * (ref - e_min) <= 40.0:
+            ref = e_min
+            s_post, s_prior, s_unif, _ = run(floor, scale, ref)
+        self._energy_ref = e_min
+        if not (s_post > 0 and np.isfinite(s_post)):
+            s_post = run(self._unif, 0.0, ref)[0]
+            if self._reset_count(s_post):
+                return 0.0
+            s_prior = s_unif = 1.0
+        return self._finish_update(s_post, s_prior, s_unif)
+
+    def _prior_terms(self) -> tuple[np.ndarray, int, np.ndarray, np.float32, np.ndarray]:
+        """(floor, heading o0, heading taps, scale, source) of the prior the next update mixes
+        (the pending predict's, or the current belief's); the posterior goes into ``_P``."""
+        if self._pending is not None:
+            floor, ho, hw, scale = self._pending
+            self._pending = None
+            return floor, ho, hw, scale, self._T
+        # update without a predict: the prior is the current belief
+        src = self._P
+        self._T, self._P = self._P, self._T  # write the posterior into the other buffer
+        return self._zeros, 0, self._one, np.float32(1.0 / self._mass), src
+
+    def _reset_count(self, s_post: float) -> bool:
+        """After an empty posterior restarted from the likelihood alone (sum ``s_post``):
+        count it; True (and a uniform belief) where even that is empty."""
+        self.num_resets += 1
+        logger.warning("histogram update: empty posterior; restarting from the likelihood")
+        if not (s_post > 0 and np.isfinite(s_post)):
+            self.reset()
+            return True
+        return False
+
+    def _finish_update(self, s_post: float, s_prior: float, s_unif: float) -> float:
         self._mass = float(s_post)
         self.steps += 1
         log_ev = math.log(s_post / s_prior) - math.log(s_unif) if s_unif > 0 and s_prior > 0 else 0.0

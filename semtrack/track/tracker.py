@@ -276,12 +276,30 @@ class Tracker:
         # normaliser too (left for it by log_likelihood), so it costs no extra pass.
         normalize = self.pf is not None and self.pf.needs_likelihood_level
         ll = self.localizer.log_likelihood(obs, use_room_mask=self.conf.use_room_mask, normalize=normalize)
-        if self._room_index is not None and obs.room_probs is not None:
-            rp = np.log(np.asarray(obs.room_probs, dtype=np.float64) + self.conf.room_floor)
-            rp -= rp.max()
-            room_ll = np.where(self._room_index >= 0, rp[np.maximum(self._room_index, 0)], 0.0)
-            ll = ll + (self.conf.room_weight * room_ll).astype(np.float32)[None]
-        return ll
+        room = self._room_evidence(obs)
+        return ll if room is None else ll + room[None]
+
+    def _room_evidence(self, obs: Observation) -> np.ndarray | None:
+        """(H, W) float32 log-evidence of the cells' room types from the room head (<= 0), or
+        None where the tracker weighs no room evidence or the observation has none."""
+        if self._room_index is None or obs.room_probs is None:
+            return None
+        rp = np.log(np.asarray(obs.room_probs, dtype=np.float64) + self.conf.room_floor)
+        rp -= rp.max()
+        room_ll = np.where(self._room_index >= 0, rp[np.maximum(self._room_index, 0)], 0.0)
+        return (self.conf.room_weight * room_ll).astype(np.float32)
+
+    def _update_hf(self, hf: HistogramFilter, obs: Observation, vol_fn: Callable[[], np.ndarray], shared: bool) -> None:
+        """The histogram's observation update. Where nothing else needs the volume (no shared
+        volume, no particles), straight from the volume's energies (``update_energies``: the
+        volume is never written); otherwise from the volume."""
+        energy_rows = getattr(self.localizer, "energy_rows", None)  # a Localizer's, not any model's
+        if not shared and self.pf is None and energy_rows is not None:
+            rows = energy_rows(obs, use_room_mask=self.conf.use_room_mask)
+            if rows is not None:
+                hf.update_energies(rows, self._room_evidence(obs))
+                return
+        hf.update(vol_fn())
 
     def _gap_odometry(self) -> Odometry:
         c = self.conf
@@ -343,8 +361,7 @@ class Tracker:
                 return cache["v"]
 
             if self.hf is not None:
-                vol = vol_fn()
-                self.hf.update(vol)
+                self._update_hf(self.hf, obs, vol_fn, log_volume is not None)
             if self.pf is not None:
                 self._update_pf(self.pf, observation, vol_fn)
             self._initialized = True
