@@ -104,22 +104,28 @@ def sample_motion(
     out[:, :2] += rng.standard_normal((n, 2)) * conf.min_sigma_xy
     out[:, 2] += rng.standard_normal(n) * conf.min_sigma_yaw
     if cov is not None and conf.use_odometry_cov:
-        c = np.asarray(cov, dtype=np.float64)
-        noise = rng.multivariate_normal(np.zeros(3), c, size=n, method="cholesky" if _is_pd(c) else "eigh")
-        cy, sy = np.cos(yaw), np.sin(yaw)
-        out[:, 0] += cy * noise[:, 0] - sy * noise[:, 1]
-        out[:, 1] += sy * noise[:, 0] + cy * noise[:, 1]
-        out[:, 2] += noise[:, 2]
+        _add_odometry_noise(out, yaw, cov, rng)
     out[:, 2] = wrap_angle(out[:, 2])
     return out
 
 
-def _is_pd(c: np.ndarray) -> bool:
+def _add_odometry_noise(out: np.ndarray, yaw: np.ndarray, cov: ArrayLike, rng: np.random.Generator) -> None:
+    """out (N, 3) += Gaussian odometry noise of covariance ``cov`` (dx, dy, dyaw in each
+    particle's frame of heading ``yaw``), rotated into the world frame. The draws are
+    ``rng.multivariate_normal``'s (Cholesky where ``cov`` is positive definite, else eigh),
+    without its per-call overhead (checks and a factorisation, ~0.1 ms for 2,000 particles)."""
+    c = np.asarray(cov, dtype=np.float64)
+    n = out.shape[0]
     try:
-        np.linalg.cholesky(c)
-        return True
+        chol = np.linalg.cholesky(c)  # before any draw: a failure must not consume the stream
     except np.linalg.LinAlgError:
-        return False
+        noise = rng.multivariate_normal(np.zeros(3), c, size=n, method="eigh")
+    else:
+        noise = rng.standard_normal((n, 3)) @ chol.T
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    out[:, 0] += cy * noise[:, 0] - sy * noise[:, 1]
+    out[:, 1] += sy * noise[:, 0] + cy * noise[:, 1]
+    out[:, 2] += noise[:, 2]
 
 
 @dataclass(frozen=True)
@@ -277,11 +283,6 @@ def sample_drift_motion(
     out[:, 1] = p[:, 1] + (t + along) * si + across * c
     out[:, 2] = p[:, 2] + dyaw + e
     if cov is not None and conf.use_odometry_cov:
-        cm = np.asarray(cov, dtype=np.float64)
-        noise = rng.multivariate_normal(np.zeros(3), cm, size=n, method="cholesky" if _is_pd(cm) else "eigh")
-        cy, sy = np.cos(p[:, 2]), np.sin(p[:, 2])
-        out[:, 0] += cy * noise[:, 0] - sy * noise[:, 1]
-        out[:, 1] += sy * noise[:, 0] + cy * noise[:, 1]
-        out[:, 2] += noise[:, 2]
+        _add_odometry_noise(out, p[:, 2], cov, rng)
     out[:, 2] = wrap_angle(out[:, 2])
     return out, st

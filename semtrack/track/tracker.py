@@ -172,7 +172,9 @@ class TrackerConf:
         ``start_at`` with odometry only.
     :param normaliser_stride: the particle filter's likelihood level (log-linear fusion, recovery
         statistics only): the volume's log-normaliser from every n-th cell in x and y, 1 / n^2
-        of its cost (``VolumeBuilder.log_norms``; 1: every cell, exact).
+        of its cost (``VolumeBuilder.log_norms``; 1: every cell, exact). Stride 3 (0.4 ms less on
+        the benchmark walk) was off by 1.5 nats on one frame of a 10 m home (stride 2: < 0.7),
+        against the recovery gate's 1-nat threshold.
     """
 
     method: Method = Method.HISTOGRAM
