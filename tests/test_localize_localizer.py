@@ -194,7 +194,7 @@ def test_localize_is_deterministic(plan, loc):
         r1, r2 = loc.localize(s1.observe(p)), loc.localize(s2.observe(p))
         assert np.array_equal(r1.pose, r2.pose) and np.array_equal(r1.candidates, r2.candidates)
         assert set(r1.timings_ms) == {"interpolate", "volume", "topk", "refine", "total"}
-        assert r1.candidates.shape == (5, 3) and np.all(np.diff(r1.candidate_scores) >= 0)
+        assert r1.candidates.shape == (loc.conf.top_k, 3) and np.all(np.diff(r1.candidate_scores) >= 0)
 
 
 def _gap_floorplan():

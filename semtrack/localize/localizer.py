@@ -87,8 +87,15 @@ class LocalizerConf:
     :param room_threshold: T_room, minimum top room probability (paper, S3D: 0.8).
 
     Extraction and refinement:
-    :param top_k: K candidates (paper: 5). :param min_sep_m: delta_res, NMS separation (0.1 m:
-        no two candidates in one 3 x 3 cell window).
+    :param top_k: K candidates (paper: 5). 10, each refined through every stage
+        (``refine_keep``) with the convergence gate at 0.15: on oracle rays the coarse lattice
+        (cell centres, 10 deg bins) ranks the truth low near walls and in doorways, where the rays
+        change fastest with the pose; more fully refined candidates recover it. Chosen on
+        generated homes 4711-4750; on unseen ones (seeds 9100-9139) method failures near walls
+        3.6 -> 2.6 %, in doorways 3.8 -> 2.7 %; on 40 R2V plans 4.0 -> 1.7 % and 5.2 -> 4.1 %;
+        noisy rays (validation seed 3000) R@1 m 30 deg 66.2 -> 67.2 %; one localisation 8.4 ->
+        14.3 ms (``scripts/bench_localize.py``). :param min_sep_m: delta_res, NMS separation
+        (0.1 m: no two candidates in one 3 x 3 cell window).
     :param refine: refine the candidates with all rays.
     :param delta_ang_deg, delta_max_deg: paper's heading perturbations (5, 5 -> -5, 0, +5 deg),
         used in the first stage.
@@ -104,8 +111,9 @@ class LocalizerConf:
         stages' last step (2.5 cm, 1.25 deg) leaves tied.
     :param refine_contend: (factor, margin) of that selection.
     :param refine_converge_below: ... and only when the best score is below this: where the rays
-        match some pose almost exactly, the stages' leftover decides between near-twins; with
-        noisy rays (best scores ~0.1) it is below the noise and the search would only cost time.
+        match some pose almost exactly, the stages' leftover decides between near-twins (0.03
+        left candidates that refined only to 0.06-0.08 near the truth undecided; with noisy rays,
+        best scores ~0.13, it runs on about half the frames, which the timing above includes).
     :param refine_alpha: alpha of the refinement score; None = w_depth (the paper).
 
     Particle scoring:
@@ -128,18 +136,18 @@ class LocalizerConf:
     temp_loglinear: float = 0.668
     use_room_mask: bool = True
     room_threshold: float = 0.8
-    top_k: int = 5
+    top_k: int = 10
     min_sep_m: float = 0.1
     refine: bool = True
     delta_ang_deg: float = 5.0
     delta_max_deg: float = 5.0
     refine_xy_steps_m: tuple[float, ...] = (0.1, 0.05, 0.025)
     refine_fine_yaw_deg: tuple[float, ...] = (2.5, 1.25)
-    refine_keep: tuple[int, ...] = (5, 3, 2)
+    refine_keep: tuple[int, ...] = (10, 10, 10)
     refine_polish: int = 3
     refine_converge_m: float = 0.0015
     refine_contend: tuple[float, float] = (2.0, 0.005)
-    refine_converge_below: float = 0.03
+    refine_converge_below: float = 0.15
     refine_alpha: float | None = None
     fine_heading_step_deg: float = 1.0
 

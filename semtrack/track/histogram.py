@@ -7,9 +7,12 @@ kernel caps it at +-0.3 m); the mass is then moved across heading bins by ``dyaw
 interpolation between the two nearest bins. Gaussian diffusion that grows with the motion
 (``motion.diffusion_sigmas``) is folded into the same separable kernels (``shift_blur_taps``:
 for the usual small blur the unique 3-tap kernel with the shift as its mean and the wanted
-variance, otherwise bilinear * discrete Gaussian), so one ``cv2.sepFilter2D`` per slice shifts,
-interpolates and blurs; the integer part of the shift is a view offset plus the filter's anchor,
-so a 20 m jump costs what a 2 cm one does. The variance bilinear interpolation adds by itself
+variance, otherwise bilinear * discrete Gaussian). 3-tap kernels run in one numba pass over all
+slices (``_shift_filter_3tap``: column taps over three source rows, then row taps over the
+interior in one loop, edges one cell at a time; 3-4x faster than one ``cv2.sepFilter2D`` per
+slice, whose per-call cost dominates on 200 x 200 slices); wider blurs use ``cv2.sepFilter2D``
+per slice, the integer part of the shift as a view offset plus the filter's anchor, so a 20 m
+jump costs what a 2 cm one does. The variance bilinear interpolation adds by itself
 (f (1 - f) cells^2) counts towards the requested diffusion, so the belief spreads by the
 configured amount, not more. The heading mix, and the mixing of a small uniform mass over the
 free space for recovery (larger when the filter detects it is lost, see below), are deferred
@@ -20,13 +23,16 @@ log Z``, evaluated as ``prior * exp(temperature * (LL - max LL)) / Z``: subtract
 max makes the exponent <= 0 (no overflow), and the uniform mixing floor of the prior (>= eps /
 cells) keeps Z > 0, so the product never underflows to an all-zero belief; cells whose posterior
 would fall below float32's range (< 1e-38 of the peak) carry no mass worth keeping (the next
-mixing floor is ~1e-9). Keeping the belief in probability space between the two updates, with
-the log-domain arithmetic done where it matters, costs one transcendental pass a step instead of
-three (exp, log, and the log-sum-exp's exp; measured on one core for 1.44 M float32 cells:
-``cv2.exp`` 1.1 ms, ``cv2.log`` 1.5 ms; a vectorised polynomial exp fused into the update loop
-in numba was slower than ``cv2.exp`` on this CPU). ``log_belief`` gives the log belief on
-demand. A NaN in the likelihood counts as an impossible cell; if nothing survives (all-zero
-posterior), the filter restarts from the likelihood alone and counts a reset.
+mixing floor is ~1e-9). The belief stays in probability space between updates; the exp is a
+vectorised polynomial (``exp_f32``) inside the pass that mixes the headings and multiplies, so
+the likelihood never goes through memory (a float NaN counter, not an int one, keeps that loop
+vectorised). ``update_energies`` goes one step further for a tracker that alone uses the
+volume: the same pass computes the volume from the observation's integer energies
+(``EnergyRows``), so the volume is never written; its exponent is referred to the last frame's
+minimum energy and the pass runs again with this frame's where that is far off.
+``log_belief`` gives the log belief on demand. A NaN in the likelihood counts as an impossible
+cell; if nothing survives (all-zero posterior), the filter restarts from the likelihood alone
+and counts a reset.
 
 Lost detection: the update returns the log evidence ratio ``log [sum(prior * L) / sum(U * L)]``
 (how much better the predicted belief explains the observation than a uniform belief would).
