@@ -13,9 +13,10 @@ Reported:
 - ``baseline_median_ms`` and ``speedup``: a straightforward implementation of the same steps on
   the same observations: Python loops for interpolation and voting, the float64 numpy volume
   over all cells (``log_volume_reference``), a full argsort with a Python separation loop for
-  top-K, and Python loops over candidates and offsets casting each ray with
-  ``semtrack.rays.cast_reference``; ``results_agree`` checks poses, candidates and volumes
-  (the volume within ``volume_tolerance``: 2 V energy quanta, the fast volume's depth rounding);
+  top-K, and Python loops over candidates and offsets (the stages, then the contenders'
+  converging search) casting each ray with ``semtrack.rays.cast_reference``; ``results_agree``
+  checks poses, candidates and volumes (the baseline's volume on the depths rounded as the
+  fast volume's integer energies round them, ``VolumeBuilder.rounded_inputs``);
 - ``bandwidth``: bytes the coarse stage moves (bank depth uint16 + semantic cost plane uint8
   read once per cell and heading, the volume written, then read and written once more) over its
   median time, against a numpy copy of a 256 MB array measured in the same run (read + write).
@@ -84,7 +85,9 @@ def baseline_localize(loc, obs):
         )
     rays = CoarseRays(target, np.array(cd), np.array(cl), heading_offsets(target, loc.bank.heading_step_rad))
     t1 = time.perf_counter()
-    vol = log_volume_reference(loc.bank, rays, conf.volume_params, semantic_cost_table(conf.semantic_score))
+    table = semantic_cost_table(conf.semantic_score)
+    # the volume's definition: depths rounded to the integer energies' quantum
+    vol = log_volume_reference(*loc.builder.rounded_inputs(rays, conf.volume_params, table), conf.volume_params, table)
     t2 = time.perf_counter()
     mx = vol.max(axis=0)
     order = np.argsort(-mx, axis=None, kind="stable")
@@ -137,6 +140,26 @@ def baseline_localize(loc, obs):
             break
         poses[top], best[top] = poses[top] + scores[m][1], scores[m][0]
     order = sorted(range(len(poses)), key=lambda q: best[q])
+    if conf.refine_converge_m > 0 and best[order[0]] < conf.refine_converge_below:
+        # the contenders' pattern search (``converge_candidates``), one candidate at a time
+        factor, margin = conf.refine_contend
+        lim = factor * best[order[0]] + margin
+        step0 = stages[-1].xy_step_m / 2
+        yaw0 = float(np.max(np.abs(stages[-1].yaw_offsets_rad))) / 2
+        for q in [q for q in order if best[q] <= lim]:
+            step, yaw = step0, yaw0
+            while step >= conf.refine_converge_m:
+                around = [(dx, dy) for dx in (-step, 0.0, step) for dy in (-step, 0.0, step) if dx or dy]
+                offs = [np.zeros(3)] + [np.array([dx, dy, 0.0]) for dx, dy in around]  # the zero offset first
+                offs += [np.array([0.0, 0.0, -yaw]), np.array([0.0, 0.0, yaw])]
+                for _ in range(6):
+                    scores = [score(poses[q] + o) for o in offs]
+                    m = min(range(len(scores)), key=lambda z: scores[z])
+                    if not scores[m] < best[q]:
+                        break
+                    poses[q], best[q] = poses[q] + offs[m], scores[m]
+                step, yaw = step / 2, yaw / 2
+        order = sorted(range(len(poses)), key=lambda q: best[q])
     out = np.array([poses[q] for q in order])
     out[:, 2] = wrap_angle(out[:, 2])
     t4 = time.perf_counter()
@@ -184,7 +207,6 @@ def main() -> None:
     from semtrack.eval.single import sample_poses
     from semtrack.localize.localizer import Localizer
     from semtrack.localize.sensor import SimulatedSensor
-    from semtrack.localize.volume import semantic_cost_table
 
     plan = benchmark_plan()
     with tempfile.TemporaryDirectory() as cache:
@@ -216,15 +238,15 @@ def main() -> None:
         fin = np.isfinite(vol)
         agree &= bool(np.array_equal(fin, np.isfinite(res.log_volume)))
         max_vol_err = max(max_vol_err, float(np.max(np.abs(vol[fin] - res.log_volume[fin]))))
-        agree &= bool(np.allclose(cand, res.candidates, atol=1e-6))
-    # The fast volume rounds depths to the energy quantum (``VolumeBuilder.quantiser``): a cell
-    # is off by at most 2 V quanta (each ray's cost by one quantum, and log Z by as much).
-    coef, _, ncomp = loc.builder._components(loc.conf.volume_params)
-    n_coarse = loc.conf.num_coarse_rays
-    cmax = int(semantic_cost_table(loc.conf.semantic_score).max())
-    quantum = max(loc.builder.quantiser(c, n_coarse, cmax).quantum for c in coef[:ncomp])
-    volume_tolerance = 2 * n_coarse * quantum + 1e-4
-    agree &= max_vol_err < volume_tolerance
+        # the same candidates, in any order among equal scores (exact twins in look-alike rooms
+        # tie, and the last float digit of a score decides their order)
+        gap = np.abs(cand[:, None, :] - res.candidates[None, :, :]).max(axis=2)
+        agree &= bool(np.all(gap.min(axis=0) < 1e-6) and np.all(gap.min(axis=1) < 1e-6))
+        agree &= bool(
+            np.allclose(cand[0], res.candidates[0], atol=1e-6)
+            or res.candidate_scores[1] - res.candidate_scores[0] < 1e-9
+        )
+    agree &= max_vol_err < 1e-4
     base_median = {k: float(np.median(v)) for k, v in base_t.items()}
 
     n_cells = int(loc.bank.inside.sum())
@@ -252,7 +274,6 @@ def main() -> None:
         "speedup": {k: round(base_median[k] / median[k], 1) for k in stages},
         "results_agree": agree,
         "max_volume_abs_err": max_vol_err,
-        "volume_tolerance": volume_tolerance,
         "coarse_bytes_moved_mb": round(bytes_moved / 1e6, 2),
         "coarse_bandwidth_gbps": round(bw, 2),
         "copy_bandwidth_gbps": round(copy_bw, 2),

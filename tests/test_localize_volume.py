@@ -3,8 +3,6 @@ fast math, likelihood volumes against brute force, per-pose costs and ``coarse_r
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -93,18 +91,6 @@ def test_fast_math_accuracy():
 
 
 # ----------------------------------------------------------------------------- volumes
-def _as_quantised(builder, rays, params, table):
-    """The bank and rays with their depths rounded as the volume's integer energies round them
-    (the one component with a depth term), in metres: the brute force on these is exact."""
-    coef, _, ncomp = builder._components(params)
-    depth = [c for c in coef[:ncomp] if c[0] > 0]
-    if not depth:
-        return builder.bank, rays
-    qz = builder.quantiser(depth[0], rays.num_rays, int(table.max()))
-    bank = dataclasses.replace(builder.bank, depth=qz.depth / qz.per_metre)
-    return bank, dataclasses.replace(rays, depth=qz.quantise(rays.depth) / qz.per_metre)
-
-
 @pytest.mark.parametrize("plan_fn", [tiny_plan, asymmetric_plan])
 @pytest.mark.parametrize("score", ["l1", "mismatch"])
 def test_volume_matches_brute_force(plan_fn, score):
@@ -124,7 +110,7 @@ def test_volume_matches_brute_force(plan_fn, score):
         for r in (None, room):
             res = builder.build(rays, params, table, room=r)
             mask = bank.inside if r is None else bank.inside & masks[r]
-            ref = log_volume_reference(*_as_quantised(builder, rays, params, table), params, table, mask)
+            ref = log_volume_reference(*builder.rounded_inputs(rays, params, table), params, table, mask)
             fin = np.isfinite(ref)
             assert np.array_equal(np.isfinite(res.log_volume), fin)
             assert res.log_volume.dtype == np.float32

@@ -725,6 +725,22 @@ class VolumeBuilder:
             self._quantised[key] = Quantiser(q, per_m, sem, r, depth)
         return self._quantised[key]
 
+    def rounded_inputs(
+        self, rays: CoarseRays, params: VolumeParams, cost_table: np.ndarray
+    ) -> tuple[RayBank, CoarseRays]:
+        """The bank and rays with their depths rounded as the volume's integer energies round them
+        (the quantiser of the one component with a depth term), in metres: a float reference on
+        these (``log_volume_reference``) computes the volume exactly, for tests and benchmarks."""
+        from dataclasses import replace
+
+        coef, _, ncomp = self._components(params)
+        depth = [c for c in coef[:ncomp] if c[0] > 0]
+        if not depth:
+            return self.bank, rays
+        qz = self.quantiser(depth[0], rays.num_rays, int(np.max(cost_table)))
+        bank = replace(self.bank, depth=qz.depth / qz.per_metre)
+        return bank, replace(rays, depth=qz.quantise(rays.depth) / qz.per_metre)
+
     def _run_costs(
         self,
         rays: CoarseRays,
