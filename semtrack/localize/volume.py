@@ -335,6 +335,13 @@ def log1p_unit_f32(u: np.float32) -> np.float32:
 
 
 # ----------------------------------------------------------------------------- kernels
+def ray_bins(bin_offsets: ArrayLike, num_headings: int) -> np.ndarray:
+    """(O, V) int64: the bank heading bin each coarse ray reads at each heading bin,
+    (k + bin_offsets[v]) mod O."""
+    offs = np.asarray(bin_offsets, np.int64)
+    return np.ascontiguousarray((np.arange(num_headings, dtype=np.int64)[:, None] + offs[None, :]) % num_headings)
+
+
 @numba.njit(cache=True, fastmath=True, inline="always")
 def row_energies(
     acc: np.ndarray,
@@ -342,7 +349,7 @@ def row_energies(
     planes: np.ndarray,
     labels: np.ndarray,
     d_q: np.ndarray,
-    offs: np.ndarray,
+    bins: np.ndarray,
     sem_q: np.uint16,
     k: int,
     i: int,
@@ -350,13 +357,14 @@ def row_energies(
     j1: int,
 ) -> None:
     """acc[:j1 - j0] = the integer energies (quanta) of cells (i, j0..j1) at heading bin k:
-    sum_v |d_q[v] - bank_q[k + offs[v], i, j]| + sem_q * planes[labels[v], k + offs[v], i, j].
+    sum_v |d_q[v] - bank_q[bins[k, v], i, j]| + sem_q * planes[labels[v], bins[k, v], i, j], where
+    ``bins[k, v]`` = (k + ray v's bin offset) mod O (``ray_bins``: a table, since an integer
+    modulo per ray and row cost about as much as a 200-cell row's arithmetic).
     The inner loop of every volume pass (``_costs_pass``) and of the histogram filter's fused
     observation update; a component without depth has an empty ``bank_q``, one without
     semantics ``sem_q`` 0, and their loops are skipped. Rays are accumulated three at a time
     (one load/store of the accumulator per three rays). ``sem_q`` must arrive as a uint16:
     converting an int inside made the fused depth + semantic loop 4x slower."""
-    n_o = planes.shape[1]
     n_v = labels.shape[0]
     n3 = n_v - n_v % 3
     n = j1 - j0
@@ -366,7 +374,7 @@ def row_energies(
     for j in range(n):
         acc[j] = 0
     for v in range(0, n3, 3):  # three rays at a time
-        k0, k1, k2 = (k + offs[v]) % n_o, (k + offs[v + 1]) % n_o, (k + offs[v + 2]) % n_o
+        k0, k1, k2 = bins[k, v], bins[k, v + 1], bins[k, v + 2]
         d0, d1, d2 = d_q[v], d_q[v + 1], d_q[v + 2]
         c0 = planes[labels[v], k0, i, j0:j1]
         c1 = planes[labels[v + 1], k1, i, j0:j1]
@@ -392,7 +400,7 @@ def row_energies(
             for j in range(n):
                 acc[j] += sq * np.uint16(c0[j] + c1[j] + c2[j])
     for v in range(n3, n_v):  # the rest, one at a time
-        k0 = (k + offs[v]) % n_o
+        k0 = bins[k, v]
         rc = planes[labels[v], k0, i, j0:j1]
         for j in range(n):
             acc[j] += sq * np.uint16(rc[j])
@@ -417,7 +425,7 @@ def _costs_pass(
     labels: np.ndarray,
     spans: np.ndarray,
     d_q: np.ndarray,
-    offs: np.ndarray,
+    bins: np.ndarray,
     sem_q: np.uint16,
     quantum: float,
     out: np.ndarray,
@@ -456,7 +464,7 @@ def _costs_pass(
             for j in range(n):
                 emin_q[j] = 65535
         for k in range(n_o):
-            row_energies(acc, bank_q, planes, labels, d_q, offs, sem_q, k, i, j0, j1)
+            row_energies(acc, bank_q, planes, labels, d_q, bins, sem_q, k, i, j0, j1)
             if track:
                 for j in range(n):
                     emin_q[j] = min(emin_q[j], acc[j])
@@ -641,7 +649,7 @@ class EnergyRows:
     planes: np.ndarray
     labels: np.ndarray
     d_q: np.ndarray
-    offs: np.ndarray
+    bins: np.ndarray
     sem_q: np.uint16
     quantum: float
     spans: np.ndarray
@@ -764,7 +772,7 @@ class VolumeBuilder:
                 np.asarray(rays.labels, np.int64),
                 spans,
                 qz.quantise(rays.depth),
-                np.asarray(rays.bin_offsets, np.int64),
+                ray_bins(rays.bin_offsets, self.num_headings),
                 np.uint16(qz.semantic),
                 qz.quantum,
                 out,
@@ -858,7 +866,7 @@ class VolumeBuilder:
             self.semantic_planes(cost_table),
             np.asarray(rays.labels, np.int64),
             qz.quantise(rays.depth),
-            np.asarray(rays.bin_offsets, np.int64),
+            ray_bins(rays.bin_offsets, self.num_headings),
             np.uint16(qz.semantic),
             qz.quantum,
             spans,

@@ -417,7 +417,7 @@ def _mix_observe(
     planes: np.ndarray,
     labels: np.ndarray,
     d_q: np.ndarray,
-    offs: np.ndarray,
+    bins: np.ndarray,
     sem_q: np.uint16,
     quantum: float | np.float32,
     spans: np.ndarray,
@@ -464,7 +464,7 @@ def _mix_observe(
                 for j in range(prev, j0):  # off the spans: impossible
                     o[j] = 0.0
                 prev = j1
-                row_energies(acc, bank_q, planes, labels, d_q, offs, sem_q, kk, i, j0, j1)
+                row_energies(acc, bank_q, planes, labels, d_q, bins, sem_q, kk, i, j0, j1)
                 ov = o[j0:j1]
                 spv = sp[j0:j1]
                 exv = ex[j0:j1]
@@ -696,7 +696,7 @@ class HistogramFilter:
         if self._pending is not None and len(self._pending[2]) > 3:  # a wide heading blur first
             self._materialise()
         floor, ho, hw, scale, src = self._prior_terms()
-        rows = (e.bank_q, e.planes, e.labels, e.d_q, e.offs, e.sem_q, e.quantum, e.spans, e.row_start)
+        rows = (e.bank_q, e.planes, e.labels, e.d_q, e.bins, e.sem_q, e.quantum, e.spans, e.row_start)
 
         def run(floor: np.ndarray, scale: float | np.float32, ref: float) -> tuple[float, float, float, int]:
             return _mix_observe(src, self._P, floor, self._supp_w, ho, hw, scale, tau, ref, extra, *rows)
