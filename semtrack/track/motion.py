@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -88,25 +89,47 @@ def sample_motion(
     :param cov: optional (3, 3) odometry covariance (dx, dy, dyaw); with
         ``conf.use_odometry_cov`` its Gaussian noise is added on top of the AMCL noise.
     """
-    p = np.asarray(poses, dtype=np.float64)
+    p = np.ascontiguousarray(poses, dtype=np.float64)
     n = p.shape[0]
     rot1, trans, rot2 = (float(v) for v in decompose(delta))
     s_r1, s_t, s_r2 = motion_sigmas(delta, conf)
-    r1 = rot1 + rng.standard_normal(n) * s_r1
-    t = trans + rng.standard_normal(n) * s_t
-    r2 = rot2 + rng.standard_normal(n) * s_r2
-    yaw = p[:, 2]
+    # One draw for all: rot1, trans, rot2 noise (n each), the x-y jitter (n, 2), the yaw jitter
+    # (a Generator's stream does not depend on how the draws are split into calls).
+    z = rng.standard_normal(6 * n)
     out = np.empty_like(p)
-    out[:, 0] = p[:, 0] + t * np.cos(yaw + r1)
-    out[:, 1] = p[:, 1] + t * np.sin(yaw + r1)
-    out[:, 2] = yaw + r1 + r2
-    # Floors: isotropic jitter so that particles never collapse onto one pose.
-    out[:, :2] += rng.standard_normal((n, 2)) * conf.min_sigma_xy
-    out[:, 2] += rng.standard_normal(n) * conf.min_sigma_yaw
+    _move(p, z, rot1, trans, rot2, s_r1, s_t, s_r2, conf.min_sigma_xy, conf.min_sigma_yaw, out)
     if cov is not None and conf.use_odometry_cov:
-        _add_odometry_noise(out, yaw, cov, rng)
+        _add_odometry_noise(out, p[:, 2], cov, rng)
     out[:, 2] = wrap_angle(out[:, 2])
     return out
+
+
+@numba.njit(cache=True)
+def _move(
+    p: np.ndarray,
+    z: np.ndarray,
+    rot1: float,
+    trans: float,
+    rot2: float,
+    s_r1: float,
+    s_t: float,
+    s_r2: float,
+    sigma_xy: float,
+    sigma_yaw: float,
+    out: np.ndarray,
+) -> None:
+    """The AMCL sample of every particle from its standard normals ``z`` (6 N: rot1, trans,
+    rot2, x-y jitter pairs, yaw jitter), the floors' isotropic jitter included (so that
+    particles never collapse onto one pose); yaw not wrapped."""
+    n = p.shape[0]
+    for q in range(n):
+        r1 = rot1 + z[q] * s_r1
+        t = trans + z[n + q] * s_t
+        r2 = rot2 + z[2 * n + q] * s_r2
+        yaw = p[q, 2]
+        out[q, 0] = p[q, 0] + t * np.cos(yaw + r1) + z[3 * n + 2 * q] * sigma_xy
+        out[q, 1] = p[q, 1] + t * np.sin(yaw + r1) + z[3 * n + 2 * q + 1] * sigma_xy
+        out[q, 2] = yaw + r1 + r2 + z[5 * n + q] * sigma_yaw
 
 
 def _add_odometry_noise(out: np.ndarray, yaw: np.ndarray, cov: ArrayLike, rng: np.random.Generator) -> None:
