@@ -323,6 +323,7 @@ class Localizer:
         self.builder = VolumeBuilder(self.bank, self.room_masks)
         self._fine: tuple[np.ndarray, np.ndarray, RayBank] | None = None
         self._norm_cache: tuple[Observation, tuple[float, float]] | None = None
+        self._conf_flipped: tuple[LocalizerConf, LocalizerConf] | None = None  # (conf, its room-mask flip)
         self._sub_norm_cache: tuple[Observation, int, tuple[float, float]] | None = None
         self._samplers: dict[tuple[int, float, int, float, int], CoarseSampler] = {}
         self._coarse(_dummy_observation(conf.num_rays), conf)  # validates the coarse-ray geometry
@@ -475,18 +476,26 @@ class Localizer:
         observation's constant log Z, which a Bayes filter's normalisation cancels, at about
         two thirds of the cost (``VolumeBuilder.build``); a linear mixture is normalised anyway."""
         self._check(obs)
-        conf = self.conf if use_room_mask is None else dataclasses.replace(self.conf, use_room_mask=use_room_mask)
+        conf = self._with_room_mask(use_room_mask)
         vol = self._volume(obs, conf, out, normalize)[0]
         if vol.masked_room is None and vol.normalized:  # the unmasked volume: score_poses' normalisers
             self._norm_cache = (obs, vol.log_norms)
         return vol.log_volume
+
+    def _with_room_mask(self, use_room_mask: bool | None) -> LocalizerConf:
+        """``conf`` with ``use_room_mask`` overridden (None: as configured), made once per value."""
+        if use_room_mask is None or bool(use_room_mask) == self.conf.use_room_mask:
+            return self.conf
+        if self._conf_flipped is None or self._conf_flipped[0] is not self.conf:
+            self._conf_flipped = (self.conf, dataclasses.replace(self.conf, use_room_mask=not self.conf.use_room_mask))
+        return self._conf_flipped[1]
 
     def energy_rows(self, obs: Observation, use_room_mask: bool | None = None) -> EnergyRows | None:
         """``log_likelihood(obs, use_room_mask, normalize=False)`` as the inputs of its integer
         energies (``VolumeBuilder.energy_rows``), for a filter that fuses the volume into its
         update; None where the fusion has two components (``linear``)."""
         self._check(obs)
-        conf = self.conf if use_room_mask is None else dataclasses.replace(self.conf, use_room_mask=use_room_mask)
+        conf = self._with_room_mask(use_room_mask)
         return self.builder.energy_rows(
             self._coarse(obs, conf),
             conf.volume_params,

@@ -46,6 +46,7 @@ One core, 20 m x 20 m at 0.1 m x 36 headings: ~7 ms (``scripts/bench_localize.py
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import Enum
@@ -96,8 +97,12 @@ class Fusion(str, Enum):
 
 def semantic_cost_table(score: SemanticScore | str) -> np.ndarray:
     """(C = 3 predicted classes, 4 bank classes) float32 cost of predicting a class where the bank
-    has another."""
-    score = SemanticScore(score)
+    has another (read-only; made once per score)."""
+    return _cost_table(SemanticScore(score))
+
+
+@functools.cache
+def _cost_table(score: SemanticScore) -> np.ndarray:
     pred = np.arange(NUM_SEMANTIC_CLASSES)[:, None]
     bank = np.arange(NUM_BANK_CLASSES)[None, :]
     if score is SemanticScore.MISMATCH:
@@ -105,6 +110,7 @@ def semantic_cost_table(score: SemanticScore | str) -> np.ndarray:
     else:
         table = np.abs(pred - bank).astype(np.float32)
     table[:, int(RayClass.UNKNOWN)] = table[:, :NUM_SEMANTIC_CLASSES].max()
+    table.setflags(write=False)
     return table
 
 
