@@ -50,7 +50,7 @@ import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import Enum
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numba
 import numpy as np
@@ -655,12 +655,12 @@ class Quantiser:
         return np.rint(d * np.float32(self.per_metre)).astype(np.uint16)
 
 
-@dataclass(frozen=True)
-class EnergyRows:
+class EnergyRows(NamedTuple):
     """What ``row_energies`` needs for one observation's one-component volume, without the
     volume (``VolumeBuilder.energy_rows``): the log-likelihood of a cell is -quantum * its
     integer energy (up to the observation's constant), -inf off ``spans``. ``row_start[i]`` is
-    the first span of grid row i (spans are row-major), ``row_start[H]`` their number."""
+    the first span of grid row i (spans are row-major), ``row_start[H]`` their number. A named
+    tuple, so a numba kernel takes it as one argument."""
 
     bank_q: np.ndarray
     planes: np.ndarray

@@ -413,15 +413,7 @@ def _mix_observe(
     tau: float | np.float32,
     ref: float | np.float32,
     extra: np.ndarray,
-    bank_q: np.ndarray,
-    planes: np.ndarray,
-    labels: np.ndarray,
-    d_q: np.ndarray,
-    bins: np.ndarray,
-    sem_q: np.uint16,
-    quantum: float | np.float32,
-    spans: np.ndarray,
-    row_start: np.ndarray,
+    e: EnergyRows,
 ) -> tuple[float, float, float, int]:
     """``_mix_multiply_sum`` with the likelihood computed in the same pass from the volume's
     integer energies (``localize.volume.row_energies``, ``EnergyRows``), so the volume is never
@@ -430,10 +422,11 @@ def _mix_observe(
     out = prior * lik. Row by row of the grid, every heading in turn, so the bank's rows of
     that grid row stay in cache. Returns (sum out, sum prior, sum lik * supp, min E in quanta)."""
     O, H, W = T.shape
+    spans, row_start = e.spans, e.row_start
     acc = np.empty(W, np.uint16)
     t = np.float32(tau)
     r = np.float32(ref)
-    q = np.float32(quantum)
+    q = np.float32(e.quantum)
     w3 = np.zeros(3, np.float32)
     for h in range(head_w.shape[0]):
         w3[h] = head_w[h] * scale
@@ -464,7 +457,7 @@ def _mix_observe(
                 for j in range(prev, j0):  # off the spans: impossible
                     o[j] = 0.0
                 prev = j1
-                row_energies(acc, bank_q, planes, labels, d_q, bins, sem_q, kk, i, j0, j1)
+                row_energies(acc, e.bank_q, e.planes, e.labels, e.d_q, e.bins, e.sem_q, kk, i, j0, j1)
                 ov = o[j0:j1]
                 spv = sp[j0:j1]
                 exv = ex[j0:j1]
@@ -696,10 +689,9 @@ class HistogramFilter:
         if self._pending is not None and len(self._pending[2]) > 3:  # a wide heading blur first
             self._materialise()
         floor, ho, hw, scale, src = self._prior_terms()
-        rows = (e.bank_q, e.planes, e.labels, e.d_q, e.bins, e.sem_q, e.quantum, e.spans, e.row_start)
 
         def run(floor: np.ndarray, scale: float | np.float32, ref: float) -> tuple[float, float, float, int]:
-            return _mix_observe(src, self._P, floor, self._supp_w, ho, hw, scale, tau, ref, extra, *rows)
+            return _mix_observe(src, self._P, floor, self._supp_w, ho, hw, scale, tau, ref, extra, e)
 
         # The likelihood exp(tau (ref - E)) with ref the last frame's minimum energy: its max
         # is exp(tau (ref - E_min)), checked afterwards; far off (overflow ahead, or float32
