@@ -541,18 +541,7 @@ class ParticleFilter:
     def _kld_size(self, poses: np.ndarray) -> int:
         """Smallest prefix length n of ``poses`` (in random order) satisfying the KLD bound."""
         c = self.conf
-        n_all = len(poses)
-        bx = np.floor(poses[:, 0] / c.kld_bin_m).astype(np.int64)
-        by = np.floor(poses[:, 1] / c.kld_bin_m).astype(np.int64)
-        bt = np.floor((poses[:, 2] + np.pi) / np.deg2rad(c.kld_bin_deg)).astype(np.int64)
-        key = (bx - bx.min()) * 1_000_003 + (by - by.min()) * 1009 + bt
-        _, first = np.unique(key, return_index=True)
-        new_bin = np.zeros(n_all, np.int64)
-        new_bin[first] = 1
-        k = np.cumsum(new_bin)  # bins occupied by the first n+1 particles
-        need_at = kld_count(k, c.kld_err, c.kld_z)
-        ok = np.flatnonzero(np.arange(1, n_all + 1) >= need_at)
-        n = int(ok[0] + 1) if len(ok) else n_all
+        n = _kld_prefix(np.ascontiguousarray(poses), c.kld_bin_m, np.deg2rad(c.kld_bin_deg), c.kld_err, c.kld_z)
         return int(np.clip(n, c.min_particles, c.max_particles))
 
     # ------------------------------------------------------------------ estimate
@@ -651,6 +640,34 @@ def _cluster_mean(p: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     for c in range(3):
         cov[c, c] += 1e-4  # never singular (one particle)
     return np.array([sx, sy, myaw]), cov
+
+
+@numba.njit(cache=True)
+def _kld_prefix(poses: np.ndarray, bin_m: float, bin_rad: float, err: float, z: float) -> int:
+    """The smallest n such that the first n particles satisfy Fox's KLD bound (``kld_count`` of
+    the bins they occupy), or N: one pass over the particles, a bin's first particle found by
+    a stable sort of the bin keys."""
+    n_all = poses.shape[0]
+    if n_all == 0:
+        return 0
+    bx = np.floor(poses[:, 0] / bin_m).astype(np.int64)
+    by = np.floor(poses[:, 1] / bin_m).astype(np.int64)
+    bt = np.floor((poses[:, 2] + np.pi) / bin_rad).astype(np.int64)
+    key = (bx - bx.min()) * 1_000_003 + (by - by.min()) * 1009 + bt
+    order = np.argsort(key, kind="mergesort")  # stable: a bin's first particle leads its run
+    new_bin = np.zeros(n_all, np.int64)
+    for r in range(n_all):
+        if r == 0 or key[order[r]] != key[order[r - 1]]:
+            new_bin[order[r]] = 1
+    k = 0
+    for q in range(n_all):
+        k += new_bin[q]  # bins occupied by the first q + 1 particles
+        kk = max(float(k), 2.0)
+        a = 2.0 / (9.0 * (kk - 1.0))
+        need = np.ceil((kk - 1.0) / (2.0 * err) * (1.0 - a + np.sqrt(a) * z) ** 3)
+        if q + 1 >= need:
+            return q + 1
+    return n_all
 
 
 def _logsumexp(a: np.ndarray) -> float:
