@@ -3,6 +3,7 @@ diffusion, log-space safety, restarts, and tracking a synthetic walk through a k
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -236,3 +237,9 @@ def test_update_energies_is_the_update_from_the_volume():
     assert builder.energy_rows(rays, VolumeParams(Fusion.LINEAR, 0.6, 0.6, 0.7, 0.7), table) is None
     with pytest.raises(TrackingError, match="extra_xy"):
         b.update_energies(builder.energy_rows(rays, params, table), np.zeros((3, 3)))
+    # An observation with no possible cell is ignored and keeps the pending predict.
+    b.predict((0.1, 0.0, 0.05))
+    before = copy.deepcopy(b)
+    none = builder.energy_rows(rays, params, table)._replace(spans=np.zeros((0, 3), np.int64))
+    assert b.update_energies(none) == 0.0
+    np.testing.assert_array_equal(b.belief, before.belief)

@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, TypedDict
 
@@ -635,9 +636,7 @@ class HistogramFilter:
         """
         ll = np.ascontiguousarray(log_likelihood, dtype=np.float32)
         self._check_volume(ll, "log_likelihood")
-        tau = self.conf.temperature if temperature is None else float(temperature)
-        if not (tau > 0 and np.isfinite(tau)):
-            raise TrackingError(f"update: temperature must be positive and finite, got {tau}")
+        tau = self._temperature(temperature)
         m = cv2.minMaxLoc(ll.reshape(-1, ll.shape[-1]))[1]
         if m == np.inf:
             raise TrackingError("log_likelihood: contains +inf (a log-likelihood must be finite or -inf)")
@@ -654,14 +653,11 @@ class HistogramFilter:
         )
         if nan:
             logger.warning("histogram update: %d NaN cells in the likelihood treated as impossible", nan)
-        if not (s_post > 0 and np.isfinite(s_post)):
-            # Nothing survived (the likelihood is zero wherever the prior has mass, e.g. outside
-            # the support): restart from the likelihood alone (a uniform prior).
-            s_post = _mix_multiply_sum(src, self._P, ll, self._unif, self._supp_w, 0, self._one, 0.0, tau, m)[0]
-            if self._reset_count(s_post):
-                return 0.0
-            s_prior = s_unif = 1.0
-        return self._finish_update(s_post, s_prior, s_unif)
+
+        def restart() -> float:  # the same pass from a uniform prior
+            return _mix_multiply_sum(src, self._P, ll, self._unif, self._supp_w, 0, self._one, 0.0, tau, m)[0]
+
+        return self._finish_update(s_post, s_prior, s_unif, restart)
 
     def update_energies(
         self, energies: EnergyRows, extra_xy: np.ndarray | None = None, temperature: float | None = None
@@ -674,9 +670,7 @@ class HistogramFilter:
             evidence), <= 0 and finite.
         :returns: the log evidence ratio of this frame.
         """
-        tau = self.conf.temperature if temperature is None else float(temperature)
-        if not (tau > 0 and np.isfinite(tau)):
-            raise TrackingError(f"update: temperature must be positive and finite, got {tau}")
+        tau = self._temperature(temperature)
         if extra_xy is None:
             extra = self._zeros
         else:
@@ -686,6 +680,10 @@ class HistogramFilter:
         e = energies
         if e.planes.shape[1:] != self._P.shape:
             raise TrackingError(f"energies: the bank is {e.planes.shape[1:]}, the belief {self._P.shape}")
+        if e.spans.shape[0] == 0:  # before the prior is taken: the pending predict stays
+            logger.warning("histogram update: the observation has no possible cell; frame ignored")
+            self.last_log_evidence = 0.0
+            return 0.0
         if self._pending is not None and len(self._pending[2]) > 3:  # a wide heading blur first
             self._materialise()
         floor, ho, hw, scale, src = self._prior_terms()
@@ -696,10 +694,6 @@ class HistogramFilter:
         # The likelihood exp(tau (ref - E)) with ref the last frame's minimum energy: its max
         # is exp(tau (ref - E_min)), checked afterwards; far off (overflow ahead, or float32
         # range lost below the peak), the pass runs again with this frame's minimum.
-        if e.spans.shape[0] == 0:
-            logger.warning("histogram update: the observation has no possible cell; frame ignored")
-            self.last_log_evidence = 0.0
-            return 0.0
         ref = self._energy_ref
         s_post, s_prior, s_unif, emin = run(floor, scale, ref)
         e_min = float(np.float32(e.quantum) * np.float32(emin))
@@ -707,12 +701,14 @@ class HistogramFilter:
             ref = e_min
             s_post, s_prior, s_unif, _ = run(floor, scale, ref)
         self._energy_ref = e_min
-        if not (s_post > 0 and np.isfinite(s_post)):
-            s_post = run(self._unif, 0.0, ref)[0]
-            if self._reset_count(s_post):
-                return 0.0
-            s_prior = s_unif = 1.0
-        return self._finish_update(s_post, s_prior, s_unif)
+        return self._finish_update(s_post, s_prior, s_unif, lambda: run(self._unif, 0.0, ref)[0])
+
+    def _temperature(self, temperature: float | None) -> float:
+        """The update's temperature: ``conf.temperature`` unless overridden; positive and finite."""
+        tau = self.conf.temperature if temperature is None else float(temperature)
+        if not (tau > 0 and np.isfinite(tau)):
+            raise TrackingError(f"update: temperature must be positive and finite, got {tau}")
+        return tau
 
     def _prior_terms(self) -> tuple[np.ndarray, int, np.ndarray, np.float32, np.ndarray]:
         """(floor, heading o0, heading taps, scale, source) of the prior the next update mixes
@@ -726,17 +722,19 @@ class HistogramFilter:
         self._T, self._P = self._P, self._T  # write the posterior into the other buffer
         return self._zeros, 0, self._one, np.float32(1.0 / self._mass), src
 
-    def _reset_count(self, s_post: float) -> bool:
-        """After an empty posterior restarted from the likelihood alone (sum ``s_post``):
-        count it; True (and a uniform belief) where even that is empty."""
-        self.num_resets += 1
-        logger.warning("histogram update: empty posterior; restarting from the likelihood")
+    def _finish_update(self, s_post: float, s_prior: float, s_unif: float, restart: Callable[[], float]) -> float:
+        """The update's bookkeeping from its sums (posterior, prior, likelihood x support). Where
+        nothing survived (the likelihood is zero wherever the prior has mass, e.g. outside the
+        support), ``restart`` redoes the pass from a uniform prior (into ``_P``, returning its
+        sum) and counts a reset; where even that is empty, the belief becomes uniform."""
         if not (s_post > 0 and np.isfinite(s_post)):
-            self.reset()
-            return True
-        return False
-
-    def _finish_update(self, s_post: float, s_prior: float, s_unif: float) -> float:
+            self.num_resets += 1
+            logger.warning("histogram update: empty posterior; restarting from the likelihood")
+            s_post = restart()
+            if not (s_post > 0 and np.isfinite(s_post)):
+                self.reset()
+                return 0.0
+            s_prior = s_unif = 1.0
         self._mass = float(s_post)
         self.steps += 1
         log_ev = math.log(s_post / s_prior) - math.log(s_unif) if s_unif > 0 and s_prior > 0 else 0.0
