@@ -431,21 +431,14 @@ _NEGLIGIBLE_NATS = 25.0
 
 @numba.njit(cache=True, fastmath=True)
 def _costs_pass(
-    bank_q: np.ndarray,
-    planes: np.ndarray,
-    labels: np.ndarray,
-    spans: np.ndarray,
-    d_q: np.ndarray,
-    bins: np.ndarray,
-    sem_q: np.uint16,
-    quantum: float,
+    e: EnergyRows,
     out: np.ndarray,
     emin_xy: np.ndarray,
     mode: int,
 ) -> float:
     """One component's energies E = quantum * sum_v (|d_q[v] - bank_q| + sem_q * planes[label_v])
-    of the span cells (integer quanta, uint16 lanes: ``VolumeBuilder._quantiser`` sizes the
-    quantum so that no sum can overflow), written by ``mode``:
+    of the span cells (``EnergyRows``: integer quanta in uint16 lanes, ``VolumeBuilder.quantiser``
+    sizes the quantum so that no sum can overflow), written by ``mode``:
 
     * ``_ENERGY``: out = E, returns the log-normaliser log sum exp(-E) (online: rescaled when a
       smaller minimum appears, so every exponent is <= 0);
@@ -456,6 +449,7 @@ def _costs_pass(
 
     ``emin_xy`` (if not (1, 1)) gets the minimum energy over heading per cell. The energies
     come from ``row_energies``."""
+    planes, spans, q = e.planes, e.spans, np.float32(e.quantum)
     n_o = planes.shape[1]
     # Row buffers allocated here, not passed in: LLVM then knows they alias no input, and
     # vectorises the loops without runtime overlap checks (a passed-in accumulator made the
@@ -467,7 +461,6 @@ def _costs_pass(
     track = emin_xy.shape[0] > 1
     ref = np.inf  # current minimum energy
     z = 0.0  # sum exp(-(E - ref))
-    q = np.float32(quantum)
     for s in range(spans.shape[0]):
         i, j0, j1 = spans[s, 0], spans[s, 1], spans[s, 2]
         n = j1 - j0
@@ -475,7 +468,7 @@ def _costs_pass(
             for j in range(n):
                 emin_q[j] = 65535
         for k in range(n_o):
-            row_energies(acc, bank_q, planes, labels, d_q, bins, sem_q, k, i, j0, j1)
+            row_energies(acc, e.bank_q, planes, e.labels, e.d_q, e.bins, e.sem_q, k, i, j0, j1)
             if track:
                 for j in range(n):
                     emin_q[j] = min(emin_q[j], acc[j])
@@ -492,7 +485,7 @@ def _costs_pass(
                 if np.isfinite(ref):
                     z *= np.exp(elo - ref)
                 ref = elo
-            if elo - ref > _NEGLIGIBLE_NATS:  # every term of the row < e^-60 of the largest: no exp
+            if elo - ref > _NEGLIGIBLE_NATS:  # every term of the row < e^-25 of the largest: no exp
                 if mode == _ENERGY:
                     row = out[k, i, j0:j1]
                     for j in range(n):
@@ -503,9 +496,9 @@ def _costs_pass(
             # _NORM_ONLY: the same code on a row buffer, so its normaliser is the volume's bit for bit
             row = out[k, i, j0:j1] if mode == _ENERGY else ebuf[:n]
             for j in range(n):
-                e = q * np.float32(acc[j])
-                row[j] = e
-                a += exp_f32(r - e)
+                en = q * np.float32(acc[j])
+                row[j] = en
+                a += exp_f32(r - en)
             z += a
         if track:
             erow = emin_xy[i, j0:j1]
@@ -690,7 +683,7 @@ class VolumeBuilder:
         self._room_spans: dict[int, tuple[np.ndarray, np.ndarray] | None] = {}
         self._scratch: np.ndarray | None = None
         self._unused = np.empty((1, 1, 1), np.float32)  # the output of a pass that writes none
-        self._row_start: tuple[int, np.ndarray, np.ndarray] | None = None  # energy_rows' (key, spans, starts)
+        self._starts: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # _row_starts: id -> (spans, starts)
         self._sub: dict[int, tuple[VolumeBuilder, float] | None] = {}  # log_norms(stride=)
 
     def semantic_planes(self, cost_table: np.ndarray) -> np.ndarray:
@@ -766,6 +759,35 @@ class VolumeBuilder:
         bank = replace(self.bank, depth=qz.depth / qz.per_metre)
         return bank, replace(rays, depth=qz.quantise(rays.depth) / qz.per_metre)
 
+    def _energy_inputs(
+        self, rays: CoarseRays, cost_table: np.ndarray, coef: np.ndarray, spans: np.ndarray
+    ) -> EnergyRows:
+        """One component's ``EnergyRows`` for ``rays`` over ``spans`` (the quantised bank and
+        rays, the semantic planes, each ray's heading bin per heading, where each row starts)."""
+        cmax = int(np.max(cost_table))
+        if rays.num_rays * cmax > 255:
+            raise ConfigError(f"{rays.num_rays} coarse rays overflow the uint8 semantic cost")
+        qz = self.quantiser(coef, rays.num_rays, cmax)
+        return EnergyRows(
+            qz.depth,
+            self.semantic_planes(cost_table),
+            np.asarray(rays.labels, np.int64),
+            qz.quantise(rays.depth),
+            ray_bins(rays.bin_offsets, self.num_headings),
+            np.uint16(qz.semantic),
+            qz.quantum,
+            spans,
+            self._row_starts(spans),
+        )
+
+    def _row_starts(self, spans: np.ndarray) -> np.ndarray:
+        """(H + 1,) int64: the first span of each grid row (spans are row-major), kept per spans
+        array (the home's, and each room mask's)."""
+        key = id(spans)
+        if key not in self._starts or self._starts[key][0] is not spans:
+            self._starts[key] = (spans, np.searchsorted(spans[:, 0], np.arange(self.shape[0] + 1)).astype(np.int64))
+        return self._starts[key][1]
+
     def _run_costs(
         self,
         rays: CoarseRays,
@@ -777,26 +799,8 @@ class VolumeBuilder:
         emin_xy: np.ndarray | None = None,
     ) -> float:
         """One component's energy pass (``_costs_pass``); its log-normaliser, or NaN."""
-        planes = self.semantic_planes(cost_table)
-        cmax = int(np.max(cost_table))
-        if rays.num_rays * cmax > 255:
-            raise ConfigError(f"{rays.num_rays} coarse rays overflow the uint8 semantic cost")
-        qz = self.quantiser(coef, rays.num_rays, cmax)
-        return float(
-            _costs_pass(
-                qz.depth,
-                planes,
-                np.asarray(rays.labels, np.int64),
-                spans,
-                qz.quantise(rays.depth),
-                ray_bins(rays.bin_offsets, self.num_headings),
-                np.uint16(qz.semantic),
-                qz.quantum,
-                out,
-                np.empty((1, 1), np.float32) if emin_xy is None else emin_xy,
-                mode,
-            )
-        )
+        e = self._energy_inputs(rays, cost_table, coef, spans)
+        return float(_costs_pass(e, out, np.empty((1, 1), np.float32) if emin_xy is None else emin_xy, mode))
 
     def _components(self, params: VolumeParams) -> tuple[np.ndarray, np.ndarray, int]:
         coef, logw = params.components()
@@ -835,7 +839,7 @@ class VolumeBuilder:
     ) -> tuple[float, float]:
         """The log-normalisers ``build(rays, params, cost_table).log_norms`` (no room mask), bit
         for bit (the same costs pass on the same cells), without the volume: no output pass and
-        no new arrays (the energies go to scratch buffers kept for the next call).
+        no volume written (the energies stay in the kernel's row buffer).
 
         ``stride`` n > 1: an estimate from every n-th cell in x and y (a sub-lattice of the bank
         built once per stride, 1 / n^2 of the cells and of the cost): log sum over the
@@ -870,25 +874,7 @@ class VolumeBuilder:
             rs = self.room_spans(int(room))
             if rs is not None:
                 spans = rs[0]
-        cmax = int(np.max(cost_table))
-        if rays.num_rays * cmax > 255:
-            raise ConfigError(f"{rays.num_rays} coarse rays overflow the uint8 semantic cost")
-        qz = self.quantiser(coef[0], rays.num_rays, cmax)
-        key = spans.ctypes.data
-        if self._row_start is None or self._row_start[0] != key:
-            starts = np.searchsorted(spans[:, 0], np.arange(self.shape[0] + 1)).astype(np.int64)
-            self._row_start = (key, spans, starts)
-        return EnergyRows(
-            qz.depth,
-            self.semantic_planes(cost_table),
-            np.asarray(rays.labels, np.int64),
-            qz.quantise(rays.depth),
-            ray_bins(rays.bin_offsets, self.num_headings),
-            np.uint16(qz.semantic),
-            qz.quantum,
-            spans,
-            self._row_start[2],
-        )
+        return self._energy_inputs(rays, cost_table, coef[0], spans)
 
     def build(
         self,
