@@ -199,10 +199,17 @@ def kld_count(num_bins: np.ndarray, err: float, z: float) -> np.ndarray: ...
 
 def kld_count(num_bins: float | np.ndarray, err: float, z: float) -> int | np.ndarray:
     """Fox's KLD bound: particles needed for ``num_bins`` occupied bins (scalar or array)."""
-    k = np.maximum(np.asarray(num_bins, dtype=np.float64), 2.0)
-    a = 2.0 / (9.0 * (k - 1))
-    n = np.ceil((k - 1) / (2.0 * err) * (1.0 - a + np.sqrt(a) * z) ** 3).astype(np.int64)
+    k = np.asarray(num_bins, dtype=np.float64)
+    n = np.array([_kld_bound(float(v), err, z) for v in k.ravel()], np.int64).reshape(k.shape)
     return int(n) if n.ndim == 0 else n
+
+
+@numba.njit(cache=True)
+def _kld_bound(num_bins: float, err: float, z: float) -> float:
+    """Fox's KLD bound for one bin count (``kld_count``; also inside ``_kld_prefix``)."""
+    k = max(num_bins, 2.0)
+    a = 2.0 / (9.0 * (k - 1.0))
+    return np.ceil((k - 1.0) / (2.0 * err) * (1.0 - a + np.sqrt(a) * z) ** 3)
 
 
 # ----------------------------------------------------------------------------- the filter
@@ -662,10 +669,7 @@ def _kld_prefix(poses: np.ndarray, bin_m: float, bin_rad: float, err: float, z: 
     k = 0
     for q in range(n_all):
         k += new_bin[q]  # bins occupied by the first q + 1 particles
-        kk = max(float(k), 2.0)
-        a = 2.0 / (9.0 * (kk - 1.0))
-        need = np.ceil((kk - 1.0) / (2.0 * err) * (1.0 - a + np.sqrt(a) * z) ** 3)
-        if q + 1 >= need:
+        if q + 1 >= _kld_bound(float(k), err, z):
             return q + 1
     return n_all
 
