@@ -54,12 +54,15 @@ def _random_rays(plan, n, rng):
     return xy, rng.uniform(-np.pi, np.pi, size=n)
 
 
+@pytest.mark.parametrize("bin_size", [0.37, 0.1])
 @pytest.mark.parametrize(
     "plan", [box_floorplan(), two_room_floorplan(), box_floorplan(thickness=0.0)], ids=["box", "two-room", "thin-walls"]
 )
-def test_fast_caster_matches_the_reference(plan):
+def test_fast_caster_matches_the_reference(plan, bin_size):
+    # 0.1 m bins: a doorway spans several bins and lies many bins before the hit, so the walk
+    # must note it in the bins it crosses (the caster tests doorways bin by bin, not all per ray).
     rng = np.random.default_rng(0)
-    caster = RayCaster(plan, bin_size=0.37)
+    caster = RayCaster(plan, bin_size=bin_size)
     xy, ang = _random_rays(plan, 2000, rng)
     hits = caster.cast(xy, ang[:, None])
     ref = np.array([cast_reference(caster.segments, p, a) for p, a in zip(xy, ang)])

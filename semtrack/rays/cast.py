@@ -1,8 +1,10 @@
 """Exact ray casting against a floorplan's segments, compiled with numba.
 
 Rays are intersected analytically with the plan's obstacle edges (``segments.plan_segments``);
-a uniform grid of bins over the plan lists the edges near each bin, and each ray walks the bins
-in order (Amanatides & Woo) until the nearest hit is inside the bin walked. numba compiles the
+a uniform grid of bins over the plan lists the edges (and, separately, the doorways) near each
+bin, and each ray walks the bins in order (Amanatides & Woo) until the nearest hit is inside the
+bin walked, noting the doorways it crosses on the way (testing every doorway of the plan per ray
+cost a third of the cast on a 16-room home). numba compiles the
 inner loop: a per-ray Python loop costs ~1 ms a ray (the reference implementations' rate); this
 costs well under a microsecond.
 
@@ -65,6 +67,8 @@ def _cast_one(
     doorways: np.ndarray,
     bin_start: np.ndarray,
     bin_items: np.ndarray,
+    door_start: np.ndarray,
+    door_items: np.ndarray,
     bx0: float,
     by0: float,
     bsize: float,
@@ -75,6 +79,7 @@ def _cast_one(
 ) -> tuple[float, int]:
     dx, dy = np.cos(ang), np.sin(ang)
     best, bcls = np.inf, _UNKNOWN
+    t_door = np.inf  # the nearest doorway crossed beyond door_min, in the bins walked
     # Enter the bin grid (slab test), then walk it.
     x_lo, y_lo, x_hi, y_hi = bx0, by0, bx0 + nbx * bsize, by0 + nby * bsize
     t_in, t_out = 0.0, max_range
@@ -112,6 +117,11 @@ def _cast_one(
                     if t < best:
                         best = t
                     bcls = ecls[e]
+            for k in range(door_start[b], door_start[b + 1]):
+                e = door_items[k]
+                t = _hit_segment(ox, oy, dx, dy, doorways[e, 0], doorways[e, 1], doorways[e, 2], doorways[e, 3])
+                if door_min < t < t_door:
+                    t_door = t
             t_exit = min(tmx, tmy)
             if best <= t_exit or t_exit > max_range:
                 break
@@ -127,11 +137,10 @@ def _cast_one(
                     break
     if best > max_range:
         best, bcls = max_range, _UNKNOWN
-    for k in range(doorways.shape[0]):
-        t = _hit_segment(ox, oy, dx, dy, doorways[k, 0], doorways[k, 1], doorways[k, 2], doorways[k, 3])
-        if door_min < t < best:
-            bcls = _DOOR
-            break
+    # The walk covered every bin up to the hit (or the range), and every doorway is listed in
+    # the bins it touches: a doorway crossed before the hit was seen.
+    if t_door < best:
+        bcls = _DOOR
     return best, bcls
 
 
@@ -145,6 +154,8 @@ def _cast_many(
     doorways: np.ndarray,
     bin_start: np.ndarray,
     bin_items: np.ndarray,
+    door_start: np.ndarray,
+    door_items: np.ndarray,
     bx0: float,
     by0: float,
     bsize: float,
@@ -167,6 +178,8 @@ def _cast_many(
                 doorways,
                 bin_start,
                 bin_items,
+                door_start,
+                door_items,
                 bx0,
                 by0,
                 bsize,
@@ -189,6 +202,8 @@ def _cast_bank(
     doorways: np.ndarray,
     bin_start: np.ndarray,
     bin_items: np.ndarray,
+    door_start: np.ndarray,
+    door_items: np.ndarray,
     bx0: float,
     by0: float,
     bsize: float,
@@ -211,6 +226,8 @@ def _cast_bank(
                 doorways,
                 bin_start,
                 bin_items,
+                door_start,
+                door_items,
                 bx0,
                 by0,
                 bsize,
@@ -275,18 +292,23 @@ class RayCaster:
         self.segments = plan if isinstance(plan, Segments) else plan_segments(plan)
         self.max_range = float(max_range)
         self.door_min_dist = float(door_min_dist)
-        xmin, ymin, xmax, ymax = self.segments.bounds
-        self.bin_origin = (xmin - 1e-6, ymin - 1e-6)
+        seg = self.segments
+        pts = np.concatenate([seg.edges.reshape(-1, 2), seg.doorways.reshape(-1, 2)])  # the grid holds both
+        (xmin, ymin), (xmax, ymax) = pts.min(axis=0), pts.max(axis=0)
+        self.bin_origin = (float(xmin) - 1e-6, float(ymin) - 1e-6)
         self.bin_size = float(bin_size)
-        start, items, nbx, nby = _bin_index(
-            self.segments.edges, (xmin - 1e-6, ymin - 1e-6, xmax + 1e-6, ymax + 1e-6), self.bin_size
-        )
-        self._index = (start, items, self.bin_origin[0], self.bin_origin[1], self.bin_size, nbx, nby)
+        bounds = (*self.bin_origin, float(xmax) + 1e-6, float(ymax) + 1e-6)
+        start, items, nbx, nby = _bin_index(seg.edges, bounds, self.bin_size)
+        door_start, door_items, _, _ = _bin_index(seg.doorways, bounds, self.bin_size)
+        self._index = (start, items, door_start, door_items, self.bin_origin[0], self.bin_origin[1], self.bin_size, nbx, nby)
 
     def _args(
         self,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float, float, int, int, float, float]:
-        """The kernels' arguments after the angles: segments, bin index, range and door distance."""
+    ) -> tuple[
+        np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float, float, int, int, float, float
+    ]:
+        """The kernels' arguments after the angles: segments, bin indexes (edges, doorways), range
+        and door distance."""
         s = self.segments
         return (s.edges, s.edge_class, s.doorways, *self._index, self.max_range, self.door_min_dist)
 
