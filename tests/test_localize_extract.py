@@ -36,3 +36,20 @@ def test_ray_scores():
     assert ray_scores(d, lab, d, lab, 0.6) == 0
     s = ray_scores(d, lab, d + 0.5, np.array([0, 1, 0, 0]), 0.6)
     assert s == pytest.approx(0.6 * 0.5 + 0.4 * 0.25)
+
+
+@pytest.mark.parametrize("score", ["l1", "mismatch"])
+def test_a_ray_that_hits_nothing_scores_as_a_wall(score):
+    """Sensors and networks read a no-hit ray (UNKNOWN) as WALL, so every score must too: a
+    camera in an exterior doorway looking out (every ray UNKNOWN at the range) then matches its
+    own pose exactly, and not a pose behind the doorway that sees DOOR at the same depth."""
+    from semtrack.localize.volume import semantic_cost_table
+    from semtrack.semantics import RayClass
+
+    d = np.full(4, 15.0)
+    wall = np.zeros(4, np.int64)
+    assert ray_scores(d, wall, d, np.full(4, int(RayClass.UNKNOWN), np.int8), 0.6) == 0
+    assert ray_scores(d, wall, d, np.full(4, int(RayClass.DOOR), np.int8), 0.6) == pytest.approx(0.4)
+    table = semantic_cost_table(score)
+    np.testing.assert_array_equal(table[:, int(RayClass.UNKNOWN)], table[:, int(RayClass.WALL)])
+    assert table[int(RayClass.WALL), int(RayClass.UNKNOWN)] == 0

@@ -13,7 +13,8 @@ Delta_max and scores the full-resolution rays; semtrack also perturbs the positi
 is not stuck at a cell centre. All perturbed poses of all candidates are cast in one batched
 ``RayCaster.cast`` call per stage and scored by
 ``alpha * mean |d_pred - d_cast| + (1 - alpha) * mean [label_pred != cls_cast]`` (the paper's
-supplement, "Ray Similarity Measurement"; lower is better).
+supplement, "Ray Similarity Measurement"; lower is better), a cast UNKNOWN (no hit) read as WALL
+as the sensors and networks read it.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..geometry import wrap_angle
+from ..semantics import RayClass
 
 if TYPE_CHECKING:
     from ..rays.cast import RayCaster
@@ -123,12 +125,18 @@ def default_stages(
     return stages
 
 
+#: The label a cast class is read as (UNKNOWN -> WALL; the others as they are).
+_READ_AS = np.array([int(c) for c in RayClass], np.int64)
+_READ_AS[int(RayClass.UNKNOWN)] = int(RayClass.WALL)
+
+
 def ray_scores(
     depth_pred: ArrayLike, labels_pred: ArrayLike, depth_cast: np.ndarray, cls_cast: np.ndarray, alpha: float
 ) -> np.ndarray:
-    """``alpha * mean|depth error| + (1 - alpha) * mean label mismatch`` over the last axis."""
+    """``alpha * mean|depth error| + (1 - alpha) * mean label mismatch`` over the last axis; a
+    cast UNKNOWN (no hit within range) is read as WALL, as the sensors and networks read it."""
     d = np.abs(depth_cast - depth_pred).mean(axis=-1)
-    s = (cls_cast != labels_pred).mean(axis=-1)
+    s = (_READ_AS[cls_cast] != labels_pred).mean(axis=-1)
     return alpha * d + (1.0 - alpha) * s
 
 

@@ -79,7 +79,9 @@ class SemanticScore(str, Enum):
 
     ``MISMATCH``: 0 if equal, 1 otherwise (the paper's text and its refinement score).
     ``L1``: |class id difference| (the reference code: wall <-> door costs 2, window is "between").
-    UNKNOWN in the bank (no hit within range) always costs the table's maximum.
+    UNKNOWN in the bank (no hit within range) costs what WALL does: the sensors and the networks
+    read a ray that hits nothing as WALL (``localize.sensor``, ``nets.data``), so the true pose
+    of such a ray scores as an exact match.
     """
 
     MISMATCH = "mismatch"
@@ -109,7 +111,7 @@ def _cost_table(score: SemanticScore) -> np.ndarray:
         table = (pred != bank).astype(np.float32)
     else:
         table = np.abs(pred - bank).astype(np.float32)
-    table[:, int(RayClass.UNKNOWN)] = table[:, :NUM_SEMANTIC_CLASSES].max()
+    table[:, int(RayClass.UNKNOWN)] = table[:, int(RayClass.WALL)]  # no hit: read as WALL
     table.setflags(write=False)
     return table
 
