@@ -166,25 +166,29 @@ def refine_candidates(
     for s, stage in enumerate(stages):
         if s < len(keep) and s > 0 and keep[s] < active.size:
             active = active[np.argsort(best[active], kind="stable")[: max(1, keep[s])]]
-        off = stage.offsets()  # M, 3
+        # After the first stage every candidate's own score is known: its zero offset is not cast again.
+        off = stage.offsets() if s == 0 else stage.offsets()[1:]  # M, 3
+        if off.shape[0] == 0:
+            continue
         cand = base[active, None, :] + off[None, :, :]  # A, M, 3
         flat = cand.reshape(-1, 3)
         hits = caster.cast(flat[:, :2], flat[:, 2:3] + angles_rad[None, :])  # A*M, R
         score = ray_scores(depth_pred, lab, hits.depth, hits.cls, alpha).reshape(cand.shape[:2])  # A, M
-        m = np.argmin(score, axis=1)  # first = zero offset on ties: never moves without a gain
+        m = np.argmin(score, axis=1)  # the first on ties
         rows = np.arange(active.size)
-        base[active] = cand[rows, m]
-        best[active] = score[rows, m]
+        moved = score[rows, m] < best[active]  # never moves without a gain (stage 0: best is inf)
+        base[active[moved]] = cand[rows, m][moved]
+        best[active[moved]] = score[rows, m][moved]
     # The last stage's step, repeated around the best candidate while it still moves.
     if stages and polish > 0:
         top = int(np.argmin(best))
-        off = stages[-1].offsets()
-        for _ in range(polish):
+        off = stages[-1].offsets()[1:]
+        for _ in range(polish if off.shape[0] else 0):
             cand = base[top] + off
             hits = caster.cast(cand[:, :2], cand[:, 2:3] + angles_rad[None, :])
             score = ray_scores(depth_pred, lab, hits.depth, hits.cls, alpha)
             m = int(np.argmin(score))
-            if m == 0 or score[m] >= best[top]:
+            if score[m] >= best[top]:
                 break
             base[top], best[top] = cand[m], score[m]
     base[:, 2] = wrap_angle(base[:, 2])
@@ -217,23 +221,27 @@ def converge_candidates(
     base = np.asarray(poses, dtype=np.float64).copy()
     best = np.asarray(scores, dtype=np.float64).copy()
     lab = np.asarray(labels_pred)
-    rows = np.arange(base.shape[0])
     step, yaw = float(xy_step_m), float(yaw_step_rad)
     while base.shape[0] and step >= min_xy_step_m:
-        off = np.zeros((11, 3))  # the zero offset first, the 3 x 3 positions, then the two headings
-        off[:9, :2] = RefineStage(step, np.zeros(1)).offsets()[:, :2]
-        off[9:, 2] = (-yaw, yaw)
+        off = np.zeros((10, 3))  # the eight neighbours in x, y, then the two headings
+        off[:8, :2] = RefineStage(step, np.zeros(1)).offsets()[1:, :2]
+        off[8:, 2] = (-yaw, yaw)
+        # Each repeat casts only the candidates that moved in the last one: the others would
+        # score the same neighbours again (their own score is known).
+        active = np.arange(base.shape[0])
         for _ in range(max(1, repeats)):
-            cand = base[:, None, :] + off[None, :, :]
+            cand = base[active, None, :] + off[None, :, :]
             flat = cand.reshape(-1, 3)
             hits = caster.cast(flat[:, :2], flat[:, 2:3] + angles_rad[None, :])
             score = ray_scores(depth_pred, lab, hits.depth, hits.cls, alpha).reshape(cand.shape[:2])
-            m = np.argmin(score, axis=1)  # the zero offset first: no move without a gain
-            better = score[rows, m] < best
+            rows = np.arange(active.size)
+            m = np.argmin(score, axis=1)
+            better = score[rows, m] < best[active]  # no move without a gain
             if not better.any():
                 break
-            base[better] = cand[rows, m][better]
-            best[better] = score[rows, m][better]
+            active = active[better]
+            base[active] = cand[rows, m][better]
+            best[active] = score[rows, m][better]
         step, yaw = step / 2, yaw / 2
     base[:, 2] = wrap_angle(base[:, 2])
     return base, best
