@@ -2,7 +2,7 @@
 """Benchmark of single-frame localisation on one core; prints ONE JSON line.
 
 A 20 m x 20 m home (4 x 4 rooms of 5 m, doors in the interior walls, windows on the outer ones)
-at 0.1 m / 10 deg (203 x 203 cells x 36 headings), the default LocalizerConf (K = 10), noisy
+at 0.1 m / 10 deg (203 x 203 cells x 36 headings), the default LocalizerConf (K = 15), noisy
 simulated observations at random poses. The room mask is switched off for the timed runs so the
 volume always covers the whole home (the worst case; with a confident room the volume covers one
 room and is several times cheaper).

@@ -87,15 +87,16 @@ class LocalizerConf:
     :param room_threshold: T_room, minimum top room probability (paper, S3D: 0.8).
 
     Extraction and refinement:
-    :param top_k: K candidates (paper: 5). 10, each refined through every stage
+    :param top_k: K candidates (paper: 5). 15, each refined through every stage
         (``refine_keep``) with the convergence gate at 0.15: on oracle rays the coarse lattice
         (cell centres, 10 deg bins) ranks the truth low near walls and in doorways, where the rays
         change fastest with the pose; more fully refined candidates recover it. Chosen on
-        generated homes 4711-4750; on unseen ones (seeds 9100-9139) method failures near walls
-        3.6 -> 2.6 %, in doorways 3.8 -> 2.7 %; on 40 R2V plans 4.0 -> 1.7 % and 5.2 -> 4.1 %;
-        noisy rays (validation seed 3000) R@1 m 30 deg 66.2 -> 67.2 %; one localisation 8.4 ->
-        14.3 ms (``scripts/bench_localize.py``). :param min_sep_m: delta_res, NMS separation
-        (0.1 m: no two candidates in one 3 x 3 cell window).
+        generated homes 4711-4750 and 40 R2V plans other than the reported ones (oracle method
+        failures near walls / in doorways, K = 10 -> 15 -> 20: generated 2.8 / 2.2 -> 2.4 / 1.8
+        -> 2.3 / 1.5 %, R2V 1.4 / 2.7 -> 1.4 / 2.2 -> 1.3 / 2.1 %; noisy rays, validation seed
+        3000, unchanged within 0.7 points); 20 costs another third of the refinement. The
+        reported tables are on unseen homes (README). :param min_sep_m: delta_res, NMS
+        separation (0.1 m: no two candidates in one 3 x 3 cell window).
     :param refine: refine the candidates with all rays.
     :param delta_ang_deg, delta_max_deg: paper's heading perturbations (5, 5 -> -5, 0, +5 deg),
         used in the first stage.
@@ -108,8 +109,11 @@ class LocalizerConf:
         ``refine_contend[0]`` x the best + ``refine_contend[1]``) are refined further by a
         pattern search with halving steps down to this position step (``converge_candidates``;
         0: off). On oracle rays near walls it separates the truth from near-twins that the
-        stages' last step (2.5 cm, 1.25 deg) leaves tied.
-    :param refine_contend: (factor, margin) of that selection.
+        stages' last step (2.5 cm, 1.25 deg) leaves tied; 0.4 mm (from 1.5 mm): a camera 8 cm
+        from a wall and its mirror twin, whose rays differ by 1.2 cm on one ray, tied at 1.5 mm
+        (generated homes 4711-4750, near walls: method failures 2.2 -> 1.6 %).
+    :param refine_contend: (factor, margin) of that selection; margin 0.02 (from 0.005): the
+        truth's candidate, left at 0.008 by the stages, now contends with a twin at 0.001.
     :param refine_converge_below: ... and only when the best score is below this: where the rays
         match some pose almost exactly, the stages' leftover decides between near-twins (0.03
         left candidates that refined only to 0.06-0.08 near the truth undecided; with noisy rays,
@@ -136,17 +140,17 @@ class LocalizerConf:
     temp_loglinear: float = 0.668
     use_room_mask: bool = True
     room_threshold: float = 0.8
-    top_k: int = 10
+    top_k: int = 15
     min_sep_m: float = 0.1
     refine: bool = True
     delta_ang_deg: float = 5.0
     delta_max_deg: float = 5.0
     refine_xy_steps_m: tuple[float, ...] = (0.1, 0.05, 0.025)
     refine_fine_yaw_deg: tuple[float, ...] = (2.5, 1.25)
-    refine_keep: tuple[int, ...] = (10, 10, 10)
+    refine_keep: tuple[int, ...] = (15, 15, 15)
     refine_polish: int = 3
-    refine_converge_m: float = 0.0015
-    refine_contend: tuple[float, float] = (2.0, 0.005)
+    refine_converge_m: float = 0.0004
+    refine_contend: tuple[float, float] = (2.0, 0.02)
     refine_converge_below: float = 0.15
     refine_alpha: float | None = None
     fine_heading_step_deg: float = 1.0
