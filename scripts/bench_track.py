@@ -23,8 +23,8 @@ from one observation is reused for another. Medians over ``--frames`` timed fram
   estimate). ``particle_score_poses_ms``: ``score_poses`` alone on a new observation.
   Reference: the same per particle in a Python loop, with the per-observation normaliser from
   the float64 numpy volume, on the same frames. The recovery statistics read the likelihood
-  level, whose normaliser the tracker estimates from every 2nd cell in x and y
-  (``TrackerConf.normaliser_stride`` 2); ``particle_step_exact_level_ms``: the same with the
+  level, whose normaliser the tracker estimates from every 2nd cell in x and y and every 2nd
+  heading (``TrackerConf.normaliser_stride`` 2); ``particle_step_exact_level_ms``: the same with the
   exact normaliser over every cell (stride 1). ``particle_step_no_injection_ms``: with
   ``max_injection`` 0, where nothing reads the level and the tracker skips the normaliser
   (``ParticleFilter.needs_likelihood_level``).

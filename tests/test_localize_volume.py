@@ -176,6 +176,14 @@ def test_sub_lattice_normaliser_estimates_log_z():
         errors.append(builder.log_norms(rays, params, table, stride=2)[0] - exact)
         assert builder.log_norms(rays, params, table, stride=1)[0] == exact
     assert 0 < np.max(np.abs(errors)) < 0.7  # an estimate, not the exact number, and a close one
+    # ... and by definition the log-sum-exp over every 2nd cell in x and y and every 2nd heading
+    # of the volume's energies, rescaled to the number of cells x headings
+    neg_e = builder.build(rays, params, table, normalize=False).log_volume.astype(np.float64)
+    sub_e = neg_e[::2, ::2, ::2][:, bank.inside[::2, ::2]]
+    ratio = bank.inside.sum() * neg_e.shape[0] / (bank.inside[::2, ::2].sum() * sub_e.shape[0])
+    m = sub_e.max()
+    expected = m + np.log(np.exp(sub_e - m).sum()) + np.log(ratio)
+    assert builder.log_norms(rays, params, table, stride=2)[0] == pytest.approx(expected, abs=1e-4)
     sub, log_ratio = builder._sub_lattice(2)
     assert sub.shape == bank.inside[::2, ::2].shape
     assert log_ratio == pytest.approx(np.log(bank.inside.sum() / bank.inside[::2, ::2].sum()))

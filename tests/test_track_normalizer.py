@@ -184,7 +184,7 @@ def test_histogram_tracker_fuses_the_volume_into_its_update(loc):
 
 
 def test_particle_level_comes_from_the_sub_lattice(loc, monkeypatch):
-    """Default particle filter: the likelihood level from every 2nd cell (close to the exact
+    """Default particle filter: the likelihood level from every 2nd cell and heading (close to the exact
     level); normaliser_stride 1 gives the exact one; bad strides are configuration errors."""
     from semtrack.errors import ConfigError
     from semtrack.localize.sensor import SimulatedSensor

@@ -527,8 +527,9 @@ class Localizer:
         writing a volume. Kept for the last observation (``score_poses`` calls it once per call,
         a tracker once per frame; ``log_likelihood`` of an unmasked volume leaves its own).
 
-        ``stride`` n > 1: the estimate from every n-th cell in x and y (``VolumeBuilder.log_norms``),
-        at 1 / n^2 of the cost, unless the exact numbers are already kept for ``obs``."""
+        ``stride`` n > 1: the estimate from every n-th cell in x and y and every n-th heading
+        (``VolumeBuilder.log_norms``), at ~1 / n^3 of the cost, unless the exact numbers are
+        already kept for ``obs``."""
         c = self._norm_cache
         if c is not None and c[0] is obs:
             return c[1]

@@ -452,7 +452,7 @@ def _costs_pass(
     ``emin_xy`` (if not (1, 1)) gets the minimum energy over heading per cell. The energies
     come from ``row_energies``."""
     planes, spans, q = e.planes, e.spans, np.float32(e.quantum)
-    n_o = planes.shape[1]
+    n_o = e.bins.shape[0]  # the headings evaluated: every one, or a sub-sample (log_norms)
     # Row buffers allocated here, not passed in: LLVM then knows they alias no input, and
     # vectorises the loops without runtime overlap checks (a passed-in accumulator made the
     # fused depth + semantic loop 2.4x slower).
@@ -843,22 +843,37 @@ class VolumeBuilder:
         for bit (the same costs pass on the same cells), without the volume: no output pass and
         no volume written (the energies stay in the kernel's row buffer).
 
-        ``stride`` n > 1: an estimate from every n-th cell in x and y (a sub-lattice of the bank
-        built once per stride, 1 / n^2 of the cells and of the cost): log sum over the
-        sub-lattice + log (inside cells / inside sub-lattice cells). For the particle filter's
-        recovery statistics, which read the likelihood level only through a smoothed average
-        against a threshold of 1 nat: on the benchmark walk (``scripts/bench_track.py``'s plan,
-        40 noisy frames) stride 2 is off by a median 0.02 nats, p90 0.18, max 0.59."""
+        ``stride`` n > 1: an estimate from every n-th cell in x and y and every n-th heading (a
+        sub-lattice of the bank built once per stride, ~1 / n^3 of the cells and of the cost):
+        log sum over the sub-lattice + log (inside cells x headings / those of the
+        sub-lattice). For the particle filter's recovery statistics, which read the likelihood
+        level only through a smoothed average against a threshold of 1 nat: on 40 noisy frames
+        of a walk through the benchmark plan (``scripts/bench_track.py``) and through two
+        generated homes, stride 2 is off by a median 0.05-0.07 nats, p90 0.25-0.53, max 1.4
+        (every 2nd cell in x and y alone: median 0.02-0.03, p90 0.18, max 0.83, at 1.7x the
+        cost)."""
         if stride > 1:
             sub = self._sub_lattice(stride)
             if sub is not None:
                 builder, log_ratio = sub
-                sub_lz = builder.log_norms(rays, params, cost_table)
+                headings = np.arange(0, self.num_headings, stride)
+                log_ratio += float(np.log(self.num_headings / headings.size))
+                sub_lz = builder._norm_pass(rays, params, cost_table, headings)
                 return sub_lz[0] + log_ratio, sub_lz[1] + log_ratio
+        return self._norm_pass(rays, params, cost_table, np.arange(self.num_headings))
+
+    def _norm_pass(
+        self, rays: CoarseRays, params: VolumeParams, cost_table: np.ndarray, headings: np.ndarray
+    ) -> tuple[float, float]:
+        """log sum exp(-E) of each component over the inside cells at heading bins ``headings``
+        (``_NORM_ONLY``: the energies stay in the kernel's row buffer)."""
         coef, _, ncomp = self._components(params)
         lz = [np.inf, np.inf]
         for c in range(ncomp):
-            lz[c] = self._run_costs(rays, cost_table, self.spans, coef[c], self._unused, _NORM_ONLY)
+            e = self._energy_inputs(rays, cost_table, coef[c], self.spans)
+            if headings.size < self.num_headings:  # the kernel evaluates the headings of the bins table
+                e = e._replace(bins=np.ascontiguousarray(e.bins[headings]))
+            lz[c] = float(_costs_pass(e, self._unused, np.empty((1, 1), np.float32), _NORM_ONLY))
         return lz[0], lz[1]
 
     def energy_rows(

@@ -300,12 +300,35 @@ class RayCaster:
         bounds = (*self.bin_origin, float(xmax) + 1e-6, float(ymax) + 1e-6)
         start, items, nbx, nby = _bin_index(seg.edges, bounds, self.bin_size)
         door_start, door_items, _, _ = _bin_index(seg.doorways, bounds, self.bin_size)
-        self._index = (start, items, door_start, door_items, self.bin_origin[0], self.bin_origin[1], self.bin_size, nbx, nby)
+        self._index = (
+            start,
+            items,
+            door_start,
+            door_items,
+            self.bin_origin[0],
+            self.bin_origin[1],
+            self.bin_size,
+            nbx,
+            nby,
+        )
 
     def _args(
         self,
     ) -> tuple[
-        np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float, float, int, int, float, float
+        np.ndarray,
+        np.ndarray,
+        np.ndarray,
+        np.ndarray,
+        np.ndarray,
+        np.ndarray,
+        np.ndarray,
+        float,
+        float,
+        float,
+        int,
+        int,
+        float,
+        float,
     ]:
         """The kernels' arguments after the angles: segments, bin indexes (edges, doorways), range
         and door distance."""

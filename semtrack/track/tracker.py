@@ -171,10 +171,13 @@ class TrackerConf:
     :param odometry: ``OdometryOnlyConf``: steps without an observation, tracking from
         ``start_at`` with odometry only.
     :param normaliser_stride: the particle filter's likelihood level (log-linear fusion, recovery
-        statistics only): the volume's log-normaliser from every n-th cell in x and y, 1 / n^2
-        of its cost (``VolumeBuilder.log_norms``; 1: every cell, exact). Stride 3 (0.4 ms less on
-        the benchmark walk) was off by 1.5 nats on one frame of a 10 m home (stride 2: < 0.7),
-        against the recovery gate's 1-nat threshold.
+        statistics only): the volume's log-normaliser from every n-th cell in x and y and every
+        n-th heading, ~1 / n^3 of its cost (``VolumeBuilder.log_norms``; 1: every cell, exact).
+        Stride 2 is off by p90 0.25-0.53 nats, max 1.4, on 40-frame walks (see there); it is
+        read only through the smoothed recovery averages, and on 20 kidnapped walks (validation
+        seed 3000) the particle filter re-converged as with the exact level (all 20 within 20
+        frames, median 3; frames within 1 m & 30 deg 0.964 against 0.967 exact, 0.965 for the
+        earlier x, y-only sub-lattice at 1.7x the cost).
     """
 
     method: Method = Method.HISTOGRAM
