@@ -15,7 +15,6 @@ same output bytes; the output holds no wall-clock time, and its metadata records
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -32,11 +31,12 @@ from .io.mcap_scan import scan_mcap
 from .io.mcap_writer import RecordingWriter
 from .io.sinks import McapSink, OutputConf, Track, TumSink
 from .pipeline import ProgressSink, RunContext, RunResult, Sink, Step, observation_of, run
-from .provenance import provenance, provenance_metadata
+from .provenance import file_sha256, provenance, provenance_metadata
 
 if TYPE_CHECKING:
     from .floorplan.model import Floorplan
     from .localize.sensor import SensorConf
+    from .nets.predictor import NetworkPredictor
     from .track.tracker import Tracker
     from .types import Frame, Observation
 
@@ -290,7 +290,7 @@ def replay(
     recording: Recording | None = None,
     tum_prefix: str | Path | None = None,
     command: str | None = None,
-    model: str | None = None,
+    model: str | NetworkPredictor | None = None,
     sinks: Sequence[Sink] = (),
     ros2_path: str | Path | None = None,
 ) -> dict[str, object]:
@@ -308,8 +308,9 @@ def replay(
         ``input`` (``InputConf``), ``output`` (``io.sinks.OutputConf``).
     :param recording: an already read input (benchmarks), instead of reading ``in_path``.
     :param model: the ray networks for the recording's images (``/camera/image``): a checkpoint,
-        ``reference:DEPTH,SEMANTIC``, or None: the shipped model when the recording has images but
-        no rays. With a model, frames with an image get the networks' rays, not recorded ones.
+        ``reference:DEPTH,SEMANTIC``, an already loaded ``NetworkPredictor`` (a caller that also
+        uses it, like the demo), or None: the shipped model when the recording has images but no
+        rays. With a model, frames with an image get the networks' rays, not recorded ones.
     :param command: the command line recorded in the provenance (the CLI's; default: this call).
     :param tum_prefix: also write TUM trajectories ``<prefix>estimate.tum`` (and
         ``groundtruth.tum`` / ``reference.tum`` when present) for evo and other tools.
@@ -332,7 +333,10 @@ def replay(
     if has_images and (model is not None or not any(f.observation is not None for f in rec.frames)):
         from .nets.predictor import NetworkPredictor
 
-        predictor = NetworkPredictor.load(model, threads=1)  # one frame at a time: 1 thread is fastest
+        if isinstance(model, NetworkPredictor):
+            predictor = model
+        else:
+            predictor = NetworkPredictor.load(model, threads=1)  # one frame at a time: 1 thread is fastest
         for f in rec.frames:
             if f.image is not None:
                 f.observation = None  # the networks see the image
@@ -363,7 +367,7 @@ def replay(
     method_name = str(getattr(tracker.conf.method, "value", tracker.conf.method))
     used = {**sections, "input": dataclasses.asdict(in_conf), "output": dataclasses.asdict(out_conf)}
     prov = provenance(used, seed=seed, plan=plan, command=command or "semtrack.runs.replay()")
-    input_hash = hashlib.sha256(in_path.read_bytes()).hexdigest() if in_path.exists() else ""
+    input_hash = file_sha256(in_path) if in_path.exists() else ""
     record_meta = {
         "input_sha256": input_hash,
         "method": str(method or "config"),

@@ -153,15 +153,17 @@ def _camera_stage(plan: Floorplan, args: argparse.Namespace, out: Path, summary:
         rays=False,
         command=command_line(getattr(args, "argv", None)),
     )
+    from ..nets.predictor import NetworkPredictor
     from .tracking import live_sinks
 
+    net = NetworkPredictor.load(args.model, threads=1)  # one load for the replay and the figure
     m = replay(
         walk,
         replayed,
         method="particle",
         seed=args.seed,
         progress=False,
-        model=args.model,
+        model=net,
         command=command_line(getattr(args, "argv", None)),
         sinks=live_sinks(args),
     )
@@ -176,12 +178,9 @@ def _camera_stage(plan: Floorplan, args: argparse.Namespace, out: Path, summary:
         f"   last 10 frames RMSE {seq.get('rmse_last_m', float('nan')):.2f} m, trajectory RMSE "
         f"{seq.get('ate_rmse_m', float('nan')):.2f} m, within 1 m & 30 deg {seq.get('within_1m_30deg', 0):.2f}"
     )
-    from ..nets.predictor import NetworkPredictor
-
     rec = read_recording(walk)
     truth = np.array([f.ground_truth for f in rec.frames])
     est = _estimates(replayed)
-    net = NetworkPredictor.load(args.model, threads=1)
     shown = []
     for k in np.linspace(0, len(rec.frames) - 1, 4).astype(int):
         image = rec.frames[k].image
