@@ -11,7 +11,9 @@ A low layer: imports only ``errors``, ``config`` and ``floorplan.model`` (for ty
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, TypedDict
 
@@ -32,6 +34,16 @@ class Provenance(TypedDict):
     seed: int | None
     plan_hash: str | None
     config: dict[str, object]
+
+
+def file_sha256(path: str | os.PathLike[str], chunk: int = 1 << 20) -> str:
+    """The SHA-256 hex digest of a file, read in chunks (a recording of images may be large: it is
+    not held in memory whole)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while block := f.read(chunk):
+            h.update(block)
+    return h.hexdigest()
 
 
 def semtrack_version() -> str:

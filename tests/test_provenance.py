@@ -110,3 +110,19 @@ def test_the_cli_json_outputs_carry_it(tmp_path, capsys, monkeypatch):
     p = json.loads(js.read_text())["provenance"]
     assert p["seed"] == 2 and p["plan_hash"] is None and p["config"]["tracker"]["histogram"]["temperature"] == 0.5
     assert "--set tracker.histogram.temperature=0.5" in p["command"]
+
+
+def test_file_sha256_reads_in_chunks(tmp_path):
+    """The digest of a file read block by block is the digest of its bytes (blocks smaller than
+    the file and not dividing it)."""
+    import hashlib
+
+    from semtrack.provenance import file_sha256
+
+    data = bytes(range(256)) * 39 + b"tail"
+    f = tmp_path / "blob.bin"
+    f.write_bytes(data)
+    assert file_sha256(f, chunk=333) == file_sha256(f) == hashlib.sha256(data).hexdigest()
+    empty = tmp_path / "empty"
+    empty.write_bytes(b"")
+    assert file_sha256(empty) == hashlib.sha256(b"").hexdigest()

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, TypedDict, cast
 import numpy as np
 
 from ..errors import SemtrackError
+from ..provenance import file_sha256
 from ..semantics import ROOM_INDEX, ROOM_TYPES
 
 if TYPE_CHECKING:
@@ -252,7 +253,7 @@ def _init_worker() -> None:
 
 
 def _source_hash(path: PathArg) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+    return file_sha256(path)[:16]
 
 
 def _write_manifest(path: Path, doc: Mapping[str, object]) -> None:
