@@ -15,8 +15,9 @@ Reported:
   over all cells (``log_volume_reference``), a full argsort with a Python separation loop for
   top-K, and Python loops over candidates and offsets (the stages, then the contenders'
   converging search) casting each ray with ``semtrack.rays.cast_reference``; ``results_agree``
-  checks poses, candidates and volumes (the baseline's volume on the depths rounded as the
-  fast volume's integer energies round them, ``VolumeBuilder.rounded_inputs``);
+  checks poses, candidates (the same scores, and the same pose wherever no other candidate
+  shares the score: exact twins tie) and volumes (the baseline's volume on the depths rounded
+  as the fast volume's integer energies round them, ``VolumeBuilder.rounded_inputs``);
 - ``bandwidth``: bytes the coarse stage moves (bank depth uint16 + semantic cost plane uint8
   read once per cell and heading, the volume written, then read and written once more) over its
   median time, against a numpy copy of a 256 MB array measured in the same run (read + write).
@@ -162,6 +163,7 @@ def baseline_localize(loc, obs):
         order = sorted(range(len(poses)), key=lambda q: best[q])
     out = np.array([poses[q] for q in order])
     out[:, 2] = wrap_angle(out[:, 2])
+    out_scores = np.array([best[q] for q in order])
     t4 = time.perf_counter()
     ms = {
         "interpolate": (t1 - t0) * 1e3,
@@ -170,7 +172,7 @@ def baseline_localize(loc, obs):
         "refine": (t4 - t3) * 1e3,
         "total": (t4 - t0) * 1e3,
     }
-    return out, vol, ms
+    return out, out_scores, vol, ms
 
 
 def _cpu_name() -> str:
@@ -232,16 +234,20 @@ def main() -> None:
     agree = True
     max_vol_err = 0.0
     for obs, res in zip(observations[: args.baseline_runs], results):
-        cand, vol, ms = baseline_localize(loc, obs)
+        cand, cand_scores, vol, ms = baseline_localize(loc, obs)
         for k in stages:
             base_t[k].append(ms[k])
         fin = np.isfinite(vol)
         agree &= bool(np.array_equal(fin, np.isfinite(res.log_volume)))
         max_vol_err = max(max_vol_err, float(np.max(np.abs(vol[fin] - res.log_volume[fin]))))
-        # the same candidates, in any order among equal scores (exact twins in look-alike rooms
-        # tie, and the last float digit of a score decides their order)
+        # the same candidates, in any order among equal scores: the same scores, and the same
+        # pose for every score no other candidate shares (exact twins in look-alike rooms tie,
+        # and the last float digit of a coarse energy decides which twin a candidate starts at)
+        agree &= bool(np.allclose(np.sort(cand_scores), np.sort(res.candidate_scores), rtol=0, atol=1e-9))
         gap = np.abs(cand[:, None, :] - res.candidates[None, :, :]).max(axis=2)
-        agree &= bool(np.all(gap.min(axis=0) < 1e-6) and np.all(gap.min(axis=1) < 1e-6))
+        fs = res.candidate_scores
+        unique = np.array([np.sum(np.abs(fs - v) < 1e-9) == 1 for v in fs])
+        agree &= bool(np.all(gap.min(axis=0)[unique] < 1e-6))
         agree &= bool(
             np.allclose(cand[0], res.candidates[0], atol=1e-6)
             or res.candidate_scores[1] - res.candidate_scores[0] < 1e-9
