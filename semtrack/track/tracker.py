@@ -295,11 +295,13 @@ class Tracker:
         return (self.conf.room_weight * room_ll).astype(np.float32)
 
     def _update_hf(self, hf: HistogramFilter, obs: Observation, vol_fn: Callable[[], np.ndarray], shared: bool) -> None:
-        """The histogram's observation update. Where nothing else needs the volume (no shared
-        volume, no particles), straight from the volume's energies (``update_energies``: the
-        volume is never written); otherwise from the volume."""
+        """The histogram's observation update. Where no volume is given (``step(log_volume=)``),
+        straight from the volume's energies (``update_energies``: the volume is never written);
+        otherwise from the volume. A hybrid's particles need no volume either: they are seeded
+        and rescued from the histogram's belief, and read the likelihood level from the
+        sub-lattice normaliser (``_update_pf``)."""
         energy_rows = getattr(self.localizer, "energy_rows", None)  # a Localizer's, not any model's
-        if not shared and self.pf is None and energy_rows is not None:
+        if not shared and energy_rows is not None:
             rows = energy_rows(obs, use_room_mask=self.conf.use_room_mask)
             if rows is not None:
                 hf.update_energies(rows, self._room_evidence(obs))
