@@ -353,70 +353,79 @@ def ray_bins(bin_offsets: ArrayLike, num_headings: int) -> np.ndarray:
 @numba.njit(cache=True, fastmath=True, inline="always")
 def row_energies(
     acc: np.ndarray,
-    bank_q: np.ndarray,
-    planes: np.ndarray,
+    bank_flat: np.ndarray,
+    planes_flat: np.ndarray,
     labels: np.ndarray,
     d_q: np.ndarray,
     bins: np.ndarray,
     sem_q: np.uint16,
+    slice_size: int,
+    plane_size: int,
     k: int,
-    i: int,
-    j0: int,
-    j1: int,
+    cell: int,
+    n: int,
 ) -> None:
-    """acc[:j1 - j0] = the integer energies (quanta) of cells (i, j0..j1) at heading bin k:
-    sum_v |d_q[v] - bank_q[bins[k, v], i, j]| + sem_q * planes[labels[v], bins[k, v], i, j], where
-    ``bins[k, v]`` = (k + ray v's bin offset) mod O (``ray_bins``: a table, since an integer
-    modulo per ray and row cost about as much as a 200-cell row's arithmetic).
+    """acc[:n] = the integer energies (quanta) of the n cells from flat cell index ``cell``
+    (i * W + j0: cells (i, j0..j0 + n) of a grid row) at heading bin k:
+    sum_v |d_q[v] - bank_q[bins[k, v], i, j]| + sem_q * planes[labels[v], bins[k, v], i, j],
+    where ``bins[k, v]`` = (k + ray v's bin offset) mod O (``ray_bins``: a table, since an
+    integer modulo per ray and row cost about as much as a 200-cell row's arithmetic).
+
     The inner loop of every volume pass (``_costs_pass``) and of the histogram filter's fused
-    observation update; a component without depth has an empty ``bank_q``, one without
-    semantics ``sem_q`` 0, and their loops are skipped. Rays are accumulated three at a time
-    (one load/store of the accumulator per three rays). ``sem_q`` must arrive as a uint16:
-    converting an int inside made the fused depth + semantic loop 4x slower."""
+    observation update. ``bank_flat`` and ``planes_flat`` are the bank's (O, H, W) depths and
+    the (3, O, H, W) semantic planes, flattened once per pass by the caller (``slice_size`` =
+    H * W, ``plane_size`` = O * H * W); a component without depth has an empty ``bank_flat``, one without semantics
+    ``sem_q`` 0, and their loops are skipped. Rows are addressed by unsigned flat offsets, not
+    as views: numba emits no negative-index wraparound for unsigned indices, so the loops stay
+    vectorised, and a row costs no view (18 views per call cost more than a 200-cell row's
+    arithmetic; 14 % of the histogram update on the benchmark). Rays are accumulated three at
+    a time (one load/store of the accumulator per three rays). ``sem_q`` must arrive as a
+    uint16: converting an int inside made the fused depth + semantic loop 4x slower."""
     n_v = labels.shape[0]
     n3 = n_v - n_v % 3
-    n = j1 - j0
-    use_d = bank_q.shape[0] > 0
+    use_d = bank_flat.shape[0] > 0
     use_s = sem_q > 0
     sq = sem_q
-    for j in range(n):
+    un = np.uint64(n)
+    for j in range(un):
         acc[j] = 0
     for v in range(0, n3, 3):  # three rays at a time
         k0, k1, k2 = bins[k, v], bins[k, v + 1], bins[k, v + 2]
         d0, d1, d2 = d_q[v], d_q[v + 1], d_q[v + 2]
-        c0 = planes[labels[v], k0, i, j0:j1]
-        c1 = planes[labels[v + 1], k1, i, j0:j1]
-        c2 = planes[labels[v + 2], k2, i, j0:j1]
+        b0 = np.uint64(k0 * slice_size + cell)
+        b1 = np.uint64(k1 * slice_size + cell)
+        b2 = np.uint64(k2 * slice_size + cell)
+        c0 = np.uint64(labels[v] * plane_size + k0 * slice_size + cell)
+        c1 = np.uint64(labels[v + 1] * plane_size + k1 * slice_size + cell)
+        c2 = np.uint64(labels[v + 2] * plane_size + k2 * slice_size + cell)
         if use_d and use_s:  # one loop: one load/store of the accumulator
-            r0, r1, r2 = bank_q[k0, i, j0:j1], bank_q[k1, i, j0:j1], bank_q[k2, i, j0:j1]
-            for j in range(n):
-                x0, x1, x2 = r0[j], r1[j], r2[j]
+            for j in range(un):
+                x0, x1, x2 = bank_flat[b0 + j], bank_flat[b1 + j], bank_flat[b2 + j]
                 acc[j] += np.uint16(
                     (max(d0, x0) - min(d0, x0))
                     + (max(d1, x1) - min(d1, x1))
                     + (max(d2, x2) - min(d2, x2))
-                    + sq * np.uint16(c0[j] + c1[j] + c2[j])
+                    + sq * np.uint16(planes_flat[c0 + j] + planes_flat[c1 + j] + planes_flat[c2 + j])
                 )
         elif use_d:
-            r0, r1, r2 = bank_q[k0, i, j0:j1], bank_q[k1, i, j0:j1], bank_q[k2, i, j0:j1]
-            for j in range(n):
-                x0, x1, x2 = r0[j], r1[j], r2[j]
+            for j in range(un):
+                x0, x1, x2 = bank_flat[b0 + j], bank_flat[b1 + j], bank_flat[b2 + j]
                 acc[j] += np.uint16(
                     (max(d0, x0) - min(d0, x0)) + (max(d1, x1) - min(d1, x1)) + (max(d2, x2) - min(d2, x2))
                 )
         else:
-            for j in range(n):
-                acc[j] += sq * np.uint16(c0[j] + c1[j] + c2[j])
+            for j in range(un):
+                acc[j] += sq * np.uint16(planes_flat[c0 + j] + planes_flat[c1 + j] + planes_flat[c2 + j])
     for v in range(n3, n_v):  # the rest, one at a time
         k0 = bins[k, v]
-        rc = planes[labels[v], k0, i, j0:j1]
-        for j in range(n):
-            acc[j] += sq * np.uint16(rc[j])
+        c0 = np.uint64(labels[v] * plane_size + k0 * slice_size + cell)
+        for j in range(un):
+            acc[j] += sq * np.uint16(planes_flat[c0 + j])
         if use_d:
             dv = d_q[v]
-            rd = bank_q[k0, i, j0:j1]
-            for j in range(n):
-                x = rd[j]
+            b0 = np.uint64(k0 * slice_size + cell)
+            for j in range(un):
+                x = bank_flat[b0 + j]
                 acc[j] += np.uint16(max(dv, x) - min(dv, x))
 
 
@@ -457,6 +466,10 @@ def _costs_pass(
     # vectorises the loops without runtime overlap checks (a passed-in accumulator made the
     # fused depth + semantic loop 2.4x slower).
     w = planes.shape[3]
+    hw = planes.shape[2] * w
+    ohw = planes.shape[1] * hw
+    bank_flat = e.bank_q.reshape(-1)  # row_energies addresses rows by flat offsets
+    planes_flat = planes.reshape(-1)
     acc = np.empty(w, np.uint16)
     emin_q = np.empty(w, np.uint16)
     ebuf = np.empty(w, np.float32)
@@ -470,7 +483,7 @@ def _costs_pass(
             for j in range(n):
                 emin_q[j] = 65535
         for k in range(n_o):
-            row_energies(acc, e.bank_q, planes, e.labels, e.d_q, e.bins, e.sem_q, k, i, j0, j1)
+            row_energies(acc, bank_flat, planes_flat, e.labels, e.d_q, e.bins, e.sem_q, hw, ohw, k, i * w + j0, n)
             if track:
                 for j in range(n):
                     emin_q[j] = min(emin_q[j], acc[j])

@@ -424,6 +424,8 @@ def _mix_observe(
     that grid row stay in cache. Returns (sum out, sum prior, sum lik * supp, min E in quanta)."""
     O, H, W = T.shape
     spans, row_start = e.spans, e.row_start
+    bank_flat = e.bank_q.reshape(-1)  # row_energies addresses rows by flat offsets
+    planes_flat = e.planes.reshape(-1)
     acc = np.empty(W, np.uint16)
     t = np.float32(tau)
     r = np.float32(ref)
@@ -458,7 +460,20 @@ def _mix_observe(
                 for j in range(prev, j0):  # off the spans: impossible
                     o[j] = 0.0
                 prev = j1
-                row_energies(acc, e.bank_q, e.planes, e.labels, e.d_q, e.bins, e.sem_q, kk, i, j0, j1)
+                row_energies(
+                    acc,
+                    bank_flat,
+                    planes_flat,
+                    e.labels,
+                    e.d_q,
+                    e.bins,
+                    e.sem_q,
+                    H * W,
+                    O * H * W,
+                    kk,
+                    i * W + j0,
+                    j1 - j0,
+                )
                 ov = o[j0:j1]
                 spv = sp[j0:j1]
                 exv = ex[j0:j1]
