@@ -374,8 +374,8 @@ def row_energies(
     The inner loop of every volume pass (``_costs_pass``) and of the histogram filter's fused
     observation update. ``bank_flat`` and ``planes_flat`` are the bank's (O, H, W) depths and
     the (3, O, H, W) semantic planes, flattened once per pass by the caller (``slice_size`` =
-    H * W, ``plane_size`` = O * H * W); a component without depth has an empty ``bank_flat``, one without semantics
-    ``sem_q`` 0, and their loops are skipped. Rows are addressed by unsigned flat offsets, not
+    H * W, ``plane_size`` = O * H * W); a component without depth has an empty ``bank_flat``,
+    one without semantics ``sem_q`` 0, and their loops are skipped. Rows are addressed by unsigned flat offsets, not
     as views: numba emits no negative-index wraparound for unsigned indices, so the loops stay
     vectorised, and a row costs no view (18 views per call cost more than a 200-cell row's
     arithmetic; 14 % of the histogram update on the benchmark). Rays are accumulated three at
@@ -812,9 +812,14 @@ class VolumeBuilder:
         out: np.ndarray,
         mode: int,
         emin_xy: np.ndarray | None = None,
+        headings: np.ndarray | None = None,
     ) -> float:
-        """One component's energy pass (``_costs_pass``); its log-normaliser, or NaN."""
+        """One component's energy pass (``_costs_pass``); its log-normaliser, or NaN.
+        ``headings``: only these heading bins (a ``_NORM_ONLY`` estimate; the kernel evaluates
+        the headings of its bins table), default every one."""
         e = self._energy_inputs(rays, cost_table, coef, spans)
+        if headings is not None and headings.size < self.num_headings:
+            e = e._replace(bins=np.ascontiguousarray(e.bins[headings]))
         return float(_costs_pass(e, out, np.empty((1, 1), np.float32) if emin_xy is None else emin_xy, mode))
 
     def _components(self, params: VolumeParams) -> tuple[np.ndarray, np.ndarray, int]:
@@ -883,10 +888,7 @@ class VolumeBuilder:
         coef, _, ncomp = self._components(params)
         lz = [np.inf, np.inf]
         for c in range(ncomp):
-            e = self._energy_inputs(rays, cost_table, coef[c], self.spans)
-            if headings.size < self.num_headings:  # the kernel evaluates the headings of the bins table
-                e = e._replace(bins=np.ascontiguousarray(e.bins[headings]))
-            lz[c] = float(_costs_pass(e, self._unused, np.empty((1, 1), np.float32), _NORM_ONLY))
+            lz[c] = self._run_costs(rays, cost_table, self.spans, coef[c], self._unused, _NORM_ONLY, headings=headings)
         return lz[0], lz[1]
 
     def energy_rows(
