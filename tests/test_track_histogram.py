@@ -6,6 +6,7 @@ from __future__ import annotations
 import copy
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -237,6 +238,26 @@ def test_update_energies_is_the_update_from_the_volume():
     assert builder.energy_rows(rays, VolumeParams(Fusion.LINEAR, 0.6, 0.6, 0.7, 0.7), table) is None
     with pytest.raises(TrackingError, match="extra_xy"):
         b.update_energies(builder.energy_rows(rays, params, table), np.zeros((3, 3)))
+    # A belief with all its mass where the observation is impossible (another room than the
+    # mask's): both updates restart from a uniform prior, into the same belief.
+    mask = builder.build(rays, params, table, room=room, normalize=False).log_volume[0] > -np.inf
+    far = bank.inside & (cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 3) > 3)
+    out = np.argwhere(far)[0]
+    lb = np.full((36, *bank.grid.shape), -np.inf, np.float32)
+    lb[:, out[0], out[1]] = 0.0
+    rays = sampler(rng.uniform(0.5, 5.0, 40), rng.integers(0, 3, 40))
+    ll = builder.build(rays, params, table, room=room, normalize=False).log_volume
+    a, b = (HistogramFilter(bank.grid, 36, bank.inside, {"temperature": 0.3, "mix_uniform": 0.0}) for _ in "ab")
+    for n in (1, 2):  # after a predict (the update works in place on the shifted belief), without
+        for f in (a, b):
+            f.set_log_belief(lb)
+            if n == 1:
+                f.predict((0.0, 0.0, 0.0))
+        a.update(ll)
+        b.update_energies(builder.energy_rows(rays, params, table, room=room))
+        assert a.num_resets == b.num_resets == n
+        np.testing.assert_allclose(b.belief, a.belief, rtol=2e-3, atol=1e-8)
+        assert b.belief[:, out[0], out[1]].max() == 0 and b.belief.max() > 0
     # An observation with no possible cell is ignored and keeps the pending predict.
     b.predict((0.1, 0.0, 0.05))
     before = copy.deepcopy(b)

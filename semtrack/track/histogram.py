@@ -25,7 +25,8 @@ cells) keeps Z > 0, so the product never underflows to an all-zero belief; cells
 would fall below float32's range (< 1e-38 of the peak) carry no mass worth keeping (the next
 mixing floor is ~1e-9). The belief stays in probability space between updates; the exp is a
 vectorised polynomial (``exp_f32``) inside the pass that mixes the headings and multiplies, so
-the likelihood never goes through memory (a float NaN counter, not an int one, keeps that loop
+the likelihood never goes through memory, and that pass writes the posterior over the shifted
+slices it reads (in place, a grid row of every slice copied to a scratch first) (a float NaN counter, not an int one, keeps that loop
 vectorised). ``update_energies`` goes one step further for a tracker that alone uses the
 volume: the same pass computes the volume from the observation's integer energies
 (``EnergyRows``), so the volume is never written; its exponent is referred to the last frame's
@@ -125,6 +126,10 @@ class HistogramEstimate(FilterEstimate):
 
 
 # ----------------------------------------------------------------------------- kernels
+#: A motion update's separable shift-and-blur kernels: ((col o0 (O,), col taps (O, L)), (row o0, row taps)).
+_ShiftKernels = tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
 def gaussian_taps(var: float) -> np.ndarray:
     """Discrete zero-mean kernel (odd length, sums to 1) with variance ``var`` (cells^2).
 
@@ -316,10 +321,20 @@ def _mix_headings(
     return total
 
 
+@numba.njit(cache=True, inline="always")
+def _row_scratch(buf: np.ndarray, rows: np.ndarray, i: int) -> None:
+    """rows[k] = buf[k, i] for every heading k: grid row i of every slice, before the in-place
+    update overwrites it."""
+    for k in range(buf.shape[0]):
+        src = buf[k, i]
+        dst = rows[k]
+        for j in range(buf.shape[2]):
+            dst[j] = src[j]
+
+
 @numba.njit(cache=True, fastmath={"contract", "arcp", "nsz", "reassoc"})
 def _mix_multiply_sum(
-    T: np.ndarray,
-    out: np.ndarray,
+    buf: np.ndarray,
     ll: np.ndarray,
     floor: np.ndarray,
     supp: np.ndarray,
@@ -329,12 +344,16 @@ def _mix_multiply_sum(
     tau: float | np.float32,
     m: float | np.float32,
 ) -> tuple[float, float, float, int]:
-    """Fused pending heading mix, likelihood and observation update:
-    prior = floor + scale * sum_h head_w[h] T[k' - head_o0 - h]; lik = exp(tau (ll - m)) (0 for
-    -inf and NaN); out = prior * lik. Returns (sum out, sum prior, sum lik * supp, NaN count).
-    One pass per row for up to three heading taps (the usual case), the general loop otherwise;
-    the exp is ``exp_f32`` (vectorised), so the likelihood never goes through memory."""
-    O, H, W = T.shape
+    """Fused pending heading mix, likelihood and observation update, in place on ``buf`` (the
+    shifted slices T in, the posterior out): prior = floor + scale * sum_h head_w[h]
+    T[k' - head_o0 - h]; lik = exp(tau (ll - m)) (0 for -inf and NaN); posterior = prior * lik.
+    Returns (sum posterior, sum prior, sum lik * supp, NaN count). Grid row by grid row: the O
+    rows of T at row i are copied to a scratch first (``_row_scratch``), so the posterior is
+    written over lines already in cache (a separate output array cost ~12 % more: its
+    write-allocate traffic). One pass per row for up to three heading taps (the usual case),
+    the general loop otherwise; the exp is ``exp_f32`` (vectorised), so the likelihood never
+    goes through memory."""
+    O, H, W = buf.shape
     Lh = head_w.shape[0]
     s_post = 0.0
     s_prior = 0.0
@@ -346,24 +365,26 @@ def _mix_multiply_sum(
     w3 = np.zeros(3, np.float32)
     for h in range(min(Lh, 3)):
         w3[h] = head_w[h] * scale
-    for kk in range(O):
-        k0 = (kk - head_o0) % O
-        k1 = (kk - head_o0 - 1) % O
-        k2 = (kk - head_o0 - 2) % O
-        for i in range(H):
-            o = out[kk, i]
-            f = floor[i]
+    T = np.empty((O, W), np.float32)  # the prior's source rows of grid row i
+    for i in range(H):
+        _row_scratch(buf, T, i)
+        f = floor[i]
+        sp = supp[i]
+        for kk in range(O):
+            k0 = (kk - head_o0) % O
+            k1 = (kk - head_o0 - 1) % O
+            k2 = (kk - head_o0 - 2) % O
+            o = buf[kk, i]
             e = ll[kk, i]
-            sp = supp[i]
             a_post = np.float32(0.0)
             a_prior = np.float32(0.0)
             a_u = np.float32(0.0)
             # A float counter: an int one beside the float sums stopped LLVM vectorising (2x).
             n_bad = np.float32(0.0)
             if Lh <= 3:  # one loop: prior, likelihood, posterior
-                s0 = T[k0, i]
-                s1 = T[k1, i]
-                s2 = T[k2, i]
+                s0 = T[k0]
+                s1 = T[k1]
+                s2 = T[k2]
                 w0, w1, w2 = w3[0], w3[1], w3[2]
                 for j in range(W):
                     p = f[j] + w0 * s0[j] + w1 * s1[j] + w2 * s2[j]
@@ -381,7 +402,7 @@ def _mix_multiply_sum(
                     o[j] = f[j]
                 for h in range(Lh):
                     w = head_w[h] * scale
-                    src = T[(kk - head_o0 - h) % O, i]
+                    src = T[(kk - head_o0 - h) % O]
                     for j in range(W):
                         o[j] += w * src[j]
                 for j in range(W):
@@ -404,8 +425,7 @@ def _mix_multiply_sum(
 
 @numba.njit(cache=True, fastmath={"contract", "arcp", "nsz", "reassoc"})
 def _mix_observe(
-    T: np.ndarray,
-    out: np.ndarray,
+    buf: np.ndarray,
     floor: np.ndarray,
     supp: np.ndarray,
     head_o0: int,
@@ -418,15 +438,17 @@ def _mix_observe(
 ) -> tuple[float, float, float, int]:
     """``_mix_multiply_sum`` with the likelihood computed in the same pass from the volume's
     integer energies (``localize.volume.row_energies``, ``EnergyRows``), so the volume is never
-    written: prior = floor + scale * sum_h head_w[h] T[k' - head_o0 - h] (up to three taps);
-    lik = exp(tau (ref - quantum E + extra[i, j])) on the span cells, 0 elsewhere;
-    out = prior * lik. Row by row of the grid, every heading in turn, so the bank's rows of
-    that grid row stay in cache. Returns (sum out, sum prior, sum lik * supp, min E in quanta)."""
-    O, H, W = T.shape
+    written; in place on ``buf`` like it: prior = floor + scale * sum_h head_w[h]
+    T[k' - head_o0 - h] (up to three taps); lik = exp(tau (ref - quantum E + extra[i, j])) on
+    the span cells, 0 elsewhere; posterior = prior * lik. Row by row of the grid, every heading
+    in turn, so the bank's rows of that grid row stay in cache. Returns (sum posterior, sum
+    prior, sum lik * supp, min E in quanta)."""
+    O, H, W = buf.shape
     spans, row_start = e.spans, e.row_start
     bank_flat = e.bank_q.reshape(-1)  # row_energies addresses rows by flat offsets
     planes_flat = e.planes.reshape(-1)
     acc = np.empty(W, np.uint16)
+    T = np.empty((O, W), np.float32)  # the prior's source rows of grid row i
     t = np.float32(tau)
     r = np.float32(ref)
     q = np.float32(e.quantum)
@@ -439,14 +461,15 @@ def _mix_observe(
     s_unif = 0.0
     emin = 65535
     for i in range(H):
+        _row_scratch(buf, T, i)
         f = floor[i]
         sp = supp[i]
         ex = extra[i]
         for kk in range(O):
-            o = out[kk, i]
-            s0 = T[(kk - head_o0) % O, i]
-            s1 = T[(kk - head_o0 - 1) % O, i]
-            s2 = T[(kk - head_o0 - 2) % O, i]
+            o = buf[kk, i]
+            s0 = T[(kk - head_o0) % O]
+            s1 = T[(kk - head_o0 - 1) % O]
+            s2 = T[(kk - head_o0 - 2) % O]
             a_prior = np.float32(0.0)
             for j in range(W):
                 p = f[j] + w0 * s0[j] + w1 * s1[j] + w2 * s2[j]
@@ -536,9 +559,11 @@ class HistogramFilter:
         self._yaws = heading_bins(self.num_headings)
         shape = (self.num_headings, *grid.shape)
         self._P = np.empty(shape, np.float32)  # unnormalised belief, total mass self._mass
-        self._T = np.empty(shape, np.float32)  # shifted slices awaiting the heading mix
-        # (floor (H, W), head_o0, head_w, scale) of a predict not yet mixed
-        self._pending: tuple[np.ndarray, int, np.ndarray, np.float32] | None = None
+        # The shifted slices awaiting the heading mix; the update turns them into the posterior
+        # in place and swaps the two buffers (the previous belief stays in _P until then).
+        self._T = np.empty(shape, np.float32)
+        # (floor (H, W), head_o0, head_w, scale, shift kernels) of a predict not yet mixed
+        self._pending: tuple[np.ndarray, int, np.ndarray, np.float32, _ShiftKernels] | None = None
         # Uniform density per cell (sums to 1 over support x headings) and the support weights.
         self._unif = (support / (self.num_support * self.num_headings)).astype(np.float32)
         self._supp_w = (support / self.num_support).astype(np.float32)
@@ -563,7 +588,7 @@ class HistogramFilter:
 
     def _materialise(self) -> None:
         if self._pending is not None:
-            floor, ho, hw, scale = self._pending
+            floor, ho, hw, scale, _ = self._pending
             self._mass = float(_mix_headings(self._T, self._P, floor, ho, hw, scale))
             self._pending = None
 
@@ -626,21 +651,27 @@ class HistogramFilter:
 
         The heading mix is deferred and fused into the next ``update`` (or done on access)."""
         delta, cov = _delta_cov(odometry)
-        (co, cw), (ro, rw), (ho, hw) = self.motion_kernels(delta, cov)
+        cols, rows, (ho, hw) = self.motion_kernels(delta, cov)
         self._materialise()
-        P, T = self._P, self._T
-        if cw.shape[1] == 3 and rw.shape[1] == 3:
-            _shift_filter_3tap(P, T, co, cw, ro, rw)
-        else:  # a wide blur: cv2's separable filter, one slice at a time
-            for k in range(self.num_headings):
-                _shift_filter_slice(P[k], T[k], int(co[k]), cw[k], int(ro[k]), rw[k])
+        self._shift((cols, rows))
         eps = self._eps
         self._pending = (
             self._unif * np.float32(eps),
             int(ho),
             hw.astype(np.float32),
             np.float32((1.0 - eps) / self._mass),
+            (cols, rows),
         )
+
+    def _shift(self, kernels: _ShiftKernels) -> None:
+        """The motion update's shift and blur of every slice of the belief ``_P`` into ``_T``."""
+        (co, cw), (ro, rw) = kernels
+        P, T = self._P, self._T
+        if cw.shape[1] == 3 and rw.shape[1] == 3:
+            _shift_filter_3tap(P, T, co, cw, ro, rw)
+        else:  # a wide blur: cv2's separable filter, one slice at a time
+            for k in range(self.num_headings):
+                _shift_filter_slice(P[k], T[k], int(co[k]), cw[k], int(ro[k]), rw[k])
 
     # ------------------------------------------------------------------ observation
     def update(self, log_likelihood: np.ndarray, temperature: float | None = None) -> float:
@@ -662,15 +693,17 @@ class HistogramFilter:
             logger.warning("histogram update: the likelihood volume has no finite value; frame ignored")
             self.last_log_evidence = 0.0
             return 0.0
-        floor, ho, hw, scale, src = self._prior_terms()
+        floor, ho, hw, scale, _ = self._prior_terms()
         s_post, s_prior, s_unif, nan = _mix_multiply_sum(
-            src, self._P, ll, floor, self._supp_w, ho, hw, scale, np.float32(tau), np.float32(m)
+            self._T, ll, floor, self._supp_w, ho, hw, scale, np.float32(tau), np.float32(m)
         )
         if nan:
             logger.warning("histogram update: %d NaN cells in the likelihood treated as impossible", nan)
+        self._P, self._T = self._T, self._P
 
         def restart() -> float:  # the same pass from a uniform prior
-            return _mix_multiply_sum(src, self._P, ll, self._unif, self._supp_w, 0, self._one, 0.0, tau, m)[0]
+            self._P.fill(0.0)
+            return _mix_multiply_sum(self._P, ll, self._unif, self._supp_w, 0, self._one, 0.0, tau, m)[0]
 
         return self._finish_update(s_post, s_prior, s_unif, restart)
 
@@ -701,22 +734,32 @@ class HistogramFilter:
             return 0.0
         if self._pending is not None and len(self._pending[2]) > 3:  # a wide heading blur first
             self._materialise()
-        floor, ho, hw, scale, src = self._prior_terms()
+        floor, ho, hw, scale, redo_prior = self._prior_terms()
 
-        def run(floor: np.ndarray, scale: float | np.float32, ref: float) -> tuple[float, float, float, int]:
-            return _mix_observe(src, self._P, floor, self._supp_w, ho, hw, scale, tau, ref, extra, e)
+        def run(
+            buf: np.ndarray, floor: np.ndarray, scale: float | np.float32, ref: float
+        ) -> tuple[float, float, float, int]:
+            return _mix_observe(buf, floor, self._supp_w, ho, hw, scale, tau, ref, extra, e)
 
         # The likelihood exp(tau (ref - E)) with ref the last frame's minimum energy: its max
         # is exp(tau (ref - E_min)), checked afterwards; far off (overflow ahead, or float32
-        # range lost below the peak), the pass runs again with this frame's minimum.
+        # range lost below the peak), the prior is rebuilt (the pass overwrote it) and the pass
+        # runs again with this frame's minimum.
         ref = self._energy_ref
-        s_post, s_prior, s_unif, emin = run(floor, scale, ref)
+        s_post, s_prior, s_unif, emin = run(self._T, floor, scale, ref)
         e_min = float(np.float32(e.quantum) * np.float32(emin))
         if not -20.0 <= tau * (ref - e_min) <= 40.0:
             ref = e_min
-            s_post, s_prior, s_unif, _ = run(floor, scale, ref)
+            redo_prior()
+            s_post, s_prior, s_unif, _ = run(self._T, floor, scale, ref)
         self._energy_ref = e_min
-        return self._finish_update(s_post, s_prior, s_unif, lambda: run(self._unif, 0.0, ref)[0])
+        self._P, self._T = self._T, self._P
+
+        def restart() -> float:  # the same pass from a uniform prior
+            self._P.fill(0.0)
+            return run(self._P, self._unif, 0.0, ref)[0]
+
+        return self._finish_update(s_post, s_prior, s_unif, restart)
 
     def _temperature(self, temperature: float | None) -> float:
         """The update's temperature: ``conf.temperature`` unless overridden; positive and finite."""
@@ -725,17 +768,22 @@ class HistogramFilter:
             raise TrackingError(f"update: temperature must be positive and finite, got {tau}")
         return tau
 
-    def _prior_terms(self) -> tuple[np.ndarray, int, np.ndarray, np.float32, np.ndarray]:
-        """(floor, heading o0, heading taps, scale, source) of the prior the next update mixes
-        (the pending predict's, or the current belief's); the posterior goes into ``_P``."""
+    def _prior_terms(self) -> tuple[np.ndarray, int, np.ndarray, np.float32, Callable[[], None]]:
+        """(floor, heading o0, heading taps, scale, redo) of the prior the next update mixes
+        from ``_T`` in place (the pending predict's; or the current belief's, copied into
+        ``_T``); ``redo`` puts the same source back into ``_T`` (from ``_P``, which the update
+        leaves alone until it swaps the buffers)."""
         if self._pending is not None:
-            floor, ho, hw, scale = self._pending
+            floor, ho, hw, scale, kernels = self._pending
             self._pending = None
-            return floor, ho, hw, scale, self._T
+            return floor, ho, hw, scale, lambda: self._shift(kernels)
         # update without a predict: the prior is the current belief
-        src = self._P
-        self._T, self._P = self._P, self._T  # write the posterior into the other buffer
-        return self._zeros, 0, self._one, np.float32(1.0 / self._mass), src
+
+        def copy() -> None:
+            np.copyto(self._T, self._P)
+
+        copy()
+        return self._zeros, 0, self._one, np.float32(1.0 / self._mass), copy
 
     def _finish_update(self, s_post: float, s_prior: float, s_unif: float, restart: Callable[[], float]) -> float:
         """The update's bookkeeping from its sums (posterior, prior, likelihood x support). Where
