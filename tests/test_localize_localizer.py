@@ -136,6 +136,28 @@ def test_converging_the_contenders_reaches_the_exact_pose(loc, oracle):
             from_dict(LocalizerConf, bad)
 
 
+def test_converging_follows_a_valley_that_couples_heading_and_position():
+    """In a doorway (R2V development plan, camera 0.6 m from a jamb), the score's valley runs
+    obliquely in (x, y, heading): from 5 cm and 4 deg off, moves in heading alone or position
+    alone all score worse (the pattern search with those ten moves stopped at 4.4 cm and
+    3.8 deg); with the heading steps combined with the position steps it reaches the pose."""
+    from builders import R2V_DIR
+    from semtrack.floorplan.importers.r2v import import_r2v
+    from semtrack.localize.extract import converge_candidates, ray_scores
+    from semtrack.localize.localizer import Localizer
+
+    plan = import_r2v(R2V_DIR / "00" / "e7" / "1cffc986a2d2b2e4162aa052f6d7" / "0002.txt")
+    loc = Localizer(plan)
+    truth, start = np.array([3.4655, 2.3458, 2.0730]), np.array([3.412, 2.34, 1.995])
+    o = SimulatedSensor(loc.maps, "oracle", seed=0).observe(truth)
+    hits = loc.caster.cast(start[None, :2], start[2] + o.angles[None])
+    s0 = ray_scores(o.depth, o.sem_labels, hits.depth, hits.cls, loc.conf.alpha)
+    args = (o.angles, o.depth, o.sem_labels, loc.conf.alpha, 0.0125, np.deg2rad(0.625), 0.0004)
+    pose, score = converge_candidates(loc.caster, start[None], s0, *args)
+    assert score[0] < 1e-3 < 0.02 < s0[0]
+    assert np.hypot(*(pose[0, :2] - truth[:2])) < 0.002 and abs(np.rad2deg(angle_diff(pose[0, 2], truth[2]))) < 0.2
+
+
 def test_score_poses_peaks_at_truth(loc, oracle):
     pose = np.array([3.3, 4.1, 0.6])
     obs = oracle.observe(pose)

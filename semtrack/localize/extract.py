@@ -208,10 +208,15 @@ def converge_candidates(
     min_xy_step_m: float,
     repeats: int = 6,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """A pattern search of every candidate down to ``min_xy_step_m``: the pose, its eight
-    neighbours +-``xy_step_m`` in x and y (diagonals included: the valleys of the score run
-    obliquely) and its two neighbours +-``yaw_step_rad`` in heading, repeated (at most
-    ``repeats`` times) while some candidate moves, then both steps halved.
+    """A pattern search of every candidate down to ``min_xy_step_m``: the pose and its 26
+    neighbours at 0 / +-``xy_step_m`` in x and y and 0 / +-``yaw_step_rad`` in heading (the
+    valleys of the score run obliquely, in position and across position and heading: near a
+    wall, turning by d theta moves the hits as a sideways step of range x d theta does). With
+    the eight position moves and the two heading moves alone, candidates stopped 4-5 cm and
+    4 deg from the truth: oracle method failures on the tuning sets (generated homes
+    4711-4750, 40 R2V plans other than the reported ones) near walls 16 -> 11 and 15 -> 12, in
+    doorways 18 -> 18 and 20 -> 17 of 1000. Repeated (at most ``repeats`` times) while some
+    candidate moves, then both steps halved.
 
     The stages of ``refine_candidates`` end at a fixed step, where the scores of the candidates
     differ by how close each ended to its own optimum: between the truth and a near-twin of it
@@ -223,9 +228,9 @@ def converge_candidates(
     lab = np.asarray(labels_pred)
     step, yaw = float(xy_step_m), float(yaw_step_rad)
     while base.shape[0] and step >= min_xy_step_m:
-        off = np.zeros((10, 3))  # the eight neighbours in x, y, then the two headings
-        off[:8, :2] = RefineStage(step, np.zeros(1)).offsets()[1:, :2]
-        off[8:, 2] = (-yaw, yaw)
+        # the 26 neighbours in (x, y, heading): a step in heading with one in position too
+        g = np.stack(np.meshgrid((-step, 0.0, step), (-step, 0.0, step), (-yaw, 0.0, yaw), indexing="ij"), -1)
+        off = g.reshape(-1, 3)[np.any(g.reshape(-1, 3) != 0, axis=1)]
         # Each repeat casts only the candidates that moved in the last one: the others would
         # score the same neighbours again (their own score is known).
         active = np.arange(base.shape[0])

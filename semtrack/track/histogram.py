@@ -25,12 +25,13 @@ cells) keeps Z > 0, so the product never underflows to an all-zero belief; cells
 would fall below float32's range (< 1e-38 of the peak) carry no mass worth keeping (the next
 mixing floor is ~1e-9). The belief stays in probability space between updates; the exp is a
 vectorised polynomial (``exp_f32``) inside the pass that mixes the headings and multiplies, so
-the likelihood never goes through memory, and that pass writes the posterior over the shifted
-slices it reads (in place, a grid row of every slice copied to a scratch first) (a float NaN counter, not an int one, keeps that loop
-vectorised). ``update_energies`` goes one step further for a tracker that alone uses the
-volume: the same pass computes the volume from the observation's integer energies
-(``EnergyRows``), so the volume is never written; its exponent is referred to the last frame's
-minimum energy and the pass runs again with this frame's where that is far off.
+the likelihood never goes through memory (a float NaN counter, not an int one, keeps that loop
+vectorised); that pass writes the posterior over the shifted slices it reads (in place, a grid
+row of every slice copied to a scratch first). ``update_energies`` goes one step further for
+a tracker that alone uses the volume: the same pass computes the volume from the
+observation's integer energies (``EnergyRows``), so the volume is never written; its exponent
+is referred to the last frame's minimum energy and the pass runs again with this frame's
+(from the prior rebuilt by the motion update's shift) where that is far off.
 ``log_belief`` gives the log belief on demand. A NaN in the likelihood counts as an impossible
 cell; if nothing survives (all-zero posterior), the filter restarts from the likelihood alone
 and counts a reset.
