@@ -150,9 +150,14 @@ def baseline_localize(loc, obs):
         for q in [q for q in order if best[q] <= lim]:
             step, yaw = step0, yaw0
             while step >= conf.refine_converge_m:
-                around = [(dx, dy) for dx in (-step, 0.0, step) for dy in (-step, 0.0, step) if dx or dy]
-                offs = [np.zeros(3)] + [np.array([dx, dy, 0.0]) for dx, dy in around]  # the zero offset first
-                offs += [np.array([0.0, 0.0, -yaw]), np.array([0.0, 0.0, yaw])]
+                around = [
+                    np.array([dx, dy, dh])
+                    for dx in (-step, 0.0, step)
+                    for dy in (-step, 0.0, step)
+                    for dh in (-yaw, 0.0, yaw)
+                    if dx or dy or dh
+                ]  # the 26 neighbours in (x, y, heading)
+                offs = [np.zeros(3), *around]  # the zero offset first
                 for _ in range(6):
                     scores = [score(poses[q] + o) for o in offs]
                     m = min(range(len(scores)), key=lambda z: scores[z])
