@@ -158,7 +158,7 @@ def baseline_localize(loc, obs):
                     if dx or dy or dh
                 ]  # the 26 neighbours in (x, y, heading)
                 offs = [np.zeros(3), *around]  # the zero offset first
-                for _ in range(6):
+                for _ in range(conf.refine_converge_repeats):
                     scores = [score(poses[q] + o) for o in offs]
                     m = min(range(len(scores)), key=lambda z: scores[z])
                     if not scores[m] < best[q]:

@@ -114,10 +114,17 @@ class LocalizerConf:
         (generated homes 4711-4750, near walls: method failures 2.2 -> 1.6 %).
     :param refine_contend: (factor, margin) of that selection; margin 0.02 (from 0.005): the
         truth's candidate, left at 0.008 by the stages, now contends with a twin at 0.001.
+    :param refine_converge_repeats: the search's moves per step size, at most (it goes on while
+        a candidate still moves): 12 (from 6): candidates left 4-10 cm off by the stages travel
+        to the truth (tuning sets, oracle method failures near walls / in doorways: generated
+        11 / 18 -> 6 / 18, R2V 12 / 17 -> 10 / 13 of 1000; 30 repeats: 4 / 18, 11 / 13).
     :param refine_converge_below: ... and only when the best score is below this: where the rays
         match some pose almost exactly, the stages' leftover decides between near-twins (0.03
-        left candidates that refined only to 0.06-0.08 near the truth undecided; with noisy rays,
-        best scores ~0.13, it runs on about half the frames, which the timing above includes).
+        left candidates that refined only to 0.06-0.08 near the truth undecided). 0.1 (from
+        0.15): noisy rays score ~0.08-0.15 at best, where the search moves through noise and
+        every candidate contends; at 0.15 the 26-neighbour, 12-repeat search doubled the mean
+        localisation time on noisy frames, at 0.1 it costs what the previous search did (oracle
+        tuning failures: generated open / doorway 0 / 18 -> 1 / 19, the rest unchanged).
     :param refine_alpha: alpha of the refinement score; None = w_depth (the paper).
 
     Particle scoring:
@@ -151,7 +158,8 @@ class LocalizerConf:
     refine_polish: int = 3
     refine_converge_m: float = 0.0004
     refine_contend: tuple[float, float] = (2.0, 0.02)
-    refine_converge_below: float = 0.15
+    refine_converge_repeats: int = 12
+    refine_converge_below: float = 0.1
     refine_alpha: float | None = None
     fine_heading_step_deg: float = 1.0
 
@@ -183,6 +191,8 @@ class LocalizerConf:
         object.__setattr__(self, "refine_keep", tuple(int(v) for v in self.refine_keep))
         if not (self.refine_converge_m >= 0 and np.isfinite(self.refine_converge_m)):
             raise invalid(self, "refine_converge_m", f"must be >= 0 (0: off), got {self.refine_converge_m}")
+        if self.refine_converge_repeats < 1:
+            raise invalid(self, "refine_converge_repeats", f"must be >= 1, got {self.refine_converge_repeats}")
         if not self.refine_converge_below >= 0:
             raise invalid(self, "refine_converge_below", f"must be >= 0, got {self.refine_converge_below}")
         contend = tuple(float(v) for v in self.refine_contend)
@@ -448,6 +458,7 @@ class Localizer:
                     last.xy_step_m / 2,
                     yaw / 2,
                     conf.refine_converge_m,
+                    conf.refine_converge_repeats,
                 )
                 order = np.argsort(scores, kind="stable")
                 poses, scores = poses[order], scores[order]
