@@ -158,6 +158,27 @@ def test_converging_follows_a_valley_that_couples_heading_and_position():
     assert np.hypot(*(pose[0, :2] - truth[:2])) < 0.002 and abs(np.rad2deg(angle_diff(pose[0, 2], truth[2]))) < 0.2
 
 
+def test_heading_sweep_finds_the_cameras_heading_at_its_position(loc, oracle):
+    """sweep_headings: at the camera's position with its heading turned 180 deg (the coarse
+    volume's mistake in doorways), the best heading bin at least 30 deg away is the camera's
+    own (within half a bin), and its score is the best of all bins; no heading within 30 deg of
+    the start is returned."""
+    from semtrack.localize.extract import ray_scores, sweep_headings
+
+    truth = np.array([[3.62, 1.14, -2.2], [5.9, 4.3, 1.4], [2.55, 2.48, -1.3]])
+    for p in truth:
+        o = oracle.observe(p)
+        start = p + np.array([0.0, 0.0, np.pi])
+        out, score = sweep_headings(
+            loc.caster, start[None], o.angles, o.depth, o.sem_labels, loc.conf.alpha, 36, np.deg2rad(30)
+        )
+        assert abs(np.rad2deg(angle_diff(out[0, 2], p[2]))) <= 5.0 + 1e-9
+        assert abs(np.rad2deg(angle_diff(out[0, 2], start[2]))) >= 30.0
+        yaws = start[2] + np.arange(36) * np.deg2rad(10)
+        hits = loc.caster.cast(np.repeat(p[None, :2], 36, axis=0), yaws[:, None] + o.angles[None])
+        assert score[0] == pytest.approx(ray_scores(o.depth, o.sem_labels, hits.depth, hits.cls, loc.conf.alpha).min())
+
+
 def test_score_poses_peaks_at_truth(loc, oracle):
     pose = np.array([3.3, 4.1, 0.6])
     obs = oracle.observe(pose)
@@ -216,7 +237,9 @@ def test_localize_is_deterministic(plan, loc):
         r1, r2 = loc.localize(s1.observe(p)), loc.localize(s2.observe(p))
         assert np.array_equal(r1.pose, r2.pose) and np.array_equal(r1.candidates, r2.candidates)
         assert set(r1.timings_ms) == {"interpolate", "volume", "topk", "refine", "total"}
-        assert r1.candidates.shape == (loc.conf.top_k, 3) and np.all(np.diff(r1.candidate_scores) >= 0)
+        k = loc.conf.top_k + loc.conf.refine_heading_sweep  # the swept headings of the best cells
+        assert r1.candidates.shape == (k, 3) and np.all(np.diff(r1.candidate_scores) >= 0)
+        assert np.array_equal(r1.coarse_candidates[loc.conf.top_k :, :2], r1.coarse_candidates[:2, :2])
 
 
 def _gap_floorplan():

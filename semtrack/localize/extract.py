@@ -140,6 +140,40 @@ def ray_scores(
     return alpha * d + (1.0 - alpha) * s
 
 
+def sweep_headings(
+    caster: RayCaster,
+    poses: np.ndarray,
+    angles_rad: np.ndarray,
+    depth_pred: np.ndarray,
+    labels_pred: np.ndarray,
+    alpha: float,
+    num_headings: int,
+    exclude_rad: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """For each pose (N, 3), the heading among ``num_headings`` evenly spaced ones (offsets from
+    its own) that scores best with all rays at its position, excluding those within
+    ``exclude_rad`` of its own: (poses (N, 3) with those headings, their scores (N,)).
+
+    The coarse volume picks a cell's heading from a few rays cast at the cell's centre; in a
+    doorway, a few cm from the camera, those rays can miss a jamb that the camera sees and
+    favour the opposite view. Scored with every ray, the camera's own heading stands out."""
+    p = np.asarray(poses, dtype=np.float64)
+    yaws = np.arange(num_headings) * (2 * np.pi / num_headings)
+    keep = np.abs(wrap_angle(yaws)) >= exclude_rad
+    yaws = yaws[keep]
+    if p.shape[0] == 0 or yaws.size == 0:
+        return p[:0].copy(), np.zeros(0)
+    cand = np.repeat(p, yaws.size, axis=0)
+    cand[:, 2] += np.tile(yaws, p.shape[0])
+    hits = caster.cast(cand[:, :2], cand[:, 2:3] + angles_rad[None, :])
+    score = ray_scores(depth_pred, labels_pred, hits.depth, hits.cls, alpha).reshape(p.shape[0], yaws.size)
+    m = np.argmin(score, axis=1)  # the first on ties
+    rows = np.arange(p.shape[0])
+    out = cand.reshape(p.shape[0], yaws.size, 3)[rows, m]
+    out[:, 2] = wrap_angle(out[:, 2])
+    return out, score[rows, m]
+
+
 def refine_candidates(
     caster: RayCaster,
     poses: np.ndarray,

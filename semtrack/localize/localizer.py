@@ -28,7 +28,7 @@ from ..maps import PlanMaps
 from ..rays.bank import DEFAULT_HEADING_STEP_DEG, DEFAULT_RESOLUTION, CacheDir, RayBank
 from ..rays.cast import DEFAULT_DOOR_MIN_DIST, DEFAULT_MAX_RANGE
 from ..types import DEFAULT_NUM_RAYS, Observation
-from .extract import converge_candidates, default_stages, refine_candidates, topk_candidates
+from .extract import converge_candidates, default_stages, refine_candidates, sweep_headings, topk_candidates
 from .volume import (
     CoarseRays,
     CoarseSampler,
@@ -43,6 +43,9 @@ from .volume import (
 )
 
 logger = logging.getLogger(__name__)
+
+#: ``refine_heading_sweep`` skips the headings this close to the cell's own (the stages search those).
+_SWEEP_EXCLUDE_DEG = 30.0
 
 
 @dataclass(frozen=True)
@@ -97,6 +100,13 @@ class LocalizerConf:
         3000, unchanged within 0.7 points); 20 costs another third of the refinement. The
         reported tables are on unseen homes (README). :param min_sep_m: delta_res, NMS
         separation (0.1 m: no two candidates in one 3 x 3 cell window).
+    :param refine_heading_sweep: the best this many cells (with refinement on) also get, as
+        one more candidate each, the heading bin that scores best with all rays at the cell
+        centre, at least 30 deg from the cell's own (``sweep_headings``): where the coarse rays
+        from the cell centre favour the opposite view (a camera in a doorway), the right
+        position came out with the wrong heading. Tuning sets, oracle method failures in
+        doorways: R2V 13 -> 11, generated 19 -> 18 of 1000 (the best 5 cells: 11, at twice the
+        cost; 2 of the 15 cells swapped for them: 16); about 1 ms per localisation.
     :param refine: refine the candidates with all rays.
     :param delta_ang_deg, delta_max_deg: paper's heading perturbations (5, 5 -> -5, 0, +5 deg),
         used in the first stage.
@@ -149,6 +159,7 @@ class LocalizerConf:
     room_threshold: float = 0.8
     top_k: int = 15
     min_sep_m: float = 0.1
+    refine_heading_sweep: int = 2
     refine: bool = True
     delta_ang_deg: float = 5.0
     delta_max_deg: float = 5.0
@@ -215,7 +226,8 @@ class LocalizationResult:
 
     :param pose: (3,) x, y metres, yaw radians: the best refined candidate (or the volume's
         argmax when refinement is off).
-    :param candidates: (K, 3) candidate poses, best first (refined when refinement is on).
+    :param candidates: (K, 3) candidate poses, best first (refined when refinement is on); K =
+        ``top_k`` + ``refine_heading_sweep`` (the best cells again, at their swept headings).
     :param candidate_scores: (K,) refinement scores (lower is better), or the negated coarse
         log-probabilities when refinement is off.
     :param coarse_candidates: (K, 3) the candidates at their cell centres and heading bins.
@@ -422,6 +434,23 @@ class Localizer:
         ij, kbin, logp = topk_candidates(vol.max_xy, vol.log_volume, conf.top_k, r)
         if ij.shape[0] == 0:
             raise ObservationError("localize: the volume has no finite cell (empty home mask?)")
+        if conf.refine and conf.refine_heading_sweep > 0:  # the best cells' other headings
+            n = min(conf.refine_heading_sweep, ij.shape[0])
+            xy = self.grid.ij_to_xy(ij[:n])
+            swept, _ = sweep_headings(
+                self.caster,
+                np.column_stack([xy, self.headings()[kbin[:n]]]),
+                obs.angles,
+                obs.depth,
+                obs.sem_labels,
+                conf.alpha,
+                self.num_headings,
+                np.deg2rad(_SWEEP_EXCLUDE_DEG),
+            )
+            k_sw = np.round(swept[:, 2] / self.bank.heading_step_rad).astype(np.int64) % self.num_headings
+            ij = np.concatenate([ij, ij[:n]])
+            kbin = np.concatenate([kbin, k_sw])
+            logp = np.concatenate([logp, vol.log_volume[k_sw, ij[:n, 0], ij[:n, 1]]])
         xy = self.grid.ij_to_xy(ij)
         coarse = np.column_stack([xy, self.headings()[kbin]])
         t2 = time.perf_counter()
