@@ -121,6 +121,15 @@ def baseline_localize(loc, obs):
             d[q], c[q] = cast_reference(seg, pose[:2], pose[2] + a, conf.max_range, conf.door_min_dist)
         return conf.alpha * np.mean(np.abs(d - depth)) + (1 - conf.alpha) * np.mean(c != labels)
 
+    # the best cells' swept headings (``sweep_headings``): every other heading bin at least 30 deg
+    # from the cell's own, scored with all rays, the best one (the first on ties) a candidate
+    step = 2 * np.pi / loc.num_headings
+    for c in cand[: conf.refine_heading_sweep]:
+        offs = [h for h in range(loc.num_headings) if abs(wrap_angle(h * step)) >= np.deg2rad(30.0)]
+        sc = [score(np.array([c[0], c[1], c[2] + h * step])) for h in offs]
+        m = min(range(len(sc)), key=lambda z: sc[z])
+        k = int(round(wrap_angle(c[2] + offs[m] * step) / step)) % loc.num_headings
+        cand.append([c[0], c[1], loc.headings()[k]])
     stages = default_stages(conf.delta_ang_deg, conf.delta_max_deg, conf.refine_xy_steps_m, conf.refine_fine_yaw_deg)
     poses = [np.array(c, float) for c in cand]
     best = [np.inf] * len(poses)

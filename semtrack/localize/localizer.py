@@ -434,12 +434,14 @@ class Localizer:
         ij, kbin, logp = topk_candidates(vol.max_xy, vol.log_volume, conf.top_k, r)
         if ij.shape[0] == 0:
             raise ObservationError("localize: the volume has no finite cell (empty home mask?)")
+        xy = self.grid.ij_to_xy(ij)
+        coarse = np.column_stack([xy, self.headings()[kbin]])
+        t2 = time.perf_counter()
         if conf.refine and conf.refine_heading_sweep > 0:  # the best cells' other headings
             n = min(conf.refine_heading_sweep, ij.shape[0])
-            xy = self.grid.ij_to_xy(ij[:n])
             swept, _ = sweep_headings(
                 self.caster,
-                np.column_stack([xy, self.headings()[kbin[:n]]]),
+                coarse[:n],
                 obs.angles,
                 obs.depth,
                 obs.sem_labels,
@@ -448,12 +450,8 @@ class Localizer:
                 np.deg2rad(_SWEEP_EXCLUDE_DEG),
             )
             k_sw = np.round(swept[:, 2] / self.bank.heading_step_rad).astype(np.int64) % self.num_headings
-            ij = np.concatenate([ij, ij[:n]])
-            kbin = np.concatenate([kbin, k_sw])
+            coarse = np.concatenate([coarse, np.column_stack([coarse[:n, :2], self.headings()[k_sw]])])
             logp = np.concatenate([logp, vol.log_volume[k_sw, ij[:n, 0], ij[:n, 1]]])
-        xy = self.grid.ij_to_xy(ij)
-        coarse = np.column_stack([xy, self.headings()[kbin]])
-        t2 = time.perf_counter()
         if conf.refine:
             stages = default_stages(
                 conf.delta_ang_deg, conf.delta_max_deg, conf.refine_xy_steps_m, conf.refine_fine_yaw_deg
