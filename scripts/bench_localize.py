@@ -170,7 +170,7 @@ def baseline_localize(loc, obs):
                 for _ in range(conf.refine_converge_repeats):
                     scores = [score(poses[q] + o) for o in offs]
                     m = min(range(len(scores)), key=lambda z: scores[z])
-                    if not scores[m] < best[q]:
+                    if not scores[m] < best[q] * (1.0 - conf.refine_converge_rtol):
                         break
                     poses[q], best[q] = poses[q] + offs[m], scores[m]
                 step, yaw = step / 2, yaw / 2

@@ -241,6 +241,7 @@ def converge_candidates(
     yaw_step_rad: float,
     min_xy_step_m: float,
     repeats: int = 12,
+    rtol: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """A pattern search of every candidate down to ``min_xy_step_m``: the pose and its 26
     neighbours at 0 / +-``xy_step_m`` in x and y and 0 / +-``yaw_step_rad`` in heading (the
@@ -250,7 +251,8 @@ def converge_candidates(
     4 deg from the truth: oracle method failures on the tuning sets (generated homes
     4711-4750, 40 R2V plans other than the reported ones) near walls 16 -> 11 and 15 -> 12, in
     doorways 18 -> 18 and 20 -> 17 of 1000. Repeated (at most ``repeats`` times) while some
-    candidate moves, then both steps halved (``LocalizerConf.refine_converge_repeats``).
+    candidate moves, then both steps halved (``LocalizerConf.refine_converge_repeats``). A
+    move must lower the score by more than ``rtol`` times the score (a relative tolerance).
 
     The stages of ``refine_candidates`` end at a fixed step, where the scores of the candidates
     differ by how close each ended to its own optimum: between the truth and a near-twin of it
@@ -275,7 +277,7 @@ def converge_candidates(
             score = ray_scores(depth_pred, lab, hits.depth, hits.cls, alpha).reshape(cand.shape[:2])
             rows = np.arange(active.size)
             m = np.argmin(score, axis=1)
-            better = score[rows, m] < best[active]  # no move without a gain
+            better = score[rows, m] < best[active] * (1.0 - rtol)  # no move without a gain
             if not better.any():
                 break
             active = active[better]

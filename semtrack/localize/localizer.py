@@ -128,6 +128,12 @@ class LocalizerConf:
         a candidate still moves): 12 (from 6): candidates left 4-10 cm off by the stages travel
         to the truth (tuning sets, oracle method failures near walls / in doorways: generated
         11 / 18 -> 6 / 18, R2V 12 / 17 -> 10 / 13 of 1000; 30 repeats: 4 / 18, 11 / 13).
+    :param refine_converge_rtol: a move of that search must lower the score by more than this
+        fraction of it: with noisy rays (scores ~0.1) the search otherwise kept moving through
+        noise, 12 times per step (noisy frames of the benchmark home, in one process: p90
+        39 -> 25 ms, mean 18 -> 16 ms); on oracle rays, whose scores fall towards 0, it changes
+        little (tuning sets, method failures near walls / in doorways: generated 6 / 18 ->
+        6 / 17, R2V 10 / 11 -> 11 / 12; 0.03: 11 / 17, 14 / 16).
     :param refine_converge_below: ... and only when the best score is below this: where the rays
         match some pose almost exactly, the stages' leftover decides between near-twins (0.03
         left candidates that refined only to 0.06-0.08 near the truth undecided). 0.1 (from
@@ -170,6 +176,7 @@ class LocalizerConf:
     refine_converge_m: float = 0.0004
     refine_contend: tuple[float, float] = (2.0, 0.02)
     refine_converge_repeats: int = 12
+    refine_converge_rtol: float = 0.01
     refine_converge_below: float = 0.1
     refine_alpha: float | None = None
     fine_heading_step_deg: float = 1.0
@@ -202,6 +209,8 @@ class LocalizerConf:
         object.__setattr__(self, "refine_keep", tuple(int(v) for v in self.refine_keep))
         if not (self.refine_converge_m >= 0 and np.isfinite(self.refine_converge_m)):
             raise invalid(self, "refine_converge_m", f"must be >= 0 (0: off), got {self.refine_converge_m}")
+        if not 0.0 <= self.refine_converge_rtol < 1.0:
+            raise invalid(self, "refine_converge_rtol", f"must be in [0, 1), got {self.refine_converge_rtol}")
         if self.refine_converge_repeats < 1:
             raise invalid(self, "refine_converge_repeats", f"must be >= 1, got {self.refine_converge_repeats}")
         if not self.refine_converge_below >= 0:
@@ -486,6 +495,7 @@ class Localizer:
                     yaw / 2,
                     conf.refine_converge_m,
                     conf.refine_converge_repeats,
+                    conf.refine_converge_rtol,
                 )
                 order = np.argsort(scores, kind="stable")
                 poses, scores = poses[order], scores[order]
