@@ -40,14 +40,15 @@ DEV_FOLDERS = ("00", "01", "02", "03", "04", "05", "06", "07")
 TUNING_SEEDS = (1000, 2000, 3000)
 
 
-def r2v_plans(num: int) -> tuple[list[Floorplan], int]:
-    """``num`` R2V development plans spread over the sorted file list, and how many files were
-    skipped because the importer rejected them."""
+def r2v_plans(num: int, offset: float = 0.0) -> tuple[list[Floorplan], int]:
+    """``num`` R2V development plans spread over the sorted file list (every step-th file from
+    ``offset`` x step on: 0, the reported set; 0.5, the set that tuned the localizer), and how
+    many files were skipped because the importer rejected them."""
     files = sorted(f for d in DEV_FOLDERS for f in (R2V_DIR / d).rglob("*.txt"))
     step = max(1, len(files) // max(num, 1))
     plans: list[Floorplan] = []
     skipped = 0
-    for f in files[::step]:
+    for f in files[int(offset * step) % step :: step]:
         if len(plans) == num:
             break
         try:
@@ -82,6 +83,13 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--homes", type=int, default=40, help="generated homes (0: none)")
     p.add_argument("--r2v", type=int, default=40, help="R2V development plans (0: none)")
+    p.add_argument(
+        "--r2v-offset",
+        type=float,
+        default=0.0,
+        help="which file of every step-th to take, as a fraction of the step: 0 the reported plans, "
+        "0.5 those that tuned the localizer (a warning), 0.25 a third, disjoint set",
+    )
     p.add_argument("--poses", type=int, default=25, help="poses per plan and stratum")
     p.add_argument("--seed", type=int, default=4711, help="seed of the generated homes and of every pose")
     p.add_argument("--sensor", default="oracle", help="sensor preset (oracle: the classification is exact)")
@@ -94,6 +102,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=None, help="plans on a local pool of this many processes")
     p.add_argument("--json", default=None, metavar="PATH", help="write the tables as JSON")
     args = p.parse_args(argv)
+    if not 0.0 <= args.r2v_offset < 1.0:
+        p.error(f"--r2v-offset must be in [0, 1), got {args.r2v_offset}")
+    if args.r2v > 0 and args.r2v_offset == 0.5:
+        print("warning: --r2v-offset 0.5 picks the R2V plans that tuned the defaults", file=sys.stderr)
     if args.seed in TUNING_SEEDS:
         print(f"warning: seed {args.seed} tuned the defaults; the table is not a held-out one", file=sys.stderr)
     sets: dict[str, list[Floorplan]] = {}
@@ -109,9 +121,10 @@ def main(argv: list[str] | None = None) -> int:
             generate_house(args.seed + h) for h in range(args.homes)
         ]
     if args.r2v > 0:
-        plans, skipped = r2v_plans(args.r2v)
-        sets[f"R2V development plans ({len(plans)}, folders 00-07)"] = plans
+        plans, skipped = r2v_plans(args.r2v, args.r2v_offset)
+        sets[f"R2V development plans ({len(plans)}, folders 00-07, offset {args.r2v_offset:g})"] = plans
         info["r2v_skipped"] = skipped
+        info["r2v_offset"] = args.r2v_offset
     out: dict[str, object] = {"info": info, "sets": {}}
     for name, plans in sets.items():
         t0 = time.perf_counter()
