@@ -8,14 +8,15 @@ the truth within 0.1 m / 2 deg of it, sees the truth's 40 rays within 1 cm with 
 and method failures. Prints a Markdown table per plan set and the comparison; ``--json`` writes
 everything::
 
-    .venv/bin/python scripts/eval_strata.py --homes 40 --r2v 40 --poses 25 --seed 4711 --json strata.json
+    .venv/bin/python scripts/eval_strata.py --homes 40 --r2v 40 --poses 25 --seed 9100 --json strata.json
     .venv/bin/python scripts/eval_strata.py --localizer '{"refine_polish": 10}'   # a localizer variant
 
 R2V plans come from the development folders 00-07 only (08, 09, 0a, 0c are held out and never
 read), every k-th file of the sorted list so that ``--r2v N`` spreads over all eight folders,
-imported at the importer's default scale (a median door of 0.8 m). Generated homes are
-``generate_house(seed + h)``; the defaults were tuned on seeds 1000, 2000 and 3000, so report an
-unseen seed.
+imported at the importer's default scale (a median door of 0.8 m); ``--r2v-offset`` picks which
+file of every k-th (the localizer's settings were chosen on offset 0.5, with a warning).
+Generated homes are ``generate_house(seed + h)``; the defaults were tuned on seeds 1000, 2000,
+3000 and 4711 (homes 4711-4750), which warn, so report an unseen seed (default 9100).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from semtrack.floorplan.model import Floorplan  # noqa: E402
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 R2V_DIR = SHARED / "data" / "external" / "r2v_floorplans" / "floorplan_representation"
 DEV_FOLDERS = ("00", "01", "02", "03", "04", "05", "06", "07")
-TUNING_SEEDS = (1000, 2000, 3000)
+TUNING_SEEDS = (1000, 2000, 3000, 4711)
 
 
 def r2v_plans(num: int, offset: float = 0.0) -> tuple[list[Floorplan], int]:
@@ -91,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
         "0.5 those that tuned the localizer (a warning), 0.25 a third, disjoint set",
     )
     p.add_argument("--poses", type=int, default=25, help="poses per plan and stratum")
-    p.add_argument("--seed", type=int, default=4711, help="seed of the generated homes and of every pose")
+    p.add_argument("--seed", type=int, default=9100, help="seed of the generated homes and of every pose")
     p.add_argument("--sensor", default="oracle", help="sensor preset (oracle: the classification is exact)")
     p.add_argument(
         "--localizer",
