@@ -105,8 +105,8 @@ class LocalizerConf:
         centre, at least 30 deg from the cell's own (``sweep_headings``): where the coarse rays
         from the cell centre favour the opposite view (a camera in a doorway), the right
         position came out with the wrong heading. Tuning sets, oracle method failures in
-        doorways: R2V 13 -> 11, generated 19 -> 18 of 1000 (the best 5 cells: 11, at twice the
-        cost; 2 of the 15 cells swapped for them: 16); about 1 ms per localisation.
+        doorways: R2V 13 -> 11, generated 19 -> 18 of 1000 (the best 5 cells: 11, at three times
+        the cost; 2 of the 15 cells swapped for them: 16); about 1 ms per localisation.
     :param refine: refine the candidates with all rays.
     :param delta_ang_deg, delta_max_deg: paper's heading perturbations (5, 5 -> -5, 0, +5 deg),
         used in the first stage.
