@@ -5,6 +5,7 @@ The fuzz test over all of these is tests/test_fuzz.py."""
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import signal
@@ -173,6 +174,30 @@ def test_the_500m_extent_limit_is_enforced_by_every_command(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------ SIGTERM
+
+
+def test_an_interrupt_inside_a_constructor_prints_no_traceback(tmp_path, monkeypatch):
+    """SIGTERM can land inside a library's constructor (llvmlite's, while numba compiles, as a
+    CI run once caught): the half-built object's destructor then fails as the stack unwinds.
+    The command ends with its one-line message and code; Python's "Exception ignored"
+    traceback is not printed, and the caller's hook is back afterwards."""
+    import semtrack.cli.demo as demo
+    from semtrack.cli import Terminated, main
+
+    class HalfBuilt:
+        def __init__(self) -> None:
+            raise Terminated()  # the signal, before the attribute below is set
+
+        def __del__(self) -> None:
+            if self._ptr is not None:  # AttributeError: never set
+                pass
+
+    monkeypatch.setattr(demo, "run", lambda args: HalfBuilt())
+    seen: list[object] = []
+    monkeypatch.setattr(sys, "unraisablehook", seen.append)
+    assert main(["demo", "-o", str(tmp_path / "out")]) == 128 + signal.SIGTERM
+    gc.collect()
+    assert seen == [] and sys.unraisablehook == seen.append
 
 
 def test_sigterm_removes_temporary_files(tmp_path):

@@ -381,6 +381,14 @@ def _raise_terminated(signum: int, frame: object) -> None:
     raise Terminated()
 
 
+def _quiet_unraisable(unraisable: Any) -> None:
+    """The unraisable-exception hook while an interrupted run unwinds: the interrupt can land
+    inside a library's constructor (llvmlite's, while numba compiles), whose half-built object
+    then fails in its destructor; that is a consequence of the interrupt, not news for the user
+    (Python would print it as a traceback). Logged at debug level."""
+    logging.getLogger(__name__).debug("while unwinding: %r in %r", unraisable.exc_value, unraisable.object)
+
+
 def main(argv: list[str] | None = None) -> int:
     import signal
     import threading
@@ -397,6 +405,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
+    unraisable_hook = sys.unraisablehook
     try:
         return int(args.func(args) or 0)
     except SemtrackError as exc:
@@ -405,15 +414,23 @@ def main(argv: list[str] | None = None) -> int:
         print(f"semtrack {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
+        sys.unraisablehook = _quiet_unraisable  # until the interrupted frames are freed
         print("interrupted", file=sys.stderr)
         return 130
     except Terminated:
         from ..atomic import remove_temporaries
 
+        sys.unraisablehook = _quiet_unraisable
+
         remove_temporaries()
         print(f"semtrack {args.command}: terminated (SIGTERM); partial outputs removed", file=sys.stderr)
         return 128 + signal.SIGTERM
     finally:
+        if sys.unraisablehook is _quiet_unraisable:  # interrupted: the unwound frames' cycles too
+            import gc
+
+            gc.collect()
+        sys.unraisablehook = unraisable_hook
         if main_thread:
             signal.signal(signal.SIGTERM, previous)
 
