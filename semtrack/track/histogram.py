@@ -700,11 +700,9 @@ class HistogramFilter:
         )
         if nan:
             logger.warning("histogram update: %d NaN cells in the likelihood treated as impossible", nan)
-        self._P, self._T = self._T, self._P
 
-        def restart() -> float:  # the same pass from a uniform prior
-            self._P.fill(0.0)
-            return _mix_multiply_sum(self._P, ll, self._unif, self._supp_w, 0, self._one, 0.0, tau, m)[0]
+        def restart(buf: np.ndarray) -> float:  # the same pass from a uniform prior
+            return _mix_multiply_sum(buf, ll, self._unif, self._supp_w, 0, self._one, 0.0, tau, m)[0]
 
         return self._finish_update(s_post, s_prior, s_unif, restart)
 
@@ -754,13 +752,7 @@ class HistogramFilter:
             redo_prior()
             s_post, s_prior, s_unif, _ = run(self._T, floor, scale, ref)
         self._energy_ref = e_min
-        self._P, self._T = self._T, self._P
-
-        def restart() -> float:  # the same pass from a uniform prior
-            self._P.fill(0.0)
-            return run(self._P, self._unif, 0.0, ref)[0]
-
-        return self._finish_update(s_post, s_prior, s_unif, restart)
+        return self._finish_update(s_post, s_prior, s_unif, lambda buf: run(buf, self._unif, 0.0, ref)[0])
 
     def _temperature(self, temperature: float | None) -> float:
         """The update's temperature: ``conf.temperature`` unless overridden; positive and finite."""
@@ -786,15 +778,21 @@ class HistogramFilter:
         copy()
         return self._zeros, 0, self._one, np.float32(1.0 / self._mass), copy
 
-    def _finish_update(self, s_post: float, s_prior: float, s_unif: float, restart: Callable[[], float]) -> float:
-        """The update's bookkeeping from its sums (posterior, prior, likelihood x support). Where
-        nothing survived (the likelihood is zero wherever the prior has mass, e.g. outside the
-        support), ``restart`` redoes the pass from a uniform prior (into ``_P``, returning its
-        sum) and counts a reset; where even that is empty, the belief becomes uniform."""
+    def _finish_update(
+        self, s_post: float, s_prior: float, s_unif: float, restart: Callable[[np.ndarray], float]
+    ) -> float:
+        """The update's end, from its sums (posterior, prior, likelihood x support): the
+        posterior, written in place over ``_T``, becomes the belief (the buffers swap), then the
+        bookkeeping. Where nothing survived (the likelihood is zero wherever the prior has mass,
+        e.g. outside the support), ``restart(buf)`` redoes the pass from a uniform prior into the
+        belief's buffer, zeroed first (the failed pass may have left inf there), returning its
+        sum, and a reset is counted; where even that is empty, the belief becomes uniform."""
+        self._P, self._T = self._T, self._P
         if not (s_post > 0 and np.isfinite(s_post)):
             self.num_resets += 1
             logger.warning("histogram update: empty posterior; restarting from the likelihood")
-            s_post = restart()
+            self._P.fill(0.0)
+            s_post = restart(self._P)
             if not (s_post > 0 and np.isfinite(s_post)):
                 self.reset()
                 return 0.0
