@@ -47,6 +47,7 @@ def baseline_localize(loc, obs):
     """The same steps written plainly (what the reference implementation does, in numpy/Python)."""
     from semtrack.geometry import wrap_angle
     from semtrack.localize.extract import default_stages
+    from semtrack.localize.localizer import SWEEP_EXCLUDE_DEG
     from semtrack.localize.volume import (
         CoarseRays,
         coarse_angles,
@@ -121,11 +122,11 @@ def baseline_localize(loc, obs):
             d[q], c[q] = cast_reference(seg, pose[:2], pose[2] + a, conf.max_range, conf.door_min_dist)
         return conf.alpha * np.mean(np.abs(d - depth)) + (1 - conf.alpha) * np.mean(c != labels)
 
-    # the best cells' swept headings (``sweep_headings``): every other heading bin at least 30 deg
-    # from the cell's own, scored with all rays, the best one (the first on ties) a candidate
+    # the best cells' swept headings (``sweep_headings``): every other heading bin at least
+    # SWEEP_EXCLUDE_DEG from the cell's own, scored with all rays, the best one (the first on ties) a candidate
     step = 2 * np.pi / loc.num_headings
     for c in cand[: conf.refine_heading_sweep]:
-        offs = [h for h in range(loc.num_headings) if abs(wrap_angle(h * step)) >= np.deg2rad(30.0)]
+        offs = [h for h in range(loc.num_headings) if abs(wrap_angle(h * step)) >= np.deg2rad(SWEEP_EXCLUDE_DEG)]
         sc = [score(np.array([c[0], c[1], c[2] + h * step])) for h in offs]
         m = min(range(len(sc)), key=lambda z: sc[z])
         k = int(round(wrap_angle(c[2] + offs[m] * step) / step)) % loc.num_headings

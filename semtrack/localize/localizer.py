@@ -45,7 +45,7 @@ from .volume import (
 logger = logging.getLogger(__name__)
 
 #: ``refine_heading_sweep`` skips the headings this close to the cell's own (the stages search those).
-_SWEEP_EXCLUDE_DEG = 30.0
+SWEEP_EXCLUDE_DEG = 30.0
 
 
 @dataclass(frozen=True)
@@ -456,7 +456,7 @@ class Localizer:
                 obs.sem_labels,
                 conf.alpha,
                 self.num_headings,
-                np.deg2rad(_SWEEP_EXCLUDE_DEG),
+                np.deg2rad(SWEEP_EXCLUDE_DEG),
             )
             k_sw = np.round(swept[:, 2] / self.bank.heading_step_rad).astype(np.int64) % self.num_headings
             coarse = np.concatenate([coarse, np.column_stack([coarse[:n, :2], self.headings()[k_sw]])])
