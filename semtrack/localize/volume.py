@@ -375,10 +375,10 @@ def row_energies(
     observation update. ``bank_flat`` and ``planes_flat`` are the bank's (O, H, W) depths and
     the (3, O, H, W) semantic planes, flattened once per pass by the caller (``slice_size`` =
     H * W, ``plane_size`` = O * H * W); a component without depth has an empty ``bank_flat``,
-    one without semantics ``sem_q`` 0, and their loops are skipped. Rows are addressed by unsigned flat offsets, not
-    as views: numba emits no negative-index wraparound for unsigned indices, so the loops stay
-    vectorised, and a row costs no view (18 views per call cost more than a 200-cell row's
-    arithmetic; 14 % of the histogram update on the benchmark). Rays are accumulated three at
+    one without semantics ``sem_q`` 0, and their loops are skipped. Rows are addressed by
+    unsigned flat offsets, not as views: numba emits no negative-index wraparound for unsigned
+    indices, so the loops stay vectorised, and a row costs no view (18 views per call cost more
+    than a 200-cell row's arithmetic; 14 % of the histogram update on the benchmark). Rays are accumulated three at
     a time (one load/store of the accumulator per three rays). ``sem_q`` must arrive as a
     uint16: converting an int inside made the fused depth + semantic loop 4x slower."""
     n_v = labels.shape[0]
