@@ -7,12 +7,17 @@ including lazy ones inside functions and ``TYPE_CHECKING`` blocks):
 * ``io`` (formats: readers and writers) never imports ``sim``, ``localize``, ``track``,
   ``eval``, ``maps``, ``runs``, ``cli``, ``viz``, and of the pipeline only its vocabulary
   (``pipeline.base``), which its file sinks implement;
-* nothing imports ``cli``; there is no import cycle between components.
+* nothing imports ``cli``; there is no import cycle between components;
+* every third-party module semtrack imports is installed by its runtime dependencies (a plain
+  ``pip install -e .``, the README's demo command), not only by the test extras.
 """
 
 from __future__ import annotations
 
 import ast
+import re
+import sys
+from importlib import metadata
 from pathlib import Path
 
 import pytest
@@ -147,3 +152,46 @@ def test_one_logger_naming_convention():
             if names != ["logger"] or arg != "__name__":
                 bad.append(f"{_module_name(path)}:{node.lineno}")
     assert not bad, "loggers not named `logger = logging.getLogger(__name__)`: " + ", ".join(bad)
+
+
+#: Third-party imports outside the runtime dependencies, on purpose: the ``ray`` extra
+#: (``semtrack.parallel``, loaded only for ``--ray``) and typing-only names.
+OPTIONAL_IMPORTS = {"ray": "semtrack/parallel.py", "_typeshed": "semtrack/config.py"}
+
+
+def _requirement_name(req: str) -> str:
+    return re.split(r"[\s<>=!~;\[]", req, maxsplit=1)[0].lower().replace("_", "-")
+
+
+def test_every_third_party_import_is_installed_by_the_runtime_dependencies():
+    """The demo imports google.protobuf (reading the replay output back), which only the test
+    extras had installed: ``pip install -e .`` then failed in the demo's last stage."""
+    tomllib = pytest.importorskip("tomllib")
+    project = tomllib.loads((PACKAGE.parent / "pyproject.toml").read_text())["project"]
+    closure: set[str] = set()
+    todo = [_requirement_name(r) for r in project["dependencies"]]
+    while todo:  # the declared distributions and everything they require
+        dist = todo.pop()
+        if dist in closure:
+            continue
+        closure.add(dist)
+        try:
+            todo += [_requirement_name(r) for r in metadata.requires(dist) or [] if "extra ==" not in r]
+        except metadata.PackageNotFoundError:
+            pass
+    providers = metadata.packages_distributions()
+    missing = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+                names = [node.module]
+            else:
+                continue
+            for top in {n.split(".")[0] for n in names} - {"semtrack"} - set(sys.stdlib_module_names):
+                dists = {d.lower().replace("_", "-") for d in providers.get(top, [])}
+                rel = path.relative_to(PACKAGE.parent).as_posix()
+                if not dists & closure and OPTIONAL_IMPORTS.get(top) != rel:
+                    missing.append(f"{rel}: {top} (from {sorted(dists) or 'no installed distribution'})")
+    assert not missing, "imports no runtime dependency installs:\n" + "\n".join(sorted(set(missing)))
