@@ -2,7 +2,7 @@
 """Benchmark of single-frame localisation on one core; prints ONE JSON line.
 
 A 20 m x 20 m home (4 x 4 rooms of 5 m, doors in the interior walls, windows on the outer ones)
-at 0.1 m / 10 deg (203 x 203 cells x 36 headings), the default LocalizerConf (K = 15), noisy
+at 0.1 m / 10 deg (203 x 203 cells x 36 headings), the default LocalizerConf (K = 30), noisy
 simulated observations at random poses. The room mask is switched off for the timed runs so the
 volume always covers the whole home (the worst case; with a confident room the volume covers one
 room and is several times cheaper).
@@ -15,9 +15,11 @@ Reported:
   over all cells (``log_volume_reference``), a full argsort with a Python separation loop for
   top-K, and Python loops over candidates and offsets (the stages, then the contenders'
   converging search) casting each ray with ``semtrack.rays.cast_reference``; ``results_agree``
-  checks poses, candidates (the same scores, and the same pose wherever no other candidate
-  shares the score: exact twins tie) and volumes (the baseline's volume on the depths rounded
-  as the fast volume's integer energies round them, ``VolumeBuilder.rounded_inputs``);
+  checks volumes (the baseline's volume on the depths rounded as the fast volume's integer
+  energies round them, ``VolumeBuilder.rounded_inputs``), the top-K cells' log-probabilities
+  (twin cells of the 16 identical rooms tie, and either may be chosen), and, refined from the
+  fast path's cells, poses and candidates (the same scores, and the same pose wherever no other
+  candidate shares the score);
 - ``bandwidth``: bytes the coarse stage moves (bank depth uint16 + semantic cost plane uint8
   read once per cell and heading, the volume written, then read and written once more) over its
   median time, against a numpy copy of a 256 MB array measured in the same run (read + write).
@@ -43,8 +45,14 @@ import numpy as np  # noqa: E402
 
 
 # ----------------------------------------------------------------------------- baseline
-def baseline_localize(loc, obs):
-    """The same steps written plainly (what the reference implementation does, in numpy/Python)."""
+def baseline_localize(loc, obs, start=None):
+    """The same steps written plainly (what the reference implementation does, in numpy/Python).
+
+    ``start``: (K, 3) cells (centre, heading bin) to refine instead of the baseline's own top-K
+    (which is still computed and timed). In the benchmark's home of 16 identical rooms many cells
+    tie in the volume, and the float64 baseline and the float32 fast volume break those ties
+    differently; from the same cells the refinement must agree exactly. Returns (candidates,
+    scores, the top-K cells' log-probabilities, volume, timings)."""
     from semtrack.geometry import wrap_angle
     from semtrack.localize.extract import default_stages
     from semtrack.localize.localizer import SWEEP_EXCLUDE_DEG
@@ -112,7 +120,10 @@ def baseline_localize(loc, obs):
         k = int(np.argmax(vol[:, i, j]))
         x, y = loc.grid.ij_to_xy(np.array([i, j]))
         cand.append([x, y, loc.headings()[k]])
+    topk_logp = np.array([mx[i, j] for i, j in chosen])
     t3 = time.perf_counter()
+    if start is not None:
+        cand = [list(c) for c in np.asarray(start, float)]
     seg = loc.caster.segments
 
     def score(pose):
@@ -157,7 +168,9 @@ def baseline_localize(loc, obs):
         lim = factor * best[order[0]] + margin
         step0 = stages[-1].xy_step_m / 2
         yaw0 = float(np.max(np.abs(stages[-1].yaw_offsets_rad))) / 2
-        for q in [q for q in order if best[q] <= lim]:
+        # the candidates dropped after the first stage contend only below refine_converge_all_below
+        every = best[order[0]] < conf.refine_converge_all_below
+        for q in [q for q in order if best[q] <= lim and (every or q in active)]:
             step, yaw = step0, yaw0
             while step >= conf.refine_converge_m:
                 around = [
@@ -187,7 +200,7 @@ def baseline_localize(loc, obs):
         "refine": (t4 - t3) * 1e3,
         "total": (t4 - t0) * 1e3,
     }
-    return out, out_scores, vol, ms
+    return out, out_scores, topk_logp, vol, ms
 
 
 def _cpu_name() -> str:
@@ -249,15 +262,17 @@ def main() -> None:
     agree = True
     max_vol_err = 0.0
     for obs, res in zip(observations[: args.baseline_runs], results):
-        cand, cand_scores, vol, ms = baseline_localize(loc, obs)
+        start = res.coarse_candidates[: loc.conf.top_k]
+        cand, cand_scores, topk_logp, vol, ms = baseline_localize(loc, obs, start)
         for k in stages:
             base_t[k].append(ms[k])
         fin = np.isfinite(vol)
         agree &= bool(np.array_equal(fin, np.isfinite(res.log_volume)))
         max_vol_err = max(max_vol_err, float(np.max(np.abs(vol[fin] - res.log_volume[fin]))))
-        # the same candidates, in any order among equal scores: the same scores, and the same
-        # pose for every score no other candidate shares (exact twins in look-alike rooms tie,
-        # and the last float digit of a coarse energy decides which twin a candidate starts at)
+        # top-K: cells of the same log-probabilities (twin cells tie; either may be chosen)
+        agree &= bool(np.allclose(topk_logp, res.coarse_log_probs[: loc.conf.top_k], rtol=0, atol=1e-4))
+        # refined from the same cells: the same candidates, in any order among equal scores (the
+        # same scores, and the same pose for every score no other candidate shares)
         agree &= bool(np.allclose(np.sort(cand_scores), np.sort(res.candidate_scores), rtol=0, atol=1e-9))
         gap = np.abs(cand[:, None, :] - res.candidates[None, :, :]).max(axis=2)
         fs = res.candidate_scores

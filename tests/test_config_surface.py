@@ -164,6 +164,7 @@ def test_conf_checks_raise_config_error_when_built_directly():
         (lambda: SmootherConf(robust_odometry="l1"), "SmootherConf.robust_odometry"),
         (lambda: LocalizerConf(top_k=0), "LocalizerConf.top_k"),
         (lambda: LocalizerConf(fusion="mean"), "LocalizerConf.fusion"),
+        (lambda: LocalizerConf(refine_converge_all_below=float("nan")), "LocalizerConf.refine_converge_all_below"),
     ]:
         with pytest.raises(ConfigError, match=message):
             build()

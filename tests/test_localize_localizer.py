@@ -158,6 +158,46 @@ def test_converging_follows_a_valley_that_couples_heading_and_position():
     assert np.hypot(*(pose[0, :2] - truth[:2])) < 0.002 and abs(np.rad2deg(angle_diff(pose[0, 2], truth[2]))) < 0.2
 
 
+def test_refine_reports_which_candidates_went_through_every_stage(loc, oracle):
+    """refine_candidates with keep: the candidates dropped after the first stage keep the pose
+    and score that stage gave them, and only the kept ones are marked complete."""
+    from semtrack.localize.extract import default_stages, refine_candidates
+
+    truth = np.array([3.3, 4.1, 0.6])
+    o = oracle.observe(truth)
+    start = truth + np.array([[0.04, -0.03, 0.05], [1.5, 0.5, 2.0], [-1.0, 1.2, -1.0], [0.5, -1.5, 3.0]])
+    stages = default_stages(5.0, 5.0, (0.1, 0.05, 0.025), (2.5, 1.25))
+    args = (loc.caster, start, o.angles, o.depth, o.sem_labels)
+    full = refine_candidates(*args, stages[:1], loc.conf.alpha)  # the first stage alone
+    out = refine_candidates(*args, stages, loc.conf.alpha, keep=(4, 2, 2))
+    assert out.complete.sum() == 2 and out.complete[0]  # the candidate near the truth is kept
+    dropped = ~out.complete
+    assert np.array_equal(out.poses[dropped], full.poses[dropped])
+    assert np.array_equal(out.scores[dropped], full.scores[dropped])
+    assert out.scores[0] < full.scores[0]  # the kept one went on improving
+
+
+def test_dropped_candidates_contend_when_the_rays_match_closely():
+    """In a doorway of an R2V development plan the truth's cell ranks low among look-alike
+    doorways: its candidate is dropped after the first stage (a near-twin 2.2 m away wins the
+    later stages, at 0.003). With refine_converge_all_below it contends anyway, and the search
+    brings it to the camera; without (0: only completely refined candidates contend) the twin
+    stays the estimate."""
+    from builders import R2V_DIR
+    from semtrack.floorplan.importers.r2v import import_r2v
+    from semtrack.localize.localizer import Localizer
+
+    plan = import_r2v(R2V_DIR / "01" / "59" / "c89f708979861221229d05df4a4c" / "0002.txt")
+    loc = Localizer(plan)
+    truth = np.array([5.6727, 2.1343, -1.5899])
+    o = SimulatedSensor(loc.maps, "oracle", seed=0).observe(truth)
+    assert loc.conf.refine_converge_all_below > 0.01
+    est = loc.localize(o).pose
+    assert np.hypot(*(est[:2] - truth[:2])) < 0.01 and abs(np.rad2deg(angle_diff(est[2], truth[2]))) < 0.5
+    twin = loc.localize(o, refine_converge_all_below=0.0).pose
+    assert np.hypot(*(twin[:2] - truth[:2])) > 1.0
+
+
 def test_heading_sweep_finds_the_cameras_heading_at_its_position(loc, oracle):
     """sweep_headings: at the camera's position with its heading turned 180 deg (the coarse
     volume's mistake in doorways), the best heading bin at least 30 deg away is the camera's

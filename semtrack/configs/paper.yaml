@@ -1,8 +1,9 @@
 # The paper's single-frame choices (Supercharging Floorplan Localization with Semantic Rays,
 # ICCV 2025): linear fusion P = 0.6 P_d + 0.4 P_s, class-id L1 semantic score, room mask at
 # T_room = 0.8, top-5 with heading-only refinement (+-5 deg). semtrack's defaults differ where
-# validation chose better (log-linear fusion, sub-cell position refinement, 15 fully refined
-# candidates, the best cells' headings swept, the contenders converged): see LocalizerConf.
+# validation chose better (log-linear fusion, sub-cell position refinement, 30 candidates with
+# the best 10 refined through every stage, the best cells' headings swept, the contenders
+# converged): see LocalizerConf.
 version: 1
 localizer:
   fusion: linear

@@ -179,8 +179,7 @@ def ambiguity_twin(caster: RayCaster, est: ArrayLike, gt: ArrayLike, angles: Arr
     ang = np.asarray(angles, np.float64)
     truth = caster.cast(gt[None, :2], (gt[2] + ang)[None])
     stages = [RefineStage(step, np.deg2rad([-yaw, 0.0, yaw])) for step, yaw in TWIN_STAGES]
-    poses, _ = refine_candidates(caster, est[None], ang, truth.depth[0], truth.cls[0], stages, 1.0, polish=40)
-    twin = poses[0]
+    twin = refine_candidates(caster, est[None], ang, truth.depth[0], truth.cls[0], stages, 1.0, polish=40).poses[0]
     moved_deg = abs(np.rad2deg(np.angle(np.exp(1j * (twin[2] - est[2])))))
     if np.hypot(*(twin[:2] - est[:2])) > TWIN_REACH_M or moved_deg > TWIN_REACH_DEG:
         return est

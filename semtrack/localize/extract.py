@@ -21,7 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import cv2
 import numpy as np
@@ -174,6 +174,14 @@ def sweep_headings(
     return out, score[rows, m]
 
 
+class Refined(NamedTuple):
+    """What ``refine_candidates`` returns: poses (K, 3), scores (K,), complete (K,) bool."""
+
+    poses: np.ndarray
+    scores: np.ndarray
+    complete: np.ndarray
+
+
 def refine_candidates(
     caster: RayCaster,
     poses: np.ndarray,
@@ -184,14 +192,15 @@ def refine_candidates(
     alpha: float,
     keep: tuple[int, ...] = (),
     polish: int = 0,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> Refined:
     """Refine candidate poses (K, 3) against the predicted rays (R,) at ray angles (R,).
 
     :param keep: number of candidates still refined in stage s (``keep[s]``; missing = all): the
         best ones after the previous stage. Dropped candidates keep their pose and score.
     :param polish: at most this many repeats of the last stage around the best candidate, while
         it still moves (a local search that is not bounded by the stages' reach).
-    :returns: (refined poses (K, 3), scores (K,)), lower score = better match.
+    :returns: ``Refined``: poses (K, 3), scores (K,) (lower = better match), and which
+        candidates went through every stage (the others were dropped by ``keep``).
     """
     base = np.asarray(poses, dtype=np.float64).copy()
     best = np.full(base.shape[0], np.inf)
@@ -226,7 +235,9 @@ def refine_candidates(
                 break
             base[top], best[top] = cand[m], score[m]
     base[:, 2] = wrap_angle(base[:, 2])
-    return base, best
+    complete = np.zeros(base.shape[0], bool)
+    complete[active] = True
+    return Refined(base, best, complete)
 
 
 def converge_candidates(

@@ -90,16 +90,19 @@ class LocalizerConf:
     :param room_threshold: T_room, minimum top room probability (paper, S3D: 0.8).
 
     Extraction and refinement:
-    :param top_k: K candidates (paper: 5). 15, each refined through every stage
-        (``refine_keep``) with the convergence gate at 0.15: on oracle rays the coarse lattice
-        (cell centres, 10 deg bins) ranks the truth low near walls and in doorways, where the rays
-        change fastest with the pose; more fully refined candidates recover it. Chosen on
-        generated homes 4711-4750 and 40 R2V plans other than the reported ones (oracle method
-        failures near walls / in doorways, K = 10 -> 15 -> 20: generated 2.8 / 2.2 -> 2.4 / 1.8
-        -> 2.3 / 1.5 %, R2V 1.4 / 2.7 -> 1.4 / 2.2 -> 1.3 / 2.1 %; noisy rays, validation seed
-        3000, unchanged within 0.7 points); 20 costs another third of the refinement. The
-        reported tables are on unseen homes (README). :param min_sep_m: delta_res, NMS
-        separation (0.1 m: no two candidates in one 3 x 3 cell window).
+    :param top_k: K candidates (paper: 5). 30, each refined in the first stage, the best 10 of
+        them through the later ones (``refine_keep``): on oracle rays the coarse lattice (cell
+        centres, 10 deg bins) ranks the truth low near walls and in doorways, where the rays
+        change fastest with the pose, and R2V homes hold dozens of near-alike doorways; the
+        candidates ranked 16-30 came to the truth in the contenders' search
+        (``refine_converge_all_below``). Chosen on generated homes 4711-4750 and 40 R2V plans
+        other than the reported ones (oracle method failures near walls / in doorways of 1000,
+        K = 15 with 15 / 15 / 15 kept -> 30 with 30 / 10 / 10: generated 6 / 17 -> 6 / 13, R2V
+        11 / 12 -> 10 / 9; K = 20: R2V 10 / 12, 25: 10 / 9, 45: 12 / 9; 30 with 30 / 6 / 4:
+        12 / 9; noisy rays, validation seed 3000, R@1 m 30 deg within +0.5 points). Earlier, with
+        every candidate through every stage: K = 10 -> 15 -> 20, R2V doorways 2.7 -> 2.2 ->
+        2.1 %. The reported tables are on unseen homes (README). :param min_sep_m: delta_res,
+        NMS separation (0.1 m: no two candidates in one 3 x 3 cell window).
     :param refine_heading_sweep: the best this many cells (with refinement on) also get, as
         one more candidate each, the heading bin that scores best with all rays at the cell
         centre, at least 30 deg from the cell's own (``sweep_headings``): where the coarse rays
@@ -113,7 +116,8 @@ class LocalizerConf:
     :param refine_xy_steps_m: position step of each stage (3 x 3 offsets each): beyond the paper,
         which refines the heading only.
     :param refine_fine_yaw_deg: heading steps of the stages after the first.
-    :param refine_keep: candidates still refined in each stage (the best so far).
+    :param refine_keep: candidates still refined in each stage after the first (the best so
+        far; the first stage refines all of them, its entry is not read).
     :param refine_polish: repeats of the last stage around the best candidate while it moves.
     :param refine_converge_m: after the stages, the contenders (refinement score <=
         ``refine_contend[0]`` x the best + ``refine_contend[1]``) are refined further by a
@@ -141,6 +145,12 @@ class LocalizerConf:
         every candidate contends; at 0.15 the 26-neighbour, 12-repeat search doubled the mean
         localisation time on noisy frames, at 0.1 it costs what the previous search did (oracle
         tuning failures: generated open / doorway 0 / 18 -> 1 / 19, the rest unchanged).
+    :param refine_converge_all_below: the candidates that ``refine_keep`` dropped after the
+        first stage contend too when the best score is below this (otherwise only those refined
+        through every stage do): on oracle rays the truth was among them, 4-10 cm off, where
+        a near-twin had won the later stages (tuning sets, R2V doorways: 18 method failures of
+        1000 with them left out, 9 with them in; 0.03: 10). With noisy rays (best ~0.05-0.1)
+        they would all contend, at twice the mean localisation time, for under half a point.
     :param refine_alpha: alpha of the refinement score; None = w_depth (the paper).
 
     Particle scoring:
@@ -163,7 +173,7 @@ class LocalizerConf:
     temp_loglinear: float = 0.668
     use_room_mask: bool = True
     room_threshold: float = 0.8
-    top_k: int = 15
+    top_k: int = 30
     min_sep_m: float = 0.1
     refine_heading_sweep: int = 2
     refine: bool = True
@@ -171,13 +181,14 @@ class LocalizerConf:
     delta_max_deg: float = 5.0
     refine_xy_steps_m: tuple[float, ...] = (0.1, 0.05, 0.025)
     refine_fine_yaw_deg: tuple[float, ...] = (2.5, 1.25)
-    refine_keep: tuple[int, ...] = (15, 15, 15)
+    refine_keep: tuple[int, ...] = (30, 10, 10)
     refine_polish: int = 3
     refine_converge_m: float = 0.0004
     refine_contend: tuple[float, float] = (2.0, 0.02)
     refine_converge_repeats: int = 12
     refine_converge_rtol: float = 0.01
     refine_converge_below: float = 0.1
+    refine_converge_all_below: float = 0.05
     refine_alpha: float | None = None
     fine_heading_step_deg: float = 1.0
 
@@ -215,6 +226,8 @@ class LocalizerConf:
             raise invalid(self, "refine_converge_repeats", f"must be >= 1, got {self.refine_converge_repeats}")
         if not self.refine_converge_below >= 0:
             raise invalid(self, "refine_converge_below", f"must be >= 0, got {self.refine_converge_below}")
+        if not self.refine_converge_all_below >= 0:
+            raise invalid(self, "refine_converge_all_below", f"must be >= 0, got {self.refine_converge_all_below}")
         contend = tuple(float(v) for v in self.refine_contend)
         if len(contend) != 2 or not all(v >= 0 and np.isfinite(v) for v in contend):
             raise invalid(self, "refine_contend", f"must be (factor, margin), both >= 0, got {self.refine_contend}")
@@ -465,7 +478,7 @@ class Localizer:
             stages = default_stages(
                 conf.delta_ang_deg, conf.delta_max_deg, conf.refine_xy_steps_m, conf.refine_fine_yaw_deg
             )
-            poses, scores = refine_candidates(
+            poses, scores, complete = refine_candidates(
                 self.caster,
                 coarse,
                 obs.angles,
@@ -477,10 +490,13 @@ class Localizer:
                 conf.refine_polish,
             )
             order = np.argsort(scores, kind="stable")
-            poses, scores = poses[order], scores[order]
+            poses, scores, complete = poses[order], scores[order], complete[order]
             if conf.refine_converge_m > 0 and stages and scores[0] < conf.refine_converge_below:
                 factor, margin = conf.refine_contend
-                sel = np.flatnonzero(scores <= factor * scores[0] + margin)
+                contend = scores <= factor * scores[0] + margin
+                if scores[0] >= conf.refine_converge_all_below:  # only those refined through every stage
+                    contend &= complete
+                sel = np.flatnonzero(contend)
                 last = stages[-1]
                 yaw = float(np.max(np.abs(last.yaw_offsets_rad))) if len(last.yaw_offsets_rad) else 0.0
                 poses[sel], scores[sel] = converge_candidates(
