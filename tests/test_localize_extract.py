@@ -30,6 +30,21 @@ def test_nms_separation_and_determinism():
     assert [tuple(x) for x in ij] == [(10, 10), (10, 11)]
 
 
+def test_ties_go_to_the_lowest_cell_index_whatever_k():
+    """A volume of many equal peaks (a semantic-only volume ties by the thousand): the
+    candidates are the tied peaks of lowest flat index, the same first ones for every k, not
+    whichever of them a partial sort happened to take."""
+    rng = np.random.default_rng(0)
+    m = np.full((60, 60), -np.inf, np.float32)
+    m[1:59:2, 1:59:2] = rng.choice([1.0, 2.0], size=(29, 29)).astype(np.float32)  # isolated peaks
+    vol = m[None]
+    tied = np.flatnonzero(m.ravel() == 2.0)
+    for k in (1, 5, 30, 100):
+        ij, _, v = topk_candidates(m, vol, k, 1)
+        assert np.all(v == 2.0)
+        assert np.array_equal(ij[:, 0] * 60 + ij[:, 1], tied[:k])
+
+
 def test_ray_scores():
     d = np.array([1.0, 2.0, 3.0, 4.0])
     lab = np.array([0, 1, 2, 0])

@@ -62,7 +62,8 @@ def topk_candidates(
     while True:
         if take < peaks.size:
             part = np.argpartition(-flat[peaks], take - 1)[:take]
-            cand = peaks[part]
+            # every peak tied with the last one taken: which of them argpartition took is arbitrary
+            cand = peaks[flat[peaks] >= flat[peaks[part]].min()]
         else:
             cand = peaks
         cand = cand[np.lexsort((cand, -flat[cand]))]  # by value desc, then index asc
