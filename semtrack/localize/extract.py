@@ -56,14 +56,15 @@ def topk_candidates(
     """
     peaks = np.flatnonzero(nms_peaks(max_xy, radius_cells).ravel())
     flat = max_xy.ravel()
+    peak_vals = flat[peaks]
     w = max_xy.shape[1]
     chosen: list[int] = []
     take = min(peaks.size, 4 * k)
     while True:
         if take < peaks.size:
-            part = np.argpartition(-flat[peaks], take - 1)[:take]
+            part = np.argpartition(-peak_vals, take - 1)[:take]
             # every peak tied with the last one taken: which of them argpartition took is arbitrary
-            cand = peaks[flat[peaks] >= flat[peaks[part]].min()]
+            cand = peaks[peak_vals >= peak_vals[part].min()]
         else:
             cand = peaks
         cand = cand[np.lexsort((cand, -flat[cand]))]  # by value desc, then index asc
