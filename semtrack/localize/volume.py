@@ -378,9 +378,10 @@ def row_energies(
     one without semantics ``sem_q`` 0, and their loops are skipped. Rows are addressed by
     unsigned flat offsets, not as views: numba emits no negative-index wraparound for unsigned
     indices, so the loops stay vectorised, and a row costs no view (18 views per call cost more
-    than a 200-cell row's arithmetic; 14 % of the histogram update on the benchmark). Rays are accumulated three at
-    a time (one load/store of the accumulator per three rays). ``sem_q`` must arrive as a
-    uint16: converting an int inside made the fused depth + semantic loop 4x slower."""
+    than a 200-cell row's arithmetic; 14 % of the histogram update on the benchmark). Rays are
+    accumulated three at a time (one load/store of the accumulator per three rays). ``sem_q``
+    must arrive as a uint16: converting an int inside made the fused depth + semantic loop 4x
+    slower."""
     n_v = labels.shape[0]
     n3 = n_v - n_v % 3
     use_d = bank_flat.shape[0] > 0
