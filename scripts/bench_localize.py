@@ -12,14 +12,15 @@ Reported:
   total) over ``--runs`` localisations (>= 50);
 - ``baseline_median_ms`` and ``speedup``: a straightforward implementation of the same steps on
   the same observations: Python loops for interpolation and voting, the float64 numpy volume
-  over all cells (``log_volume_reference``), a full argsort with a Python separation loop for
-  top-K, and Python loops over candidates and offsets (the stages, then the contenders'
-  converging search) casting each ray with ``semtrack.rays.cast_reference``; ``results_agree``
-  checks volumes (the baseline's volume on the depths rounded as the fast volume's integer
-  energies round them, ``VolumeBuilder.rounded_inputs``), the top-K cells' log-probabilities
-  (twin cells of the 16 identical rooms tie, and either may be chosen), and, refined from the
-  fast path's cells, poses and candidates (the same scores, and the same pose wherever no other
-  candidate shares the score);
+  over all cells (``log_volume_reference``), a full sort with a Python loop for top-K (the
+  local-maximum check in the window of cells and headings, and the separation), and Python
+  loops over candidates and offsets (the stages, then the contenders' converging search)
+  casting each ray with ``semtrack.rays.cast_reference``; ``results_agree`` checks volumes (the
+  baseline's volume on the depths rounded as the fast volume's integer energies round them,
+  ``VolumeBuilder.rounded_inputs``), the top-K candidates' log-probabilities (twin cells of the
+  16 identical rooms tie, and either may be chosen), and, refined from the fast path's cells,
+  poses and candidates (the same scores, and the same pose wherever no other candidate shares
+  the score);
 - ``bandwidth``: bytes the coarse stage moves (bank depth uint16 + semantic cost plane uint8
   read once per cell and heading, the volume written, then read and written once more) over its
   median time, against a numpy copy of a 256 MB array measured in the same run (read + write).
@@ -99,28 +100,35 @@ def baseline_localize(loc, obs, start=None):
     # the volume's definition: depths rounded to the integer energies' quantum
     vol = log_volume_reference(*loc.builder.rounded_inputs(rays, conf.volume_params, table), conf.volume_params, table)
     t2 = time.perf_counter()
-    mx = vol.max(axis=0)
-    order = np.argsort(-mx, axis=None, kind="stable")
-    w_cols = mx.shape[1]
+    n_o, _, w_cols = vol.shape
     r = int(round(conf.min_sep_m / loc.grid.resolution))
+    hr = int(round(conf.min_sep_deg * loc.num_headings / 360.0))
+    every = 2 * hr + 1 >= n_o  # the heading window spans every bin
+    flat = vol.ravel()
+    cell, o_all = np.arange(flat.size) % (flat.size // n_o), np.arange(flat.size) // (flat.size // n_o)
+    order = np.lexsort((cell * n_o + o_all, -flat))  # by value desc, then (cell, heading) asc
     chosen = []
-    for idx in order:  # a Python loop down the full argsort, with a local-maximum check
-        i, j = divmod(int(idx), w_cols)
-        if not np.isfinite(mx[i, j]):
+    for idx in order:  # a Python loop down the full sort, with a local-maximum check
+        o, rem = divmod(int(idx), flat.size // n_o)
+        i, j = divmod(rem, w_cols)
+        if not np.isfinite(vol[o, i, j]):
             break
-        win = mx[max(0, i - r) : i + r + 1, max(0, j - r) : j + r + 1]
-        if mx[i, j] < win.max():
+        bins = list(range(n_o)) if every else [(o + d) % n_o for d in range(-hr, hr + 1)]
+        win = vol[bins][:, max(0, i - r) : i + r + 1, max(0, j - r) : j + r + 1]
+        if vol[o, i, j] < win.max():
             continue
-        if all(max(abs(i - a), abs(j - b)) > r for a, b in chosen):
-            chosen.append((i, j))
+        if all(
+            max(abs(i - a), abs(j - b)) > r or (not every and min((o - c) % n_o, (c - o) % n_o) > hr)
+            for a, b, c in chosen
+        ):
+            chosen.append((i, j, o))
             if len(chosen) == conf.top_k:
                 break
     cand = []
-    for i, j in chosen:
-        k = int(np.argmax(vol[:, i, j]))
+    for i, j, k in chosen:
         x, y = loc.grid.ij_to_xy(np.array([i, j]))
         cand.append([x, y, loc.headings()[k]])
-    topk_logp = np.array([mx[i, j] for i, j in chosen])
+    topk_logp = np.array([vol[k, i, j] for i, j, k in chosen])
     t3 = time.perf_counter()
     if start is not None:
         cand = [list(c) for c in np.asarray(start, float)]

@@ -45,6 +45,59 @@ def test_ties_go_to_the_lowest_cell_index_whatever_k():
         assert np.array_equal(ij[:, 0] * 60 + ij[:, 1], tied[:k])
 
 
+def _topk_reference(vol, k, r, hr):
+    """Every entry of the volume against its window, in (value desc, cell, heading) order."""
+    n_o, h, w = vol.shape
+    every = hr is None or 2 * hr + 1 >= n_o
+    entries = sorted(
+        (-vol[o, i, j], i * w + j, o, i, j)
+        for o in range(n_o)
+        for i in range(h)
+        for j in range(w)
+        if np.isfinite(vol[o, i, j])
+    )
+    chosen = []
+    for neg, _, o, i, j in entries:
+        bins = range(n_o) if every else [(o + d) % n_o for d in range(-hr, hr + 1)]
+        if -neg < max(vol[b, max(0, i - r) : i + r + 1, max(0, j - r) : j + r + 1].max() for b in bins):
+            continue
+        near = [(a, b, c) for a, b, c in chosen if max(abs(i - a), abs(j - b)) <= r]
+        if all(not every and min((o - c) % n_o, (c - o) % n_o) > hr for _, _, c in near):
+            chosen.append((i, j, o))
+            if len(chosen) == k:
+                break
+    return chosen
+
+
+def test_topk_matches_a_search_of_every_entry():
+    """Random volumes, half of them with integer values (plateaus and ties), every window."""
+    rng = np.random.default_rng(7)
+    for t in range(80):
+        n_o = int(rng.choice([1, 4, 6, 12]))
+        h, w = (int(v) for v in rng.integers(3, 12, 2))
+        vol = (rng.integers(0, 4, (n_o, h, w)) if t % 2 else rng.normal(size=(n_o, h, w))).astype(np.float32)
+        vol[:, rng.random((h, w)) < 0.3] = -np.inf
+        k, r = int(rng.integers(1, 8)), int(rng.integers(0, 3))
+        for hr in [None, *range(n_o // 2 + 1)]:
+            ij, head, v = topk_candidates(vol.max(axis=0), vol, k, r, hr)
+            got = [(int(a), int(b), int(c)) for (a, b), c in zip(ij, head)]
+            assert got == _topk_reference(vol, k, r, hr), (t, hr)
+            assert np.array_equal(v, vol[head, ij[:, 0], ij[:, 1]])
+
+
+def test_a_cell_beside_a_stronger_one_comes_back_at_its_own_heading():
+    """The coarse rays from a cell centre can favour a wrong heading, and that cell then hides
+    the cell beside it (the truth's, at the truth's heading) from a 2-D suppression."""
+    vol = np.zeros((36, 20, 20), np.float32)
+    vol[18, 10, 10] = 5.0  # a wrong heading, 180 deg from the truth's
+    vol[0, 10, 11] = 4.0  # the truth's cell, at its heading
+    vol[5, 3, 3] = 3.0
+    ij, head, _ = topk_candidates(vol.max(axis=0), vol, 3, 1)  # one candidate per cell
+    assert (10, 11) not in [tuple(x) for x in ij]
+    ij, head, v = topk_candidates(vol.max(axis=0), vol, 3, 1, 1)  # peaks in cells and headings
+    assert [(tuple(a), int(b)) for a, b in zip(ij, head)] == [((10, 10), 18), ((10, 11), 0), ((3, 3), 5)]
+
+
 def test_ray_scores():
     d = np.array([1.0, 2.0, 3.0, 4.0])
     lab = np.array([0, 1, 2, 0])

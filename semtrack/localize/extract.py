@@ -1,11 +1,12 @@
 """Location extraction: top-K candidates by non-maximum suppression, then refinement with all rays.
 
-``topk_candidates``: the volume's max over heading (computed by the volume pass) is a 2-D score
-map; a cell is a peak if no cell within ``r = round(min_sep_m / resolution)`` cells (a
-(2r+1)^2 window, ``cv2.dilate``) scores higher; the K best peaks (``argpartition``, then a sort of
-those few) that are more than r cells apart (a greedy check among a handful of peaks, for
-plateaus) are the candidates, each at its best heading bin. r = 0 keeps every cell a peak, so the
-K best cells.
+``topk_candidates``: an entry (cell, heading bin) of the volume is a peak if no entry within
+``r = round(min_sep_m / resolution)`` cells and ``hr = round(min_sep_deg / heading step)`` bins
+scores higher; the K best peaks are the candidates (tied ones within each other's window count
+once). hr of half the bins or more is the 2-D suppression of the max over heading, each cell once
+at its best heading; r = 0 keeps every cell a peak. The max over heading (computed by the volume
+pass) bounds the search: its K-th best 2-D peak (``cv2.dilate``) is a peak of the volume too, so
+only the few entries above it are tested.
 
 ``refine_candidates``: the paper perturbs each candidate's heading by +-delta_ang up to
 Delta_max and scores the full-resolution rays; semtrack also perturbs the position, coarse to fine
@@ -44,46 +45,72 @@ def nms_peaks(max_xy: np.ndarray, radius_cells: int) -> np.ndarray:
     return finite & (max_xy >= dil)
 
 
+def _max3(a: np.ndarray, axis: int, circular: bool) -> np.ndarray:
+    """Max over each entry and its two neighbours along ``axis`` (wrapping around if circular)."""
+    out = a.copy()
+    b, s = np.moveaxis(out, axis, 0), np.moveaxis(a, axis, 0)
+    np.maximum(b[1:], s[:-1], out=b[1:])
+    np.maximum(b[:-1], s[1:], out=b[:-1])
+    if circular:
+        np.maximum(b[0], s[-1], out=b[0])
+        np.maximum(b[-1], s[0], out=b[-1])
+    return out
+
+
 def topk_candidates(
-    max_xy: np.ndarray, log_volume: np.ndarray, k: int, radius_cells: int
+    max_xy: np.ndarray, log_volume: np.ndarray, k: int, radius_cells: int, heading_radius_bins: int | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Top-k cells separated by more than ``radius_cells`` (Chebyshev), best first.
+    """The k best peaks of the (heading, cell) volume, best first.
+
+    A peak is a finite entry no lower than every entry within ``radius_cells`` (Chebyshev, in
+    cells) and ``heading_radius_bins`` (circular) of it; tied peaks that close together give one
+    candidate, the first in (cell index, heading) order. ``heading_radius_bins`` None (or half
+    the bins or more): every heading, the 2-D suppression of ``max_xy``, one candidate per cell
+    at its best heading. A smaller radius lets one cell come back at another heading: the coarse
+    rays from a cell centre may favour a wrong heading, and the cell then shadows the truth's
+    cell beside it, at its own heading.
 
     :param max_xy: (H, W) max over heading of ``log_volume`` (-inf outside).
     :param log_volume: (O, H, W). :param k: number of candidates (fewer if fewer peaks exist).
     :returns: (ij (n, 2) int64, heading bin (n,) int64, log-probability (n,) float32), n <= k.
-    Ties are broken by the lower flat cell index, so the result is deterministic.
+    Ties go to the lower flat cell index, then the lower heading bin, whatever k.
+
+    The window maximum is separable: r three-wide maxima along each cell axis, then hr circular
+    ones along heading. Two peaks within each other's window are
+    equal (each is the other's window's maximum), so only equal ones are checked against each other.
     """
-    peaks = np.flatnonzero(nms_peaks(max_xy, radius_cells).ravel())
-    flat = max_xy.ravel()
-    peak_vals = flat[peaks]
-    w = max_xy.shape[1]
-    chosen: list[int] = []
-    take = min(peaks.size, 4 * k)
-    while True:
-        if take < peaks.size:
-            part = np.argpartition(-peak_vals, take - 1)[:take]
-            # every peak tied with the last one taken: which of them argpartition took is arbitrary
-            cand = peaks[peak_vals >= peak_vals[part].min()]
-        else:
-            cand = peaks
-        cand = cand[np.lexsort((cand, -flat[cand]))]  # by value desc, then index asc
-        chosen = []
-        for c in cand:
-            ci, cj = divmod(int(c), w)
-            if all(max(abs(ci - a // w), abs(cj - a % w)) > radius_cells for a in chosen):
-                chosen.append(int(c))
-                if len(chosen) == k:
-                    break
-        if len(chosen) == k or take >= peaks.size:
-            break
-        take = min(peaks.size, 4 * take)
-    idx = np.asarray(chosen, np.int64)
-    ij = np.stack([idx // w, idx % w], axis=1) if idx.size else np.zeros((0, 2), np.int64)
-    heading = (
-        np.argmax(log_volume[:, ij[:, 0], ij[:, 1]], axis=0).astype(np.int64) if idx.size else np.zeros(0, np.int64)
-    )
-    return ij, heading, flat[idx].astype(np.float32)
+    o_n, h, w = log_volume.shape
+    r = max(0, int(radius_cells))
+    hr = o_n // 2 if heading_radius_bins is None else max(0, int(heading_radius_bins))
+    every_heading = 2 * hr + 1 >= o_n
+    if every_heading:  # a cell's best heading, the lowest on ties
+        cell = np.flatnonzero(nms_peaks(max_xy, r).ravel())
+        o = np.argmax(log_volume.reshape(o_n, -1)[:, cell], axis=0)
+        v = max_xy.ravel()[cell]
+    else:
+        win = log_volume
+        for axis, times in ((1, r), (2, r), (0, hr)):
+            for _ in range(times):
+                win = _max3(win, axis, circular=axis == 0)
+        peak = (log_volume >= win) & np.isfinite(log_volume)
+        o, cell = np.nonzero(peak.reshape(o_n, -1))
+        v = log_volume.reshape(o_n, -1)[o, cell]
+    order = np.lexsort((cell * o_n + o, -v))  # by value desc, then (cell, heading) asc
+    chosen: list[tuple[int, int, int]] = []
+    tied: dict[float, list[tuple[int, int, int]]] = {}
+    for vi, c, oi in zip(v[order].tolist(), cell[order].tolist(), o[order].tolist()):
+        a, b = divmod(c, w)
+        same = tied.setdefault(vi, [])
+        if all(
+            max(abs(a - a2), abs(b - b2)) > r or (not every_heading and min((oi - o2) % o_n, (o2 - oi) % o_n) > hr)
+            for a2, b2, o2 in same
+        ):
+            same.append((a, b, oi))
+            chosen.append((a, b, oi))
+            if len(chosen) == k:
+                break
+    out = np.asarray(chosen, np.int64).reshape(-1, 3)
+    return out[:, :2].copy(), out[:, 2].copy(), log_volume[out[:, 2], out[:, 0], out[:, 1]].astype(np.float32)
 
 
 @dataclass(frozen=True)

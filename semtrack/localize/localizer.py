@@ -175,6 +175,7 @@ class LocalizerConf:
     room_threshold: float = 0.8
     top_k: int = 30
     min_sep_m: float = 0.1
+    min_sep_deg: float = 10.0
     refine_heading_sweep: int = 2
     refine: bool = True
     delta_ang_deg: float = 5.0
@@ -213,6 +214,9 @@ class LocalizerConf:
                 raise invalid(self, name, f"must be > 0, got {getattr(self, name)}")
         if not 0.0 <= self.w_depth <= 1.0:
             raise invalid(self, "w_depth", f"must be in [0, 1], got {self.w_depth}")
+        for name in ("min_sep_m", "min_sep_deg"):
+            if not (getattr(self, name) >= 0 and np.isfinite(getattr(self, name))):
+                raise invalid(self, name, f"must be >= 0, got {getattr(self, name)}")
         if self.top_k < 1:
             raise invalid(self, "top_k", f"must be >= 1, got {self.top_k}")
         object.__setattr__(self, "refine_xy_steps_m", tuple(float(v) for v in self.refine_xy_steps_m))
@@ -453,7 +457,8 @@ class Localizer:
         t_interp += (t_checked - t_start) * 1e3  # validation counts with interpolation
         t1 = time.perf_counter()
         r = int(round(conf.min_sep_m / self.grid.resolution))
-        ij, kbin, logp = topk_candidates(vol.max_xy, vol.log_volume, conf.top_k, r)
+        hr = int(round(conf.min_sep_deg * self.num_headings / 360.0))
+        ij, kbin, logp = topk_candidates(vol.max_xy, vol.log_volume, conf.top_k, r, hr)
         if ij.shape[0] == 0:
             raise ObservationError("localize: the volume has no finite cell (empty home mask?)")
         xy = self.grid.ij_to_xy(ij)
