@@ -48,6 +48,29 @@ def test_room_mask(loc, oracle, plan):
     assert loc.localize(Observation(obs.depth, obs.sem_probs, room), refine=False).room is None
 
 
+def test_candidates_share_a_cell_only_at_headings_further_apart_than_min_sep_deg(loc, oracle):
+    """The candidates are peaks in cells x headings: at 180 deg each cell comes once, at its best
+    heading (the paper's suppression); at the default 10 deg a cell may come back at a heading
+    more than one bin away, and the top-K differs from the 2-D one on some views."""
+    differs = 0
+    for pose in ([2.0, 2.5, 0.3], [6.5, 1.5, 2.0], [4.2, 3.1, -1.2], [1.1, 1.2, 2.8]):
+        obs = oracle.observe(pose)
+        per_cell = loc.localize(obs, refine=False, min_sep_deg=180.0)
+        cells = {tuple(np.round(c[:2], 6)) for c in per_cell.coarse_candidates}
+        assert len(cells) == per_cell.coarse_candidates.shape[0]
+        res = loc.localize(obs, refine=False)
+        key = [
+            (tuple(np.round(c[:2], 6)), round(float(np.rad2deg(c[2]) / loc.conf.heading_step_deg)))
+            for c in res.coarse_candidates
+        ]
+        for a, (ca, ka) in enumerate(key):
+            for cb, kb in key[a + 1 :]:
+                if ca == cb:
+                    assert min((ka - kb) % loc.num_headings, (kb - ka) % loc.num_headings) > 1
+        differs += len({c for c, _ in key}) < len(key)
+    assert differs >= 1
+
+
 # ----------------------------------------------------------------------------- conventions
 def test_cell_pose_on_bins_is_recovered_exactly(loc, oracle):
     """A camera at a cell centre, on a heading bin, seeing doors or windows: the coarse argmax is
@@ -266,6 +289,9 @@ def test_conf_is_strict():
         from_dict(LocalizerConf, {"fusion": "average"})
     with pytest.raises(ConfigError):
         from_dict(LocalizerConf, {"w_depth": 1.5})
+    for bad in ({"min_sep_deg": -10.0}, {"min_sep_m": float("nan")}):
+        with pytest.raises(ConfigError, match=f"{next(iter(bad))}: must be >= 0"):
+            from_dict(LocalizerConf, bad)
     conf = from_dict(LocalizerConf, {"refine_xy_steps_m": [0.05], "semantic_score": "mismatch"})
     assert conf.refine_xy_steps_m == (0.05,) and conf.alpha == conf.w_depth
 

@@ -103,6 +103,16 @@ class LocalizerConf:
         every candidate through every stage: K = 10 -> 15 -> 20, R2V doorways 2.7 -> 2.2 ->
         2.1 %. The reported tables are on unseen homes (README). :param min_sep_m: delta_res,
         NMS separation (0.1 m: no two candidates in one 3 x 3 cell window).
+    :param min_sep_deg: ... and in heading: the candidates are peaks of the volume over cells
+        and headings (``topk_candidates``), so one cell can be a candidate at two headings more
+        than this apart; 180: one per cell at its best heading (the paper's suppression of the
+        max over heading). 10 (one bin either way): in a doorway the coarse rays from a cell
+        centre can favour a wrong heading, and that cell then shadowed the truth's cell beside it
+        at the truth's heading. Tuning sets, oracle method failures, R2V near walls / doorways
+        (40 plans ``files[12::25]``; 80 more at ``files[3::25]`` and ``files[9::25]``, per 1000 /
+        2000) and generated open / near walls / doorways (homes 4711-4750, per 1000): 180:
+        10 / 9, 17 / 27, 1 / 6 / 13; 10: 9 / 6, 15 / 21, 1 / 5 / 13; 20: 11 / 8, 16 / 25,
+        1 / 6 / 13; 0 (every local maximum): 10 / 4, 15 / 24, 0 / 7 / 16.
     :param refine_heading_sweep: the best this many cells (with refinement on) also get, as
         one more candidate each, the heading bin that scores best with all rays at the cell
         centre, at least 30 deg from the cell's own (``sweep_headings``): where the coarse rays
