@@ -57,6 +57,40 @@ def _max3(a: np.ndarray, axis: int, circular: bool) -> np.ndarray:
     return out
 
 
+def _volume_peaks(
+    max_xy: np.ndarray, log_volume: np.ndarray, r: int, hr: int, tau: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(heading bin, flat cell, value) of the volume's peaks (window r cells x hr bins) >= tau.
+
+    The entries >= tau (in cells whose max is >= tau) are tested against their neighbours by a
+    gather, unless that would read more entries than half the volume holds (a gathered entry
+    costs several of a vectorised pass): then by the whole volume's window maximum, separable
+    (r three-wide maxima along each cell axis, then hr circular ones along heading).
+    """
+    o_n, h, w = log_volume.shape
+    vol = log_volume.reshape(o_n, -1)
+    cells = np.flatnonzero((max_xy.ravel() >= tau) & np.isfinite(max_xy.ravel()))
+    o, sel = np.nonzero(vol[:, cells] >= tau)
+    cell = cells[sel]
+    if o.size * (2 * hr + 1) * (2 * r + 1) ** 2 > vol.size // 2:
+        win = log_volume
+        for axis, times in ((1, r), (2, r), (0, hr)):
+            for _ in range(times):
+                win = _max3(win, axis, circular=axis == 0)
+        o, cell = np.nonzero(((log_volume >= win) & (log_volume >= tau) & np.isfinite(log_volume)).reshape(o_n, -1))
+        return o, cell, vol[o, cell]
+    d = np.arange(-r, r + 1)
+    di, dj = (a.ravel() for a in np.meshgrid(d, d, indexing="ij"))
+    ni, nj = cell[:, None] // w + di, cell[:, None] % w + dj
+    inside = (ni >= 0) & (ni < h) & (nj >= 0) & (nj < w)
+    nflat = np.where(inside, ni * w + nj, 0)
+    no = (o[:, None] + np.arange(-hr, hr + 1)) % o_n
+    nb = np.where(inside[:, None, :], vol[no[:, :, None], nflat[:, None, :]], -np.inf).reshape(o.size, -1)
+    v = vol[o, cell]
+    peak = v >= nb.max(axis=1, initial=-np.inf)
+    return o[peak], cell[peak], v[peak]
+
+
 def topk_candidates(
     max_xy: np.ndarray, log_volume: np.ndarray, k: int, radius_cells: int, heading_radius_bins: int | None = None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -75,40 +109,44 @@ def topk_candidates(
     :returns: (ij (n, 2) int64, heading bin (n,) int64, log-probability (n,) float32), n <= k.
     Ties go to the lower flat cell index, then the lower heading bin, whatever k.
 
-    The window maximum is separable: r three-wide maxima along each cell axis, then hr circular
-    ones along heading. Two peaks within each other's window are
-    equal (each is the other's window's maximum), so only equal ones are checked against each other.
+    Every 2-D peak of ``max_xy`` at its best heading is a peak of the volume, so the k-th best
+    2-D peak bounds the k-th best peak from below, and only the entries above it are tested
+    (``_volume_peaks``); where ties leave fewer than k, the bound is lowered. Two peaks within
+    each other's window are equal (each is the other's window's maximum), so only equal ones
+    are checked against each other.
     """
     o_n, h, w = log_volume.shape
     r = max(0, int(radius_cells))
     hr = o_n // 2 if heading_radius_bins is None else max(0, int(heading_radius_bins))
     every_heading = 2 * hr + 1 >= o_n
-    if every_heading:  # a cell's best heading, the lowest on ties
-        cell = np.flatnonzero(nms_peaks(max_xy, r).ravel())
-        o = np.argmax(log_volume.reshape(o_n, -1)[:, cell], axis=0)
-        v = max_xy.ravel()[cell]
-    else:
-        win = log_volume
-        for axis, times in ((1, r), (2, r), (0, hr)):
-            for _ in range(times):
-                win = _max3(win, axis, circular=axis == 0)
-        peak = (log_volume >= win) & np.isfinite(log_volume)
-        o, cell = np.nonzero(peak.reshape(o_n, -1))
-        v = log_volume.reshape(o_n, -1)[o, cell]
-    order = np.lexsort((cell * o_n + o, -v))  # by value desc, then (cell, heading) asc
-    chosen: list[tuple[int, int, int]] = []
-    tied: dict[float, list[tuple[int, int, int]]] = {}
-    for vi, c, oi in zip(v[order].tolist(), cell[order].tolist(), o[order].tolist()):
-        a, b = divmod(c, w)
-        same = tied.setdefault(vi, [])
-        if all(
-            max(abs(a - a2), abs(b - b2)) > r or (not every_heading and min((oi - o2) % o_n, (o2 - oi) % o_n) > hr)
-            for a2, b2, o2 in same
-        ):
-            same.append((a, b, oi))
-            chosen.append((a, b, oi))
-            if len(chosen) == k:
-                break
+    peaks2 = np.flatnonzero(nms_peaks(max_xy, r).ravel())
+    bounds = -np.sort(-max_xy.ravel()[peaks2])  # the 2-D peaks' values, descending
+    rank = k - 1
+    while True:
+        tau = bounds[rank] if rank < bounds.size and not every_heading else -np.inf
+        if every_heading:  # a cell's best heading, the lowest on ties
+            cell = peaks2
+            o = np.argmax(log_volume.reshape(o_n, -1)[:, cell], axis=0)
+            v = max_xy.ravel()[cell]
+        else:
+            o, cell, v = _volume_peaks(max_xy, log_volume, r, hr, tau)
+        order = np.lexsort((cell * o_n + o, -v))  # by value desc, then (cell, heading) asc
+        chosen: list[tuple[int, int, int]] = []
+        tied: dict[float, list[tuple[int, int, int]]] = {}
+        for vi, c, oi in zip(v[order].tolist(), cell[order].tolist(), o[order].tolist()):
+            a, b = divmod(c, w)
+            same = tied.setdefault(vi, [])
+            if all(
+                max(abs(a - a2), abs(b - b2)) > r or (not every_heading and min((oi - o2) % o_n, (o2 - oi) % o_n) > hr)
+                for a2, b2, o2 in same
+            ):
+                same.append((a, b, oi))
+                chosen.append((a, b, oi))
+                if len(chosen) == k:
+                    break
+        if len(chosen) == k or tau == -np.inf:
+            break
+        rank = 4 * rank + 3  # ties removed some of the 2-D peaks: test more entries
     out = np.asarray(chosen, np.int64).reshape(-1, 3)
     return out[:, :2].copy(), out[:, 2].copy(), log_volume[out[:, 2], out[:, 0], out[:, 1]].astype(np.float32)
 
