@@ -122,7 +122,10 @@ class LocalizerConf:
         the cost; 2 of the 15 cells swapped for them: 16); about 1 ms per localisation.
     :param refine: refine the candidates with all rays.
     :param delta_ang_deg, delta_max_deg: paper's heading perturbations (5, 5 -> -5, 0, +5 deg),
-        used in the first stage.
+        used in the first stage. Finer ones (2.5 to 5 or to 10 deg) reach the narrow valley of
+        a camera in a doorway more often (tuning sets, oracle method failures over the three
+        strata: R2V 61 -> 55 / 52 of 9000 poses, generated 19 -> 17 / 17 of 3000) at 25 % / 70 % more
+        localisation time (in one process); not kept.
     :param refine_xy_steps_m: position step of each stage (3 x 3 offsets each): beyond the paper,
         which refines the heading only.
     :param refine_fine_yaw_deg: heading steps of the stages after the first.
