@@ -70,15 +70,16 @@ def _volume_peaks(
     o_n, h, w = log_volume.shape
     vol = log_volume.reshape(o_n, -1)
     cells = np.flatnonzero((max_xy.ravel() >= tau) & np.isfinite(max_xy.ravel()))
-    o, sel = np.nonzero(vol[:, cells] >= tau)
-    cell = cells[sel]
-    if o.size * (2 * hr + 1) * (2 * r + 1) ** 2 > vol.size // 2:
+    above = vol[:, cells] >= tau
+    if np.count_nonzero(above) * (2 * hr + 1) * (2 * r + 1) ** 2 > vol.size // 2:
         win = log_volume
         for axis, times in ((1, r), (2, r), (0, hr)):
             for _ in range(times):
                 win = _max3(win, axis, circular=axis == 0)
         o, cell = np.nonzero(((log_volume >= win) & (log_volume >= tau) & np.isfinite(log_volume)).reshape(o_n, -1))
         return o, cell, vol[o, cell]
+    o, sel = np.nonzero(above)
+    cell = cells[sel]
     d = np.arange(-r, r + 1)
     di, dj = (a.ravel() for a in np.meshgrid(d, d, indexing="ij"))
     ni, nj = cell[:, None] // w + di, cell[:, None] % w + dj
