@@ -37,12 +37,15 @@ class Observation:
     :param sem_probs: (R, C) class probabilities over WALL, WINDOW, DOOR; rows sum to one.
     :param room_probs: (T,) probabilities over ROOM_TYPES, or None.
     :param fov_deg: horizontal field of view; ray angles follow ``ray_angles``.
+    :param depth_b: (R,) the spread of each depth ray: the scale b of a Laplace distribution of
+        its log depth (a network's spread head, calibrated), or None.
     """
 
     depth: np.ndarray
     sem_probs: np.ndarray
     room_probs: np.ndarray | None = None
     fov_deg: float = DEFAULT_FOV_DEG
+    depth_b: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         depth = np.asarray(self.depth, dtype=np.float64)
@@ -51,6 +54,8 @@ class Observation:
         object.__setattr__(self, "sem_probs", sem)
         if self.room_probs is not None:
             object.__setattr__(self, "room_probs", np.asarray(self.room_probs, dtype=np.float64))
+        if self.depth_b is not None:
+            object.__setattr__(self, "depth_b", np.asarray(self.depth_b, dtype=np.float64))
         self.validate()
 
     @property
@@ -87,6 +92,13 @@ class Observation:
             _check_distribution(r[None], "room_probs")
         if not (0 < self.fov_deg < 180):
             raise ObservationError(f"fov_deg: must be in (0, 180), got {self.fov_deg}")
+        if self.depth_b is not None:
+            b = self.depth_b
+            if b.shape != d.shape:
+                raise ObservationError(f"depth_b: expected shape {d.shape}, got {b.shape}")
+            bad = np.flatnonzero(~np.isfinite(b) | (b <= 0))
+            if bad.size:
+                raise ObservationError(f"depth_b: ray {int(bad[0])} is {b[bad[0]]} (must be finite and > 0)")
 
 
 def _check_distribution(p: np.ndarray, name: str, tol: float = 1e-3) -> None:

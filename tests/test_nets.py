@@ -341,8 +341,10 @@ def test_predictor_api_and_errors(tmp_path):
     raw = pred.run([img])
     want = torch.softmax(torch.from_numpy(raw["ray_logits"][0]).double() / 2.0, -1).numpy()
     assert np.allclose(obs.sem_probs, want)
-    with pytest.raises(NetError, match="aspect"):
-        pred.predict_image(np.zeros((100, 100, 3), np.uint8))
+    # another aspect ratio is cropped / padded to the network's view (nets.camera.level_view)
+    square = np.random.default_rng(1).integers(0, 255, (100, 100, 3), dtype=np.uint8)
+    assert pred.predict_image(square).depth.shape == (40,)
+    assert pred.to_batch([square]).shape == (1, 3, 36, 64)
     with pytest.raises(NetError, match=r"\(H, W, 3\)"):
         pred.predict_image(np.zeros((36, 64), np.uint8))
     from semtrack.errors import ObservationError

@@ -4,6 +4,7 @@ images in a plan)."""
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 from . import add_config_options, check_output, command_inputs
@@ -23,8 +24,9 @@ def register(sub) -> None:
         "training settings: --set net.KEY=VALUE and --set train.KEY=VALUE (semtrack.nets.config).\n"
         "Uses one GPU when torch sees one; several processes with torchrun (DDP, gloo on CPUs).\n\n"
         "examples:\n"
-        "  semtrack train --data data/renders --model small -o runs/small --epochs 30\n"
-        "  semtrack train --data render --homes 200 --views 20 --model small -o runs/otf\n"
+        "  semtrack train --data data/renders --backbone small -o runs/small --epochs 30\n"
+        "  semtrack train --data render --homes 3000 --views 8 --backbone efficientnet_lite0 \\\n"
+        "      --set net.depth_spread=true -o runs/lite0     # ImageNet weights from their wheel\n"
         "  torchrun --nproc_per_node 2 --no-python semtrack train --data data/renders -o runs/ddp\n"
         "  semtrack train --data data/renders -o runs/small --resume\n"
         "  semtrack train --data data/renders -o runs/more --init runs/small/model.ckpt --set train.lr=5e-4",
@@ -32,7 +34,14 @@ def register(sub) -> None:
     p.add_argument(
         "--data", required=True, help="dataset folder (semtrack dataset make), or 'render' to render on the fly"
     )
-    p.add_argument("--model", choices=("small", "resnet50"), default="small", help="backbone (net.backbone)")
+    from ..nets.config import BACKBONES
+
+    p.add_argument(
+        "--backbone",
+        choices=BACKBONES,
+        default="small",
+        help="net.backbone: the small CPU net, the paper's ResNet-50, or a pretrained mobile encoder",
+    )
     p.add_argument("-o", "--output", required=True, help="run folder")
     p.add_argument("--epochs", type=int, default=None, help="epochs (train.epochs; default 30)")
     p.add_argument(
@@ -41,7 +50,11 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=None, help="seed of initialisation, order and augmentation (train.seed)")
     p.add_argument("--resume", action="store_true", help="continue the run in the output folder from last.ckpt")
     p.add_argument(
-        "--pretrained", default=None, help="torchvision ResNet-50 ImageNet weights (.pth) for --model resnet50"
+        "--pretrained",
+        default=None,
+        metavar="PATH|none",
+        help="ImageNet weights of the backbone: a torchvision .pth for resnet50; efficientnet_lite0 and "
+        "mobilenet_v2 load their wheel's weights unless given a file or 'none' (from scratch)",
     )
     p.add_argument(
         "--init",
@@ -69,7 +82,22 @@ def register(sub) -> None:
         "  semtrack predict photo.jpg --json\n"
         "  semtrack predict --model reference:depth_net.ckpt,semantic_net.ckpt view.png --json",
     )
-    p.add_argument("images", nargs="+", metavar="IMAGE", help="image files (RGB, the network's field of view)")
+    p.add_argument(
+        "images",
+        nargs="+",
+        metavar="IMAGE",
+        help="image files of any size and orientation (EXIF orientation applied); warped to the network's "
+        "level view of its field of view (what was done is printed)",
+    )
+    p.add_argument(
+        "--fov",
+        type=float,
+        default=None,
+        metavar="DEG",
+        help="horizontal field of view of the photos when their EXIF has no focal length (default: the network's)",
+    )
+    p.add_argument("--pitch", type=float, default=0.0, metavar="DEG", help="camera pitch to remove (up positive)")
+    p.add_argument("--roll", type=float, default=0.0, metavar="DEG", help="camera roll to remove (right side down)")
     p.add_argument("--model", default=None, help="checkpoint PATH or reference:DEPTH.ckpt,SEMANTIC.ckpt")
     p.add_argument(
         "--json", nargs="?", const="-", default=None, metavar="PATH", help="write JSON (to stdout without PATH)"
@@ -166,8 +194,8 @@ def _train(args) -> int:
     if args.data != "render":
         check_output(args.output, True, inputs=[args.data], folder=True)
     net, tr, rest = split_settings(args)
-    net.setdefault("backbone", args.model)
-    if args.model == "resnet50":
+    net.setdefault("backbone", args.backbone)
+    if args.backbone == "resnet50":
         net.setdefault("input_width", 320)
         net.setdefault("input_height", 180)
         net.setdefault("neck_kernel", 3)
@@ -225,6 +253,9 @@ def _prediction_json(obs, raw: dict | None, index: int, image: str) -> dict:
         }
         for i, (a, d, c, p) in enumerate(zip(obs.angles, obs.depth, labels, obs.sem_probs))
     ]
+    if obs.depth_b is not None:  # a spread head: the log depth's Laplace scale per ray
+        for r, b in zip(rays, obs.depth_b):
+            r["depth_b"] = float(b)
     room = int(obs.room_probs.argmax())
     doc = {
         "image": image,
@@ -241,18 +272,33 @@ def _prediction_json(obs, raw: dict | None, index: int, image: str) -> dict:
 def _predict(args) -> int:
     import time
 
-    from ..nets.predictor import NetworkPredictor, read_image
+    from ..nets.camera import level_view, read_photo
+    from ..nets.config import NetError
+    from ..nets.predictor import NetworkPredictor
     from ..provenance import command_line, provenance
 
     if args.json not in (None, "-"):
         check_output(args.json, True, inputs=command_inputs(args, *args.images, args.model))
     pred = NetworkPredictor.load(args.model, threads=args.threads)
-    images = [read_image(p) for p in args.images]
+    images, notes = [], []
+    for path in args.images:
+        photo = read_photo(path)
+        fov = photo.hfov_deg if photo.hfov_deg is not None else args.fov
+        try:
+            view, done = level_view(photo.image, pred.conf, fov, args.pitch, args.roll)
+        except NetError as exc:
+            raise NetError(f"image {path}: {exc}") from None
+        images.append(view)
+        notes.append([*photo.notes, *done])
+        if done or photo.notes:
+            print(f"{path}: " + "; ".join(notes[-1]), file=sys.stderr)
     t0 = time.perf_counter()
     raw = pred.run(images)
     ms = (time.perf_counter() - t0) * 1e3 / len(images)
     obs = pred.observations(raw)
     items = [_prediction_json(o, raw if args.raw else None, i, p) for i, (o, p) in enumerate(zip(obs, args.images))]
+    for it, n in zip(items, notes):
+        it["view"] = n
     if args.json is not None:
         _emit(
             {
@@ -377,7 +423,7 @@ def _eval_nets(args) -> int:
     pred = NetworkPredictor.load(args.model)
     ds = ShardViews(args.data, args.split, pred.conf)
     t0 = time.perf_counter()
-    res = evaluate(pred.model, ds, torch.device("cpu"), max_views=args.max_views)
+    res = evaluate(pred.model, ds, torch.device("cpu"), max_views=args.max_views, calibration=pred.calibration)
     res = {k: v for k, v in res.items() if not k.startswith("val_")}
     doc = {
         "format": "semtrack.eval_nets",

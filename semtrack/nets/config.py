@@ -14,7 +14,7 @@ from ..errors import SemtrackError
 from ..semantics import NUM_SEMANTIC_CLASSES, ROOM_TYPES
 from ..types import DEFAULT_FOV_DEG, DEFAULT_NUM_RAYS
 
-BACKBONES = ("small", "resnet50")
+BACKBONES = ("small", "resnet50", "efficientnet_lite0", "mobilenet_v2")
 NORMS = ("batch", "group")
 
 
@@ -26,8 +26,10 @@ class NetError(SemtrackError):
 class NetConf:
     """The depth-ray and semantic-ray networks (one model: ``model.RayNet``).
 
-    :param backbone: ``small`` (the CPU model semtrack ships) or ``resnet50`` (the paper's,
-        dilated layer4, output stride 16).
+    :param backbone: ``small`` (the CPU model semtrack ships), ``resnet50`` (the paper's,
+        dilated layer4, output stride 16), or a pretrained mobile encoder with a top-down path
+        to stride 4 (``efficientnet_lite0``, ``mobilenet_v2``: ``encoders.PyramidEncoder``;
+        ``semtrack train`` starts them from their packages' ImageNet weights).
     :param input_width: the image width the network sees, pixels (images are resized to it).
     :param input_height: the image height the network sees.
     :param hfov_deg: horizontal field of view the network was trained for, degrees.
@@ -52,6 +54,15 @@ class NetConf:
     :param column_queries: semantic ray queries = learned query + the projected mean of their
         image column (semtrack's addition: rays are tied to columns as in the depth head); off
         in the reference.
+    :param depth_spread: a per-ray spread head: each depth ray also gets the scale b of a
+        Laplace distribution of its log depth (output ``depth_b``), trained by its negative
+        log-likelihood and calibrated on the validation split (``calibration.depth_spread_scale``).
+    :param boundary_head: two more per-column heads, as the depth head, for the floor-wall and
+        the ceiling-wall boundaries of the unfurnished room: each ray's depth in units of the
+        camera height (``floor_ratio`` = d / h, the cotangent of the floor boundary's angle below
+        the horizon) and of the camera's distance to the ceiling (``ceil_ratio`` = d / (H - h)).
+        With a known camera height they give metric depth by geometry (``predictor``), which a
+        new camera height or lens does not move, fused with the learned depth by their spreads.
     :param reference_quirks: reproduce the reference code's arithmetic: depth attention divided
         by D^2 instead of sqrt(D), and the depth head's 2-d positional encodings paired with
         the wrong cells (``meshgrid(x, y)`` flattened against row-major features). Only for
@@ -77,6 +88,8 @@ class NetConf:
     num_ray_classes: int = NUM_SEMANTIC_CLASSES
     num_room_types: int = len(ROOM_TYPES)
     column_queries: bool = True
+    depth_spread: bool = False
+    boundary_head: bool = False
     reference_quirks: bool = False
 
     def __post_init__(self):
@@ -122,8 +135,14 @@ class TrainConf:
     :param log_depth_weight: weight of an L1 term on log depth (relative error; semtrack's
         addition to L1 in metres).
     :param room_loss_weight: weight of the room-type cross-entropy.
+    :param spread_loss_weight: weight of the Laplace negative log-likelihood of log depth that
+        trains the spread head (``NetConf.depth_spread``; the depth itself is not moved by it).
     :param ray_class_weights: per-class weights of the ray cross-entropy (wall, window, door
         [, unknown]); empty = unweighted.
+    :param boundary_loss_weight: weight of the boundary heads' L1 of log ratio (``NetConf.boundary_head``).
+    :param freeze_encoder_levels: stride levels of a pretrained mobile encoder kept as loaded
+        (weights and batch-norm statistics): 1 freezes the stem and the blocks to stride 4, 2 to
+        stride 8 (ImageNet's low-level filters kept: faster steps, less to overfit to renders).
     :param flip: probability of a horizontal flip (image mirrored, ray order reversed).
     :param virtual_tilt: probability of the virtual roll-pitch augmentation (the image warped
         by the homography of a camera rotation; the gravity-aligned rays do not change).
@@ -150,6 +169,9 @@ class TrainConf:
     shape_loss_weight: float = 20.0
     log_depth_weight: float = 1.0
     room_loss_weight: float = 1.0
+    spread_loss_weight: float = 1.0
+    boundary_loss_weight: float = 1.0
+    freeze_encoder_levels: int = 0
     ray_class_weights: tuple[float, ...] = ()
     flip: float = 0.5
     virtual_tilt: float = 0.5
@@ -175,5 +197,7 @@ class TrainConf:
                 raise invalid(self, key, f"must be a probability in [0, 1], got {v}")
         if self.ray_class_weights and len(self.ray_class_weights) not in (3, 4):
             raise invalid(self, "ray_class_weights", f"expected 3 or 4 weights, got {list(self.ray_class_weights)}")
+        if not 0 <= self.freeze_encoder_levels <= 4:
+            raise invalid(self, "freeze_encoder_levels", f"must be in 0..4, got {self.freeze_encoder_levels}")
         if self.workers < 0 or self.threads < 0:
             raise invalid(self, "workers", "workers and threads must be >= 0")

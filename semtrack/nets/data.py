@@ -144,7 +144,7 @@ class ShardViews(Dataset):
         self.root, self.split, self.conf, self.tc, self.train = str(root), split, conf, tc or TrainConf(), train
         self.camera = cam
         self.epoch = 0
-        blobs, depth, classes, room, homes = [], [], [], [], []
+        blobs, depth, classes, room, homes, heights = [], [], [], [], [], []
         for path in split_shards(root, split):
             s = load_shard(path)
             o = s["offsets"]
@@ -152,6 +152,7 @@ class ShardViews(Dataset):
             depth.append(s["depth"])
             classes.append(s["classes"])
             room.append(s["room"])
+            heights.append(s["camera"][:, [0, 3]])  # camera height, ceiling height (m)
             homes.append(np.full(len(o) - 1, int(s["home"][0])))
         if not blobs:
             raise NetError(f"dataset {root}: no shards in split {split!r}")
@@ -165,6 +166,7 @@ class ShardViews(Dataset):
         self.classes = fold_classes(np.concatenate(classes)[:n], conf.num_ray_classes)
         self.room = np.concatenate(room)[:n].astype(np.int64)
         self.homes = np.concatenate(homes)[:n]
+        self.heights = np.concatenate(heights)[:n].astype(np.float32)
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = int(epoch)
@@ -189,6 +191,7 @@ class ShardViews(Dataset):
             "depth": torch.from_numpy(np.array(depth, np.float32)),
             "classes": torch.from_numpy(np.array(classes)),
             "room": torch.tensor(int(self.room[i])),
+            "heights": torch.from_numpy(self.heights[i]),
             "index": torch.tensor(int(i)),
         }
 
@@ -196,7 +199,8 @@ class ShardViews(Dataset):
 class RenderedOnTheFly(IterableDataset):
     """Views rendered while training: generated homes of one split (seeds ``seed * 1000003 + k``,
     k < ``homes``, split as ``semtrack dataset make`` splits them), ``views`` per home per epoch,
-    new views every epoch. Homes are divided among processes and DataLoader workers.
+    new views every epoch. Homes are divided among processes and DataLoader workers; training
+    views are shuffled across ``mix_homes`` homes (a batch is not one home's).
     """
 
     def __init__(
@@ -211,6 +215,7 @@ class RenderedOnTheFly(IterableDataset):
         render_conf=None,
         rank: int = 0,
         world: int = 1,
+        mix_homes: int = 8,
     ):
         from ..config import coerce
         from ..render.config import RenderConf
@@ -223,7 +228,7 @@ class RenderedOnTheFly(IterableDataset):
         self.seeds = [seed * HOME_STRIDE + k for k in range(homes) if split_of(str(seed * HOME_STRIDE + k)) == split]
         if not self.seeds:
             raise NetError(f"no generated home of {homes} falls in split {split!r}; use more homes")
-        self.rank, self.world, self.epoch = rank, world, 0
+        self.rank, self.world, self.epoch, self.mix_homes = rank, world, 0, mix_homes
         self.camera = cam.intrinsics
 
     def set_epoch(self, epoch: int) -> None:
@@ -233,14 +238,34 @@ class RenderedOnTheFly(IterableDataset):
         return len(self.seeds[self.rank :: self.world]) * self.views
 
     def __iter__(self):
-        from ..floorplan.generator import generate_house
-        from ..render import Renderer, build_scene
-        from ..render.views import ViewSampler
-        from ..semantics import ROOM_INDEX
+        from ..render import Renderer
 
         info = get_worker_info()
         wid, nw = (info.id, info.num_workers) if info is not None else (0, 1)
         renderer = Renderer(self.rc)
+        yield from self._mixed(self._views(renderer, wid, nw))
+
+    def _mixed(self, views):
+        """Training views through a shuffle buffer of ``mix_homes`` homes' views, so that a batch
+        mixes homes (batch-norm statistics of one home are not a batch's); others in order."""
+        if not self.train or self.mix_homes <= 1:
+            yield from views
+            return
+        rng = np.random.default_rng([self.epoch, self.rank, 0x5B])
+        buf: list = []
+        for item in views:
+            buf.append(item)
+            if len(buf) >= self.mix_homes * self.views:
+                yield buf.pop(int(rng.integers(len(buf))))
+        rng.shuffle(buf)
+        yield from buf
+
+    def _views(self, renderer, wid: int, nw: int):
+        from ..floorplan.generator import generate_house
+        from ..render import build_scene
+        from ..render.views import ViewSampler
+        from ..semantics import ROOM_INDEX
+
         for k, s in enumerate(self.seeds[self.rank :: self.world]):
             if k % nw != wid:
                 continue
@@ -260,5 +285,6 @@ class RenderedOnTheFly(IterableDataset):
                     "depth": torch.from_numpy(np.array(depth, np.float32)),
                     "classes": torch.from_numpy(np.array(classes)),
                     "room": torch.tensor(ROOM_INDEX[sample.room_type]),
+                    "heights": torch.tensor((view.height, scene.ceiling), dtype=torch.float32),
                     "index": torch.tensor(k * self.views + v),
                 }

@@ -17,11 +17,17 @@ class RayMetrics:
         self.rel: list[np.ndarray] = []
         self.abs: list[np.ndarray] = []
         self.true: list[np.ndarray] = []
+        self.z: list[np.ndarray] = []  # |log error| / b of rays with a predicted spread
         self.confusion = np.zeros((num_classes, num_classes), np.int64)
         self.room_confusion = np.zeros((num_rooms, num_rooms), np.int64)
 
-    def add(self, depth, depth_true, ray_pred, ray_true, room_pred=None, room_true=None) -> None:
+    def add(self, depth, depth_true, ray_pred, ray_true, room_pred=None, room_true=None, spread=None) -> None:
+        """``spread``: the Laplace scale b of each ray's log depth (for interval coverage)."""
         d, t = (np.asarray(_np(a), np.float64) for a in (depth, depth_true))
+        if spread is not None:
+            b = np.asarray(_np(spread), np.float64)
+            err = np.abs(np.log(np.maximum(t, 1e-3)) - np.log(np.maximum(d, 1e-3)))
+            self.z.append((err / np.maximum(b, 1e-9)).ravel())
         self.abs.append(np.abs(d - t).ravel())
         self.rel.append((np.abs(d - t) / np.maximum(t, 1e-6)).ravel())
         self.true.append(t.ravel())
@@ -48,6 +54,13 @@ class RayMetrics:
             },
             "ray_accuracy": float(np.trace(cm) / max(tot, 1)),
         }
+        if self.z:
+            z = np.concatenate(self.z)
+            for name, m in (("all", slice(None)), ("under_1m", true < 1), ("over_3m", true >= 3)):
+                for p in (50, 90):
+                    # Laplace: P(|x| < b c) = 1 - exp(-c), so the p % interval is c = -ln(1 - p)
+                    cov = (z[m] < -np.log(1 - p / 100)).mean() if z[m].size else float("nan")
+                    out[f"depth_coverage_{p}" + ("" if name == "all" else f"_{name}")] = float(cov)
         for k in range(self.c):
             name = CLASS_NAMES[k]
             out[f"{name}_recall"] = float(cm[k, k] / max(cm[k].sum(), 1))

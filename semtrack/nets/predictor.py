@@ -6,9 +6,12 @@
     obs = pred.predict(SensorFrame(image=rgb_uint8))    # Observation (40 rays, probabilities)
     obs = pred.predict_image(rgb_uint8); outs = pred.run([img1, img2])  # raw network outputs
 
-Images are (H, W, 3) uint8 RGB (or float in [0, 1]) with the network's field of view and
-aspect ratio; they are resized to the network's input size (area interpolation) unless they
-already have it (the reference networks take 640 x 360 images as they are).
+Images are (H, W, 3) uint8 RGB (or float in [0, 1]); with the network's aspect ratio they are
+resized to its input size (area interpolation) unless they already have it (the reference
+networks take 640 x 360 images as they are); other images are cropped or padded to the
+network's view (``camera.level_view``, assuming the network's horizontal field of view).
+``predict_photo`` takes a photo's own field of view and tilt. A network with a spread head
+gives each depth ray a calibrated Laplace scale of its log depth (``Observation.depth_b``).
 
 Probabilities are calibrated: the ray-class and room-type logits are divided by temperatures
 fitted on the validation split after training (``train.calibrate``; stored in the
@@ -80,6 +83,9 @@ class NetworkPredictor:
         cal = calibration or {}
         self.ray_temperature = float(cal.get("ray_temperature", 1.0))
         self.room_temperature = float(cal.get("room_temperature", 1.0))
+        self.calibration = dict(cal)
+        #: metres above the floor, when the recording or the user knows it (None: the prior)
+        self.camera_height: float | None = None
         self.source = source
         self.device = torch.device(device)
         self.threads = threads
@@ -118,11 +124,12 @@ class NetworkPredictor:
                 raise NetError(f"image {k}: expected an (H, W, 3) RGB image, got shape {a.shape}")
             h, w = a.shape[:2]
             if abs(w / h - c.input_width / c.input_height) > 0.02 * c.input_width / c.input_height:
-                raise NetError(
-                    f"image {k}: size {w}x{h}; the network takes {c.input_width}x{c.input_height} "
-                    f"images (aspect {c.input_width / c.input_height:.3f}, "
-                    f"{c.hfov_deg:g} deg field of view)"
-                )
+                from .camera import level_view
+
+                if a.dtype != np.uint8:
+                    a = (np.clip(a.astype(np.float32), 0, 1) * 255 + 0.5).astype(np.uint8)
+                a, notes = level_view(a, c)  # another aspect: cropped or padded to the network's view
+                logger.info("image %d (%dx%d): %s", k, w, h, "; ".join(notes))
             if a.dtype != np.uint8:
                 if not np.issubdtype(a.dtype, np.floating):
                     raise NetError(f"image {k}: expected uint8 or float in [0, 1], got {a.dtype}")
@@ -142,7 +149,8 @@ class NetworkPredictor:
     @torch.no_grad()
     def run(self, images) -> dict[str, np.ndarray]:
         """Raw outputs for a list of images: ``depth`` (N, R), ``depth_prob`` (N, R, B),
-        ``ray_logits`` (N, R, C), ``room_logits`` (N, T)."""
+        ``ray_logits`` (N, R, C), ``room_logits`` (N, T); a network's spreads calibrated and its
+        boundary heads' depth fused in (``model.calibrated_depth``, at ``camera_height``)."""
         x = self.to_batch(images).to(self.device)
         with self._lock:
             old = torch.get_num_threads()
@@ -153,6 +161,11 @@ class NetworkPredictor:
             finally:
                 if self.threads:
                     torch.set_num_threads(old)
+        if "depth_b" in out or "floor_ratio" in out:
+            from .model import calibrated_depth
+
+            h = None if self.camera_height is None else torch.tensor(float(self.camera_height))
+            out = calibrated_depth(out, self.calibration, h)
         return {k: v.float().cpu().numpy() for k, v in out.items()}
 
     @torch.no_grad()
@@ -173,10 +186,27 @@ class NetworkPredictor:
             ray = np.concatenate([ray[..., :1] + ray[..., 3:].sum(-1, keepdims=True), ray[..., 1:3]], axis=-1)
         room = _softmax(out["room_logits"].astype(np.float64) / self.room_temperature) @ self.room_matrix
         depth = np.maximum(out["depth"].astype(np.float64), 0.0)
+        spread = np.maximum(out["depth_b"].astype(np.float64), 1e-6) if "depth_b" in out else None
         return [
-            Observation(depth[i], ray[i] / ray[i].sum(-1, keepdims=True), room[i] / room[i].sum(), self.conf.hfov_deg)
+            Observation(
+                depth[i],
+                ray[i] / ray[i].sum(-1, keepdims=True),
+                room[i] / room[i].sum(),
+                self.conf.hfov_deg,
+                None if spread is None else spread[i],
+            )
             for i in range(depth.shape[0])
         ]
+
+    def predict_photo(
+        self, image, hfov_deg: float | None = None, pitch_deg: float = 0.0, roll_deg: float = 0.0
+    ) -> tuple[Observation, list[str]]:
+        """A photo of any size and field of view (``camera.level_view``: warped to the network's
+        level view, tilt removed): its Observation and what was done to the photo."""
+        from .camera import level_view
+
+        view, notes = level_view(np.asarray(image), self.conf, hfov_deg, pitch_deg, roll_deg)
+        return self.predict_image(view), notes
 
     def predict_many(self, images) -> list[Observation]:
         return self.observations(self.run(images))
@@ -200,6 +230,7 @@ class NetworkPredictor:
             "net": to_dict(self.conf),
             "ray_temperature": self.ray_temperature,
             "room_temperature": self.room_temperature,
+            **{k: v for k, v in self.calibration.items() if k.endswith("_spread_scale")},
             "parameters": sum(p.numel() for p in self.model.parameters()),
         }
 

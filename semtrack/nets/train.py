@@ -33,8 +33,14 @@ import torch
 import torch.nn.functional as F
 
 from .config import NetConf, NetError, TrainConf
+from .encoders import ENCODERS, load_pretrained, pretrained_path
+from .metrics import RayMetrics
+from .model import CAMERA_HEIGHT_PRIOR, calibrated_depth, fuse_log_depth, geometric_depths
 
 logger = logging.getLogger(__name__)
+
+#: NetConf switches that ``--init`` may turn on for a trained model (their heads start anew).
+ADDABLE_HEADS = ("depth_spread", "boundary_head")
 
 
 # ---------------------------------------------------------------------------- distributed
@@ -80,7 +86,27 @@ def compute_losses(out: dict, batch: dict, tc: TrainConf) -> dict[str, torch.Ten
     ray_ce = F.cross_entropy(out["ray_logits"].reshape(-1, c), batch["classes"].reshape(-1), weight=w)
     room_ce = F.cross_entropy(out["room_logits"], batch["room"])
     loss = l1 + tc.shape_loss_weight * shape + tc.log_depth_weight * logl1 + ray_ce + tc.room_loss_weight * room_ce
-    return {"loss": loss, "depth_l1": l1, "shape": shape, "log_l1": logl1, "ray_ce": ray_ce, "room_ce": room_ce}
+    parts = {"depth_l1": l1, "shape": shape, "log_l1": logl1, "ray_ce": ray_ce, "room_ce": room_ce}
+    if "depth_b" in out:
+        parts["spread_nll"] = laplace_nll(out["depth_b"], d.detach(), t)
+        loss = loss + tc.spread_loss_weight * parts["spread_nll"]
+    if "floor_ratio" in out:
+        h, ceiling = batch["heights"][:, :1], batch["heights"][:, 1:]
+        for name, true in (("floor", t / h), ("ceil", t / (ceiling - h).clamp_min(0.05))):
+            r = out[f"{name}_ratio"]
+            parts[f"{name}_l1"] = (torch.log(r.clamp_min(1e-3)) - torch.log(true.clamp_min(1e-3))).abs().mean()
+            loss = loss + tc.boundary_loss_weight * parts[f"{name}_l1"]
+            if f"{name}_b" in out:
+                parts[f"{name}_nll"] = laplace_nll(out[f"{name}_b"], r.detach(), true)
+                loss = loss + tc.spread_loss_weight * parts[f"{name}_nll"]
+    return {"loss": loss, **parts}
+
+
+def laplace_nll(b: torch.Tensor, depth: torch.Tensor, true: torch.Tensor) -> torch.Tensor:
+    """Mean negative log-likelihood of the true log depths under Laplace(log depth, b) (the
+    constant log 2 left out)."""
+    err = (torch.log(true.clamp_min(1e-3)) - torch.log(depth.clamp_min(1e-3))).abs()
+    return (err / b + torch.log(b)).mean()
 
 
 def prepare(batch: dict, device, tc: TrainConf | None = None, generator: torch.Generator | None = None) -> dict:
@@ -177,12 +203,20 @@ def _loader(ds, tc: TrainConf, shuffle: bool, rank: int, world: int, batch_size:
 # ---------------------------------------------------------------------------- evaluation
 @torch.no_grad()
 def evaluate(
-    model, ds, device, tc: TrainConf | None = None, max_views: int = 0, batch_size: int = 64, keep_logits: bool = False
+    model,
+    ds,
+    device,
+    tc: TrainConf | None = None,
+    max_views: int = 0,
+    batch_size: int = 64,
+    keep_logits: bool = False,
+    calibration: dict | None = None,
 ) -> dict:
-    """Metrics and mean losses of ``model`` on dataset ``ds`` (no augmentation)."""
+    """Metrics and mean losses of ``model`` on dataset ``ds`` (no augmentation). With
+    ``calibration`` (a checkpoint's), the spreads are calibrated and ``depth`` is what the
+    predictor gives (``model.calibrated_depth``: fused with the floor head's depth at the
+    height prior); the losses are always the raw outputs'."""
     from torch.utils.data import Subset
-
-    from .metrics import RayMetrics
 
     tc = tc or TrainConf()
     net = model.module if hasattr(model, "module") else model
@@ -197,10 +231,14 @@ def evaluate(
     sums: dict[str, float] = {}
     n = 0
     ray_logits, room_logits, ray_y, room_y = [], [], [], []
+    spread: dict[str, list[torch.Tensor]] = {}
+    geo: dict[str, RayMetrics] = {}
     for batch in loader:
         b = prepare(batch, device)
         out = net(b["image"])
         parts = compute_losses(out, b, tc)
+        if calibration is not None:
+            out = calibrated_depth(out, calibration)
         k = b["image"].shape[0]
         for key, v in parts.items():
             sums[key] = sums.get(key, 0.0) + float(v) * k
@@ -212,17 +250,46 @@ def evaluate(
             b["classes"],
             out["room_logits"].argmax(-1),
             b["room"],
+            out.get("depth_b"),
         )
+        if "floor_ratio" in out:
+            _boundary_metrics(geo, out, b)
         if keep_logits:
+            if "depth_b" in out:
+                spread.setdefault("depth", []).append(torch.stack((out["depth_b"], out["depth"], b["depth"])).cpu())
+            if "floor_b" in out:
+                true = b["depth"] / b["heights"][:, :1]
+                spread.setdefault("floor", []).append(torch.stack((out["floor_b"], out["floor_ratio"], true)).cpu())
             ray_logits.append(out["ray_logits"].cpu())
             room_logits.append(out["room_logits"].cpu())
             ray_y.append(b["classes"].cpu())
             room_y.append(b["room"].cpu())
     net.train(was)
     res = {**m.summary(), **{f"val_{k}": v / max(n, 1) for k, v in sums.items()}, "views": n}
+    for name, gm in geo.items():  # the boundary heads' metric depths (see _boundary_metrics)
+        g = gm.summary()
+        res[f"depth_{name}"] = {k: g[k] for k in g if k.startswith("depth_")}
     if keep_logits:
         res["_logits"] = (torch.cat(ray_logits), torch.cat(room_logits), torch.cat(ray_y), torch.cat(room_y))
+        res["_spread"] = {k: torch.cat(v, dim=1) for k, v in spread.items()}
     return res
+
+
+def _boundary_metrics(geo: dict, out: dict, batch: dict) -> None:
+    """Depth errors of the floor head with the true camera height (``floor_true_h``), with the
+    height prior (``floor_prior_h``), and of its fusion with the learned depth (``fused_prior_h``)."""
+    t, zeros = batch["depth"], torch.zeros_like(batch["classes"])
+    h_prior, s_prior = CAMERA_HEIGHT_PRIOR
+    true_h = geometric_depths(out, batch["heights"][:, :1])
+    prior = geometric_depths(out, torch.full_like(batch["heights"][:, :1], h_prior), s_prior)
+    rows = {"floor_true_h": true_h, "floor_prior_h": prior}
+    if "floor_b" in out and "depth_b" in out:
+        learned = (out.get("depth_learned", out["depth"]), out["depth_b"])
+        rows["fused_true_h"] = fuse_log_depth([learned, (true_h[0], out["floor_b"])])
+        if "depth_learned" not in out:  # (with a calibration, "depth" is this fusion already)
+            rows["fused_prior_h"] = fuse_log_depth([learned, prior])
+    for name, (d, b) in rows.items():
+        geo.setdefault(name, RayMetrics(1, 1)).add(d, t, zeros, zeros, spread=b if "floor_b" in out else None)
 
 
 def fit_temperature(logits: torch.Tensor, labels: torch.Tensor, steps: int = 100) -> float:
@@ -251,6 +318,25 @@ def lr_factor(step: int, total: int, tc: TrainConf) -> float:
         return 1.0
     p = min(1.0, (step - tc.warmup_steps) / max(1, total - tc.warmup_steps))
     return tc.lr_min_factor + (1 - tc.lr_min_factor) * 0.5 * (1 + math.cos(math.pi * p))
+
+
+def freeze_encoder(model, levels: int) -> list[torch.nn.Module]:
+    """Freeze the stem and the first ``levels`` stride levels of a mobile encoder (parameters
+    and batch-norm statistics); returns the frozen modules (to keep in eval mode)."""
+    if not levels:
+        return []
+    net = model.module if hasattr(model, "module") else model
+    if net.conf.backbone not in ENCODERS:
+        raise NetError(f"train.freeze_encoder_levels: the {net.conf.backbone} backbone is not a pretrained encoder")
+    trunks = [net.trunk] if net.conf.shared_trunk else [net.depth_trunk, net.sem_trunk]
+    frozen: list[torch.nn.Module] = []
+    for tr in trunks:
+        enc = tr.backbone.encoder
+        frozen += [enc.stem, *enc.blocks[: enc.taps[levels - 1] + 1]]
+    for m in frozen:
+        m.requires_grad_(False)
+        m.eval()
+    return frozen
 
 
 def seed_everything(seed: int) -> None:
@@ -318,7 +404,12 @@ def train(
         init_net = coerce(NetConf, start["net"], "net")
         if init_net != net:
             diff = [k for k in to_dict(net) if to_dict(net)[k] != to_dict(init_net)[k]]
-            raise NetError(f"--init: {init} has other net settings ({', '.join(diff)}); pass the same --set net.*")
+            # a head may be added to a trained model (it starts from scratch), nothing else changed
+            if any(k not in ADDABLE_HEADS or getattr(init_net, k) for k in diff):
+                raise NetError(
+                    f"--init: {init} has other net settings ({', '.join(diff)}); pass the same --set net.* "
+                    f"(only {', '.join(ADDABLE_HEADS)} may be switched on)"
+                )
 
     seed_everything(tc.seed + rank)
     train_ds, val_ds, desc = make_datasets(data, net, tc, rank, world, render_conf, homes, views, data_seed, limit)
@@ -329,21 +420,35 @@ def train(
         )
     torch.manual_seed(tc.seed)  # the same initial weights in every process
     model = RayNet(net)
-    if pretrained:
+    trunks = [model.trunk] if net.shared_trunk else [model.depth_trunk, model.sem_trunk]
+    imagenet = None
+    if net.backbone in ENCODERS and start is None and state is None and pretrained != "none":
+        imagenet = str(pretrained or pretrained_path(net.backbone))  # the wheel's weights unless a file is given
+        for tr in trunks:
+            load_pretrained(tr.backbone.encoder, imagenet, classifier=False)  # type: ignore[arg-type]
+    elif pretrained and pretrained != "none":
         from .resnet import load_torchvision_weights
 
         if net.backbone != "resnet50":
-            raise NetError("--pretrained: torchvision ImageNet weights fit only --model resnet50")
-        trunks = [model.trunk] if net.shared_trunk else [model.depth_trunk, model.sem_trunk]
+            raise NetError(f"--pretrained: the {net.backbone} backbone has no ImageNet weights")
         for tr in trunks:
             load_torchvision_weights(tr.backbone, pretrained)  # type: ignore[arg-type]
     if start is not None:
-        model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in start["state_dict"].items()})
+        weights = {k: v.float() if v.is_floating_point() else v for k, v in start["state_dict"].items()}
+        missing, unexpected = model.load_state_dict(weights, strict=False)
+        new_heads = ("floor_head.", "ceil_head.", "depth_head.spread.", "floor_head.spread.", "ceil_head.spread.")
+        if unexpected or any(not k.startswith(new_heads) for k in missing):
+            raise NetError(
+                f"--init: {init} does not fit the network (missing {missing[:3]}, unexpected {unexpected[:3]})"
+            )
+        if missing:
+            logger.info("--init: %d tensors of the added heads start from scratch", len(missing))
     if state is not None:
         model.load_state_dict(state["state_dict"])
+    frozen = freeze_encoder(model, tc.freeze_encoder_levels)
     model.to(device)
     ddp = wrap_ddp(model, device)
-    opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=tc.lr, weight_decay=tc.weight_decay)
     loader, sampler = _loader(train_ds, tc, True, rank, world)
     steps_per_epoch = len(loader) if hasattr(train_ds, "__getitem__") else max(1, len(train_ds) // tc.batch_size)
     if tc.max_steps_per_epoch:
@@ -368,6 +473,7 @@ def train(
         "train_views": len(train_ds),
         "val_views": len(val_ds),
         "command": command,
+        "imagenet_weights": imagenet,
         "init": None if start is None else {"path": str(init), **{k: start.get(k) for k in ("epoch", "step")}},
         "torch": str(torch.__version__),
         "threads": torch.get_num_threads(),
@@ -393,6 +499,8 @@ def train(
         elif isinstance(sampler, torch.Generator):
             sampler.manual_seed(tc.seed * 1000 + epoch)
         ddp.train()
+        for m in frozen:
+            m.eval()  # frozen levels keep their batch-norm statistics
         bar = _bar(steps_per_epoch, f"epoch {epoch + 1}/{tc.epochs}", progress and rank == 0)
         sums: dict[str, float] = {}
         n, t_ep = 0, time.perf_counter()
@@ -525,7 +633,15 @@ def calibrate(model, val_ds, tc: TrainConf | None = None, max_views: int = 2000)
     t_ray, t_room = fit_temperature(ray, ry), fit_temperature(room, rmy)
     c = ray.shape[-1]
     nll = lambda lg, y, t: float(F.cross_entropy(lg.reshape(-1, lg.shape[-1]) / t, y.reshape(-1)))  # noqa: E731
+    extra: dict[str, object] = {}
+    for name, stacked in res["_spread"].items():  # depth, and the floor head's ratio
+        b, d, t = stacked.double()
+        err = (torch.log(t.clamp_min(1e-3)) - torch.log(d.clamp_min(1e-3))).abs()
+        scale = float((err / b).mean())  # the maximum-likelihood factor of a Laplace scale
+        extra[f"{name}_spread_scale"] = scale
+        extra[f"{name}_nll"] = [float(laplace_nll(b, d, t)), float(laplace_nll(b * scale, d, t))]
     return {
+        **extra,
         "ray_temperature": t_ray,
         "room_temperature": t_room,
         "views": int(ry.shape[0]),
