@@ -17,6 +17,13 @@ from ..rays.cast import DEFAULT_MAX_RANGE
 
 #: Bumped whenever a change makes the same seed give different pixels or labels.
 RENDERER_VERSION = 1
+#: The choices of ``RenderConf``'s family fields.
+MATERIAL_SETS = ("default", "photo", "heldout")
+CLUTTER_SETS = ("none", "photo", "heldout")
+LIGHT_SETS = ("default", "heldout")
+TONE_CURVES = ("srgb", "phone", "film")
+#: Render styles ``style_conf`` knows: the defaults, and the ``render:`` sections of presets.
+STYLES = ("default", "photo", "heldout")
 
 
 class RenderError(SemtrackError):
@@ -122,6 +129,46 @@ class RenderConf:
     :param jpeg_quality: range of JPEG quality (integers).
     :param vignetting: range of the corner darkening (fraction).
     :param max_range: metres; rays and pixels beyond see nothing (UNKNOWN), as the caster.
+
+    Photo-like styles (every default below is "off" and renders exactly as ``RENDERER_VERSION``
+    1; ``style_conf("photo")`` and ``style_conf("heldout")`` turn them on, see
+    ``semtrack/configs/photo.yaml`` and ``heldout.yaml``):
+
+    :param material_set: texture family of walls, floors and ceilings: ``"default"`` (paint,
+        wallpaper, wood, tiles, carpet as ever), ``"photo"`` (per-room choice of paint, plaster,
+        patterned wallpaper, planks, tiles, laminate, carpet) or ``"heldout"`` (brick, concrete,
+        limewash in bold colours, wood panelling, herringbone, hexagon tiles, terrazzo, checker;
+        never for training).
+    :param texture_grain: per-home range of the amplitude of fine procedural grain multiplied
+        into every texture (0 none; at most 0.5).
+    :param clutter_set: small things not in the plan (ground truth ignores them): ``"none"``,
+        ``"photo"`` (pictures, shelves with books, plants, rugs, objects on tables) or
+        ``"heldout"`` (mirrors and clocks, floor lamps, stacked boxes, radiators, coat racks).
+    :param clutter_density: [0, 1], how many of the candidate clutter spots are used (0 none).
+    :param people_prob: probability that a room has a person standing in it (an occluder).
+    :param light_set: ``"default"`` or ``"heldout"`` (cool fluorescent ceiling lights, a warm
+        evening sky in the windows).
+    :param ao_strength: [0, 1], extra soft ambient-occlusion darkening at corners, wall-floor and
+        wall-ceiling junctions and around furniture (contact shadows); 0 none.
+    :param bounce_strength: [0, 1], how much the floor's colour tints the lower walls and the
+        ceiling (coloured bounce light); 0 none.
+    :param window_gain: per-view range of the gain on the bright part of windows (1 none; above
+        ~3 the sky blows out to white as phone photos of windows do); at most 20.
+    :param window_tint: RGB multiplier of the sky seen through windows ((1, 1, 1) none).
+    :param lens_distortion: per-view range of the radial distortion k1 (r normalised to 1 at the
+        middle of the left and right edges, which stay fixed, so the 80 degree HFOV holds on the
+        horizon; positive is barrel); |k1| at most 0.3; (0, 0) none.
+    :param tone_curve: ``"srgb"`` (the plain sRGB curve), ``"phone"`` (sRGB then an S-curve of
+        strength ``tone_contrast``) or ``"film"`` (a log-like curve flattening highlights, then
+        the S-curve).
+    :param tone_contrast: per-view range of the S-curve strength, [0, 1].
+    :param black_lift: per-view range of the lifted black level (fraction of full scale), [0, 0.3].
+    :param saturation: per-view range of the saturation factor (1 unchanged), [0, 3].
+    :param motion_blur_px: range of the motion-blur length, pixels (integers, 3-31).
+    :param view_mix: weights of the view sampler's strategies ``room``, ``wall``, ``doorway``,
+        ``small`` (``views.STRATEGIES``), non-negative, not all 0; fewer ``wall`` and ``small``
+        views give fewer rays under 1 m.
+    :param wall_distance: range of the distance of ``wall`` views from the wall, metres.
     """
 
     camera: CameraConf = field(default_factory=CameraConf)
@@ -151,6 +198,34 @@ class RenderConf:
     jpeg_quality: tuple[int, int] = (55, 95)
     vignetting: tuple[float, float] = (0.0, 0.35)
     max_range: float = DEFAULT_MAX_RANGE
+    material_set: str = "default"
+    texture_grain: tuple[float, float] = (0.0, 0.0)
+    clutter_set: str = "none"
+    clutter_density: float = 0.0
+    people_prob: float = 0.0
+    light_set: str = "default"
+    ao_strength: float = 0.0
+    bounce_strength: float = 0.0
+    window_gain: tuple[float, float] = (1.0, 1.0)
+    window_tint: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    lens_distortion: tuple[float, float] = (0.0, 0.0)
+    tone_curve: str = "srgb"
+    tone_contrast: tuple[float, float] = (0.0, 0.0)
+    black_lift: tuple[float, float] = (0.0, 0.0)
+    saturation: tuple[float, float] = (1.0, 1.0)
+    motion_blur_px: tuple[int, int] = (3, 7)
+    view_mix: tuple[float, float, float, float] = (0.45, 0.27, 0.13, 0.15)
+    wall_distance: tuple[float, float] = (0.12, 0.8)
+
+    @property
+    def photo_effects(self) -> bool:
+        """True when any per-view lighting or camera effect of the photo styles is on."""
+        return (
+            self.ao_strength > 0
+            or self.bounce_strength > 0
+            or self.window_gain != (1.0, 1.0)
+            or self.window_tint != (1.0, 1.0, 1.0)
+        )
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "camera", coerce(CameraConf, self.camera, "camera"))
@@ -180,3 +255,47 @@ class RenderConf:
                 raise invalid(self, key, f"must be in [0, 60] degrees, got {v}")
         if not 0.5 <= self.max_range <= 100.0:
             raise invalid(self, "max_range", f"must be in [0.5, 100] m, got {self.max_range}")
+        for key, names in (
+            ("material_set", MATERIAL_SETS),
+            ("clutter_set", CLUTTER_SETS),
+            ("light_set", LIGHT_SETS),
+            ("tone_curve", TONE_CURVES),
+        ):
+            v = getattr(self, key)
+            if v not in names:
+                raise invalid(self, key, f"must be one of {', '.join(names)}, got {v!r}")
+        _check_range(self, "texture_grain", 0.0, 0.5)
+        for key in ("clutter_density", "people_prob", "ao_strength", "bounce_strength"):
+            v = getattr(self, key)
+            if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+                raise invalid(self, key, f"must be in [0, 1], got {v}")
+        _check_range(self, "window_gain", 0.1, 20.0)
+        if len(self.window_tint) != 3 or not all(math.isfinite(v) and 0.0 <= v <= 4.0 for v in self.window_tint):
+            raise invalid(self, "window_tint", f"expected 3 values in [0, 4], got {self.window_tint!r}")
+        _check_range(self, "lens_distortion", -0.3, 0.3)
+        _check_range(self, "tone_contrast", 0.0, 1.0)
+        _check_range(self, "black_lift", 0.0, 0.3)
+        _check_range(self, "saturation", 0.0, 3.0)
+        _check_range(self, "motion_blur_px", 3, 31)
+        w = self.view_mix
+        if len(w) != 4 or not all(math.isfinite(v) and v >= 0.0 for v in w) or sum(w) <= 0.0:
+            raise invalid(self, "view_mix", f"expected 4 non-negative weights, not all 0, got {w!r}")
+        _check_range(self, "wall_distance", 0.05, 3.0)
+
+
+def style_conf(name: str) -> RenderConf:
+    """The ``RenderConf`` of a named style: ``"default"`` (``RenderConf()``), ``"photo"`` (the
+    training style, preset ``semtrack/configs/photo.yaml``) or ``"heldout"`` (the held-out
+    style, ``heldout.yaml``: never train on it). Reads the presets' ``render:`` sections, so
+    ``--config photo`` and this give the same settings.
+
+    :raises RenderError: an unknown name.
+    """
+    if name not in STYLES:
+        raise RenderError(f"unknown render style {name!r}; styles: {', '.join(STYLES)}")
+    if name == "default":
+        return RenderConf()
+    from ..config import read_preset
+
+    section = read_preset(name).get("render", {})
+    return coerce(RenderConf, section, "render")

@@ -374,3 +374,386 @@ def _room_wall_half(poly: Polygon, wall_lines: np.ndarray) -> float:
         if d[j] < 0.05:
             best = max(best, wall_lines[j, 4] / 2)
     return best
+
+
+# ----------------------------------------------------------------------------- clutter
+#: Materials of clutter (``RenderConf.clutter_set``), numbered after ``MATERIALS``; the scene
+#: draws their textures from its style stream, so the default homes are unchanged.
+CLUTTER_MATERIALS = (
+    "picture",
+    "frame",
+    "book",
+    "skin",
+    "clothes",
+    "trousers",
+    "pot",
+    "vase",
+    "cardboard",
+    "lampshade",
+    "mirror",
+    "radiator",
+)
+M.update({name: len(MATERIALS) + i for i, name in enumerate(CLUTTER_MATERIALS)})
+#: Clutter that lies flat on a wall (pictures, mirrors, clocks, radiators): drawn, but not
+#: counted in ``Sample.occluded`` (it is within a few centimetres of the wall's depth).
+FLAT_DECOR = ("picture", "frame", "mirror", "radiator")
+
+
+@dataclass
+class Clutter:
+    """What ``place_clutter`` adds: box rows (``BOX_FIELDS``), an RGB tint per box, the rows that
+    carry their own picture texture, and the footprints of things standing on the floor."""
+
+    boxes: np.ndarray
+    tints: np.ndarray
+    art: list[int]
+    footprints: list[Polygon]
+
+
+def _opening_zones(plan: Floorplan) -> tuple[Polygon, Polygon, list[tuple[np.ndarray, np.ndarray, float]]]:
+    """Door swing zones, window zones (as ``place_furniture``) and the windows (a, u, width)."""
+    doors: list[Polygon] = []
+    windows: list[Polygon] = []
+    wins: list[tuple[np.ndarray, np.ndarray, float]] = []
+    for o in plan.openings:
+        wall = plan.walls[o.wall]
+        a, b = np.asarray(o.a, float), np.asarray(o.b, float)
+        u = (b - a) / max(float(np.linalg.norm(b - a)), 1e-9)
+        mid = (a + b) / 2
+        if o.kind == "door":
+            doors.append(_footprint(mid[0], mid[1], u[0], u[1], o.width / 2 + 0.15, wall.thickness / 2 + 1.0))
+        else:
+            windows.append(_footprint(mid[0], mid[1], u[0], u[1], o.width / 2 + 0.1, wall.thickness / 2 + 0.45))
+            wins.append((a, u, float(o.width)))
+    return (
+        unary_union(doors) if doors else Polygon(),
+        unary_union(windows) if windows else Polygon(),
+        wins,
+    )
+
+
+def _person(rng: np.random.Generator) -> list[Part]:
+    """A standing person as boxes (legs, torso, arms, head), facing +y, 1.55-1.92 m tall."""
+    s = rng.uniform(0.86, 1.06)
+    hip, shoulder, top = 0.88 * s, 1.45 * s, 1.78 * s
+    return [
+        (-0.16, 0.04, -0.03, 0.18, 0.0, hip, "trousers"),
+        (0.03, 0.04, 0.16, 0.18, 0.0, hip, "trousers"),
+        (-0.2, 0.0, 0.2, 0.24, hip, shoulder, "clothes"),
+        (-0.27, 0.05, -0.2, 0.17, hip + 0.05, shoulder - 0.02, "clothes"),
+        (0.2, 0.05, 0.27, 0.17, hip + 0.05, shoulder - 0.02, "clothes"),
+        (-0.05, 0.07, 0.05, 0.16, shoulder, shoulder + 0.08, "skin"),
+        (-0.09, 0.03, 0.09, 0.21, shoulder + 0.08, top, "skin"),
+    ]
+
+
+class _Spots:
+    """Free spots of one room for clutter: against a wall (``wall``), or on the floor where
+    nothing else stands (``floor``, which then marks the spot taken)."""
+
+    def __init__(
+        self,
+        rng: np.random.Generator,
+        inner: Polygon,
+        edges: list[tuple[np.ndarray, np.ndarray]],
+        half: float,
+        doors: Polygon,
+        windows: Polygon,
+        taken: Polygon,
+    ) -> None:
+        self.rng, self.inner, self.edges, self.half = rng, inner, edges, half
+        self.doors, self.windows, self.taken = doors, windows, taken
+        self.footprints: list[Polygon] = []
+
+    def wall(self, width: float, depth: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, Polygon] | None:
+        """(origin on the wall face, u along the wall, n into the room, footprint) or None."""
+        rng = self.rng
+        for _ in range(12):
+            p0, p1 = self.edges[int(rng.integers(len(self.edges)))]
+            L = float(np.linalg.norm(p1 - p0))
+            if L < width + 0.3:
+                continue
+            u = (p1 - p0) / L
+            n = np.array([-u[1], u[0]])
+            origin = p0 + u * rng.uniform(width / 2 + 0.1, L - width / 2 - 0.1) + n * (self.half + 0.005)
+            c = origin + n * depth / 2
+            fp = _footprint(c[0], c[1], u[0], u[1], width / 2, depth / 2)
+            if self.inner.contains(fp) and not fp.intersects(self.doors):
+                return origin, u, n, fp
+        return None
+
+    def floor(self, width: float, depth: float, against_wall: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(origin, u, n) of a free floor spot, against a wall or anywhere, or None."""
+        rng = self.rng
+        for _ in range(15):
+            if against_wall:
+                got = self.wall(width, depth)
+                if got is None:
+                    return None
+                origin, u, n, fp = got
+            else:
+                x0, y0, x1, y1 = self.inner.bounds
+                c = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+                a = rng.uniform(0, 2 * math.pi)
+                u, n = np.array([math.cos(a), math.sin(a)]), np.array([-math.sin(a), math.cos(a)])
+                origin = c - n * depth / 2
+                fp = _footprint(c[0], c[1], u[0], u[1], width / 2, depth / 2)
+            if self.inner.contains(fp) and not fp.intersects(self.doors) and not fp.buffer(0.05).intersects(self.taken):
+                self.taken = self.taken.union(fp)
+                self.footprints.append(fp)
+                return origin, u, n
+        return None
+
+    def decor_ok(self, fp: Polygon) -> bool:
+        """Whether wall decor with footprint ``fp`` stays clear of the windows."""
+        return not fp.buffer(0.05).intersects(self.windows)
+
+
+def place_clutter(
+    plan: Floorplan,
+    rng: np.random.Generator,
+    furniture: np.ndarray,
+    footprints: list[Polygon],
+    ceiling: float,
+    sill: float,
+    clutter_set: str,
+    density: float,
+    people_prob: float,
+) -> Clutter:
+    """Small things on walls, floors and furniture tops, and people, for ``clutter_set``
+    ("photo" or "heldout"; see ``RenderConf``). Never in door swing zones; floor items never on
+    furniture; ground truth ignores all of it.
+
+    :param furniture: the furniture boxes already placed (objects go on their tops).
+    """
+    wall_lines = np.array([[*w.a, *w.b, w.thickness] for w in plan.walls], dtype=np.float64)
+    doors, windows, wins = _opening_zones(plan)
+    rows: list[list[float]] = []
+    tints: list[np.ndarray] = []
+    art: list[int] = []
+    fps: list[Polygon] = []
+    taken = unary_union(footprints) if footprints else Polygon()
+    u_ = rng.uniform
+
+    def add(parts: list[Part], origin: np.ndarray, u: np.ndarray, n: np.ndarray, room: int, tint: np.ndarray) -> None:
+        for r in _place_parts(parts, origin, u, n, room):
+            rows.append(r)
+            tints.append(tint)
+
+    def colour() -> np.ndarray:  # a muted random colour (tints multiply near-grey textures)
+        grey = rng.uniform(0.3, 1.3)
+        return np.clip(grey * (0.55 + 0.45 * rng.uniform(0.3, 1.7, 3)), 0.15, 1.6)
+
+    photo = clutter_set == "photo"
+    for ri, room in enumerate(plan.rooms):
+        poly = orient(Polygon(room.polygon), 1.0)
+        half = _room_wall_half(poly, wall_lines)
+        inner = poly.buffer(-half - 0.005, join_style=2)
+        if inner.is_empty:
+            continue
+        coords = np.asarray(poly.exterior.coords)[:-1]
+        edges = [(coords[k], coords[(k + 1) % len(coords)]) for k in range(len(coords))]
+
+        spots = _Spots(rng, inner, edges, half, doors, windows, taken)
+        wall_spot, floor_spot, wall_decor_ok = spots.wall, spots.floor, spots.decor_ok
+
+        # things on the walls
+        n_decor = int(rng.binomial(3, density * 0.6))
+        for _ in range(n_decor):
+            if photo:
+                w = u_(0.3, 1.0)
+                h = w * u_(0.6, 1.3)
+                got = wall_spot(w + 0.06, 0.03)
+                if got is None or not wall_decor_ok(got[3]):
+                    continue
+                origin, u, n, _fp = got
+                zc = min(u_(1.3, 1.7), ceiling - h / 2 - 0.2)
+                frame = rng.choice([[0.3, 0.3, 0.3], [1.0, 1.0, 1.0], [0.8, 0.6, 0.4]])
+                add(
+                    [(-w / 2 - 0.03, 0, w / 2 + 0.03, 0.02, zc - h / 2 - 0.03, zc + h / 2 + 0.03, "frame")],
+                    origin,
+                    u,
+                    n,
+                    ri,
+                    np.asarray(frame),
+                )
+                art.append(len(rows))
+                add([(-w / 2, 0, w / 2, 0.025, zc - h / 2, zc + h / 2, "picture")], origin, u, n, ri, np.ones(3))
+            else:
+                if rng.random() < 0.6:  # a mirror
+                    w, h = u_(0.4, 0.8), u_(0.6, 1.2)
+                    got = wall_spot(w + 0.04, 0.03)
+                    if got is None or not wall_decor_ok(got[3]):
+                        continue
+                    origin, u, n, _fp = got
+                    zc = min(u_(1.2, 1.5), ceiling - h / 2 - 0.2)
+                    add(
+                        [(-w / 2 - 0.02, 0, w / 2 + 0.02, 0.02, zc - h / 2 - 0.02, zc + h / 2 + 0.02, "dark")],
+                        origin,
+                        u,
+                        n,
+                        ri,
+                        np.ones(3),
+                    )
+                    add(
+                        [(-w / 2, 0, w / 2, 0.025, zc - h / 2, zc + h / 2, "mirror")],
+                        origin,
+                        u,
+                        n,
+                        ri,
+                        np.full(3, u_(0.5, 0.9)),
+                    )
+                else:  # a clock
+                    w = u_(0.25, 0.4)
+                    got = wall_spot(w, 0.04)
+                    if got is None or not wall_decor_ok(got[3]):
+                        continue
+                    origin, u, n, _fp = got
+                    zc = u_(1.7, min(2.1, ceiling - 0.3))
+                    add([(-w / 2, 0, w / 2, 0.04, zc - w / 2, zc + w / 2, "frame")], origin, u, n, ri, np.ones(3))
+        if photo and rng.random() < density * 0.45:  # a wall shelf with books
+            w = u_(0.6, 1.2)
+            got = wall_spot(w, 0.24)
+            if got is not None and wall_decor_ok(got[3]):
+                origin, u, n, _fp = got
+                z = u_(1.0, 1.7)
+                add([(-w / 2, 0, w / 2, 0.24, z - 0.03, z, "frame")], origin, u, n, ri, np.asarray([0.9, 0.85, 0.8]))
+                x = -w / 2 + 0.03
+                while x < w / 2 - 0.1 and rng.random() < 0.93:
+                    bw, bh, bd = u_(0.02, 0.06), u_(0.15, 0.28), u_(0.12, 0.2)
+                    add([(x, 0.01, x + bw, bd, z, z + bh, "book")], origin, u, n, ri, colour())
+                    x += bw + (0.0 if rng.random() < 0.8 else u_(0.05, 0.2))
+        if not photo:  # radiators under windows
+            for a, uu, width in wins:
+                if rng.random() > density:
+                    continue
+                nrm = np.array([-uu[1], uu[0]])
+                for side in (1.0, -1.0):
+                    mid = a + uu * width / 2
+                    probe = mid + nrm * side * 0.4
+                    if not inner.contains(Polygon(_footprint(probe[0], probe[1], 1, 0, 0.01, 0.01))):
+                        continue
+                    w = min(width * 0.8, u_(0.6, 1.2))
+                    n = nrm * side
+                    origin = mid + n * (half + 0.03)
+                    z1 = min(sill - 0.08, u_(0.55, 0.7))
+                    if z1 > 0.3:
+                        add([(-w / 2, 0, w / 2, 0.1, 0.15, z1, "radiator")], origin, uu, n, ri, np.ones(3))
+                    break
+        # things standing on the floor
+        if photo:
+            if rng.random() < density * 0.7:
+                got_f = floor_spot(0.45, 0.45, True)
+                if got_f is not None:
+                    origin, u, n = got_f
+                    pot, tall = u_(0.2, 0.35), u_(0.4, 1.1)
+                    green = np.asarray([u_(0.7, 1.2), u_(0.8, 1.3), u_(0.6, 1.0)])
+                    add([(-0.12, 0.1, 0.12, 0.34, 0.0, pot, "pot")], origin, u, n, ri, np.ones(3))
+                    add([(-0.03, 0.19, 0.03, 0.25, pot, pot + tall * 0.5, "plant")], origin, u, n, ri, green * 0.6)
+                    for _k in range(3):  # an irregular crown of leaves
+                        w, z = u_(0.12, 0.24), pot + tall * u_(0.3, 0.75)
+                        dx, dy = u_(-0.1, 0.1), u_(-0.08, 0.08)
+                        add(
+                            [(dx - w, 0.22 + dy - w, dx + w, 0.22 + dy + w, z, z + tall * u_(0.2, 0.45), "plant")],
+                            origin,
+                            u,
+                            n,
+                            ri,
+                            green * u_(0.8, 1.2),
+                        )
+            if room.type in ("bedroom", "corridor", "office", "entrance", "kitchen") and rng.random() < density * 0.6:
+                w, d = u_(0.8, 1.8), u_(0.5, 1.2)
+                x0, y0, x1, y1 = inner.bounds
+                c = np.array([u_(x0, x1), u_(y0, y1)])
+                fp = _footprint(c[0], c[1], 1.0, 0.0, w / 2, d / 2)
+                if inner.contains(fp) and not fp.intersects(doors):
+                    add(
+                        [(-w / 2, -d / 2, w / 2, d / 2, 0.0, 0.01, "clothes")],
+                        c,
+                        np.array([1.0, 0.0]),
+                        np.array([0.0, 1.0]),
+                        ri,
+                        colour(),
+                    )
+        else:
+            if rng.random() < density * 0.6:  # a floor lamp
+                got_f = floor_spot(0.4, 0.4, True)
+                if got_f is not None:
+                    origin, u, n = got_f
+                    top = u_(1.4, 1.75)
+                    add(
+                        [
+                            (-0.12, 0.08, 0.12, 0.32, 0.0, 0.03, "dark"),
+                            (-0.015, 0.185, 0.015, 0.215, 0.03, top, "dark"),
+                            (-0.18, 0.02, 0.18, 0.38, top, top + 0.3, "lampshade"),
+                        ],
+                        origin,
+                        u,
+                        n,
+                        ri,
+                        np.ones(3),
+                    )
+            if rng.random() < density * 0.6:  # stacked boxes
+                w = u_(0.35, 0.6)
+                got_f = floor_spot(w, w, True)
+                if got_f is not None:
+                    origin, u, n = got_f
+                    z = 0.0
+                    for _ in range(int(rng.integers(1, 4))):
+                        h = u_(0.25, 0.45)
+                        s = w * u_(0.75, 1.0) / 2
+                        add(
+                            [(-s, w / 2 - s, s, w / 2 + s, z, z + h, "cardboard")],
+                            origin,
+                            u,
+                            n,
+                            ri,
+                            np.full(3, u_(0.85, 1.1)),
+                        )
+                        z += h
+            if room.type in ("entrance", "corridor", "bedroom") and rng.random() < density * 0.5:  # a coat rack
+                got_f = floor_spot(0.4, 0.4, True)
+                if got_f is not None:
+                    origin, u, n = got_f
+                    add(
+                        [(-0.02, 0.18, 0.02, 0.22, 0.0, 1.75, "dark"), (-0.18, 0.1, 0.18, 0.3, 1.2, 1.65, "clothes")],
+                        origin,
+                        u,
+                        n,
+                        ri,
+                        colour(),
+                    )
+        if poly.area > 6 and rng.random() < people_prob:
+            got_f = floor_spot(0.55, 0.3, False)
+            if got_f is not None:
+                origin, u, n = got_f
+                shirt, trousers = colour(), np.full(3, u_(0.2, 0.9))
+                skin = np.asarray(
+                    rng.choice([[1.0, 0.85, 0.75], [0.8, 0.6, 0.45], [0.5, 0.35, 0.25], [0.95, 0.75, 0.6]])
+                )
+                for part in _person(rng):
+                    t = {"clothes": shirt, "trousers": trousers, "skin": skin}[part[6]]
+                    add([part], origin, u, n, ri, t)
+        taken = spots.taken
+        fps += spots.footprints
+    # objects on furniture tops (tables, counters, dressers, nightstands)
+    for b in range(furniture.shape[0]):
+        cx, cy, ux, uy, hx, hy, z0, z1, m, room_i = furniture[b]
+        if not 0.4 <= z1 <= 1.2 or hx * hy < 0.03 or int(m) == M["door_leaf"] or rng.random() > density * 0.5:
+            continue
+        if any(
+            z0o >= z1 - 1e-3 and abs(cxo - cx) < hx and abs(cyo - cy) < hy
+            for cxo, cyo, *_r, z0o, _z1o, _m, _rm in furniture
+        ):
+            continue  # something (a TV, a wall cabinet) already stands on it
+        u, n = np.array([ux, uy]), np.array([-uy, ux])
+        for _ in range(int(rng.integers(1, 4))):
+            s = u_(0.04, 0.12)
+            if hx - s <= -hx + s or hy - s <= -hy + s:
+                break
+            px, py = u_(-hx + s, hx - s), u_(-hy + s, hy - s)
+            kind = "vase" if rng.random() < 0.4 else "book" if photo else "cardboard"
+            o = np.array([cx, cy]) + u * px + n * py
+            add([(-s, -s, s, s, z1, z1 + u_(0.05, 0.3), kind)], o, u, n, int(room_i), colour())
+    arr = np.asarray(rows, dtype=np.float64).reshape(-1, len(BOX_FIELDS))
+    return Clutter(arr, np.asarray(tints, np.float64).reshape(-1, 3), art, fps)

@@ -589,3 +589,108 @@ def tone_pass(
                     out[v, u, c] = 255
                 else:
                     out[v, u, c] = lut[int(x * nl)]
+
+
+@numba.njit(cache=True, inline="always", fastmath=True, error_model="numpy")
+def _grid(a: np.ndarray, x0: float, y0: float, res: float, x: float, y: float) -> float:
+    c = int(math.floor((x - x0) / res))
+    r = int(math.floor((y - y0) / res))
+    if r < 0 or c < 0 or r >= a.shape[0] or c >= a.shape[1]:
+        return 0.0
+    return float(a[r, c])
+
+
+@numba.njit(cache=True, fastmath=True, error_model="numpy")
+def photo_pass(
+    lin: np.ndarray,
+    dmap: np.ndarray,
+    cmap: np.ndarray,
+    rot: np.ndarray,
+    fx: float,
+    cx: float,
+    cy: float,
+    cam: np.ndarray,
+    yaw: float,
+    ao_map: np.ndarray,
+    room_map: np.ndarray,
+    rm_x0: float,
+    rm_y0: float,
+    rm_res: float,
+    ao_strength: float,
+    bounce: np.ndarray,
+    bounce_strength: float,
+    window_gain: np.ndarray,
+    window_level: float,
+) -> None:
+    """The photo styles' lighting on ``lin`` (in place), from each pixel's depth and class:
+    soft ambient occlusion from ``ao_map`` (darker at corners, at the wall-floor and
+    wall-ceiling junctions, around furniture), the floor's colour bounced onto walls and the
+    ceiling (``bounce``, per room), and ``window_gain`` (RGB) on window pixels brighter than
+    ``window_level`` (the sky and the ground outside)."""
+    H, W = cmap.shape
+    R = bounce.shape[0] - 1
+    ox, oy, h, ceil = cam[0], cam[1], cam[2], cam[3]
+    fwx, fwy = math.cos(yaw), math.sin(yaw)
+    rtx, rty = math.sin(yaw), -math.cos(yaw)
+    use_ao = ao_strength > 0.0 and ao_map.shape[0] > 1
+    use_bounce = bounce_strength > 0.0 and bounce.shape[0] > 1
+    for v in range(H):
+        yc = (v - cy) / fx
+        for u in range(W):
+            c = cmap[v, u]
+            if c == PIX_NONE:
+                continue
+            if c == PIX_WINDOW:
+                y = 0.2126 * lin[v, u, 0] + 0.7152 * lin[v, u, 1] + 0.0722 * lin[v, u, 2]
+                if y > window_level:
+                    for ch in range(3):
+                        lin[v, u, ch] *= window_gain[ch]
+                    continue
+            xc = (u - cx) / fx
+            xl = rot[0, 0] * xc + rot[0, 1] * yc + rot[0, 2]
+            yl = rot[1, 0] * xc + rot[1, 1] * yc + rot[1, 2]
+            zl = rot[2, 0] * xc + rot[2, 1] * yc + rot[2, 2]
+            hn = math.sqrt(xl * xl + zl * zl) + 1e-12
+            s = -yl / hn
+            dx, dy = (zl * fwx + xl * rtx) / hn, (zl * fwy + xl * rty) / hn
+            t = dmap[v, u] / math.sqrt(1.0 + s * s)
+            px, py, pz = ox + t * dx, oy + t * dy, h + t * s
+            f = 1.0
+            if use_ao:
+                if c == PIX_FLOOR:
+                    occ = _grid(ao_map, rm_x0, rm_y0, rm_res, px, py)
+                    f = 1.0 - ao_strength * 0.75 * min(1.0, occ * 1.8) ** 1.5
+                elif c == PIX_CEILING:
+                    occ = _grid(ao_map, rm_x0, rm_y0, rm_res, px, py)
+                    f = 1.0 - ao_strength * 0.5 * min(1.0, occ * 1.8) ** 1.5
+                elif c == PIX_FURNITURE:
+                    occ = _grid(ao_map, rm_x0, rm_y0, rm_res, px - 0.05 * dx, py - 0.05 * dy)
+                    f = 1.0 - ao_strength * 0.5 * min(1.0, occ * 1.5) * math.exp(-pz / 0.4)
+                else:
+                    occ = _grid(ao_map, rm_x0, rm_y0, rm_res, px - 0.12 * dx, py - 0.12 * dy)
+                    corner = min(1.0, max(0.0, (occ - 0.18) / 0.3))
+                    dark = 0.4 * corner + 0.4 * math.exp(-pz / 0.22) + 0.3 * math.exp(-(ceil - pz) / 0.3)
+                    f = 1.0 - ao_strength * min(0.8, dark)
+            if use_bounce and c != PIX_FLOOR:
+                room = int(_grid(room_map, rm_x0, rm_y0, rm_res, px - 0.1 * dx, py - 0.1 * dy))
+                if room < 0 or room > R:
+                    room = R
+                w = bounce_strength * (0.5 if c == PIX_CEILING else math.exp(-pz / 1.2))
+                for ch in range(3):
+                    lin[v, u, ch] *= f * (1.0 + w * (bounce[room, ch] - 1.0))
+            elif f != 1.0:
+                for ch in range(3):
+                    lin[v, u, ch] *= f
+
+
+@numba.njit(cache=True, fastmath=True, error_model="numpy")
+def saturate(img: np.ndarray, factor: float) -> None:
+    """Scale the saturation of a uint8 RGB image in place (1 unchanged, 0 grey)."""
+    H, W = img.shape[0], img.shape[1]
+    for v in range(H):
+        for u in range(W):
+            r, g, b = float(img[v, u, 0]), float(img[v, u, 1]), float(img[v, u, 2])
+            y = 0.299 * r + 0.587 * g + 0.114 * b
+            for ch, x in ((0, r), (1, g), (2, b)):
+                z = y + factor * (x - y)
+                img[v, u, ch] = 0 if z <= 0.0 else 255 if z >= 255.0 else int(z + 0.5)

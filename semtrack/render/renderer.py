@@ -203,8 +203,14 @@ class Renderer:
             dmap,
             cmap,
         )
+        # The photo styles' per-view draws come from their own stream: the default's are unchanged.
+        srng = np.random.default_rng([int(seed), 0x9407])
+        style: dict[str, object] = {}
+        if self.conf.photo_effects:
+            style = self._photo_light(scene, view, rot, f, cx, cy, camv, lin, dmap, cmap, srng)
         rng = np.random.default_rng([int(seed), 0xE77EC7])
-        image, fx_params, quality = self._develop(lin, rng, effects)
+        image, fx_params, quality = self._develop(lin, rng, effects, srng)
+        fx_params.update(style)
         data: bytes | None = None
         if jpeg:
             _, buf = cv2.imencode(".jpg", image[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
@@ -254,8 +260,51 @@ class Renderer:
                 f"view: position ({view.x:.3f}, {view.y:.3f}) is {d:.3f} m from a wall edge (inside or touching a wall)"
             )
 
+    def _photo_light(
+        self,
+        scene: Scene,
+        view: View,
+        rot: np.ndarray,
+        f: float,
+        cx: float,
+        cy: float,
+        camv: np.ndarray,
+        lin: np.ndarray,
+        dmap: np.ndarray,
+        cmap: np.ndarray,
+        srng: np.random.Generator,
+    ) -> dict[str, object]:
+        """The photo styles' lighting (``RenderConf.ao_strength``, ``bounce_strength``,
+        ``window_gain``, ``window_tint``) on the linear image, in place."""
+        c = self.conf
+        gain = float(srng.uniform(*c.window_gain))
+        rgb = np.asarray(c.window_tint, np.float64) * gain
+        day = float(scene.home_params[21])
+        K.photo_pass(
+            lin,
+            dmap,
+            cmap,
+            rot,
+            f,
+            cx,
+            cy,
+            camv,
+            float(view.yaw),
+            scene.ao_map,
+            scene.room_map,
+            scene.room_map_origin[0],
+            scene.room_map_origin[1],
+            ROOM_RASTER_RES,
+            c.ao_strength,
+            scene.bounce,
+            c.bounce_strength,
+            rgb,
+            0.45 * day,
+        )
+        return {"window_gain": round(gain, 4)}
+
     def _develop(
-        self, lin: np.ndarray, rng: np.random.Generator, effects: bool
+        self, lin: np.ndarray, rng: np.random.Generator, effects: bool, srng: np.random.Generator | None = None
     ) -> tuple[np.ndarray, dict[str, object], int]:
         c = self.conf
         u = rng.uniform
@@ -266,14 +315,35 @@ class Renderer:
             wb = np.array([1 + u(*c.white_balance_jitter), 1.0, 1 + u(*c.white_balance_jitter)])
             read, shot, vig = u(*c.noise_std), u(*c.shot_noise), u(*c.vignetting)
             sigma = u(*c.blur_sigma)
-            motion = int(rng.integers(3, 8)) if rng.random() < c.motion_blur_prob else 0
+            lo, hi = c.motion_blur_px
+            motion = int(rng.integers(lo, hi + 1)) if rng.random() < c.motion_blur_prob else 0
             quality = int(rng.integers(c.jpeg_quality[0], c.jpeg_quality[1] + 1))
             noise_seed = int(rng.integers(0, 2**62))
         else:
             ev, wb, read, shot, vig, sigma, motion, quality, noise_seed = 0.0, np.ones(3), 0.0, 0.0, 0.0, 0.0, 0, 95, 0
         gain = (key * 2.0**ev / max(mean, 1e-4)) * wb
         out: np.ndarray = np.empty(lin.shape, np.uint8)
-        K.tone_pass(lin, gain.astype(np.float64), read, shot, vig, noise_seed, _LUT, out)
+        camera = effects and srng is not None and _camera_effects(c)
+        extra: dict[str, object] = {}
+        lut = _LUT
+        if camera:
+            assert srng is not None
+            contrast, lift = float(srng.uniform(*c.tone_contrast)), float(srng.uniform(*c.black_lift))
+            sat, k1 = float(srng.uniform(*c.saturation)), round(float(srng.uniform(*c.lens_distortion)), 3)
+            lut = tone_lut(c.tone_curve, contrast, lift)
+            extra = {
+                "tone_curve": c.tone_curve,
+                "tone_contrast": round(contrast, 4),
+                "black_lift": round(lift, 4),
+                "saturation": round(sat, 4),
+                "lens_k1": k1,
+            }
+        K.tone_pass(lin, gain.astype(np.float64), read, shot, vig, noise_seed, lut, out)
+        if camera:
+            if abs(k1) > 1e-6:
+                out = distort(out, k1)
+            if abs(sat - 1.0) > 1e-6:
+                K.saturate(out, sat)
         if sigma > 0.3:
             out = cv2.GaussianBlur(out, (0, 0), sigma)
         if motion:
@@ -293,7 +363,56 @@ class Renderer:
             "motion_blur_px": motion,
             "jpeg_quality": quality,
         }
+        params.update(extra)
         return out, params, quality
+
+
+def _camera_effects(c: RenderConf) -> bool:
+    return (
+        c.tone_curve != "srgb"
+        or c.black_lift != (0.0, 0.0)
+        or c.saturation != (1.0, 1.0)
+        or c.lens_distortion != (0.0, 0.0)
+        or c.tone_contrast != (0.0, 0.0)
+    )
+
+
+def tone_lut(curve: str, contrast: float, lift: float) -> np.ndarray:
+    """The 4096-entry linear -> uint8 table of a tone curve (``RenderConf.tone_curve``): "srgb"
+    the sRGB curve; "phone" sRGB then an S-curve (smoothstep blended in by ``contrast``);
+    "film" a log-like curve that flattens highlights, then the S-curve; blacks lifted to
+    ``lift`` (fraction of full scale) in all three."""
+    x = np.linspace(0, 1, 4096)
+    if curve == "film":
+        y = np.log1p(12.0 * x) / math.log1p(12.0)
+    else:
+        y = np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
+    if curve != "srgb":
+        y = (1 - contrast) * y + contrast * y * y * (3 - 2 * y)
+    y = lift + (1 - lift) * y
+    return np.asarray(np.clip(np.round(255 * y), 0, 255), np.uint8)
+
+
+_DISTORT_CACHE: dict[tuple[int, int, float], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def distort(img: np.ndarray, k1: float) -> np.ndarray:
+    """Radial lens distortion: output pixel at normalised radius r shows the pinhole image at
+    r (1 + k1 r^2) / (1 + k1), r = 1 at the middle of the left and right edges (which stay
+    put, so the horizontal field of view on the horizon is kept); k1 > 0 is barrel."""
+    H, W = img.shape[:2]
+    key = (W, H, round(k1, 4))
+    maps = _DISTORT_CACHE.get(key)
+    if maps is None:
+        cx, cy, norm = (W - 1) / 2, (H - 1) / 2, (W - 1) / 2
+        u, v = np.meshgrid(np.arange(W, dtype=np.float32), np.arange(H, dtype=np.float32))
+        du, dv = (u - cx) / norm, (v - cy) / norm
+        scale = (1 + key[2] * (du * du + dv * dv)) / (1 + key[2])
+        maps = ((cx + du * scale * norm).astype(np.float32), (cy + dv * scale * norm).astype(np.float32))
+        if len(_DISTORT_CACHE) > 256:
+            _DISTORT_CACHE.clear()
+        _DISTORT_CACHE[key] = maps
+    return np.asarray(cv2.remap(img, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101))
 
 
 def _azimuth_table(rot: np.ndarray, W: int, H: int, f: float, cx: float, cy: float) -> tuple[float, float, int]:
@@ -376,11 +495,13 @@ def _columns(scene: Scene, view: View, ang: np.ndarray, depth: np.ndarray) -> di
 def _occlusion(scene: Scene, view: View, ang: np.ndarray, depth: np.ndarray) -> np.ndarray:
     c = _columns(scene, view, ang, np.ascontiguousarray(depth, dtype=np.float64))
     out = np.zeros(ang.shape[0], np.int8)
+    decor = scene.decor
     for r in range(ang.shape[0]):
         for j in range(int(c["nf"][r])):
-            z0, z1 = scene.boxes[c["f_box"][r, j], 6:8]
-            if z1 < 0.05:
-                continue  # rugs
+            b = c["f_box"][r, j]
+            z0, z1 = scene.boxes[b, 6:8]
+            if z1 < 0.05 or (decor.shape[0] and decor[b]):
+                continue  # rugs, pictures
             level = 2 if z0 <= view.height <= z1 else 1
             out[r] = max(out[r], level)
     return out

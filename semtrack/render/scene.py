@@ -10,7 +10,7 @@ and lights, textures, furniture boxes.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import cv2
@@ -23,7 +23,7 @@ from ..rays.cast import RayCaster
 from ..semantics import RayClass
 from . import materials as mat
 from .config import RenderConf, RenderError
-from .furniture import MATERIALS, place_furniture
+from .furniture import CLUTTER_MATERIALS, FLAT_DECOR, MATERIALS, M, place_clutter, place_furniture
 
 ROOM_RASTER_RES = 0.05  # metres per cell of the room-index raster
 #: Opening kinds in ``Scene.op_kind``.
@@ -63,6 +63,16 @@ class Scene:
     box_look: np.ndarray = field(init=False, repr=False)  # (B, 4): texture, r, g, b tint
     footprints: list[Polygon] = field(repr=False, default_factory=list)
     op_room: np.ndarray = field(init=False, repr=False)  # (O,) room on a window's inner side
+    # Photo styles only (RenderConf.material_set, clutter_set, ao_strength, bounce_strength):
+    #: (B,) bool: flat wall decor (pictures, mirrors, radiators), not counted as occluding.
+    decor: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0, bool))
+    #: float32 raster (room_map's grid) of how enclosed each floor point is (walls and
+    #: furniture nearby, blurred): the soft ambient occlusion of the photo styles.
+    ao_map: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((1, 1), np.float32))
+    #: (R + 1, 3) colour of each room's floor relative to its mean (the bounce light's tint).
+    bounce: np.ndarray = field(repr=False, default_factory=lambda: np.ones((1, 3)))
+    #: per room: the texture families of its walls and floor ("default" when unchanged).
+    surface_families: tuple[tuple[str, str], ...] = ()
 
     @property
     def num_rooms(self) -> int:
@@ -323,12 +333,231 @@ def build_scene(plan: Floorplan, seed: int, conf: RenderConf | None = None) -> S
         look[b, 0] = fur_tex[m]
         look[b, 1:4] = fur_tint[m] * u(0.9, 1.1)
     scene.box_look = look
+    scene.decor = np.zeros(boxes.shape[0], bool)
+    scene.surface_families = tuple(("default", "default") for _ in range(len(plan.rooms) + 1))
+    styled = conf.material_set != "default" or conf.clutter_set != "none" or conf.texture_grain[1] > 0
+    # Everything the photo styles add is drawn from its own stream, after the default draws, so
+    # that RenderConf() gives the same homes as ever.
+    srng = np.random.default_rng([int(seed), 0x57E1E])
+    if styled:
+        _style(scene, conf, srng, add, textures, fur_tex)
     scene.textures = np.ascontiguousarray(np.stack(textures))
     scene.tex_scale = np.asarray(scales, np.float64)
 
     # ---- lights
     _lights(scene, rng, daylight)
+    if conf.light_set == "heldout":
+        _heldout_lights(scene, srng)
+    if conf.ao_strength > 0:
+        scene.ao_map = _ao_map(scene)
+    if conf.bounce_strength > 0:
+        scene.bounce = _bounce(scene)
     return scene
+
+
+def _style(
+    scene: Scene,
+    conf: RenderConf,
+    rng: np.random.Generator,
+    add: Callable[[np.ndarray, float], int],
+    textures: list[np.ndarray],
+    fur_tex: list[int],
+) -> None:
+    """The photo styles' materials, grain and clutter (``RenderConf.material_set``,
+    ``texture_grain``, ``clutter_set``), drawn from ``rng`` (the style stream)."""
+    u = rng.uniform
+    plan, params = scene.plan, scene.room_params
+    families: list[tuple[str, str]] = list(scene.surface_families)
+    if conf.material_set == "photo":
+        ceil_t = add(mat.plaster(rng), u(1.5, 3.0))
+        scene.home_params[HP["ceil_tex"]] = ceil_t
+        for ri in range(params.shape[0]):
+            rtype = plan.rooms[ri].type if ri < len(plan.rooms) else "other"
+            wf = str(rng.choice(mat.PHOTO_WALLS, p=mat.PHOTO_WALL_P))
+            if wf == "paint":
+                wt = add(mat.paint(rng), u(2.0, 3.0))
+            elif wf == "plaster":
+                wt = add(mat.plaster(rng), u(1.5, 3.0))
+            elif wf == "wallpaper":
+                wt = add(mat.wallpaper(rng), u(0.8, 2.0))
+            else:
+                wt = add(mat.patterned_wallpaper(rng), u(0.8, 1.6))
+            paint = mat.WALL_PAINTS[rng.choice(len(mat.WALL_PAINTS), p=mat.WALL_PAINT_P)]
+            params[ri, RP["wall_tex"]] = wt
+            params[ri, RP["wall_r"] : RP["wall_b"] + 1] = mat.srgb_to_linear(np.clip(paint * u(0.9, 1.03), 0, 1))
+            if rtype in ("kitchen", "bathroom", "toilet", "laundry"):
+                ff = "tiles"
+            elif rtype == "bedroom":
+                ff = str(rng.choice(["wood", "carpet", "laminate"], p=[0.45, 0.3, 0.25]))
+            else:
+                ff = str(rng.choice(["wood", "laminate", "tiles"], p=[0.55, 0.3, 0.15]))
+            if ff == "wood":
+                ft = add(mat.wood_planks(rng), u(2.0, 3.2))
+            elif ff == "laminate":
+                ft = add(mat.laminate(rng), u(2.5, 4.0))
+            elif ff == "carpet":
+                ft = add(mat.carpet(rng), u(0.8, 1.5))
+            else:
+                nt = int(rng.choice([2, 3, 4, 6, 8]))
+                ft = add(mat.tiles(rng, n=nt), nt * u(0.2, 0.6))
+            params[ri, RP["floor_tex"]] = ft
+            families[ri] = (wf, ff)
+    elif conf.material_set == "heldout":
+        if rng.random() < 0.5:
+            scene.home_params[HP["ceil_tex"]] = add(mat.concrete(rng), u(2.0, 4.0))
+        params[:, RP["wains_tex"]] = add(mat.subway(rng), u(0.6, 1.2))
+        for ri in range(params.shape[0]):
+            rtype = plan.rooms[ri].type if ri < len(plan.rooms) else "other"
+            wf = str(rng.choice(mat.HELDOUT_WALLS, p=mat.HELDOUT_WALL_P))
+            tint = np.ones(3)
+            if wf == "brick":
+                wt = add(mat.brick(rng), 8 * u(0.065, 0.085) * 2)
+            elif wf == "concrete":
+                wt = add(mat.concrete(rng), u(2.0, 4.0))
+            elif wf == "limewash":
+                wt = add(mat.limewash(rng), u(1.5, 3.0))
+                tint = mat.srgb_to_linear(mat.HELDOUT_PAINTS[int(rng.integers(len(mat.HELDOUT_PAINTS)))])
+            else:
+                wt = add(mat.panelling(rng), u(1.2, 2.4))
+            params[ri, RP["wall_tex"]] = wt
+            params[ri, RP["wall_r"] : RP["wall_b"] + 1] = tint * u(0.9, 1.05)
+            if rtype in ("kitchen", "bathroom", "toilet", "laundry"):
+                ff = str(rng.choice(["hex_tiles", "checker", "terrazzo"]))
+            else:
+                ff = str(rng.choice(mat.HELDOUT_FLOORS, p=[0.4, 0.1, 0.2, 0.1, 0.2]))
+            if ff == "herringbone":
+                ft = add(mat.herringbone(rng), u(0.7, 1.1))
+            elif ff == "hex_tiles":
+                ft = add(mat.hex_tiles(rng), 6 * u(0.12, 0.25))
+            elif ff == "terrazzo":
+                ft = add(mat.terrazzo(rng), u(0.8, 1.5))
+            elif ff == "checker":
+                ft = add(mat.checker(rng), 8 * u(0.25, 0.4))
+            else:
+                ft = add(mat.concrete(rng), u(2.0, 4.0))
+            params[ri, RP["floor_tex"]] = ft
+            params[ri, RP["floor_r"] : RP["floor_b"] + 1] = u(0.9, 1.1)
+            families[ri] = (wf, ff)
+        # another furniture palette: each material its own saturated or dark tint
+        tints = mat.HELDOUT_FURNITURE_TINTS
+        per_mat = [tints[int(rng.integers(len(tints)))] for _ in MATERIALS]
+        for b in range(scene.boxes.shape[0]):
+            m = int(scene.boxes[b, 8])
+            if MATERIALS[m] in ("wood", "wood2", "fabric", "fabric2", "white", "bedding"):
+                scene.box_look[b, 1:4] *= per_mat[m]
+    scene.surface_families = tuple(families)
+    if conf.clutter_set != "none" and (conf.clutter_density > 0 or conf.people_prob > 0):
+        c = place_clutter(
+            plan,
+            rng,
+            scene.boxes,
+            scene.footprints,
+            scene.ceiling,
+            scene.sill,
+            conf.clutter_set,
+            conf.clutter_density,
+            conf.people_prob,
+        )
+        tex: dict[str, int] = {}
+        for name in CLUTTER_MATERIALS:
+            if name == "picture":
+                continue
+            if name == "frame":
+                t = add(mat.plain(rng, base=[0.8, 0.8, 0.8], variation=0.02), 1.0)
+            elif name == "book":
+                t = add(mat.plain(rng, base=[0.6, 0.6, 0.6], variation=0.05), 0.3)
+            elif name == "skin":
+                t = add(mat.plain(rng, base=[0.75, 0.6, 0.5], variation=0.03), 0.5)
+            elif name in ("clothes", "trousers"):
+                t = add(mat.fabric(rng, base=mat.srgb_to_linear([0.6, 0.6, 0.6])), u(0.3, 0.6))
+            elif name == "pot":
+                t = add(mat.plain(rng, base=[0.62, 0.38, 0.26], variation=0.04), 0.5)
+            elif name == "vase":
+                t = add(mat.plain(rng, base=[0.85, 0.85, 0.82], variation=0.03), 0.5)
+            elif name == "cardboard":
+                t = add(mat.carpet(rng, base=mat.srgb_to_linear([0.62, 0.48, 0.32])), 1.0)
+            elif name == "lampshade":
+                t = add(mat.fabric(rng, base=mat.srgb_to_linear([0.95, 0.9, 0.78])), 0.4)
+            elif name == "mirror":
+                t = add(mat.plain(rng, base=[0.75, 0.8, 0.82], variation=0.12), 2.0)
+            else:  # radiator: white fins
+                t = add(mat.wallpaper(rng) * mat.srgb_to_linear([0.92, 0.92, 0.9]), 0.6)
+            tex[name] = t
+        nb = c.boxes.shape[0]
+        look = np.zeros((nb, 4))
+        art = set(c.art)
+        arts: list[int] = []  # at most 12 pictures per home, then repeated (memory)
+        for b in range(nb):
+            m = int(c.boxes[b, 8])
+            name = (MATERIALS + CLUTTER_MATERIALS)[m]
+            if b in art:
+                if len(arts) < 12:
+                    arts.append(add(mat.art(rng), float(2 * max(c.boxes[b, 4], c.boxes[b, 7] - c.boxes[b, 6]))))
+                    look[b, 0] = arts[-1]
+                else:
+                    look[b, 0] = arts[int(rng.integers(len(arts)))]
+            elif name in tex:
+                look[b, 0] = tex[name]
+            else:
+                look[b, 0] = fur_tex[m]
+            look[b, 1:4] = c.tints[b] * u(0.9, 1.1)
+        flat = {M[n] for n in FLAT_DECOR}
+        scene.boxes = np.ascontiguousarray(np.concatenate([scene.boxes, c.boxes]))
+        scene.box_look = np.concatenate([scene.box_look, look])
+        scene.decor = np.concatenate([scene.decor, np.isin(c.boxes[:, 8].astype(int), list(flat))])
+        scene.footprints = list(scene.footprints) + c.footprints
+    lo, hi = conf.texture_grain
+    if hi > 0:
+        amount = u(lo, hi)
+        for i in range(len(textures)):
+            textures[i] = mat.grain(rng, textures[i], amount)
+
+
+def _heldout_lights(scene: Scene, rng: np.random.Generator) -> None:
+    """The held-out light set: cool fluorescent ceiling lights, a warm evening sky at the
+    windows and a flatter, bluer ambient."""
+    lt = scene.lights
+    cool = np.array([rng.uniform(0.8, 0.9), rng.uniform(0.95, 1.0), 1.0])
+    evening = np.array([1.0, rng.uniform(0.72, 0.85), rng.uniform(0.5, 0.65)])
+    for i in range(lt.shape[0]):
+        colour = lt[i, 3:6]
+        level = float(colour.mean())
+        lt[i, 3:6] = (cool if lt[i, 10] > 0 else evening) * level * (1.15 if lt[i, 10] > 0 else 1.0)
+    amb = scene.room_params[:, RP["amb_r"] : RP["amb_b"] + 1]
+    scene.room_params[:, RP["amb_r"] : RP["amb_b"] + 1] = amb.mean(axis=1, keepdims=True) * cool * 1.2
+
+
+def _ao_map(scene: Scene) -> np.ndarray:
+    """How enclosed each point of the floor is: walls, windows, closed doors and furniture that
+    stands on the floor rasterised on the room grid, Gaussian-blurred (sigma 0.18 m)."""
+    occ = np.zeros(scene.room_map.shape, np.float32)
+    x0, y0 = scene.room_map_origin
+
+    def fill(quad: np.ndarray) -> None:
+        pts = (quad - [x0, y0]) / ROOM_RASTER_RES - 0.5
+        cv2.fillPoly(occ, [np.round(pts * 16).astype(np.int32).reshape(-1, 1, 2)], 1.0, cv2.LINE_8, 4)
+
+    for quad in scene.caster.segments.pieces:
+        fill(np.asarray(quad))
+    for b in scene.boxes:
+        cx, cy, ux, uy, hx, hy, z0, z1 = b[:8]
+        if z0 > 0.1 or z1 < 0.15:
+            continue
+        ax, ay = np.array([ux, uy]) * hx, np.array([-uy, ux]) * hy
+        c = np.array([cx, cy])
+        fill(np.array([c - ax - ay, c + ax - ay, c + ax + ay, c - ax + ay]))
+    return np.ascontiguousarray(cv2.GaussianBlur(occ, (0, 0), 0.18 / ROOM_RASTER_RES))
+
+
+def _bounce(scene: Scene) -> np.ndarray:
+    """(R + 1, 3) each room's floor colour (mean albedo of its floor texture times its gain),
+    divided by its mean: the tint of the light the floor bounces onto walls and ceiling."""
+    out = np.ones((scene.room_params.shape[0], 3))
+    for ri in range(out.shape[0]):
+        t = int(scene.room_params[ri, RP["floor_tex"]])
+        c = scene.textures[t].reshape(-1, 3).mean(axis=0) * scene.room_params[ri, RP["floor_r"] : RP["floor_b"] + 1]
+        out[ri] = c / max(float(c.mean()), 1e-6)
+    return np.clip(out, 0.7, 1.4)
 
 
 def _opening_table(plan: Floorplan, rng: np.random.Generator) -> np.ndarray:

@@ -5,13 +5,15 @@ home 23 % of rays are under 1 m, REFERENCE.md sim-to-real), so views are drawn f
 
 * ``room``    anywhere in a room (rooms drawn by the square root of their area, so small rooms
               and closets get their share), at least 0.25 m from walls;
-* ``wall``    0.12-0.8 m in front of a wall, half of them facing it;
+* ``wall``    0.12-0.8 m in front of a wall (``RenderConf.wall_distance``), half of them facing it;
 * ``doorway`` in or next to a doorway, looking through it or along it;
 * ``small``   in the home's smallest rooms (storage, toilets, corridors) close to anything.
 
 Never inside a wall or a piece of furniture. Camera height, pitch and roll come from
 ``RenderConf`` (a share of heights from the wide range, so depth scale cannot rest on a height
-prior).
+prior). ``RenderConf.view_mix`` weighs the strategies: the photo style draws fewer ``wall`` and
+``small`` views, farther from walls, so that about 25 % of its rays are under 1 m (real homes)
+instead of the default's ~35 %.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from .config import RenderConf, RenderError
 from .renderer import View, _wall_distance
 from .scene import Scene
 
-#: Mixture weights of the sampling strategies.
+#: Mixture weights of the sampling strategies (the defaults of ``RenderConf.view_mix``).
 STRATEGIES = (("room", 0.45), ("wall", 0.27), ("doorway", 0.13), ("small", 0.15))
 SMALL_ROOMS = ("storage", "toilet", "bathroom", "corridor", "laundry", "entrance")
 #: A drawn camera position: x, y (metres), yaw (radians), the clearance it needs (metres).
@@ -90,7 +92,7 @@ class ViewSampler:
         :raises RenderError: no valid position in 200 draws.
         """
         names = [s for s, _ in STRATEGIES]
-        p = np.array([w for _, w in STRATEGIES])
+        p = np.array(self.conf.view_mix, dtype=np.float64)
         if not self.doors:
             p[names.index("doorway")] = 0
         p = p / p.sum()
@@ -135,7 +137,7 @@ class ViewSampler:
         u = (b - a) / L
         n = np.array([-u[1], u[0]])  # inward for a counter-clockwise ring
         half = max((w.thickness for w in self.scene.plan.walls), default=0.0) / 2
-        d = rng.uniform(0.12, 0.8)
+        d = rng.uniform(*self.conf.wall_distance)
         p = a + u * rng.uniform(0.15, L - 0.15) + n * (d + half)
         if rng.random() < 0.5:
             yaw = math.atan2(-n[1], -n[0]) + rng.uniform(-1.0, 1.0)  # facing the wall
