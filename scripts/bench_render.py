@@ -3,7 +3,9 @@ type, furniture occlusion), camera effects and JPEG encoding included, against t
 reference renderer (``semtrack.render.reference``: same geometry, no furniture or lighting)
 timed on the same views in the same run.
 
-Prints one JSON line. Usage:  python scripts/bench_render.py [--homes 3 --views 100]
+Prints one JSON line. Usage:  python scripts/bench_render.py [--homes 3 --views 100] [--config photo]
+(``--config``: a preset or YAML file whose ``render:`` section is used, e.g. the render styles
+``photo`` and ``heldout``; default: ``RenderConf()``).
 """
 
 from __future__ import annotations
@@ -30,17 +32,21 @@ def main() -> None:
     ap.add_argument("--homes", type=int, default=3, help="generated homes (seeds 0..N-1)")
     ap.add_argument("--views", type=int, default=100, help="timed views per home")
     ap.add_argument("--reference-views", type=int, default=10, help="views per home timed with the reference")
+    ap.add_argument("--config", default=None, help="preset or YAML file (its render: section), e.g. photo, heldout")
     args = ap.parse_args()
 
-    renderer = Renderer()
+    from semtrack.config import load_config
+
+    conf = load_config(args.config).render if args.config else None
+    renderer = Renderer(conf)
     fast, ref, build = [], [], []
     for seed in range(args.homes):
         plan = generate_house(seed)
         t0 = time.perf_counter()
-        scene = build_scene(plan, seed)
+        scene = build_scene(plan, seed, conf)
         build.append(time.perf_counter() - t0)
         rng = np.random.default_rng(seed)
-        sampler = ViewSampler(scene)
+        sampler = ViewSampler(scene, conf)
         views = [sampler.sample(rng)[0] for _ in range(args.views)]
         renderer.render(scene, views[0], seed=0)  # compile outside the timing
         for i, v in enumerate(views):
@@ -56,6 +62,7 @@ def main() -> None:
     ref_ms = 1e3 * statistics.median(ref)
     out = {
         "benchmark": "render",
+        "config": args.config or "default",
         "size": "320x180",
         "threads": 1,
         "homes": args.homes,

@@ -228,7 +228,9 @@ def test_a_users_file_and_the_version_check(tmp_path):
     mine.write_text("tracker: [1, 2\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_config(mine)
-    with pytest.raises(ConfigError, match=r"no config file or preset 'nope'; presets: hybrid, images, paper, particle"):
+    with pytest.raises(
+        ConfigError, match=r"no config file or preset 'nope'; presets: heldout, hybrid, images, paper, particle, photo"
+    ):
         load_config("nope")
 
 

@@ -93,6 +93,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     m.add_argument("--fov", type=float, default=80.0, help="horizontal field of view, degrees")
     m.add_argument("--depth-maps", action="store_true", help="also store per-pixel depth (float16) and class maps")
     m.add_argument("--stats", default=None, help="write dataset statistics (JSON) here when done")
+    add_config_options(m)  # its render: section, e.g. --config photo (the camera is --size / --fov)
     m.set_defaults(func=_dataset_make)
     s = dsub.add_parser(
         "stats",
@@ -178,6 +179,7 @@ def _render(args: argparse.Namespace) -> int:
 
 def _dataset_make(args: argparse.Namespace) -> int:
     from ..render.dataset import make_dataset
+    from . import command_config
 
     inputs = command_inputs(args, *(args.plans or []))
     check_output(args.output, True, inputs=inputs, folder=True)
@@ -194,6 +196,7 @@ def _dataset_make(args: argparse.Namespace) -> int:
         size=args.size,
         fov=args.fov,
         depth_maps=args.depth_maps,
+        conf=command_config(args).render,
         progress=True,
         ray=args.ray,
     )

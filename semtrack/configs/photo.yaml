@@ -14,8 +14,9 @@ render:
   motion_blur_prob: 0.25
   motion_blur_px: [3, 9]
   jpeg_quality: [45, 92]
+  blur_sigma: [0.0, 0.6]
   material_set: photo
-  texture_grain: [0.02, 0.08]
+  texture_grain: [0.05, 0.14]
   clutter_set: photo
   clutter_density: 0.7
   people_prob: 0.15

@@ -202,6 +202,10 @@ def make_dataset(
         old = json.loads(mpath.read_text())
         mine = {k: v for k, v in settings.items()}
         theirs = {k: old.get(k) for k in settings}
+        if isinstance(theirs.get("render"), dict):
+            # a dataset made before a RenderConf field existed was made with its default
+            defaults = json.loads(json.dumps(to_dict(RenderConf())))
+            theirs["render"] = {**{k: v for k, v in defaults.items() if k not in theirs["render"]}, **theirs["render"]}
         if json.loads(json.dumps(mine)) != theirs:
             diff = [k for k in settings if json.loads(json.dumps(mine[k])) != theirs[k]]
             raise DatasetError(

@@ -657,30 +657,33 @@ def photo_pass(
             px, py, pz = ox + t * dx, oy + t * dy, h + t * s
             f = 1.0
             if use_ao:
-                if c == PIX_FLOOR:
-                    occ = _grid(ao_map, rm_x0, rm_y0, rm_res, px, py)
-                    f = 1.0 - ao_strength * 0.75 * min(1.0, occ * 1.8) ** 1.5
-                elif c == PIX_CEILING:
-                    occ = _grid(ao_map, rm_x0, rm_y0, rm_res, px, py)
-                    f = 1.0 - ao_strength * 0.5 * min(1.0, occ * 1.8) ** 1.5
+                if c == PIX_FLOOR or c == PIX_CEILING:
+                    occ = min(1.0, 1.8 * _grid(ao_map, rm_x0, rm_y0, rm_res, px, py))
+                    f = 1.0 - ao_strength * (0.75 if c == PIX_FLOOR else 0.5) * occ * math.sqrt(occ)
                 elif c == PIX_FURNITURE:
-                    occ = _grid(ao_map, rm_x0, rm_y0, rm_res, px - 0.05 * dx, py - 0.05 * dy)
-                    f = 1.0 - ao_strength * 0.5 * min(1.0, occ * 1.5) * math.exp(-pz / 0.4)
+                    if pz < 1.2:
+                        occ = min(1.0, 1.5 * _grid(ao_map, rm_x0, rm_y0, rm_res, px - 0.05 * dx, py - 0.05 * dy))
+                        f = 1.0 - ao_strength * 0.5 * occ * math.exp(-pz / 0.4)
                 else:
                     occ = _grid(ao_map, rm_x0, rm_y0, rm_res, px - 0.12 * dx, py - 0.12 * dy)
-                    corner = min(1.0, max(0.0, (occ - 0.18) / 0.3))
-                    dark = 0.4 * corner + 0.4 * math.exp(-pz / 0.22) + 0.3 * math.exp(-(ceil - pz) / 0.3)
+                    dark = 0.4 * min(1.0, max(0.0, (occ - 0.18) / 0.3))
+                    if pz < 1.0:
+                        dark += 0.4 * math.exp(-pz / 0.22)
+                    elif ceil - pz < 1.2:
+                        dark += 0.3 * math.exp(-(ceil - pz) / 0.3)
                     f = 1.0 - ao_strength * min(0.8, dark)
             if use_bounce and c != PIX_FLOOR:
                 room = int(_grid(room_map, rm_x0, rm_y0, rm_res, px - 0.1 * dx, py - 0.1 * dy))
                 if room < 0 or room > R:
                     room = R
-                w = bounce_strength * (0.5 if c == PIX_CEILING else math.exp(-pz / 1.2))
-                for ch in range(3):
-                    lin[v, u, ch] *= f * (1.0 + w * (bounce[room, ch] - 1.0))
+                w = bounce_strength * (0.5 if c == PIX_CEILING else max(0.0, 1.0 - pz / 2.4))
+                lin[v, u, 0] *= f * (1.0 + w * (bounce[room, 0] - 1.0))
+                lin[v, u, 1] *= f * (1.0 + w * (bounce[room, 1] - 1.0))
+                lin[v, u, 2] *= f * (1.0 + w * (bounce[room, 2] - 1.0))
             elif f != 1.0:
-                for ch in range(3):
-                    lin[v, u, ch] *= f
+                lin[v, u, 0] *= f
+                lin[v, u, 1] *= f
+                lin[v, u, 2] *= f
 
 
 @numba.njit(cache=True, fastmath=True, error_model="numpy")
