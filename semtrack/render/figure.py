@@ -1,8 +1,9 @@
-"""The README's picture of the renderer: 12 views from 3 generated homes, each with its
+"""The README's pictures of the renderer: 12 views from 3 generated homes, each with its
 ground-truth rays drawn under it (depth as bars coloured by class; a dot marks rays whose wall
-furniture hides).
+furniture hides); and the same views in the three render styles (default, photo, held-out).
 
     python -m semtrack.render.figure docs/renders.png
+    python -m semtrack.render.figure --styles docs/renders_styles.png
 """
 
 from __future__ import annotations
@@ -96,5 +97,75 @@ def save_render_figure(
     plt.close(fig)
 
 
+def save_style_figure(
+    path: str | os.PathLike[str],
+    homes: Sequence[tuple[int, str]] = ((11, "room"), (42, "room"), (5, "doorway"), (30, "room"), (23, "room")),
+    seed: int = 0,
+) -> None:
+    """The same views (drawn by the photo style's sampler, one per (home, strategy)) rendered in
+    each style of ``config.STYLES``: one row per style, one column per view."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..floorplan.generator import generate_house
+    from ..types import ray_angles
+    from .config import STYLES, style_conf
+    from .renderer import Renderer
+    from .scene import build_scene
+    from .views import ViewSampler
+
+    confs = {name: style_conf(name) for name in STYLES}
+    columns: list[dict[str, np.ndarray]] = []
+    titles: list[str] = []
+    for k, (h, wanted) in enumerate(homes):
+        plan = generate_house(h)
+        scenes = {name: build_scene(plan, h, c) for name, c in confs.items()}
+        sampler = ViewSampler(scenes["photo"])
+        rng = np.random.default_rng([seed, h])
+        rel = ray_angles(40, confs["default"].camera.hfov_deg)
+        while True:  # a view that shows a room, not a wall a metre away
+            v, got = sampler.sample(rng)
+            depth = scenes["default"].caster.cast(np.array([[v.x, v.y]]), (v.yaw + rel)[None]).depth[0]
+            if got == wanted and float(np.median(depth)) > 2.2:
+                break
+        columns.append({name: Renderer(c).render(scenes[name], v, seed=k).image for name, c in confs.items()})
+        room = scenes["default"].room_at((v.x, v.y))
+        rtype = scenes["default"].room_types[room] if room >= 0 else "other"
+        titles.append(f"home {h}, {rtype}, h {v.height:.2f} m")
+    labels = {
+        "default": "default\n(RenderConf())",
+        "photo": "photo\n(training)",
+        "heldout": "held-out\n(never trained on)",
+    }
+    fig, axes = plt.subplots(len(STYLES), len(columns), figsize=(len(columns) * 3.3, len(STYLES) * 2.0), dpi=110)
+    for c, col in enumerate(columns):
+        for r, name in enumerate(STYLES):
+            ax = axes[r, c]
+            ax.imshow(col[name])
+            ax.set_xticks([])
+            ax.set_yticks([])
+            if r == 0:
+                ax.set_title(titles[c], fontsize=8)
+            if c == 0:
+                ax.set_ylabel(labels.get(name, name), fontsize=8)
+    fig.suptitle(
+        "The same views in the three render styles (320x180, 80° HFOV; identical ground-truth rays): "
+        "photo = --config photo, held-out = --config heldout",
+        fontsize=9,
+    )
+    fig.subplots_adjust(wspace=0.03, hspace=0.04, top=0.9)
+    from ..atomic import AtomicOutput
+
+    with AtomicOutput(path) as out:
+        fig.savefig(out.stream, format="png", bbox_inches="tight")
+    plt.close(fig)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    save_render_figure(sys.argv[1] if len(sys.argv) > 1 else "docs/renders.png")
+    args = sys.argv[1:]
+    if args[:1] == ["--styles"]:
+        save_style_figure(args[1] if len(args) > 1 else "docs/renders_styles.png")
+    else:
+        save_render_figure(args[0] if args else "docs/renders.png")
