@@ -612,7 +612,6 @@ def photo_pass(
     cam: np.ndarray,
     yaw: float,
     ao_map: np.ndarray,
-    room_map: np.ndarray,
     rm_x0: float,
     rm_y0: float,
     rm_res: float,
@@ -625,15 +624,14 @@ def photo_pass(
     """The photo styles' lighting on ``lin`` (in place), from each pixel's depth and class:
     soft ambient occlusion from ``ao_map`` (darker at corners, at the wall-floor and
     wall-ceiling junctions, around furniture), the floor's colour bounced onto walls and the
-    ceiling (``bounce``, per room), and ``window_gain`` (RGB) on window pixels brighter than
+    ceiling (``bounce``: the RGB tint of the camera's room), and ``window_gain`` (RGB) on window pixels brighter than
     ``window_level`` (the sky and the ground outside)."""
     H, W = cmap.shape
-    R = bounce.shape[0] - 1
     ox, oy, h, ceil = cam[0], cam[1], cam[2], cam[3]
     fwx, fwy = math.cos(yaw), math.sin(yaw)
     rtx, rty = math.sin(yaw), -math.cos(yaw)
     use_ao = ao_strength > 0.0 and ao_map.shape[0] > 1
-    use_bounce = bounce_strength > 0.0 and bounce.shape[0] > 1
+    use_bounce = bounce_strength > 0.0
     for v in range(H):
         yc = (v - cy) / fx
         for u in range(W):
@@ -673,13 +671,10 @@ def photo_pass(
                         dark += 0.3 * math.exp(-(ceil - pz) / 0.3)
                     f = 1.0 - ao_strength * min(0.8, dark)
             if use_bounce and c != PIX_FLOOR:
-                room = int(_grid(room_map, rm_x0, rm_y0, rm_res, px - 0.1 * dx, py - 0.1 * dy))
-                if room < 0 or room > R:
-                    room = R
                 w = bounce_strength * (0.5 if c == PIX_CEILING else max(0.0, 1.0 - pz / 2.4))
-                lin[v, u, 0] *= f * (1.0 + w * (bounce[room, 0] - 1.0))
-                lin[v, u, 1] *= f * (1.0 + w * (bounce[room, 1] - 1.0))
-                lin[v, u, 2] *= f * (1.0 + w * (bounce[room, 2] - 1.0))
+                lin[v, u, 0] *= f * (1.0 + w * (bounce[0] - 1.0))
+                lin[v, u, 1] *= f * (1.0 + w * (bounce[1] - 1.0))
+                lin[v, u, 2] *= f * (1.0 + w * (bounce[2] - 1.0))
             elif f != 1.0:
                 lin[v, u, 0] *= f
                 lin[v, u, 1] *= f
@@ -693,7 +688,8 @@ def saturate(img: np.ndarray, factor: float) -> None:
     for v in range(H):
         for u in range(W):
             r, g, b = float(img[v, u, 0]), float(img[v, u, 1]), float(img[v, u, 2])
-            y = 0.299 * r + 0.587 * g + 0.114 * b
-            for ch, x in ((0, r), (1, g), (2, b)):
-                z = y + factor * (x - y)
-                img[v, u, ch] = 0 if z <= 0.0 else 255 if z >= 255.0 else int(z + 0.5)
+            y = (1.0 - factor) * (0.299 * r + 0.587 * g + 0.114 * b) + 0.5
+            r, g, b = y + factor * r, y + factor * g, y + factor * b
+            img[v, u, 0] = 0 if r <= 0.0 else 255 if r >= 255.0 else int(r)
+            img[v, u, 1] = 0 if g <= 0.0 else 255 if g >= 255.0 else int(g)
+            img[v, u, 2] = 0 if b <= 0.0 else 255 if b >= 255.0 else int(b)

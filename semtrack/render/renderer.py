@@ -17,6 +17,7 @@ rays it hides (1: partly, below the camera; 2: at the camera's eye height).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass, field
 
@@ -280,6 +281,9 @@ class Renderer:
         gain = float(srng.uniform(*c.window_gain))
         rgb = np.asarray(c.window_tint, np.float64) * gain
         day = float(scene.home_params[21])
+        room = scene.room_at((view.x, view.y))
+        if room < 0:
+            room = scene.num_rooms  # the row of "outside every room"
         K.photo_pass(
             lin,
             dmap,
@@ -291,12 +295,11 @@ class Renderer:
             camv,
             float(view.yaw),
             scene.ao_map,
-            scene.room_map,
             scene.room_map_origin[0],
             scene.room_map_origin[1],
             ROOM_RASTER_RES,
             c.ao_strength,
-            scene.bounce,
+            np.ascontiguousarray(scene.bounce[min(room, scene.bounce.shape[0] - 1)]),
             c.bounce_strength,
             rgb,
             0.45 * day,
@@ -328,7 +331,8 @@ class Renderer:
         lut = _LUT
         if camera:
             assert srng is not None
-            contrast, lift = float(srng.uniform(*c.tone_contrast)), float(srng.uniform(*c.black_lift))
+            contrast = round(float(srng.uniform(*c.tone_contrast)), 2)
+            lift = round(float(srng.uniform(*c.black_lift)), 3)
             sat, k1 = float(srng.uniform(*c.saturation)), round(float(srng.uniform(*c.lens_distortion)), 3)
             lut = tone_lut(c.tone_curve, contrast, lift)
             extra = {
@@ -377,6 +381,7 @@ def _camera_effects(c: RenderConf) -> bool:
     )
 
 
+@functools.lru_cache(maxsize=1024)
 def tone_lut(curve: str, contrast: float, lift: float) -> np.ndarray:
     """The 4096-entry linear -> uint8 table of a tone curve (``RenderConf.tone_curve``): "srgb"
     the sRGB curve; "phone" sRGB then an S-curve (smoothstep blended in by ``contrast``);
@@ -390,7 +395,9 @@ def tone_lut(curve: str, contrast: float, lift: float) -> np.ndarray:
     if curve != "srgb":
         y = (1 - contrast) * y + contrast * y * y * (3 - 2 * y)
     y = lift + (1 - lift) * y
-    return np.asarray(np.clip(np.round(255 * y), 0, 255), np.uint8)
+    out = np.asarray(np.clip(np.round(255 * y), 0, 255), np.uint8)
+    out.flags.writeable = False  # shared by the cache
+    return out
 
 
 _DISTORT_CACHE: dict[tuple[int, int, float], tuple[np.ndarray, np.ndarray]] = {}
