@@ -74,7 +74,7 @@ def test_style_conf_reads_the_presets_and_styles_render():
         v, _ = ViewSampler(scene).sample(np.random.default_rng(0))
         s = Renderer(conf).render(scene, v, seed=1)
         assert s.image.shape == (180, 320, 3) and s.jpeg and s.depth.shape == (40,)
-        assert {"tone_curve", "lens_k1", "saturation", "window_gain"} <= set(s.effects)
+        assert {"tone_curve", "lens_k1", "saturation", "sharpen", "bloom", "window_gain"} <= set(s.effects)
 
 
 def _views(scene, n, seed=0):
@@ -179,6 +179,8 @@ def test_photo_view_sampler_matches_real_homes_share_of_short_rays():
         ("tone_contrast", (0.5, 0.2), "low <= high"),
         ("black_lift", (0.0, 0.5), r"must lie in \[0.0, 0.3\]"),
         ("saturation", (0.5, 4.0), r"must lie in \[0.0, 3.0\]"),
+        ("sharpen", (0.0, 5.0), r"must lie in \[0.0, 3.0\]"),
+        ("bloom", 3.0, r"must be in \[0, 2\]"),
         ("motion_blur_px", (1, 5), r"must lie in \[3, 31\]"),
         ("view_mix", (0.0, 0.0, 0.0, 0.0), "not all 0"),
         ("view_mix", (1.0, -1.0, 0.5, 0.5), "non-negative"),

@@ -4,7 +4,8 @@
 # concrete, limewash in bold colours, panelling, herringbone, hexagon tiles, terrazzo,
 # checker), clutter_set heldout (mirrors, clocks, floor lamps, boxes, radiators, coat racks),
 # light_set heldout (cool fluorescent lights, evening sky), a film-like tone curve with lifted
-# blacks and low saturation, stronger barrel distortion, more noise and vignetting, lower JPEG.
+# blacks and low saturation, a stronger glow, no sharpening, stronger barrel distortion, more
+# noise and vignetting, lower JPEG.
 # Use:  semtrack dataset make --config heldout -o data/heldout ...   (evaluation only)
 version: 1
 render:
@@ -35,5 +36,6 @@ render:
   tone_contrast: [0.3, 0.6]
   black_lift: [0.04, 0.1]
   saturation: [0.6, 0.95]
+  bloom: 1.0
   view_mix: [0.66, 0.11, 0.12, 0.11]
   wall_distance: [0.35, 1.3]

@@ -1,7 +1,8 @@
 # The photo-like training style of the renderer: per-room textures with grain, clutter and
 # people (never in the ground truth), soft ambient occlusion, coloured bounce light, blown-out
-# windows, phone tone curves, lens distortion, stronger motion blur and JPEG, camera heights
-# 1.0-1.8 m, and a view sampler with ~25 % of rays under 1 m (real homes) instead of ~35 %.
+# windows with a glow, phone tone curves and sharpening, lens distortion, stronger motion blur
+# and JPEG, camera heights 1.0-1.8 m, and a view sampler with ~25 % of rays under 1 m (real
+# homes) instead of ~35 %.
 # Use:  semtrack dataset make --config photo ...   semtrack train --data render --config photo
 # Never mix with heldout.yaml, the held-out style kept out of every training run.
 version: 1
@@ -28,5 +29,7 @@ render:
   tone_contrast: [0.1, 0.5]
   black_lift: [0.0, 0.05]
   saturation: [0.9, 1.35]
+  sharpen: [0.0, 0.8]
+  bloom: 0.5
   view_mix: [0.66, 0.11, 0.12, 0.11]
   wall_distance: [0.35, 1.3]

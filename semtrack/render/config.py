@@ -164,6 +164,9 @@ class RenderConf:
     :param tone_contrast: per-view range of the S-curve strength, [0, 1].
     :param black_lift: per-view range of the lifted black level (fraction of full scale), [0, 0.3].
     :param saturation: per-view range of the saturation factor (1 unchanged), [0, 3].
+    :param sharpen: per-view range of the unsharp-mask amount (a phone's sharpening), [0, 3];
+        (0, 0) none.
+    :param bloom: [0, 2], glow around over-exposed highlights (windows, lamps); 0 none.
     :param motion_blur_px: range of the motion-blur length, pixels (integers, 3-31).
     :param view_mix: weights of the view sampler's strategies ``room``, ``wall``, ``doorway``,
         ``small`` (``views.STRATEGIES``), non-negative, not all 0; fewer ``wall`` and ``small``
@@ -213,6 +216,8 @@ class RenderConf:
     tone_contrast: tuple[float, float] = (0.0, 0.0)
     black_lift: tuple[float, float] = (0.0, 0.0)
     saturation: tuple[float, float] = (1.0, 1.0)
+    sharpen: tuple[float, float] = (0.0, 0.0)
+    bloom: float = 0.0
     motion_blur_px: tuple[int, int] = (3, 7)
     view_mix: tuple[float, float, float, float] = (0.45, 0.27, 0.13, 0.15)
     wall_distance: tuple[float, float] = (0.12, 0.8)
@@ -276,6 +281,9 @@ class RenderConf:
         _check_range(self, "tone_contrast", 0.0, 1.0)
         _check_range(self, "black_lift", 0.0, 0.3)
         _check_range(self, "saturation", 0.0, 3.0)
+        _check_range(self, "sharpen", 0.0, 3.0)
+        if not (math.isfinite(self.bloom) and 0.0 <= self.bloom <= 2.0):
+            raise invalid(self, "bloom", f"must be in [0, 2], got {self.bloom}")
         _check_range(self, "motion_blur_px", 3, 31)
         w = self.view_mix
         if len(w) != 4 or not all(math.isfinite(v) and v >= 0.0 for v in w) or sum(w) <= 0.0:

@@ -334,13 +334,18 @@ class Renderer:
             contrast = round(float(srng.uniform(*c.tone_contrast)), 2)
             lift = round(float(srng.uniform(*c.black_lift)), 3)
             sat, k1 = float(srng.uniform(*c.saturation)), round(float(srng.uniform(*c.lens_distortion)), 3)
+            sharp = float(srng.uniform(*c.sharpen))
             lut = tone_lut(c.tone_curve, contrast, lift)
+            if c.bloom > 0:
+                lin = _bloom(lin, gain, c.bloom)
             extra = {
                 "tone_curve": c.tone_curve,
                 "tone_contrast": round(contrast, 4),
                 "black_lift": round(lift, 4),
                 "saturation": round(sat, 4),
                 "lens_k1": k1,
+                "sharpen": round(sharp, 4),
+                "bloom": c.bloom,
             }
         K.tone_pass(lin, gain.astype(np.float64), read, shot, vig, noise_seed, lut, out)
         if camera:
@@ -348,6 +353,9 @@ class Renderer:
                 out = distort(out, k1)
             if abs(sat - 1.0) > 1e-6:
                 K.saturate(out, sat)
+            if sharp > 1e-3:
+                soft = cv2.GaussianBlur(out, (0, 0), 1.0)
+                out = cv2.addWeighted(out, 1.0 + sharp, soft, -sharp, 0.0)
         if sigma > 0.3:
             out = cv2.GaussianBlur(out, (0, 0), sigma)
         if motion:
@@ -371,9 +379,23 @@ class Renderer:
         return out, params, quality
 
 
+def _bloom(lin: np.ndarray, gain: np.ndarray, strength: float) -> np.ndarray:
+    """``lin`` plus a glow of what exposure ``gain`` clips (above 1), blurred at quarter size."""
+    H, W = lin.shape[:2]
+    small = cv2.resize(lin, (max(1, W // 4), max(1, H // 4)), interpolation=cv2.INTER_AREA)
+    over = np.maximum(small * gain.astype(np.float32) - 1.0, 0.0)
+    if not over.any():
+        return lin
+    glow = cv2.GaussianBlur(over, (0, 0), 2.0)
+    up = cv2.resize(glow, (W, H), interpolation=cv2.INTER_LINEAR)
+    return np.asarray(lin + (strength * 0.25) * up / gain.astype(np.float32), np.float32)
+
+
 def _camera_effects(c: RenderConf) -> bool:
     return (
         c.tone_curve != "srgb"
+        or c.sharpen != (0.0, 0.0)
+        or c.bloom > 0
         or c.black_lift != (0.0, 0.0)
         or c.saturation != (1.0, 1.0)
         or c.lens_distortion != (0.0, 0.0)
