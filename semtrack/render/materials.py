@@ -191,15 +191,13 @@ def srgb_to_linear(c: ArrayLike) -> np.ndarray:
 # the "heldout" set share no family and no palette: the held-out set is a different building.
 
 
-def grain(rng: np.random.Generator, tex: np.ndarray, amount: float) -> np.ndarray:
-    """``tex`` times fine procedural grain (per-texel noise, slightly smoothed) of ``amount``."""
-    if amount <= 0:
-        return tex
-    size = tex.shape[0]
+def grain_map(rng: np.random.Generator, amount: float, size: int = TEX_SIZE) -> np.ndarray:
+    """A multiplicative (S, S, 1) map of fine procedural grain (per-texel noise, slightly
+    smoothed, over a faint mottle) of ``amount``; one per home, multiplied into its textures."""
     n = rng.uniform(-1, 1, (size, size)).astype(np.float32)
-    n = 0.6 * n + 0.4 * np.roll(n, 1, axis=0) * 0.5 + 0.4 * np.roll(n, 1, axis=1) * 0.5
+    n = 0.6 * n + 0.2 * np.roll(n, 1, axis=0) + 0.2 * np.roll(n, 1, axis=1)
     n += 0.5 * _noise(rng, size, 48)
-    return np.asarray(tex * (1.0 + amount * n)[..., None], np.float32)
+    return np.asarray((1.0 + amount * n)[..., None], np.float32)
 
 
 def plaster(rng: np.random.Generator, size: int = TEX_SIZE) -> np.ndarray:

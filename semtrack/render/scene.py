@@ -508,9 +508,9 @@ def _style(
         scene.footprints = list(scene.footprints) + c.footprints
     lo, hi = conf.texture_grain
     if hi > 0:
-        amount = u(lo, hi)
+        g = mat.grain_map(rng, u(lo, hi))
         for i in range(len(textures)):
-            textures[i] = mat.grain(rng, textures[i], amount)
+            textures[i] = textures[i] * g
 
 
 def _heldout_lights(scene: Scene, rng: np.random.Generator) -> None:
