@@ -509,6 +509,213 @@ class _Spots:
         return not fp.buffer(0.05).intersects(self.windows)
 
 
+class _Boxes:
+    """The clutter boxes being placed: rows, a tint per row, the rows with their own picture."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self.rows: list[list[float]] = []
+        self.tints: list[np.ndarray] = []
+        self.art: list[int] = []
+
+    def add(
+        self, parts: list[Part], origin: np.ndarray, u: np.ndarray, n: np.ndarray, room: int, tint: np.ndarray
+    ) -> None:
+        for r in _place_parts(parts, origin, u, n, room):
+            self.rows.append(r)
+            self.tints.append(tint)
+
+    def colour(self) -> np.ndarray:
+        """A muted random colour (tints multiply near-grey textures)."""
+        grey = self.rng.uniform(0.3, 1.3)
+        return np.clip(grey * (0.55 + 0.45 * self.rng.uniform(0.3, 1.7, 3)), 0.15, 1.6)
+
+
+def _photo_walls(b: _Boxes, spots: _Spots, ri: int, ceiling: float, density: float) -> None:
+    """Framed pictures and a wall shelf with books."""
+    rng, u_ = b.rng, b.rng.uniform
+    for _ in range(int(rng.binomial(3, density * 0.6))):
+        w = u_(0.3, 1.0)
+        h = w * u_(0.6, 1.3)
+        got = spots.wall(w + 0.06, 0.03)
+        if got is None or not spots.decor_ok(got[3]):
+            continue
+        origin, u, n, _fp = got
+        zc = min(u_(1.3, 1.7), ceiling - h / 2 - 0.2)
+        frame = np.asarray(rng.choice([[0.3, 0.3, 0.3], [1.0, 1.0, 1.0], [0.8, 0.6, 0.4]]))
+        b.add(
+            [(-w / 2 - 0.03, 0, w / 2 + 0.03, 0.02, zc - h / 2 - 0.03, zc + h / 2 + 0.03, "frame")],
+            origin,
+            u,
+            n,
+            ri,
+            frame,
+        )
+        b.art.append(len(b.rows))
+        b.add([(-w / 2, 0, w / 2, 0.025, zc - h / 2, zc + h / 2, "picture")], origin, u, n, ri, np.ones(3))
+    if rng.random() < density * 0.45:
+        w = u_(0.6, 1.2)
+        got = spots.wall(w, 0.24)
+        if got is not None and spots.decor_ok(got[3]):
+            origin, u, n, _fp = got
+            z = u_(1.0, 1.7)
+            b.add([(-w / 2, 0, w / 2, 0.24, z - 0.03, z, "frame")], origin, u, n, ri, np.asarray([0.9, 0.85, 0.8]))
+            x = -w / 2 + 0.03
+            while x < w / 2 - 0.1 and rng.random() < 0.93:
+                bw, bh, bd = u_(0.02, 0.06), u_(0.15, 0.28), u_(0.12, 0.2)
+                b.add([(x, 0.01, x + bw, bd, z, z + bh, "book")], origin, u, n, ri, b.colour())
+                x += bw + (0.0 if rng.random() < 0.8 else u_(0.05, 0.2))
+
+
+def _heldout_walls(
+    b: _Boxes,
+    spots: _Spots,
+    ri: int,
+    ceiling: float,
+    sill: float,
+    wins: list[tuple[np.ndarray, np.ndarray, float]],
+    density: float,
+) -> None:
+    """Mirrors, wall clocks and radiators under the windows."""
+    rng, u_ = b.rng, b.rng.uniform
+    for _ in range(int(rng.binomial(3, density * 0.6))):
+        if rng.random() < 0.6:  # a mirror
+            w, h = u_(0.4, 0.8), u_(0.6, 1.2)
+            got = spots.wall(w + 0.04, 0.03)
+            if got is None or not spots.decor_ok(got[3]):
+                continue
+            origin, u, n, _fp = got
+            zc = min(u_(1.2, 1.5), ceiling - h / 2 - 0.2)
+            rim = (-w / 2 - 0.02, 0, w / 2 + 0.02, 0.02, zc - h / 2 - 0.02, zc + h / 2 + 0.02, "dark")
+            b.add([rim], origin, u, n, ri, np.ones(3))
+            glass = (-w / 2, 0, w / 2, 0.025, zc - h / 2, zc + h / 2, "mirror")
+            b.add([glass], origin, u, n, ri, np.full(3, u_(0.5, 0.9)))
+        else:  # a clock
+            w = u_(0.25, 0.4)
+            got = spots.wall(w, 0.04)
+            if got is None or not spots.decor_ok(got[3]):
+                continue
+            origin, u, n, _fp = got
+            zc = u_(1.7, min(2.1, ceiling - 0.3))
+            b.add([(-w / 2, 0, w / 2, 0.04, zc - w / 2, zc + w / 2, "frame")], origin, u, n, ri, np.ones(3))
+    for a, uu, width in wins:
+        if rng.random() > density:
+            continue
+        nrm = np.array([-uu[1], uu[0]])
+        mid = a + uu * width / 2
+        for side in (1.0, -1.0):
+            probe = mid + nrm * side * 0.4
+            if not spots.inner.contains(_footprint(probe[0], probe[1], 1, 0, 0.01, 0.01)):
+                continue
+            w = min(width * 0.8, u_(0.6, 1.2))
+            n = nrm * side
+            z1 = min(sill - 0.08, u_(0.55, 0.7))
+            if z1 > 0.3:
+                b.add(
+                    [(-w / 2, 0, w / 2, 0.1, 0.15, z1, "radiator")],
+                    mid + n * (spots.half + 0.03),
+                    uu,
+                    n,
+                    ri,
+                    np.ones(3),
+                )
+            break
+
+
+def _photo_floor(b: _Boxes, spots: _Spots, ri: int, room_type: str, density: float) -> None:
+    """A potted plant against a wall and, in some rooms, a rug."""
+    rng, u_ = b.rng, b.rng.uniform
+    if rng.random() < density * 0.7:
+        got = spots.floor(0.45, 0.45, True)
+        if got is not None:
+            origin, u, n = got
+            pot, tall = u_(0.2, 0.35), u_(0.4, 1.1)
+            green = np.asarray([u_(0.7, 1.2), u_(0.8, 1.3), u_(0.6, 1.0)])
+            b.add([(-0.12, 0.1, 0.12, 0.34, 0.0, pot, "pot")], origin, u, n, ri, np.ones(3))
+            b.add([(-0.03, 0.19, 0.03, 0.25, pot, pot + tall * 0.5, "plant")], origin, u, n, ri, green * 0.6)
+            for _k in range(3):  # an irregular crown of leaves
+                w, z = u_(0.12, 0.24), pot + tall * u_(0.3, 0.75)
+                dx, dy = u_(-0.1, 0.1), u_(-0.08, 0.08)
+                leaf = (dx - w, 0.22 + dy - w, dx + w, 0.22 + dy + w, z, z + tall * u_(0.2, 0.45), "plant")
+                b.add([leaf], origin, u, n, ri, green * u_(0.8, 1.2))
+    if room_type in ("bedroom", "corridor", "office", "entrance", "kitchen") and rng.random() < density * 0.6:
+        w, d = u_(0.8, 1.8), u_(0.5, 1.2)
+        x0, y0, x1, y1 = spots.inner.bounds
+        c = np.array([u_(x0, x1), u_(y0, y1)])
+        fp = _footprint(c[0], c[1], 1.0, 0.0, w / 2, d / 2)
+        if spots.inner.contains(fp) and not fp.intersects(spots.doors):  # rugs may lie under things
+            rug = (-w / 2, -d / 2, w / 2, d / 2, 0.0, 0.01, "clothes")
+            b.add([rug], c, np.array([1.0, 0.0]), np.array([0.0, 1.0]), ri, b.colour())
+
+
+def _heldout_floor(b: _Boxes, spots: _Spots, ri: int, room_type: str, density: float) -> None:
+    """A floor lamp, stacked cardboard boxes and, in some rooms, a coat rack."""
+    rng, u_ = b.rng, b.rng.uniform
+    if rng.random() < density * 0.6:
+        got = spots.floor(0.4, 0.4, True)
+        if got is not None:
+            top = u_(1.4, 1.75)
+            lamp: list[Part] = [
+                (-0.12, 0.08, 0.12, 0.32, 0.0, 0.03, "dark"),
+                (-0.015, 0.185, 0.015, 0.215, 0.03, top, "dark"),
+                (-0.18, 0.02, 0.18, 0.38, top, top + 0.3, "lampshade"),
+            ]
+            b.add(lamp, *got, ri, np.ones(3))
+    if rng.random() < density * 0.6:
+        w = u_(0.35, 0.6)
+        got = spots.floor(w, w, True)
+        if got is not None:
+            z = 0.0
+            for _ in range(int(rng.integers(1, 4))):
+                h = u_(0.25, 0.45)
+                s = w * u_(0.75, 1.0) / 2
+                b.add([(-s, w / 2 - s, s, w / 2 + s, z, z + h, "cardboard")], *got, ri, np.full(3, u_(0.85, 1.1)))
+                z += h
+    if room_type in ("entrance", "corridor", "bedroom") and rng.random() < density * 0.5:
+        got = spots.floor(0.4, 0.4, True)
+        if got is not None:
+            rack: list[Part] = [
+                (-0.02, 0.18, 0.02, 0.22, 0.0, 1.75, "dark"),
+                (-0.18, 0.1, 0.18, 0.3, 1.2, 1.65, "clothes"),
+            ]
+            b.add(rack, *got, ri, b.colour())
+
+
+def _people(b: _Boxes, spots: _Spots, ri: int) -> None:
+    """A person standing somewhere free in the room."""
+    got = spots.floor(0.55, 0.3, False)
+    if got is None:
+        return
+    rng = b.rng
+    shirt, trousers = b.colour(), np.full(3, rng.uniform(0.2, 0.9))
+    skin = np.asarray(rng.choice([[1.0, 0.85, 0.75], [0.8, 0.6, 0.45], [0.5, 0.35, 0.25], [0.95, 0.75, 0.6]]))
+    for part in _person(rng):
+        b.add([part], *got, ri, {"clothes": shirt, "trousers": trousers, "skin": skin}[part[6]])
+
+
+def _on_tops(b: _Boxes, furniture: np.ndarray, photo: bool, density: float) -> None:
+    """Small objects (vases, books or boxes) on free furniture tops: tables, counters, dressers."""
+    rng, u_ = b.rng, b.rng.uniform
+    for k in range(furniture.shape[0]):
+        cx, cy, ux, uy, hx, hy, _z0, z1, m, room_i = furniture[k]
+        if not 0.4 <= z1 <= 1.2 or hx * hy < 0.03 or int(m) == M["door_leaf"] or rng.random() > density * 0.5:
+            continue
+        above = (
+            (furniture[:, 6] >= z1 - 1e-3) & (np.abs(furniture[:, 0] - cx) < hx) & (np.abs(furniture[:, 1] - cy) < hy)
+        )
+        if above.any():
+            continue  # something (a TV, a wall cabinet) already stands on it
+        u, n = np.array([ux, uy]), np.array([-uy, ux])
+        for _ in range(int(rng.integers(1, 4))):
+            s = u_(0.04, 0.12)
+            if hx - s <= -hx + s or hy - s <= -hy + s:
+                break
+            px, py = u_(-hx + s, hx - s), u_(-hy + s, hy - s)
+            kind = "vase" if rng.random() < 0.4 else "book" if photo else "cardboard"
+            o = np.array([cx, cy]) + u * px + n * py
+            b.add([(-s, -s, s, s, z1, z1 + u_(0.05, 0.3), kind)], o, u, n, int(room_i), b.colour())
+
+
 def place_clutter(
     plan: Floorplan,
     rng: np.random.Generator,
@@ -528,22 +735,9 @@ def place_clutter(
     """
     wall_lines = np.array([[*w.a, *w.b, w.thickness] for w in plan.walls], dtype=np.float64)
     doors, windows, wins = _opening_zones(plan)
-    rows: list[list[float]] = []
-    tints: list[np.ndarray] = []
-    art: list[int] = []
+    b = _Boxes(rng)
     fps: list[Polygon] = []
     taken = unary_union(footprints) if footprints else Polygon()
-    u_ = rng.uniform
-
-    def add(parts: list[Part], origin: np.ndarray, u: np.ndarray, n: np.ndarray, room: int, tint: np.ndarray) -> None:
-        for r in _place_parts(parts, origin, u, n, room):
-            rows.append(r)
-            tints.append(tint)
-
-    def colour() -> np.ndarray:  # a muted random colour (tints multiply near-grey textures)
-        grey = rng.uniform(0.3, 1.3)
-        return np.clip(grey * (0.55 + 0.45 * rng.uniform(0.3, 1.7, 3)), 0.15, 1.6)
-
     photo = clutter_set == "photo"
     for ri, room in enumerate(plan.rooms):
         poly = orient(Polygon(room.polygon), 1.0)
@@ -553,207 +747,17 @@ def place_clutter(
             continue
         coords = np.asarray(poly.exterior.coords)[:-1]
         edges = [(coords[k], coords[(k + 1) % len(coords)]) for k in range(len(coords))]
-
         spots = _Spots(rng, inner, edges, half, doors, windows, taken)
-        wall_spot, floor_spot, wall_decor_ok = spots.wall, spots.floor, spots.decor_ok
-
-        # things on the walls
-        n_decor = int(rng.binomial(3, density * 0.6))
-        for _ in range(n_decor):
-            if photo:
-                w = u_(0.3, 1.0)
-                h = w * u_(0.6, 1.3)
-                got = wall_spot(w + 0.06, 0.03)
-                if got is None or not wall_decor_ok(got[3]):
-                    continue
-                origin, u, n, _fp = got
-                zc = min(u_(1.3, 1.7), ceiling - h / 2 - 0.2)
-                frame = rng.choice([[0.3, 0.3, 0.3], [1.0, 1.0, 1.0], [0.8, 0.6, 0.4]])
-                add(
-                    [(-w / 2 - 0.03, 0, w / 2 + 0.03, 0.02, zc - h / 2 - 0.03, zc + h / 2 + 0.03, "frame")],
-                    origin,
-                    u,
-                    n,
-                    ri,
-                    np.asarray(frame),
-                )
-                art.append(len(rows))
-                add([(-w / 2, 0, w / 2, 0.025, zc - h / 2, zc + h / 2, "picture")], origin, u, n, ri, np.ones(3))
-            else:
-                if rng.random() < 0.6:  # a mirror
-                    w, h = u_(0.4, 0.8), u_(0.6, 1.2)
-                    got = wall_spot(w + 0.04, 0.03)
-                    if got is None or not wall_decor_ok(got[3]):
-                        continue
-                    origin, u, n, _fp = got
-                    zc = min(u_(1.2, 1.5), ceiling - h / 2 - 0.2)
-                    add(
-                        [(-w / 2 - 0.02, 0, w / 2 + 0.02, 0.02, zc - h / 2 - 0.02, zc + h / 2 + 0.02, "dark")],
-                        origin,
-                        u,
-                        n,
-                        ri,
-                        np.ones(3),
-                    )
-                    add(
-                        [(-w / 2, 0, w / 2, 0.025, zc - h / 2, zc + h / 2, "mirror")],
-                        origin,
-                        u,
-                        n,
-                        ri,
-                        np.full(3, u_(0.5, 0.9)),
-                    )
-                else:  # a clock
-                    w = u_(0.25, 0.4)
-                    got = wall_spot(w, 0.04)
-                    if got is None or not wall_decor_ok(got[3]):
-                        continue
-                    origin, u, n, _fp = got
-                    zc = u_(1.7, min(2.1, ceiling - 0.3))
-                    add([(-w / 2, 0, w / 2, 0.04, zc - w / 2, zc + w / 2, "frame")], origin, u, n, ri, np.ones(3))
-        if photo and rng.random() < density * 0.45:  # a wall shelf with books
-            w = u_(0.6, 1.2)
-            got = wall_spot(w, 0.24)
-            if got is not None and wall_decor_ok(got[3]):
-                origin, u, n, _fp = got
-                z = u_(1.0, 1.7)
-                add([(-w / 2, 0, w / 2, 0.24, z - 0.03, z, "frame")], origin, u, n, ri, np.asarray([0.9, 0.85, 0.8]))
-                x = -w / 2 + 0.03
-                while x < w / 2 - 0.1 and rng.random() < 0.93:
-                    bw, bh, bd = u_(0.02, 0.06), u_(0.15, 0.28), u_(0.12, 0.2)
-                    add([(x, 0.01, x + bw, bd, z, z + bh, "book")], origin, u, n, ri, colour())
-                    x += bw + (0.0 if rng.random() < 0.8 else u_(0.05, 0.2))
-        if not photo:  # radiators under windows
-            for a, uu, width in wins:
-                if rng.random() > density:
-                    continue
-                nrm = np.array([-uu[1], uu[0]])
-                for side in (1.0, -1.0):
-                    mid = a + uu * width / 2
-                    probe = mid + nrm * side * 0.4
-                    if not inner.contains(Polygon(_footprint(probe[0], probe[1], 1, 0, 0.01, 0.01))):
-                        continue
-                    w = min(width * 0.8, u_(0.6, 1.2))
-                    n = nrm * side
-                    origin = mid + n * (half + 0.03)
-                    z1 = min(sill - 0.08, u_(0.55, 0.7))
-                    if z1 > 0.3:
-                        add([(-w / 2, 0, w / 2, 0.1, 0.15, z1, "radiator")], origin, uu, n, ri, np.ones(3))
-                    break
-        # things standing on the floor
         if photo:
-            if rng.random() < density * 0.7:
-                got_f = floor_spot(0.45, 0.45, True)
-                if got_f is not None:
-                    origin, u, n = got_f
-                    pot, tall = u_(0.2, 0.35), u_(0.4, 1.1)
-                    green = np.asarray([u_(0.7, 1.2), u_(0.8, 1.3), u_(0.6, 1.0)])
-                    add([(-0.12, 0.1, 0.12, 0.34, 0.0, pot, "pot")], origin, u, n, ri, np.ones(3))
-                    add([(-0.03, 0.19, 0.03, 0.25, pot, pot + tall * 0.5, "plant")], origin, u, n, ri, green * 0.6)
-                    for _k in range(3):  # an irregular crown of leaves
-                        w, z = u_(0.12, 0.24), pot + tall * u_(0.3, 0.75)
-                        dx, dy = u_(-0.1, 0.1), u_(-0.08, 0.08)
-                        add(
-                            [(dx - w, 0.22 + dy - w, dx + w, 0.22 + dy + w, z, z + tall * u_(0.2, 0.45), "plant")],
-                            origin,
-                            u,
-                            n,
-                            ri,
-                            green * u_(0.8, 1.2),
-                        )
-            if room.type in ("bedroom", "corridor", "office", "entrance", "kitchen") and rng.random() < density * 0.6:
-                w, d = u_(0.8, 1.8), u_(0.5, 1.2)
-                x0, y0, x1, y1 = inner.bounds
-                c = np.array([u_(x0, x1), u_(y0, y1)])
-                fp = _footprint(c[0], c[1], 1.0, 0.0, w / 2, d / 2)
-                if inner.contains(fp) and not fp.intersects(doors):
-                    add(
-                        [(-w / 2, -d / 2, w / 2, d / 2, 0.0, 0.01, "clothes")],
-                        c,
-                        np.array([1.0, 0.0]),
-                        np.array([0.0, 1.0]),
-                        ri,
-                        colour(),
-                    )
+            _photo_walls(b, spots, ri, ceiling, density)
+            _photo_floor(b, spots, ri, room.type, density)
         else:
-            if rng.random() < density * 0.6:  # a floor lamp
-                got_f = floor_spot(0.4, 0.4, True)
-                if got_f is not None:
-                    origin, u, n = got_f
-                    top = u_(1.4, 1.75)
-                    add(
-                        [
-                            (-0.12, 0.08, 0.12, 0.32, 0.0, 0.03, "dark"),
-                            (-0.015, 0.185, 0.015, 0.215, 0.03, top, "dark"),
-                            (-0.18, 0.02, 0.18, 0.38, top, top + 0.3, "lampshade"),
-                        ],
-                        origin,
-                        u,
-                        n,
-                        ri,
-                        np.ones(3),
-                    )
-            if rng.random() < density * 0.6:  # stacked boxes
-                w = u_(0.35, 0.6)
-                got_f = floor_spot(w, w, True)
-                if got_f is not None:
-                    origin, u, n = got_f
-                    z = 0.0
-                    for _ in range(int(rng.integers(1, 4))):
-                        h = u_(0.25, 0.45)
-                        s = w * u_(0.75, 1.0) / 2
-                        add(
-                            [(-s, w / 2 - s, s, w / 2 + s, z, z + h, "cardboard")],
-                            origin,
-                            u,
-                            n,
-                            ri,
-                            np.full(3, u_(0.85, 1.1)),
-                        )
-                        z += h
-            if room.type in ("entrance", "corridor", "bedroom") and rng.random() < density * 0.5:  # a coat rack
-                got_f = floor_spot(0.4, 0.4, True)
-                if got_f is not None:
-                    origin, u, n = got_f
-                    add(
-                        [(-0.02, 0.18, 0.02, 0.22, 0.0, 1.75, "dark"), (-0.18, 0.1, 0.18, 0.3, 1.2, 1.65, "clothes")],
-                        origin,
-                        u,
-                        n,
-                        ri,
-                        colour(),
-                    )
+            _heldout_walls(b, spots, ri, ceiling, sill, wins, density)
+            _heldout_floor(b, spots, ri, room.type, density)
         if poly.area > 6 and rng.random() < people_prob:
-            got_f = floor_spot(0.55, 0.3, False)
-            if got_f is not None:
-                origin, u, n = got_f
-                shirt, trousers = colour(), np.full(3, u_(0.2, 0.9))
-                skin = np.asarray(
-                    rng.choice([[1.0, 0.85, 0.75], [0.8, 0.6, 0.45], [0.5, 0.35, 0.25], [0.95, 0.75, 0.6]])
-                )
-                for part in _person(rng):
-                    t = {"clothes": shirt, "trousers": trousers, "skin": skin}[part[6]]
-                    add([part], origin, u, n, ri, t)
+            _people(b, spots, ri)
         taken = spots.taken
         fps += spots.footprints
-    # objects on furniture tops (tables, counters, dressers, nightstands)
-    for b in range(furniture.shape[0]):
-        cx, cy, ux, uy, hx, hy, z0, z1, m, room_i = furniture[b]
-        if not 0.4 <= z1 <= 1.2 or hx * hy < 0.03 or int(m) == M["door_leaf"] or rng.random() > density * 0.5:
-            continue
-        if any(
-            z0o >= z1 - 1e-3 and abs(cxo - cx) < hx and abs(cyo - cy) < hy
-            for cxo, cyo, *_r, z0o, _z1o, _m, _rm in furniture
-        ):
-            continue  # something (a TV, a wall cabinet) already stands on it
-        u, n = np.array([ux, uy]), np.array([-uy, ux])
-        for _ in range(int(rng.integers(1, 4))):
-            s = u_(0.04, 0.12)
-            if hx - s <= -hx + s or hy - s <= -hy + s:
-                break
-            px, py = u_(-hx + s, hx - s), u_(-hy + s, hy - s)
-            kind = "vase" if rng.random() < 0.4 else "book" if photo else "cardboard"
-            o = np.array([cx, cy]) + u * px + n * py
-            add([(-s, -s, s, s, z1, z1 + u_(0.05, 0.3), kind)], o, u, n, int(room_i), colour())
-    arr = np.asarray(rows, dtype=np.float64).reshape(-1, len(BOX_FIELDS))
-    return Clutter(arr, np.asarray(tints, np.float64).reshape(-1, 3), art, fps)
+    _on_tops(b, furniture, photo, density)
+    arr = np.asarray(b.rows, dtype=np.float64).reshape(-1, len(BOX_FIELDS))
+    return Clutter(arr, np.asarray(b.tints, np.float64).reshape(-1, 3), b.art, fps)

@@ -331,17 +331,14 @@ class Renderer:
         lut = _LUT
         if camera:
             assert srng is not None
-            contrast = round(float(srng.uniform(*c.tone_contrast)), 2)
-            lift = round(float(srng.uniform(*c.black_lift)), 3)
-            sat, k1 = float(srng.uniform(*c.saturation)), round(float(srng.uniform(*c.lens_distortion)), 3)
-            sharp = float(srng.uniform(*c.sharpen))
+            contrast, lift, sat, k1, sharp = _draw_camera(c, srng)
             lut = tone_lut(c.tone_curve, contrast, lift)
             if c.bloom > 0:
                 lin = _bloom(lin, gain, c.bloom)
             extra = {
                 "tone_curve": c.tone_curve,
-                "tone_contrast": round(contrast, 4),
-                "black_lift": round(lift, 4),
+                "tone_contrast": contrast,
+                "black_lift": lift,
                 "saturation": round(sat, 4),
                 "lens_k1": k1,
                 "sharpen": round(sharp, 4),
@@ -377,6 +374,15 @@ class Renderer:
         }
         params.update(extra)
         return out, params, quality
+
+
+def _draw_camera(c: RenderConf, srng: np.random.Generator) -> tuple[float, float, float, float, float]:
+    """One view's tone contrast, black lift (both rounded: the tone tables are cached),
+    saturation, lens k1 (rounded: the distortion maps are cached) and sharpening."""
+    contrast = round(float(srng.uniform(*c.tone_contrast)), 2)
+    lift = round(float(srng.uniform(*c.black_lift)), 3)
+    sat, k1 = float(srng.uniform(*c.saturation)), round(float(srng.uniform(*c.lens_distortion)), 3)
+    return contrast, lift, sat, k1, float(srng.uniform(*c.sharpen))
 
 
 def _bloom(lin: np.ndarray, gain: np.ndarray, strength: float) -> np.ndarray:

@@ -333,25 +333,15 @@ def build_scene(plan: Floorplan, seed: int, conf: RenderConf | None = None) -> S
         look[b, 0] = fur_tex[m]
         look[b, 1:4] = fur_tint[m] * u(0.9, 1.1)
     scene.box_look = look
-    scene.decor = np.zeros(boxes.shape[0], bool)
-    scene.surface_families = tuple(("default", "default") for _ in range(len(plan.rooms) + 1))
-    styled = conf.material_set != "default" or conf.clutter_set != "none" or conf.texture_grain[1] > 0
-    # Everything the photo styles add is drawn from its own stream, after the default draws, so
-    # that RenderConf() gives the same homes as ever.
+    # the photo styles draw from their own stream, after the default draws: RenderConf() homes stay
     srng = np.random.default_rng([int(seed), 0x57E1E])
-    if styled:
-        _style(scene, conf, srng, add, textures, fur_tex)
+    _style(scene, conf, srng, add, textures, fur_tex)
     scene.textures = np.ascontiguousarray(np.stack(textures))
     scene.tex_scale = np.asarray(scales, np.float64)
 
     # ---- lights
     _lights(scene, rng, daylight)
-    if conf.light_set == "heldout":
-        _heldout_lights(scene, srng)
-    if conf.ao_strength > 0:
-        scene.ao_map = _ao_map(scene)
-    if conf.bounce_strength > 0:
-        scene.bounce = _bounce(scene)
+    _style_lights(scene, conf, srng)
     return scene
 
 
@@ -364,153 +354,203 @@ def _style(
     fur_tex: list[int],
 ) -> None:
     """The photo styles' materials, grain and clutter (``RenderConf.material_set``,
-    ``texture_grain``, ``clutter_set``), drawn from ``rng`` (the style stream)."""
+    ``texture_grain``, ``clutter_set``), drawn from ``rng`` (the style stream); nothing but the
+    bookkeeping (no decor, "default" families) for the default style."""
+    scene.decor = np.zeros(scene.boxes.shape[0], bool)
+    scene.surface_families = tuple(("default", "default") for _ in range(scene.num_rooms + 1))
+    if conf.material_set == "photo":
+        _photo_materials(scene, rng, add)
+    elif conf.material_set == "heldout":
+        _heldout_materials(scene, rng, add)
+    if conf.clutter_set != "none" and (conf.clutter_density > 0 or conf.people_prob > 0):
+        _add_clutter(scene, conf, rng, add, fur_tex)
+    lo, hi = conf.texture_grain
+    if hi > 0:
+        g = mat.grain_map(rng, rng.uniform(lo, hi))
+        for i in range(len(textures)):
+            textures[i] = textures[i] * g
+
+
+def _photo_materials(scene: Scene, rng: np.random.Generator, add: Callable[[np.ndarray, float], int]) -> None:
+    """Material set "photo": per room a wall family of ``materials.PHOTO_WALLS`` and a floor of
+    ``PHOTO_FLOORS`` by room type, in the default palette; plaster ceilings."""
     u = rng.uniform
     plan, params = scene.plan, scene.room_params
     families: list[tuple[str, str]] = list(scene.surface_families)
-    if conf.material_set == "photo":
-        ceil_t = add(mat.plaster(rng), u(1.5, 3.0))
-        scene.home_params[HP["ceil_tex"]] = ceil_t
-        for ri in range(params.shape[0]):
-            rtype = plan.rooms[ri].type if ri < len(plan.rooms) else "other"
-            wf = str(rng.choice(mat.PHOTO_WALLS, p=mat.PHOTO_WALL_P))
-            if wf == "paint":
-                wt = add(mat.paint(rng), u(2.0, 3.0))
-            elif wf == "plaster":
-                wt = add(mat.plaster(rng), u(1.5, 3.0))
-            elif wf == "wallpaper":
-                wt = add(mat.wallpaper(rng), u(0.8, 2.0))
-            else:
-                wt = add(mat.patterned_wallpaper(rng), u(0.8, 1.6))
-            paint = mat.WALL_PAINTS[rng.choice(len(mat.WALL_PAINTS), p=mat.WALL_PAINT_P)]
-            params[ri, RP["wall_tex"]] = wt
-            params[ri, RP["wall_r"] : RP["wall_b"] + 1] = mat.srgb_to_linear(np.clip(paint * u(0.9, 1.03), 0, 1))
-            if rtype in ("kitchen", "bathroom", "toilet", "laundry"):
-                ff = "tiles"
-            elif rtype == "bedroom":
-                ff = str(rng.choice(["wood", "carpet", "laminate"], p=[0.45, 0.3, 0.25]))
-            else:
-                ff = str(rng.choice(["wood", "laminate", "tiles"], p=[0.55, 0.3, 0.15]))
-            if ff == "wood":
-                ft = add(mat.wood_planks(rng), u(2.0, 3.2))
-            elif ff == "laminate":
-                ft = add(mat.laminate(rng), u(2.5, 4.0))
-            elif ff == "carpet":
-                ft = add(mat.carpet(rng), u(0.8, 1.5))
-            else:
-                nt = int(rng.choice([2, 3, 4, 6, 8]))
-                ft = add(mat.tiles(rng, n=nt), nt * u(0.2, 0.6))
-            params[ri, RP["floor_tex"]] = ft
-            families[ri] = (wf, ff)
-    elif conf.material_set == "heldout":
-        if rng.random() < 0.5:
-            scene.home_params[HP["ceil_tex"]] = add(mat.concrete(rng), u(2.0, 4.0))
-        params[:, RP["wains_tex"]] = add(mat.subway(rng), u(0.6, 1.2))
-        for ri in range(params.shape[0]):
-            rtype = plan.rooms[ri].type if ri < len(plan.rooms) else "other"
-            wf = str(rng.choice(mat.HELDOUT_WALLS, p=mat.HELDOUT_WALL_P))
-            tint = np.ones(3)
-            if wf == "brick":
-                wt = add(mat.brick(rng), 8 * u(0.065, 0.085) * 2)
-            elif wf == "concrete":
-                wt = add(mat.concrete(rng), u(2.0, 4.0))
-            elif wf == "limewash":
-                wt = add(mat.limewash(rng), u(1.5, 3.0))
-                tint = mat.srgb_to_linear(mat.HELDOUT_PAINTS[int(rng.integers(len(mat.HELDOUT_PAINTS)))])
-            else:
-                wt = add(mat.panelling(rng), u(1.2, 2.4))
-            params[ri, RP["wall_tex"]] = wt
-            params[ri, RP["wall_r"] : RP["wall_b"] + 1] = tint * u(0.9, 1.05)
-            if rtype in ("kitchen", "bathroom", "toilet", "laundry"):
-                ff = str(rng.choice(["hex_tiles", "checker", "terrazzo"]))
-            else:
-                ff = str(rng.choice(mat.HELDOUT_FLOORS, p=[0.4, 0.1, 0.2, 0.1, 0.2]))
-            if ff == "herringbone":
-                ft = add(mat.herringbone(rng), u(0.7, 1.1))
-            elif ff == "hex_tiles":
-                ft = add(mat.hex_tiles(rng), 6 * u(0.12, 0.25))
-            elif ff == "terrazzo":
-                ft = add(mat.terrazzo(rng), u(0.8, 1.5))
-            elif ff == "checker":
-                ft = add(mat.checker(rng), 8 * u(0.25, 0.4))
-            else:
-                ft = add(mat.concrete(rng), u(2.0, 4.0))
-            params[ri, RP["floor_tex"]] = ft
-            params[ri, RP["floor_r"] : RP["floor_b"] + 1] = u(0.9, 1.1)
-            families[ri] = (wf, ff)
-        # another furniture palette: each material its own saturated or dark tint
-        tints = mat.HELDOUT_FURNITURE_TINTS
-        per_mat = [tints[int(rng.integers(len(tints)))] for _ in MATERIALS]
-        for b in range(scene.boxes.shape[0]):
-            m = int(scene.boxes[b, 8])
-            if MATERIALS[m] in ("wood", "wood2", "fabric", "fabric2", "white", "bedding"):
-                scene.box_look[b, 1:4] *= per_mat[m]
+    ceil_t = add(mat.plaster(rng), u(1.5, 3.0))
+    scene.home_params[HP["ceil_tex"]] = ceil_t
+    for ri in range(params.shape[0]):
+        rtype = plan.rooms[ri].type if ri < len(plan.rooms) else "other"
+        wf = str(rng.choice(mat.PHOTO_WALLS, p=mat.PHOTO_WALL_P))
+        if wf == "paint":
+            wt = add(mat.paint(rng), u(2.0, 3.0))
+        elif wf == "plaster":
+            wt = add(mat.plaster(rng), u(1.5, 3.0))
+        elif wf == "wallpaper":
+            wt = add(mat.wallpaper(rng), u(0.8, 2.0))
+        else:
+            wt = add(mat.patterned_wallpaper(rng), u(0.8, 1.6))
+        paint = mat.WALL_PAINTS[rng.choice(len(mat.WALL_PAINTS), p=mat.WALL_PAINT_P)]
+        params[ri, RP["wall_tex"]] = wt
+        params[ri, RP["wall_r"] : RP["wall_b"] + 1] = mat.srgb_to_linear(np.clip(paint * u(0.9, 1.03), 0, 1))
+        if rtype in ("kitchen", "bathroom", "toilet", "laundry"):
+            ff = "tiles"
+        elif rtype == "bedroom":
+            ff = str(rng.choice(["wood", "carpet", "laminate"], p=[0.45, 0.3, 0.25]))
+        else:
+            ff = str(rng.choice(["wood", "laminate", "tiles"], p=[0.55, 0.3, 0.15]))
+        if ff == "wood":
+            ft = add(mat.wood_planks(rng), u(2.0, 3.2))
+        elif ff == "laminate":
+            ft = add(mat.laminate(rng), u(2.5, 4.0))
+        elif ff == "carpet":
+            ft = add(mat.carpet(rng), u(0.8, 1.5))
+        else:
+            nt = int(rng.choice([2, 3, 4, 6, 8]))
+            ft = add(mat.tiles(rng, n=nt), nt * u(0.2, 0.6))
+        params[ri, RP["floor_tex"]] = ft
+        families[ri] = (wf, ff)
     scene.surface_families = tuple(families)
-    if conf.clutter_set != "none" and (conf.clutter_density > 0 or conf.people_prob > 0):
-        c = place_clutter(
-            plan,
-            rng,
-            scene.boxes,
-            scene.footprints,
-            scene.ceiling,
-            scene.sill,
-            conf.clutter_set,
-            conf.clutter_density,
-            conf.people_prob,
-        )
-        tex: dict[str, int] = {}
-        for name in CLUTTER_MATERIALS:
-            if name == "picture":
-                continue
-            if name == "frame":
-                t = add(mat.plain(rng, base=[0.8, 0.8, 0.8], variation=0.02), 1.0)
-            elif name == "book":
-                t = add(mat.plain(rng, base=[0.6, 0.6, 0.6], variation=0.05), 0.3)
-            elif name == "skin":
-                t = add(mat.plain(rng, base=[0.75, 0.6, 0.5], variation=0.03), 0.5)
-            elif name in ("clothes", "trousers"):
-                t = add(mat.fabric(rng, base=mat.srgb_to_linear([0.6, 0.6, 0.6])), u(0.3, 0.6))
-            elif name == "pot":
-                t = add(mat.plain(rng, base=[0.62, 0.38, 0.26], variation=0.04), 0.5)
-            elif name == "vase":
-                t = add(mat.plain(rng, base=[0.85, 0.85, 0.82], variation=0.03), 0.5)
-            elif name == "cardboard":
-                t = add(mat.carpet(rng, base=mat.srgb_to_linear([0.62, 0.48, 0.32])), 1.0)
-            elif name == "lampshade":
-                t = add(mat.fabric(rng, base=mat.srgb_to_linear([0.95, 0.9, 0.78])), 0.4)
-            elif name == "mirror":
-                t = add(mat.plain(rng, base=[0.75, 0.8, 0.82], variation=0.12), 2.0)
-            else:  # radiator: white fins
-                t = add(mat.wallpaper(rng) * mat.srgb_to_linear([0.92, 0.92, 0.9]), 0.6)
-            tex[name] = t
-        nb = c.boxes.shape[0]
-        look = np.zeros((nb, 4))
-        art = set(c.art)
-        arts: list[int] = []  # at most 12 pictures per home, then repeated (memory)
-        for b in range(nb):
-            m = int(c.boxes[b, 8])
-            name = (MATERIALS + CLUTTER_MATERIALS)[m]
-            if b in art:
-                if len(arts) < 12:
-                    arts.append(add(mat.art(rng), float(2 * max(c.boxes[b, 4], c.boxes[b, 7] - c.boxes[b, 6]))))
-                    look[b, 0] = arts[-1]
-                else:
-                    look[b, 0] = arts[int(rng.integers(len(arts)))]
-            elif name in tex:
-                look[b, 0] = tex[name]
+
+
+def _heldout_materials(scene: Scene, rng: np.random.Generator, add: Callable[[np.ndarray, float], int]) -> None:
+    """Material set "heldout": walls of ``materials.HELDOUT_WALLS`` (bold limewash colours),
+    floors of ``HELDOUT_FLOORS``, subway-tiled wet rooms, concrete ceilings in half the homes,
+    and another furniture palette; no family in common with "photo"."""
+    u = rng.uniform
+    plan, params = scene.plan, scene.room_params
+    families: list[tuple[str, str]] = list(scene.surface_families)
+    if rng.random() < 0.5:
+        scene.home_params[HP["ceil_tex"]] = add(mat.concrete(rng), u(2.0, 4.0))
+    params[:, RP["wains_tex"]] = add(mat.subway(rng), u(0.6, 1.2))
+    for ri in range(params.shape[0]):
+        rtype = plan.rooms[ri].type if ri < len(plan.rooms) else "other"
+        wf = str(rng.choice(mat.HELDOUT_WALLS, p=mat.HELDOUT_WALL_P))
+        tint = np.ones(3)
+        if wf == "brick":
+            wt = add(mat.brick(rng), 8 * u(0.065, 0.085) * 2)
+        elif wf == "concrete":
+            wt = add(mat.concrete(rng), u(2.0, 4.0))
+        elif wf == "limewash":
+            wt = add(mat.limewash(rng), u(1.5, 3.0))
+            tint = mat.srgb_to_linear(mat.HELDOUT_PAINTS[int(rng.integers(len(mat.HELDOUT_PAINTS)))])
+        else:
+            wt = add(mat.panelling(rng), u(1.2, 2.4))
+        params[ri, RP["wall_tex"]] = wt
+        params[ri, RP["wall_r"] : RP["wall_b"] + 1] = tint * u(0.9, 1.05)
+        if rtype in ("kitchen", "bathroom", "toilet", "laundry"):
+            ff = str(rng.choice(["hex_tiles", "checker", "terrazzo"]))
+        else:
+            ff = str(rng.choice(mat.HELDOUT_FLOORS, p=[0.4, 0.1, 0.2, 0.1, 0.2]))
+        if ff == "herringbone":
+            ft = add(mat.herringbone(rng), u(0.7, 1.1))
+        elif ff == "hex_tiles":
+            ft = add(mat.hex_tiles(rng), 6 * u(0.12, 0.25))
+        elif ff == "terrazzo":
+            ft = add(mat.terrazzo(rng), u(0.8, 1.5))
+        elif ff == "checker":
+            ft = add(mat.checker(rng), 8 * u(0.25, 0.4))
+        else:
+            ft = add(mat.concrete(rng), u(2.0, 4.0))
+        params[ri, RP["floor_tex"]] = ft
+        params[ri, RP["floor_r"] : RP["floor_b"] + 1] = u(0.9, 1.1)
+        families[ri] = (wf, ff)
+    # another furniture palette: each material its own saturated or dark tint
+    tints = mat.HELDOUT_FURNITURE_TINTS
+    per_mat = [tints[int(rng.integers(len(tints)))] for _ in MATERIALS]
+    for b in range(scene.boxes.shape[0]):
+        m = int(scene.boxes[b, 8])
+        if MATERIALS[m] in ("wood", "wood2", "fabric", "fabric2", "white", "bedding"):
+            scene.box_look[b, 1:4] *= per_mat[m]
+    scene.surface_families = tuple(families)
+
+
+def _add_clutter(
+    scene: Scene,
+    conf: RenderConf,
+    rng: np.random.Generator,
+    add: Callable[[np.ndarray, float], int],
+    fur_tex: list[int],
+) -> None:
+    """Clutter (``furniture.place_clutter``) appended to the scene's boxes, with its textures."""
+    u = rng.uniform
+    c = place_clutter(
+        scene.plan,
+        rng,
+        scene.boxes,
+        scene.footprints,
+        scene.ceiling,
+        scene.sill,
+        conf.clutter_set,
+        conf.clutter_density,
+        conf.people_prob,
+    )
+    tex = _clutter_textures(rng, add)
+    nb = c.boxes.shape[0]
+    look = np.zeros((nb, 4))
+    art = set(c.art)
+    arts: list[int] = []  # at most 12 pictures per home, then repeated (memory)
+    for b in range(nb):
+        m = int(c.boxes[b, 8])
+        name = (MATERIALS + CLUTTER_MATERIALS)[m]
+        if b in art:
+            if len(arts) < 12:
+                arts.append(add(mat.art(rng), float(2 * max(c.boxes[b, 4], c.boxes[b, 7] - c.boxes[b, 6]))))
+                look[b, 0] = arts[-1]
             else:
-                look[b, 0] = fur_tex[m]
-            look[b, 1:4] = c.tints[b] * u(0.9, 1.1)
-        flat = {M[n] for n in FLAT_DECOR}
-        scene.boxes = np.ascontiguousarray(np.concatenate([scene.boxes, c.boxes]))
-        scene.box_look = np.concatenate([scene.box_look, look])
-        scene.decor = np.concatenate([scene.decor, np.isin(c.boxes[:, 8].astype(int), list(flat))])
-        scene.footprints = list(scene.footprints) + c.footprints
-    lo, hi = conf.texture_grain
-    if hi > 0:
-        g = mat.grain_map(rng, u(lo, hi))
-        for i in range(len(textures)):
-            textures[i] = textures[i] * g
+                look[b, 0] = arts[int(rng.integers(len(arts)))]
+        elif name in tex:
+            look[b, 0] = tex[name]
+        else:
+            look[b, 0] = fur_tex[m]
+        look[b, 1:4] = c.tints[b] * u(0.9, 1.1)
+    flat = {M[n] for n in FLAT_DECOR}
+    scene.boxes = np.ascontiguousarray(np.concatenate([scene.boxes, c.boxes]))
+    scene.box_look = np.concatenate([scene.box_look, look])
+    scene.decor = np.concatenate([scene.decor, np.isin(c.boxes[:, 8].astype(int), list(flat))])
+    scene.footprints = list(scene.footprints) + c.footprints
+
+
+def _clutter_textures(rng: np.random.Generator, add: Callable[[np.ndarray, float], int]) -> dict[str, int]:
+    """One texture per clutter material (pictures get their own, per frame)."""
+    u = rng.uniform
+    tex: dict[str, int] = {}
+    for name in CLUTTER_MATERIALS:
+        if name == "picture":
+            continue
+        if name == "frame":
+            t = add(mat.plain(rng, base=[0.8, 0.8, 0.8], variation=0.02), 1.0)
+        elif name == "book":
+            t = add(mat.plain(rng, base=[0.6, 0.6, 0.6], variation=0.05), 0.3)
+        elif name == "skin":
+            t = add(mat.plain(rng, base=[0.75, 0.6, 0.5], variation=0.03), 0.5)
+        elif name in ("clothes", "trousers"):
+            t = add(mat.fabric(rng, base=mat.srgb_to_linear([0.6, 0.6, 0.6])), u(0.3, 0.6))
+        elif name == "pot":
+            t = add(mat.plain(rng, base=[0.62, 0.38, 0.26], variation=0.04), 0.5)
+        elif name == "vase":
+            t = add(mat.plain(rng, base=[0.85, 0.85, 0.82], variation=0.03), 0.5)
+        elif name == "cardboard":
+            t = add(mat.carpet(rng, base=mat.srgb_to_linear([0.62, 0.48, 0.32])), 1.0)
+        elif name == "lampshade":
+            t = add(mat.fabric(rng, base=mat.srgb_to_linear([0.95, 0.9, 0.78])), 0.4)
+        elif name == "mirror":
+            t = add(mat.plain(rng, base=[0.75, 0.8, 0.82], variation=0.12), 2.0)
+        else:  # radiator: white fins
+            t = add(mat.wallpaper(rng) * mat.srgb_to_linear([0.92, 0.92, 0.9]), 0.6)
+        tex[name] = t
+    return tex
+
+
+def _style_lights(scene: Scene, conf: RenderConf, rng: np.random.Generator) -> None:
+    """The photo styles' light set (``RenderConf.light_set``) and the tables of their per-view
+    lighting: the ambient-occlusion raster and the bounce tints."""
+    if conf.light_set == "heldout":
+        _heldout_lights(scene, rng)
+    if conf.ao_strength > 0:
+        scene.ao_map = _ao_map(scene)
+    if conf.bounce_strength > 0:
+        scene.bounce = _bounce(scene)
 
 
 def _heldout_lights(scene: Scene, rng: np.random.Generator) -> None:
