@@ -266,7 +266,11 @@ class RenderedOnTheFly(IterableDataset):
         from ..render.views import ViewSampler
         from ..semantics import ROOM_INDEX
 
-        for k, s in enumerate(self.seeds[self.rank :: self.world]):
+        seeds = self.seeds[self.rank :: self.world]
+        if self.train:  # each epoch starts elsewhere in the homes (a short epoch meets new ones)
+            start = int(self.epoch * 0.6180339887 * len(seeds)) % len(seeds)
+            seeds = seeds[start:] + seeds[:start]
+        for k, s in enumerate(seeds):
             if k % nw != wid:
                 continue
             scene = build_scene(generate_house(s), s, self.rc)

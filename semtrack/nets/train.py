@@ -234,6 +234,8 @@ def evaluate(
     spread: dict[str, list[torch.Tensor]] = {}
     geo: dict[str, RayMetrics] = {}
     for batch in loader:
+        if max_views and n >= max_views:  # an iterable dataset (rendered on the fly) stops here
+            break
         b = prepare(batch, device)
         out = net(b["image"])
         parts = compute_losses(out, b, tc)
