@@ -216,14 +216,14 @@ def evaluate(
     ``calibration`` (a checkpoint's), the spreads are calibrated and ``depth`` is what the
     predictor gives (``model.calibrated_depth``: fused with the floor head's depth at the
     height prior); the losses are always the raw outputs'."""
-    from torch.utils.data import Subset
+    from torch.utils.data import IterableDataset, Subset
 
     tc = tc or TrainConf()
     net = model.module if hasattr(model, "module") else model
     conf = net.conf
     was = net.training
     net.eval()
-    if max_views and hasattr(ds, "__getitem__") and len(ds) > max_views:
+    if max_views and not isinstance(ds, IterableDataset) and len(ds) > max_views:
         idx = np.linspace(0, len(ds) - 1, max_views).round().astype(int)
         ds = Subset(ds, idx.tolist())
     loader, _ = _loader(ds, replace(tc, workers=min(tc.workers, 1)), False, 0, 1, batch_size)
