@@ -17,7 +17,7 @@ render:
   jpeg_quality: [45, 92]
   blur_sigma: [0.0, 0.6]
   material_set: photo
-  texture_grain: [0.05, 0.14]
+  texture_grain: [0.03, 0.1]
   clutter_set: photo
   clutter_density: 0.7
   people_prob: 0.15
