@@ -192,3 +192,20 @@ def test_new_fields_reject_out_of_range_values(key, value, message):
         RenderConf(**{key: value})
     with pytest.raises(ConfigError, match=rf"render\.{key}:"):
         load_config(None, [f"render.{key}={json.dumps(list(value) if isinstance(value, tuple) else value)}"])
+
+
+def test_datasets_record_the_style_and_old_manifests_still_resume(tmp_path):
+    from semtrack.render.dataset import DatasetError, make_dataset
+
+    root = tmp_path / "ds"
+    make_dataset(root, homes=1, views=1)
+    manifest = json.loads((root / "manifest.json").read_text())
+    new_fields = ("material_set", "clutter_set", "view_mix", "tone_curve", "bloom")
+    for key in new_fields:  # as a dataset made before the styles existed
+        del manifest["render"][key]
+    (root / "manifest.json").write_text(json.dumps(manifest))
+    assert make_dataset(root, homes=1, views=1)["kept_homes"] == 1
+    with pytest.raises(DatasetError, match=r"other settings \(render\)"):
+        make_dataset(root, homes=1, views=1, conf=style_conf("photo"))
+    make_dataset(tmp_path / "photo", homes=1, views=1, conf=style_conf("photo"))
+    assert json.loads((tmp_path / "photo" / "manifest.json").read_text())["render"]["material_set"] == "photo"
