@@ -559,7 +559,7 @@ def _photo_walls(b: _Boxes, spots: _Spots, ri: int, ceiling: float, density: flo
         if got is not None and spots.decor_ok(got[3]):
             origin, u, n, _fp = got
             z = u_(1.0, 1.7)
-            b.add([(-w / 2, 0, w / 2, 0.24, z - 0.03, z, "frame")], origin, u, n, ri, np.asarray([0.9, 0.85, 0.8]))
+            b.add([(-w / 2, 0, w / 2, 0.24, z - 0.03, z, "white")], origin, u, n, ri, np.asarray([0.9, 0.85, 0.8]))
             x = -w / 2 + 0.03
             while x < w / 2 - 0.1 and rng.random() < 0.93:
                 bw, bh, bd = u_(0.02, 0.06), u_(0.15, 0.28), u_(0.12, 0.2)
