@@ -73,7 +73,9 @@ def run_variant(name: str, args) -> dict:
     out = Path(args.out) / name.replace("/", "_").replace("+", "_")
     t0 = time.perf_counter()
     homes = max(200, args.steps * args.batch_size // 8 + 100)  # about 8 views a home, no home twice
-    train("render", out, net, tc, render_conf=style_conf(style), homes=homes, views=8, data_seed=args.seed, progress=False)
+    train(
+        "render", out, net, tc, render_conf=style_conf(style), homes=homes, views=8, data_seed=args.seed, progress=False
+    )
     row: dict = {"variant": name, "steps": args.steps, "train_s": round(time.perf_counter() - t0, 1)}
     import torch
 

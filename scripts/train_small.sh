@@ -9,7 +9,7 @@ set -euo pipefail
 DATA=${DATA:-/tmp/renders10k}
 RUN1=${RUN1:-/tmp/train_small/run}
 RUN2=${RUN2:-/tmp/train_small/ft}
-COMMON=(--data "$DATA" --model small --set train.ray_class_weights='[1.0,1.5,1.5]' --set train.workers=1 --no-progress)
+COMMON=(--data "$DATA" --backbone small --set train.ray_class_weights='[1.0,1.5,1.5]' --set train.workers=1 --no-progress)
 mkdir -p "$(dirname "$RUN1")" "$(dirname "$RUN2")"
 if [ -z "${INIT:-}" ]; then
   .venv/bin/semtrack -v train "${COMMON[@]}" -o "$RUN1" --epochs 16 --seed 0

@@ -126,6 +126,39 @@ def register(sub) -> None:
     p.set_defaults(func=_eval_nets)
 
     p = sub.add_parser(
+        "adapt",
+        formatter_class=HelpFormatter,
+        help="adapt the ray networks to a camera from unlabelled images",
+        description="Adapt a model to your camera without labels: the batch-norm statistics are\n"
+        "re-estimated on your photos (or a recording's camera frames), and with --entropy-steps N\n"
+        "a short entropy minimisation tunes the batch-norm scales (test-time adaptation).\n"
+        "Prints the predicted rays' statistics before and after (depth histogram, class shares,\n"
+        "confidence); the new checkpoint records its base model, data and method ('origin'),\n"
+        "and works wherever --model takes a checkpoint (replay, predict, localize, eval).\n\n"
+        "examples:\n"
+        "  semtrack adapt --images photos/ -o mine.ckpt\n"
+        "  semtrack adapt --model runs/lite0/model.ckpt --images walk.mcap --entropy-steps 50 -o walk.ckpt --json\n"
+        "  semtrack replay walk.mcap --model walk.ckpt -o walk.replay.mcap",
+    )
+    p.add_argument("--model", default=None, help="checkpoint to adapt (default: the shipped model)")
+    p.add_argument("--images", required=True, metavar="DIR|REC.mcap", help="a folder of photos or a recording")
+    p.add_argument("-o", "--output", required=True, help="the adapted checkpoint")
+    p.add_argument("--entropy-steps", type=int, default=0, help="entropy-minimisation steps after the re-estimation")
+    p.add_argument("--lr", type=float, default=1e-3, help="learning rate of the entropy minimisation")
+    p.add_argument("--limit", type=int, default=0, help="use at most N images (0: all)")
+    p.add_argument("--fov", type=float, default=None, metavar="DEG", help="field of view of photos without EXIF")
+    p.add_argument("--seed", type=int, default=0, help="seed of the entropy minimisation's batches")
+    p.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        default=None,
+        metavar="PATH",
+        help="write the report as JSON (stdout without PATH)",
+    )
+    p.set_defaults(func=_adapt)
+
+    p = sub.add_parser(
         "localize",
         formatter_class=HelpFormatter,
         help="localise photos in a floorplan",
@@ -447,4 +480,68 @@ def _eval_nets(args) -> int:
             f"{res.get('room_accuracy', float('nan')):.3f}"
         )
         print(confusion_table(res["confusion"]))
+    return 0
+
+
+def _adapt(args) -> int:
+    from ..config import coerce
+    from ..nets.adapt import adapt, file_sha256, load_images
+    from ..nets.checkpoint import load_model, save_checkpoint
+    from ..nets.config import NetError, TrainConf
+    from ..nets.predictor import default_model_path
+    from ..provenance import command_line, provenance
+
+    if args.entropy_steps < 0:
+        raise NetError(f"--entropy-steps {args.entropy_steps}: must be >= 0")
+    base = Path(args.model) if args.model else default_model_path()
+    check_output(args.output, getattr(args, "force", False), inputs=command_inputs(args, args.images, base))
+    if args.json not in (None, "-"):
+        check_output(args.json, getattr(args, "force", False), inputs=command_inputs(args, args.images, base))
+    model, conf, doc = load_model(base)
+    images, data = load_images(args.images, conf, args.limit, args.fov)
+    adapted, report = adapt(model, images, args.entropy_steps, args.lr, args.seed)
+    step = {
+        "method": "batch-norm re-estimation" + (f" + {args.entropy_steps} entropy steps" if args.entropy_steps else ""),
+        "base_model": {"path": str(base.resolve()), "sha256": file_sha256(base)},
+        "data": data,
+        "entropy_steps": args.entropy_steps,
+    }
+    save_checkpoint(
+        args.output,
+        adapted,
+        conf,
+        coerce(TrainConf, doc.get("train"), "train"),
+        epoch=int(doc.get("epoch", 0)),
+        step=int(doc.get("step", 0)),
+        dataset=doc.get("dataset"),
+        metrics=doc.get("metrics"),
+        calibration=doc.get("calibration"),
+        origin=[*doc.get("origin", []), step],
+    )
+    out = {
+        "format": "semtrack.adapt",
+        "version": 1,
+        "model": str(args.output),
+        **step,
+        **report,
+        "provenance": provenance(None, seed=args.seed, plan=None, command=command_line(getattr(args, "argv", None))),
+    }
+    if args.json is not None:
+        _emit(out, args.json)
+    if args.json != "-":
+        b, a = report["before"], report["after"]
+        print(
+            f"adapted {data['images']} images ({data['kind']}) -> {args.output}; "
+            f"{report['batch_norm_layers']} batch-norm layers"
+        )
+        print(f"  depth median {b['depth_median_m']:.2f} -> {a['depth_median_m']:.2f} m")
+        print(
+            "  depth shares  "
+            + ", ".join(f"{k} {b['depth_histogram'][k]:.2f}->{v:.2f}" for k, v in a["depth_histogram"].items())
+        )
+        print(
+            "  class shares  "
+            + ", ".join(f"{k} {b['class_shares'].get(k, 0):.2f}->{v:.2f}" for k, v in a["class_shares"].items())
+        )
+        print(f"  confidence {b['mean_confidence']:.3f} -> {a['mean_confidence']:.3f}")
     return 0

@@ -7,7 +7,8 @@ field of view, intrinsics), ``dataset`` (root, manifest hash, views per split, o
 settings), ``epoch``, ``step``, ``metrics`` (the last validation), ``calibration``
 (``ray_temperature``, ``room_temperature``), ``state_dict``, and, in training checkpoints,
 ``optimizer``, ``scheduler`` and ``rng`` (for ``--resume``); ``semtrack_version`` and
-``torch_version``.
+``torch_version``; for a model derived from another without training (``semtrack adapt``),
+``origin``: a list of steps, each the base model (path, sha256), the data and the method.
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ def save_checkpoint(
     scheduler=None,
     rng: dict | None = None,
     half: bool = False,
+    origin: list | None = None,
 ) -> Path:
     """Write a checkpoint atomically; ``half`` stores floating-point weights as float16."""
     from ..atomic import write_atomic
@@ -84,6 +86,8 @@ def save_checkpoint(
         doc["scheduler"] = scheduler.state_dict()
     if rng is not None:
         doc["rng"] = rng
+    if origin:
+        doc["origin"] = _plain({"steps": list(origin)})["steps"]
     buf = io.BytesIO()
     torch.save(doc, buf)
     write_atomic(Path(path), buf.getvalue())
