@@ -116,3 +116,19 @@ def test_dataset_command(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:  # a count below 1: a usage error (semtrack.cli RANGES), exit 2
         main(["dataset", "make", "--homes", "0", "--views", "2", "-o", str(tmp_path / "e")])
     assert exc.value.code == 2
+
+
+def test_a_test_set_alone_has_the_whole_datasets_homes_and_shards(tmp_path):
+    homes = [k for k in range(40) if split_of(str(k)) == "test"][:2]
+    n = homes[-1] + 1
+    part = make_dataset(tmp_path / "part", homes=n, views=2, seed=0, size=(48, 27), splits=["test"])
+    doc = read_manifest(tmp_path / "part")
+    assert [h["index"] for h in doc["homes"]] == [k for k in range(n) if split_of(str(k)) == "test"]
+    assert part["views"]["train"] == 0 and part["views"]["test"] == 2 * len(doc["homes"])
+    whole = tmp_path / "whole"
+    make_dataset(whole, homes=n, views=2, seed=0, size=(48, 27))
+    for h in doc["homes"]:  # the same shard, byte for byte, as in the whole dataset
+        assert (tmp_path / "part" / h["shard"]).read_bytes() == (whole / h["shard"]).read_bytes()
+    assert split_shards(tmp_path / "part", "train") == []
+    with pytest.raises(DatasetError, match="unknown split"):
+        make_dataset(tmp_path / "bad", homes=3, views=1, size=(48, 27), splits=["tset"])

@@ -93,6 +93,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     m.add_argument("--fov", type=float, default=80.0, help="horizontal field of view, degrees")
     m.add_argument("--depth-maps", action="store_true", help="also store per-pixel depth (float16) and class maps")
     m.add_argument("--stats", default=None, help="write dataset statistics (JSON) here when done")
+    m.add_argument(
+        "--splits",
+        type=lambda t: [v for v in t.split(",") if v],
+        default=None,
+        metavar="S[,S]",
+        help="render only the homes of these splits (train, val, test), e.g. a test set alone",
+    )
     add_config_options(m)  # its render: section, e.g. --config photo (the camera is --size / --fov)
     m.set_defaults(func=_dataset_make)
     s = dsub.add_parser(
@@ -199,6 +206,7 @@ def _dataset_make(args: argparse.Namespace) -> int:
         conf=command_config(args).render,
         progress=True,
         ray=args.ray,
+        splits=args.splits,
     )
     print(json.dumps(summary))
     if args.stats:

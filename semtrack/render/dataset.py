@@ -154,8 +154,11 @@ def make_dataset(
     conf: RenderConf | dict[str, object] | None = None,
     progress: bool = False,
     ray: bool | str | None = None,
+    splits: Sequence[str] | None = None,
 ) -> dict[str, object]:
     """Render a dataset into folder ``out`` (see the module docstring); returns a summary.
+    ``splits``: render only the homes of these splits (e.g. a test set alone; a home's split and
+    shard are what the whole dataset would give it, so such a folder resumes into the whole).
 
     Homes are rendered by ``semtrack.parallel.map_tasks``: serially, on ``workers`` processes, or
     as Ray tasks (``ray``: True for a local cluster, or an address); a home's shard depends only
@@ -183,6 +186,13 @@ def make_dataset(
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     home_list = _homes(homes, plans, seed)
+    if splits:
+        bad = sorted(set(splits) - set(SPLITS))
+        if bad:
+            raise DatasetError(f"--splits: unknown split(s) {', '.join(bad)}; expected {', '.join(SPLITS)}")
+        home_list = [h for h in home_list if h["split"] in splits]
+        if not home_list:
+            raise DatasetError(f"none of the homes falls in split(s) {', '.join(splits)}; use more homes")
     settings: dict[str, object] = {
         "format": FORMAT,
         "version": VERSION,
