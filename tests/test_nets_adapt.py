@@ -110,3 +110,14 @@ def test_cli_adapt_round_trip_records_its_origin(tmp_path, capsys):
     ]
     m1, _, _ = load_model(out)
     assert not torch.equal(m1.trunk.backbone.stem.bn.running_mean, _model().trunk.backbone.stem.bn.running_mean)
+
+
+def test_adapt_reads_a_dataset_folders_split(tmp_path):
+    from semtrack.render.dataset import make_dataset, split_of
+
+    n = next(k for k in range(50) if split_of(str(k)) == "val") + 1
+    make_dataset(tmp_path / "ds", homes=n, views=3, seed=0, size=(64, 36))
+    images, data = load_images(tmp_path / "ds", TINY, split="val")
+    assert images.shape[1:] == (36, 64, 3) and len(images) == 3 * sum(split_of(str(k)) == "val" for k in range(n))
+    assert data["kind"] == "dataset (val split)"
+    assert len(load_images(tmp_path / "ds", TINY, limit=2, split="train")[0]) == 2

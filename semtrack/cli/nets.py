@@ -141,7 +141,13 @@ def register(sub) -> None:
         "  semtrack replay walk.mcap --model walk.ckpt -o walk.replay.mcap",
     )
     p.add_argument("--model", default=None, help="checkpoint to adapt (default: the shipped model)")
-    p.add_argument("--images", required=True, metavar="DIR|REC.mcap", help="a folder of photos or a recording")
+    p.add_argument(
+        "--images",
+        required=True,
+        metavar="DIR|REC.mcap",
+        help="a folder of photos, a recording, or a dataset folder (its --split)",
+    )
+    p.add_argument("--split", default="val", choices=("train", "val", "test"), help="with a dataset folder")
     p.add_argument("-o", "--output", required=True, help="the adapted checkpoint")
     p.add_argument("--entropy-steps", type=int, default=0, help="entropy-minimisation steps after the re-estimation")
     p.add_argument("--lr", type=float, default=1e-3, help="learning rate of the entropy minimisation")
@@ -498,7 +504,7 @@ def _adapt(args) -> int:
     if args.json not in (None, "-"):
         check_output(args.json, getattr(args, "force", False), inputs=command_inputs(args, args.images, base))
     model, conf, doc = load_model(base)
-    images, data = load_images(args.images, conf, args.limit, args.fov)
+    images, data = load_images(args.images, conf, args.limit, args.fov, args.split)
     adapted, report = adapt(model, images, args.entropy_steps, args.lr, args.seed)
     step = {
         "method": "batch-norm re-estimation" + (f" + {args.entropy_steps} entropy steps" if args.entropy_steps else ""),

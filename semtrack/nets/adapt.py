@@ -37,15 +37,31 @@ DEPTH_EDGES = (0.0, 1.0, 2.0, 3.0, 5.0, 8.0, float("inf"))
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff")
 
 
-def load_images(source: str | Path, conf, limit: int = 0, fov_deg: float | None = None) -> tuple[np.ndarray, dict]:
-    """(N, H, W, 3) uint8 images at the network's input size from a folder of photos or an MCAP
-    recording's camera frames, and a description of the data (path, kind, count, notes)."""
+def load_images(
+    source: str | Path, conf, limit: int = 0, fov_deg: float | None = None, split: str = "val"
+) -> tuple[np.ndarray, dict]:
+    """(N, H, W, 3) uint8 images at the network's input size from a folder of photos, an MCAP
+    recording's camera frames, or a dataset folder's ``split``, and a description of the data
+    (path, kind, count, notes)."""
     from .camera import level_view, read_photo
 
     src = Path(source)
     out: list[np.ndarray] = []
     notes: set[str] = set()
-    if src.is_dir():
+    if (src / "manifest.json").is_file():  # a dataset folder (semtrack dataset make): one split's views
+        from ..render.dataset import decode_jpeg, load_shard, split_shards
+        from .data import to_input
+
+        for path in split_shards(src, split):
+            shard = load_shard(path)
+            for i in range(len(shard["offsets"]) - 1):
+                out.append(to_input(decode_jpeg(shard, i), conf))
+                if limit and len(out) >= limit:
+                    break
+            if limit and len(out) >= limit:
+                break
+        kind = f"dataset ({split} split)"
+    elif src.is_dir():
         files = sorted(p for p in src.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         if limit:
             files = files[:limit]
