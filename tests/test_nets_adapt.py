@@ -120,4 +120,7 @@ def test_adapt_reads_a_dataset_folders_split(tmp_path):
     images, data = load_images(tmp_path / "ds", TINY, split="val")
     assert images.shape[1:] == (36, 64, 3) and len(images) == 3 * sum(split_of(str(k)) == "val" for k in range(n))
     assert data["kind"] == "dataset (val split)"
-    assert len(load_images(tmp_path / "ds", TINY, limit=2, split="train")[0]) == 2
+    assert len(load_images(tmp_path / "ds", TINY, limit=2, split="val")[0]) == 2
+    if not any(split_of(str(k)) == "test" for k in range(n)):
+        with pytest.raises(NetError, match="no views in its test split"):
+            load_images(tmp_path / "ds", TINY, split="test")

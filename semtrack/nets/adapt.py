@@ -88,6 +88,8 @@ def load_images(
         kind = "recording"
     else:
         raise NetError(f"--images {src}: no such folder or recording")
+    if not out and kind.startswith("dataset"):
+        raise NetError(f"--images {src}: no views in its {split} split")
     if not out:
         raise NetError(f"--images {src}: no images in it (a folder of photos or a recording with camera frames)")
     return np.stack(out), {"path": str(src.resolve()), "kind": kind, "images": len(out), "notes": sorted(notes)}
