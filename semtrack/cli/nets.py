@@ -485,6 +485,15 @@ def _eval_nets(args) -> int:
             f"{res['window_recall']:.3f}, door recall {res['door_recall']:.3f}), room accuracy "
             f"{res.get('room_accuracy', float('nan')):.3f}"
         )
+        if "depth_coverage_50" in res:
+            print(
+                f"depth intervals: {res['depth_coverage_50'] * 100:.1f} % of true depths inside the predicted 50 %, "
+                f"{res['depth_coverage_90'] * 100:.1f} % inside the 90 % (calibrated spreads)"
+            )
+        for name in ("floor_true_h", "floor_prior_h", "fused_true_h"):
+            if f"depth_{name}" in res:
+                g = res[f"depth_{name}"]
+                print(f"depth from {name.replace('_', ' ')}: median rel error {g['depth_median_rel_error'] * 100:.1f}%")
         print(confusion_table(res["confusion"]))
     return 0
 
