@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import importlib
+import math
 import typing
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -63,6 +64,89 @@ def invalid(conf: object, key: str, detail: str) -> ConfigFieldError:
     rewrites it to the key's full name (``localizer.w_depth: ...``)."""
     name = conf.__name__ if isinstance(conf, type) else type(conf).__name__
     return ConfigFieldError(f"{name}.{key}: {detail}", key, detail)
+
+
+# =========================================================================== value ranges
+#
+# The range of a numeric setting is declared once, by the conf dataclass that owns it, in its
+# ``RANGES`` class attribute (field name -> ``Range``), and checked by ``check_ranges`` from its
+# ``__post_init__``: built directly, from ``--set section.key=value``, from a YAML file or from
+# a command's flag (``semtrack.cli`` gives a flag that sets ``key`` the type ``field_range(key)``),
+# a bad value gets one message, ``must be a positive number, got 0``.
+
+
+@dataclass(frozen=True)
+class Range:
+    """A numeric setting's range: finite, in ``[low, high]`` (an end open with ``low_open`` /
+    ``high_open``, absent when None), an integer with ``integer``; ``what`` says it in words."""
+
+    low: float | None = None
+    high: float | None = None
+    what: str = "a finite number"
+    low_open: bool = False
+    high_open: bool = False
+    integer: bool = False
+
+    def problem(self, value: object) -> str | None:
+        """Why ``value`` is out of range (``must be WHAT, got VALUE``), None when it is in."""
+        import math
+
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f"must be {self.what}, got {value!r}"
+        if not math.isfinite(value):
+            return f"must be {self.what} (not a finite number), got {value}"
+        if self.integer and not float(value).is_integer():
+            return f"must be {self.what}, got {value}"
+        lo, hi = self.low, self.high
+        if (lo is not None and (value < lo or (self.low_open and value == lo))) or (
+            hi is not None and (value > hi or (self.high_open and value == hi))
+        ):
+            return f"must be {self.what}, got {value}"
+        return None
+
+
+POSITIVE = Range(0.0, None, "a positive number", low_open=True)
+NON_NEGATIVE = Range(0.0, None, "a non-negative number")
+PROBABILITY = Range(0.0, 1.0, "a probability in [0, 1]")
+POSITIVE_INT = Range(1, 2**31 - 1, "a positive integer", integer=True)
+NON_NEGATIVE_INT = Range(0, 2**31 - 1, "a non-negative integer", integer=True)
+ANGLE_DEG = Range(0.0, 360.0, "an angle in (0, 360] degrees", low_open=True)
+#: Two-valued settings ``(low, high)`` and ``*_min`` / ``*_max`` pairs must not be reversed.
+PAIR_RULE = "must not be reversed (low <= high)"
+
+
+def check_ranges(conf: object, pairs: Iterable[tuple[str, str]] = ()) -> None:
+    """Check the fields of ``conf`` against its class's ``RANGES`` (a tuple field: each value,
+    and a two-valued one in order), then each ``(low_field, high_field)`` of ``pairs``; raises
+    ``invalid`` for the first field out of range."""
+    for name, rng in getattr(type(conf), "RANGES", {}).items():
+        value = getattr(conf, name)
+        values = list(value) if isinstance(value, (tuple, list)) else [value]
+        for v in values:
+            why = rng.problem(v)
+            if why is not None:
+                raise invalid(conf, name, why if len(values) == 1 else f"each value {why}")
+        if isinstance(value, (tuple, list)) and len(value) == 2 and value[0] > value[1]:
+            raise invalid(conf, name, f"{PAIR_RULE}, got {list(value)}")
+    for lo, hi in pairs:
+        if getattr(conf, lo) > getattr(conf, hi):
+            raise invalid(conf, hi, f"must be at least {lo} ({getattr(conf, lo)}), got {getattr(conf, hi)}")
+
+
+def field_range(key: str) -> Range | None:
+    """The ``Range`` of setting ``section.key`` (nested: ``tracker.particle.max_particles``)
+    declared by the dataclass that owns it, None when it declares none."""
+    parts = key.split(".")
+    try:
+        cls: Any = section_class(parts[0])
+    except (ConfigError, ImportError):
+        return None
+    for name in parts[1:-1]:
+        hint = _hints(cls).get(name)
+        if not (isinstance(hint, type) and dataclasses.is_dataclass(hint)):
+            return None
+        cls = hint
+    return getattr(cls, "RANGES", {}).get(parts[-1])
 
 
 # =========================================================================== coercion
@@ -172,6 +256,8 @@ def _check(value, hint, default, where: str):
     if kind is float:
         if not _is_number(value):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"{where}: must be a finite number, got {value}")
         return float(value)
     if kind is str:
         if not isinstance(value, str):
@@ -379,10 +465,24 @@ def apply_dotlist(conf: dict, overrides: list[str] | tuple[str, ...] | None) -> 
             if not isinstance(node, dict):
                 raise ConfigError(f"override {item!r}: {p!r} is not a section")
         try:
-            node[parts[-1]] = yaml.safe_load(raw)
+            node[parts[-1]] = _number_text(yaml.safe_load(raw))
         except yaml.YAMLError as exc:
             raise ConfigError(f"override {item!r}: value is not valid YAML ({exc})") from None
     return out
+
+
+def _number_text(value: object) -> object:
+    """A YAML value, with the numbers YAML 1.1 reads as strings (``1e-09``, ``nan``, ``-inf``)
+    read as the numbers they are (then checked as every number is)."""
+    if isinstance(value, str) and value.strip():
+        try:
+            number = float(value)
+        except ValueError:
+            return value
+        if value.strip().lstrip("+-").replace("_", "").isdigit():
+            return int(number) if abs(number) < 2**63 else number
+        return number
+    return value
 
 
 def _deepcopy(d):

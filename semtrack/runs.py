@@ -19,11 +19,11 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from .config import SECTIONS, SemtrackConf, coerce, resolve
+from .config import SECTIONS, Range, SemtrackConf, check_ranges, coerce, resolve
 from .errors import ConfigError, ReplayError, TrackingError
 from .geometry import angle_diff, between, compose, interpolate_poses
 from .io.mcap_reader import Recording, read_recording
@@ -63,6 +63,12 @@ class InputConf:
     reference_topic: str | None = "/amcl_pose"
     image_topic: str | None = None
     frame_interval_s: float = 0.0
+
+    #: Each setting's range (``config.check_ranges``).
+    RANGES: ClassVar[dict[str, Range]] = {"frame_interval_s": Range(0.0, 3600.0, "an interval in [0, 3600] seconds")}
+
+    def __post_init__(self) -> None:
+        check_ranges(self)
 
 
 def _sections(conf: Config | SemtrackConf | None) -> dict[str, dict[str, object]]:

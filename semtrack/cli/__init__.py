@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import re
 import sys
 from collections.abc import Iterable
 from pathlib import Path
@@ -160,12 +161,38 @@ def _subparsers(parser: argparse.ArgumentParser) -> list[argparse.ArgumentParser
     return out
 
 
+def setting_type(key: str, kind: type, fallback: Any) -> Any:
+    """The argparse type of a flag that sets ``key`` (``add_setting``): the range the owning
+    dataclass declares (``config.field_range``, looked up when the flag is given, so that no
+    component is imported to build the parser), with ``--set``'s message; ``fallback`` (a
+    ``RANGES`` check) for a setting that declares none."""
+
+    def parse(text: str) -> float:
+        from ..config import field_range
+
+        rng = field_range(key)
+        if rng is None:
+            return fallback(text)
+        value = _number(text, kind)
+        why = rng.problem(value)
+        if why is not None:
+            raise argparse.ArgumentTypeError(why)
+        return value
+
+    parse.__name__ = "integer" if kind is int else "number"
+    return parse
+
+
 def enforce_ranges(parser: argparse.ArgumentParser) -> None:
-    """Give every numeric option of ``parser`` and its subcommands a range check: ``RANGES`` by
-    destination, else an integer / a finite number; options with a checked type keep it."""
+    """Give every numeric option of ``parser`` and its subcommands a range check: a setting flag
+    the range its dataclass declares (``setting_type``), else ``RANGES`` by destination, else an
+    integer / a finite number; options with a checked type keep it."""
     for action in parser._actions:
         if action.type is int or action.type is float:
-            action.type = RANGES.get(action.dest, integer if action.type is int else finite_float)
+            kind = action.type
+            checked = RANGES.get(action.dest, integer if kind is int else finite_float)
+            key = getattr(action, "conf_key", None)
+            action.type = checked if key is None else setting_type(key, kind, checked)
     for sub in _subparsers(parser):
         enforce_ranges(sub)
 
@@ -313,6 +340,55 @@ def _same_file(a: Path, b: Path) -> bool:
         return False
 
 
+#: Most files of an input folder that ``input_files`` lists (a dataset's shards, say).
+MAX_FOLDER_FILES = 100_000
+
+
+def input_files(path: str | Path) -> list[Path]:
+    """What an input is: the file itself; for a folder (a dataset) every file under it; for a
+    YAML map (ROS ``map_server``) also the image it names. An output may replace none of these."""
+    p = Path(path)
+    out = [p]
+    if p.is_dir():
+        for k, f in enumerate(p.rglob("*")):
+            if k >= MAX_FOLDER_FILES:
+                break
+            if f.is_file():
+                out.append(f)
+    elif p.suffix.lower() in (".yaml", ".yml") and p.is_file():
+        import yaml
+
+        try:
+            doc = yaml.safe_load(p.read_text(errors="replace"))
+        except (yaml.YAMLError, OSError, ValueError):
+            doc = None
+        image = doc.get("image") if isinstance(doc, dict) else None
+        if isinstance(image, str) and image:
+            out.append(p.parent / image)
+    return out
+
+
+def _writable(out: Path, folder: bool) -> str | None:
+    """Why ``out`` cannot be written (None when it can): its nearest existing ancestor must be
+    a folder in which a file can be created (tried, then removed)."""
+    import tempfile
+
+    target = out if folder else out.parent
+    probe = target
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        return f"{probe} is not a folder"
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as exc:
+        return f"cannot create files in {probe} ({exc.strerror or exc})"
+    return None
+
+
 def check_output(
     path: str | Path,
     force: bool,
@@ -320,17 +396,26 @@ def check_output(
     outputs: Iterable[str | Path | None] = (),
     folder: bool = False,
 ) -> Path:
-    """The output path of a command, refusing to overwrite one of its ``inputs`` ever, to write
-    where another of its ``outputs`` goes, or an existing file without ``--force``: nothing the
-    user had is lost. Every file a command writes goes through here (``folder``: a folder)."""
+    """The output path of a command: the one rule every file a command writes goes through.
+
+    Refused: an output that is one of its ``inputs`` or a file an input names or holds
+    (``input_files``: a dataset folder's shards, a ROS map's image), with or without ``--force``;
+    an output where another of its ``outputs`` goes; an existing file without ``--force``
+    (``force``); a path that cannot be written (its folder is a file, or read-only). ``folder``:
+    the output is a folder (an existing one is written into; its files are checked one by one).
+    Nothing the user had is lost."""
     from ..errors import SemtrackError
 
     out = Path(path)
     if not str(path):
         raise SemtrackError("an output path is empty")
     for i in inputs:
-        if i is not None and str(i) and _same_file(out, Path(i)):
-            raise SemtrackError(f"output {out} is the input file {i}; refusing to overwrite it")
+        if i is None or not str(i):
+            continue
+        for f in input_files(i):
+            if _same_file(out, f):
+                what = f"the input file {i}" if f == Path(i) else f"part of the input {i} (which names or holds it)"
+                raise SemtrackError(f"output {out} is {what}; refusing to overwrite it (even with --force)")
     for o in outputs:
         if o is not None and str(o) and _same_file(out, Path(o)):
             raise SemtrackError(f"output {out} is also another output of this command ({o}); give each its own path")
@@ -340,7 +425,30 @@ def check_output(
         raise SemtrackError(f"output {out} is a file; give a folder")
     if not folder and out.exists() and not force:
         raise SemtrackError(f"output {out} exists; pass --force to overwrite it")
+    why = _writable(out, folder)
+    if why is not None:
+        raise SemtrackError(f"cannot write output {out}: {why}")
     return out
+
+
+def add_force_option(parser: argparse.ArgumentParser, what: str = "existing output files") -> None:
+    """``--force``: the one flag that lets a command replace its existing outputs (never an input)."""
+    parser.add_argument("--force", action="store_true", help=f"overwrite {what} (never an input)")
+
+
+def check_cache_dir(path: str | Path | None) -> Path:
+    """The ray-bank cache folder (``path``, else ``$SEMTRACK_CACHE`` or ``~/.cache/semtrack``),
+    checked before any work: a folder (or one that can be made) in which files can be created."""
+    from ..errors import SemtrackError
+    from ..rays.bank import default_cache_dir
+
+    cache = Path(path) if path else default_cache_dir()
+    if cache.exists() and not cache.is_dir():
+        raise SemtrackError(f"cache dir {cache} is not a folder")
+    why = _writable(cache, folder=True)
+    if why is not None:
+        raise SemtrackError(f"cache dir {cache} is not usable: {why}")
+    return cache
 
 
 def command_inputs(args: argparse.Namespace, *paths: str | Path | None) -> list[str | Path]:
@@ -369,7 +477,19 @@ def build_parser() -> argparse.ArgumentParser:
             raise
         module.register(sub)
     enforce_ranges(parser)
+    _numbers_are_not_options(parser)
     return parser
+
+
+#: What a negative number looks like on a command line (argparse's own misses ``-inf``, ``-1e3``):
+#: such a token is an option's value, never taken for an option.
+_NEGATIVE_NUMBER = re.compile(r"^-(\d[\d_]*\.?\d*|\.\d+)([eE][+-]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
+
+def _numbers_are_not_options(parser: argparse.ArgumentParser) -> None:
+    parser._negative_number_matcher = _NEGATIVE_NUMBER
+    for sub in _subparsers(parser):
+        _numbers_are_not_options(sub)
 
 
 class Terminated(BaseException):
@@ -407,11 +527,19 @@ def main(argv: list[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
     unraisable_hook = sys.unraisablehook
     try:
+        if getattr(args, "uses_cache", False):  # a command that builds ray banks: its cache first
+            check_cache_dir(getattr(args, "cache_dir", None))
         return int(args.func(args) or 0)
     except SemtrackError as exc:
         if args.debug:
             raise
         print(f"semtrack {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:  # a file that cannot be read or written after all (disk full, ...)
+        if args.debug:
+            raise
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"semtrack {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         sys.unraisablehook = _quiet_unraisable  # until the interrupted frames are freed
@@ -439,12 +567,37 @@ if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())
 
 
+class PoseAction(argparse.Action):
+    """Stores ``X Y THETA`` (each already a finite number) with THETA wrapped to [-pi, pi): the
+    one place a pose given on a command line is normalised (``--pose``, ``--truth``)."""
+
+    def __call__(
+        self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any, option_string: Any = None
+    ) -> None:
+        import math
+
+        x, y, theta = values
+        pose = [x, y, (theta + math.pi) % (2 * math.pi) - math.pi]
+        if self.const == "append":  # repeatable (--truth): one pose per occurrence
+            setattr(namespace, self.dest, [*(getattr(namespace, self.dest, None) or []), pose])
+        else:
+            setattr(namespace, self.dest, pose)
+
+
 def add_pose_option(
     parser: argparse.ArgumentParser,
     required: bool = True,
-    help: str = "camera position in metres and heading in radians (CCW from +x)",
+    help: str = "camera position in metres and heading in radians (CCW from +x; any finite value, "
+    "wrapped to [-pi, pi))",
 ) -> None:
     """``--pose X Y THETA``: a camera pose in the plan's frame (the README's conventions)."""
     parser.add_argument(
-        "--pose", nargs=3, type=float, required=required, default=None, metavar=("X", "Y", "THETA"), help=help
+        "--pose",
+        nargs=3,
+        type=float,
+        action=PoseAction,
+        required=required,
+        default=None,
+        metavar=("X", "Y", "THETA"),
+        help=help,
     )

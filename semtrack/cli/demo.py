@@ -44,8 +44,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     from .tracking import add_live_options
 
     add_live_options(p)  # --live streams the camera walk's tracking
+    from . import add_force_option
+
+    add_force_option(p, "the files of an earlier demo in OUT")
     add_config_options(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, uses_cache=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -65,9 +68,9 @@ def run(args: argparse.Namespace) -> int:
     loc = args.conf.localizer
     from . import check_output, command_inputs
 
-    out = check_output(args.output, True, folder=True)
+    out = check_output(args.output, args.force, inputs=command_inputs(args, args.model), folder=True)
     for name in ("plan.json", "plan.png", "track.png", "walk.mcap", "walk.replay.mcap", "camera.png", "summary.json"):
-        check_output(out / name, True, inputs=command_inputs(args, args.model))
+        check_output(out / name, args.force, inputs=command_inputs(args, args.model))
     out.mkdir(parents=True, exist_ok=True)
     summary: dict = {"seed": args.seed}
     plan = generate_house(args.seed)

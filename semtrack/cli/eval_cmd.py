@@ -15,7 +15,7 @@ EVALUATIONS = {
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from . import HelpFormatter, add_config_options, add_sensor_option
+    from . import HelpFormatter, add_config_options, add_force_option, add_sensor_option
 
     p = sub.add_parser(
         "eval",
@@ -34,8 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         q = evals.add_parser(name, help=help_text, description=help_text, formatter_class=HelpFormatter)
         module.add_arguments(q)
         add_sensor_option(q)
+        add_force_option(q)
         add_config_options(q)
-        q.set_defaults(func=functools.partial(_run, module))
+        q.set_defaults(func=functools.partial(_run, module), uses_cache=True)
 
 
 def _run(module: ModuleType, args: argparse.Namespace) -> int:
@@ -46,10 +47,10 @@ def _run(module: ModuleType, args: argparse.Namespace) -> int:
 
     inputs = command_inputs(args, *(getattr(args, "plans", None) or []))
     outs: list[str] = []
-    for flag in ("json", "plot"):  # written whether or not they exist (as before); never over an input
+    for flag in ("json", "plot"):
         path = getattr(args, flag, None)
         if path:
-            outs.append(str(check_output(path, True, inputs=inputs, outputs=outs)))
+            outs.append(str(check_output(path, args.force, inputs=inputs, outputs=outs)))
     args.settings = command_settings(args)
     args.sensor_name, args.sensor_preset, args.conf = sensor_choice(args, command_config(args), args.settings)
     args.provenance = command_provenance(args, args.conf)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from . import add_config_options, check_output, command_inputs
+from . import PoseAction, add_config_options, add_force_option, check_output, command_inputs
 
 
 def register(sub) -> None:
@@ -76,6 +76,7 @@ def register(sub) -> None:
     )
     p.add_argument("--raw", action="store_true", help="also write the raw outputs (logits, depth-bin probabilities)")
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    add_force_option(p, "an existing --json file")
     p.set_defaults(func=_predict)
 
     p = sub.add_parser(
@@ -95,6 +96,7 @@ def register(sub) -> None:
         "--json", nargs="?", const="-", default=None, metavar="PATH", help="write JSON (to stdout without PATH)"
     )
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    add_force_option(p, "an existing --json file")
     p.set_defaults(func=_eval_nets)
 
     p = sub.add_parser(
@@ -116,17 +118,19 @@ def register(sub) -> None:
         "--truth",
         nargs=3,
         type=float,
-        action="append",
+        action=PoseAction,
+        const="append",
         default=None,
         metavar=("X", "Y", "THETA"),
-        help="true pose (repeat once per image, or give one for all)",
+        help="true pose, THETA wrapped to [-pi, pi) (repeat once per image, or give one for all)",
     )
     p.add_argument(
         "--json", nargs="?", const="-", default=None, metavar="PATH", help="write JSON (to stdout without PATH)"
     )
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    add_force_option(p, "an existing --json file")
     add_config_options(p)
-    p.set_defaults(func=_localize)
+    p.set_defaults(func=_localize, uses_cache=True)
 
 
 def split_settings(args) -> tuple[dict, dict, list[str]]:
@@ -245,7 +249,7 @@ def _predict(args) -> int:
     from ..provenance import command_line, provenance
 
     if args.json not in (None, "-"):
-        check_output(args.json, True, inputs=command_inputs(args, *args.images, args.model))
+        check_output(args.json, args.force, inputs=command_inputs(args, *args.images, args.model))
     pred = NetworkPredictor.load(args.model, threads=args.threads)
     images = [read_image(p) for p in args.images]
     t0 = time.perf_counter()
@@ -296,7 +300,7 @@ def _localize(args) -> int:
             f"--truth given {len(truths)} times for {len(args.images)} images (give it once or per image)"
         )
     if args.json not in (None, "-"):
-        check_output(args.json, True, inputs=command_inputs(args, args.plan, *args.images, args.model))
+        check_output(args.json, args.force, inputs=command_inputs(args, args.plan, *args.images, args.model))
     conf = command_config(args)
     loc_conf = conf.localizer
     if args.top_k > loc_conf.top_k:
@@ -371,7 +375,7 @@ def _eval_nets(args) -> int:
     from ..provenance import command_line, provenance
 
     if args.json not in (None, "-"):
-        check_output(args.json, True, inputs=command_inputs(args, args.data, args.model))
+        check_output(args.json, args.force, inputs=command_inputs(args, args.data, args.model))
     if args.threads:
         torch.set_num_threads(args.threads)
     pred = NetworkPredictor.load(args.model)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from . import (
     add_config_options,
+    add_force_option,
     add_pose_option,
     add_setting,
     check_output,
@@ -115,7 +116,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cache-dir", default=None, help="cache folder (default: $SEMTRACK_CACHE or ~/.cache/semtrack)")
     p.add_argument("--rebuild", action="store_true", help="rebuild even if a cached bank exists")
     add_config_options(p)
-    p.set_defaults(func=_raybank)
+    p.set_defaults(func=_raybank, uses_cache=True)
 
     p = sub.add_parser(
         "cast",
@@ -150,6 +151,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_pose_option(p, required=False, help="also draw rays cast from this pose")
     add_setting(p, "--rays", key="sensor.num_rays", type=int, help="number of rays with --pose")
     add_setting(p, "--fov", key="sensor.fov_deg", type=float, help="field of view with --pose, degrees")
+    add_force_option(p, "an existing output file")
     add_config_options(p)
     p.set_defaults(func=_show)
 
@@ -217,12 +219,13 @@ def _import(args: argparse.Namespace) -> int:
 
 def _raybank(args: argparse.Namespace) -> int:
     from ..floorplan.io import load_floorplan
-    from ..rays.bank import bank_filename, build_raybank, default_cache_dir
+    from ..rays.bank import bank_filename, build_raybank
+    from . import check_cache_dir
 
     c = command_config(args).localizer
     plan = load_floorplan(args.plan)
     num = round(360 / c.heading_step_deg)
-    cache = Path(args.cache_dir) if args.cache_dir else default_cache_dir()
+    cache = check_cache_dir(args.cache_dir)
     path = cache / bank_filename(plan, c.resolution, num, c.max_range)
     cached = path.exists() and not args.rebuild
     t0 = time.perf_counter()
@@ -273,7 +276,7 @@ def _show(args: argparse.Namespace) -> int:
     from ..rays.cast import fan_angles
     from ..viz import save_plan_figure
 
-    out = check_output(args.output, True, inputs=command_inputs(args, args.plan))
+    out = check_output(args.output, args.force, inputs=command_inputs(args, args.plan))
     sensor = command_config(args).sensor
     plan = load_floorplan(args.plan)
     angles = None if args.pose is None else fan_angles(args.pose[2], sensor.num_rays, np.deg2rad(sensor.fov_deg))

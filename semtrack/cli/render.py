@@ -7,7 +7,7 @@ import json
 import re
 from pathlib import Path
 
-from . import add_config_options, add_pose_option, add_setting, check_output, command_inputs
+from . import add_config_options, add_force_option, add_pose_option, add_setting, check_output, command_inputs
 
 #: Largest image side a command renders, pixels.
 MAX_IMAGE_SIDE = 4096
@@ -54,7 +54,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("-o", "--output", required=True, help="output image (.png, or .jpg for the JPEG itself)")
     p.add_argument("--json", default=None, help="also write the ground truth as JSON here")
     p.add_argument("--depth", default=None, help="also write the per-pixel depth map (.npy, metres)")
-    p.add_argument("--force", action="store_true", help="overwrite existing output files")
+    add_force_option(p)
     add_config_options(p)
     p.set_defaults(func=_render)
 
@@ -93,6 +93,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     m.add_argument("--fov", type=float, default=80.0, help="horizontal field of view, degrees")
     m.add_argument("--depth-maps", action="store_true", help="also store per-pixel depth (float16) and class maps")
     m.add_argument("--stats", default=None, help="write dataset statistics (JSON) here when done")
+    add_force_option(m, "an existing --stats file (finished shards in OUT are always kept and resumed)")
     m.set_defaults(func=_dataset_make)
     s = dsub.add_parser(
         "stats",
@@ -104,6 +105,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     s.add_argument("root", help="dataset folder")
     s.add_argument("--split", default="train", choices=("train", "val", "test", "all"))
     s.add_argument("--json", default=None, help="write the statistics here")
+    add_force_option(s)
     s.set_defaults(func=_dataset_stats)
     dataset_parser = p
 
@@ -182,7 +184,7 @@ def _dataset_make(args: argparse.Namespace) -> int:
     inputs = command_inputs(args, *(args.plans or []))
     check_output(args.output, True, inputs=inputs, folder=True)
     if args.stats:
-        check_output(args.stats, True, inputs=inputs, outputs=[args.output])
+        check_output(args.stats, args.force, inputs=[*inputs, args.output], outputs=[args.output])
 
     summary = make_dataset(
         args.output,
@@ -211,7 +213,7 @@ def _dataset_stats(args: argparse.Namespace) -> int:
     from ..render.dataset import dataset_stats
 
     if args.json:
-        check_output(args.json, True, inputs=[args.root, Path(args.root) / "manifest.json"])
+        check_output(args.json, args.force, inputs=[args.root])
     stats = dataset_stats(args.root, args.split)
     text = json.dumps(stats, indent=1)
     if args.json:

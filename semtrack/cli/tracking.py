@@ -153,7 +153,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     add_parallel_options(p.add_argument_group("batch replay (several inputs: one task each)"))
     add_config_options(p)
-    p.set_defaults(func=_replay)
+    p.set_defaults(func=_replay, uses_cache=True)
 
 
 def add_live_options(p: argparse.ArgumentParser) -> None:
@@ -229,15 +229,15 @@ def _replay(args: argparse.Namespace) -> int:
     reads = command_inputs(args, args.input, args.plan, args.model)
     check_output(out, args.force, reads, outputs=[args.json])
     outs: list[str | Path] = [out]
-    if args.json:  # written whether or not it exists (as before); never over an input or -o
-        outs.append(check_output(args.json, True, reads, outputs=outs))
+    if args.json:
+        outs.append(check_output(args.json, args.force, reads, outputs=outs))
     ros2 = None if args.ros2 is None else (args.ros2 or str(out.with_suffix("")) + ".ros2.mcap")
     if ros2 is not None:
         outs.append(check_output(ros2, args.force, reads, outputs=outs))
     tum = None if args.tum is None else (args.tum or str(out.with_suffix("")) + ".")
     if tum is not None:
         for name in ("estimate", "groundtruth", "reference"):
-            outs.append(check_output(f"{tum}{name}.tum", True, reads, outputs=outs))
+            outs.append(check_output(f"{tum}{name}.tum", args.force, reads, outputs=outs))
     conf = command_settings(args)  # --config, --set, and the flags: sugar for input.* and output.*
     plan = load_floorplan(args.plan) if args.plan else None
     metrics = replay(
@@ -316,9 +316,9 @@ def _replay_batch(args: argparse.Namespace, inputs: list[str]) -> int:
     outs: list[str | Path] = []
     for t in tasks:
         outs.append(check_output(t.output, args.force, reads, outputs=outs))
-        outs.append(check_output(t.json, True, reads, outputs=outs))
+        outs.append(check_output(t.json, args.force, reads, outputs=outs))
     if args.json:
-        check_output(args.json, True, reads, outputs=outs)
+        check_output(args.json, args.force, reads, outputs=outs)
     results = map_tasks(
         replay_one,
         tasks,

@@ -35,9 +35,11 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
+from ..config import NON_NEGATIVE_INT, Range, check_ranges
 from ..floorplan.io import floorplan_to_dict
 from ..geometry import compose, inverse
 from ..pipeline.base import RunContext, Step
@@ -58,6 +60,12 @@ class OutputConf:
 
     belief_every: int = 5
     max_particles: int = 500
+
+    #: Each setting's range (``config.check_ranges``).
+    RANGES: ClassVar[dict[str, Range]] = {"belief_every": NON_NEGATIVE_INT, "max_particles": NON_NEGATIVE_INT}
+
+    def __post_init__(self) -> None:
+        check_ranges(self)
 
 
 @dataclass(frozen=True)

@@ -14,13 +14,13 @@ import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
-from typing import Any, cast
+from typing import Any, ClassVar, cast
 
 import numba
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..config import coerce, invalid
+from ..config import ANGLE_DEG, Range, check_ranges, coerce, invalid
 from ..errors import ObservationError
 from ..floorplan.model import Floorplan
 from ..geometry import Grid, heading_bins
@@ -206,7 +206,17 @@ class LocalizerConf:
     refine_alpha: float | None = None
     fine_heading_step_deg: float = 1.0
 
+    #: Ranges of the settings the commands' flags set too (``config.check_ranges``).
+    RANGES: ClassVar[dict[str, Range]] = {
+        "resolution": Range(0.01, 10.0, "a cell size in [0.01, 10] metres"),
+        "heading_step_deg": ANGLE_DEG,
+        "fine_heading_step_deg": ANGLE_DEG,
+        "max_range": Range(0.0, 1000.0, "a range in (0, 1000] metres", low_open=True),
+        "top_k": Range(1, 10_000, "a positive integer (at most 10000)", integer=True),
+    }
+
     def __post_init__(self) -> None:
+        check_ranges(self)
         for name, kind in (("semantic_score", SemanticScore), ("fusion", Fusion)):
             try:
                 kind(getattr(self, name))

@@ -39,12 +39,22 @@ the true room type with probability 1.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..config import coerce
+from ..config import (
+    ANGLE_DEG,
+    NON_NEGATIVE,
+    NON_NEGATIVE_INT,
+    POSITIVE,
+    POSITIVE_INT,
+    PROBABILITY,
+    Range,
+    check_ranges,
+    coerce,
+)
 from ..errors import ConfigError, ObservationError
 from ..floorplan.model import Floorplan
 from ..maps import PlanMaps
@@ -121,6 +131,32 @@ class SensorConf:
     room_wrong_in_plan: float = 0.7
     #: exact rays and labels, confident true room (the oracle preset)
     exact: bool = False
+
+    #: Each setting's range (``config.check_ranges``).
+    RANGES: ClassVar[dict[str, Range]] = {
+        "num_rays": Range(1, 3600, "a positive integer (at most 3600)", integer=True),
+        "fov_deg": ANGLE_DEG,
+        "max_range": Range(0.0, 1000.0, "a range in (0, 1000] metres", low_open=True),
+        **dict.fromkeys(("depth_scale_std", "depth_rel_std", "depth_corr_rays"), NON_NEGATIVE),
+        "outlier_max_len": POSITIVE_INT,
+        "small_window_rays": NON_NEGATIVE_INT,
+        **dict.fromkeys(("outlier_factor_min", "outlier_factor_max"), POSITIVE),
+        **dict.fromkeys(
+            (
+                "outlier_fraction", "window_as_door", "door_as_window", "small_window_missed", "boundary_shift",
+                "wall_as_window", "wall_as_door", "window_as_wall", "window_as_door_ray", "door_as_wall",
+                "label_conf_min", "label_conf_max", "room_accuracy", "room_conf_right_min", "room_conf_right_max",
+                "room_conf_wrong_min", "room_conf_wrong_max", "room_wrong_in_plan",
+            ),
+            PROBABILITY,
+        ),
+    }  # fmt: skip
+
+    def __post_init__(self) -> None:
+        pairs = [
+            (f"{k}_min", f"{k}_max") for k in ("outlier_factor", "label_conf", "room_conf_right", "room_conf_wrong")
+        ]
+        check_ranges(self, pairs=pairs)
 
 
 PRESETS = {

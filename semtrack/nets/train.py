@@ -344,6 +344,15 @@ def train(
     model.to(device)
     ddp = wrap_ddp(model, device)
     opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    per_process = len(train_ds) // world if hasattr(train_ds, "__getitem__") else len(train_ds)
+    if per_process < 1:
+        raise NetError(f"{len(train_ds)} training views are too few for one step on {world} process(es)")
+    if per_process < tc.batch_size:  # a short last batch is dropped: shrink it to fit the data
+        print(
+            f"semtrack train: batch size {tc.batch_size} shrunk to {per_process}: only {len(train_ds)} training views",
+            file=sys.stderr,
+        )
+        tc = replace(tc, batch_size=per_process)
     loader, sampler = _loader(train_ds, tc, True, rank, world)
     steps_per_epoch = len(loader) if hasattr(train_ds, "__getitem__") else max(1, len(train_ds) // tc.batch_size)
     if tc.max_steps_per_epoch:
@@ -401,6 +410,11 @@ def train(
                 break
             b = prepare(batch, device, tc, gen)
             parts = compute_losses(ddp(b["image"]), b, tc)
+            if not torch.isfinite(parts["loss"].detach()):
+                raise NetError(
+                    f"loss is {float(parts['loss'].detach())} at step {step + 1} (epoch {epoch + 1}); training "
+                    f"stopped, no model.ckpt written (lower --set train.lr=..., or check the data)"
+                )
             opt.zero_grad(set_to_none=True)
             parts["loss"].backward()
             opt.step()
@@ -487,6 +501,8 @@ def train(
         if world > 1:
             torch.distributed.barrier()
     summary = {"out": str(out), "epochs": tc.epochs, "steps": step, "history": history}
+    if step == 0:
+        raise NetError("no training step was done; no model.ckpt written")
     if rank == 0:
         src = out / "best.ckpt" if (out / "best.ckpt").exists() else last
         bm, _, doc = load_model(src)

@@ -24,11 +24,12 @@ import math
 import os
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import TypedDict
+from typing import ClassVar, TypedDict
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..config import NON_NEGATIVE, Range, check_ranges
 from ..errors import SemtrackError
 from ..geometry import between, compose, interpolate_poses, wrap_angle
 from ..types import Odometry
@@ -56,6 +57,16 @@ class DriftConf:
     yaw_noise: float = 0.003
     yaw_noise0: float = 0.001
     yaw_scale_noise: float = 0.01
+
+    #: Every parameter is a non-negative noise level (``config.check_ranges``).
+    RANGES: ClassVar[dict[str, Range]] = dict.fromkeys(
+        ("scale_std", "yaw_bias_std", "yaw_bias_walk", "trans_noise", "trans_noise0", "yaw_noise", "yaw_noise0",
+         "yaw_scale_noise"),
+        NON_NEGATIVE,
+    )  # fmt: skip
+
+    def __post_init__(self) -> None:
+        check_ranges(self)
 
     def scaled(self, factor: float) -> DriftConf:
         """Every noise parameter multiplied by ``factor`` (0 = perfect odometry)."""

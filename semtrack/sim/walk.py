@@ -29,11 +29,13 @@ import heapq
 import logging
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 import cv2
 import numba
 import numpy as np
 
+from ..config import NON_NEGATIVE, POSITIVE, Range, check_ranges
 from ..errors import SemtrackError
 from ..floorplan.model import Floorplan
 from ..geometry import Grid, wrap_angle
@@ -73,6 +75,25 @@ class WalkConf:
     roll_std_deg: float = 2.0
     jitter_tau_s: float = 0.8
     bob_amp_deg: float = 1.0
+
+    #: Each setting's range (``config.check_ranges``; tuples are (low, high) pairs).
+    RANGES: ClassVar[dict[str, Range]] = {
+        **dict.fromkeys(
+            ("frame_dt_s", "sim_dt_s", "speed_min", "speed_max", "speed_tau_s", "lateral_accel", "turn_rate_deg_s"),
+            POSITIVE,
+        ),
+        **dict.fromkeys(("look_period_s", "look2_period_s", "glance_dur_s", "jitter_tau_s"), POSITIVE),
+        "resolution": Range(0.01, 10.0, "a cell size in [0.01, 10] metres"),
+        **dict.fromkeys(
+            ("clearance", "min_clearance", "wall_cost", "wall_cost_m", "smooth_m", "speed_sigma", "heading_lowpass_s"),
+            NON_NEGATIVE,
+        ),
+        **dict.fromkeys(("pause_s", "look_amp_deg", "look2_amp_deg", "glance_rate_hz", "glance_amp_deg"), NON_NEGATIVE),
+        **dict.fromkeys(("pitch_std_deg", "roll_std_deg", "bob_amp_deg"), NON_NEGATIVE),
+    }
+
+    def __post_init__(self) -> None:
+        check_ranges(self, pairs=[("speed_min", "speed_max")])
 
 
 @dataclass(frozen=True)
