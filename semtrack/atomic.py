@@ -31,6 +31,12 @@ def remove_temporaries() -> int:
     return removed
 
 
+def forget_temporaries() -> None:
+    """Forget (without removing) the temporary files listed so far: a forked worker's copy of
+    its parent's list, whose files are the parent's to remove."""
+    _PENDING.clear()
+
+
 class AtomicOutput:
     """A binary file written to a temporary sibling and renamed into place by ``commit``.
     ``discard`` (or an exception inside ``with``) removes the temporary file; the target is never

@@ -465,15 +465,17 @@ def apply_dotlist(conf: dict, overrides: list[str] | tuple[str, ...] | None) -> 
             if not isinstance(node, dict):
                 raise ConfigError(f"override {item!r}: {p!r} is not a section")
         try:
-            node[parts[-1]] = _number_text(yaml.safe_load(raw))
+            node[parts[-1]] = parse_value(raw)
         except yaml.YAMLError as exc:
             raise ConfigError(f"override {item!r}: value is not valid YAML ({exc})") from None
     return out
 
 
-def _number_text(value: object) -> object:
-    """A YAML value, with the numbers YAML 1.1 reads as strings (``1e-09``, ``nan``, ``-inf``)
-    read as the numbers they are (then checked as every number is)."""
+def parse_value(raw: str) -> object:
+    """The value of a ``--set KEY=VALUE`` (YAML), with the numbers YAML 1.1 reads as strings
+    (``1e-09``, ``nan``, ``-inf``) read as the numbers they are (then checked as every number
+    is). Raises ``yaml.YAMLError``."""
+    value = yaml.safe_load(raw)
     if isinstance(value, str) and value.strip():
         try:
             number = float(value)

@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import signal
 import sys
 import time
 import traceback
@@ -86,8 +87,27 @@ def _call(fn: Callable[[T], R], task: T) -> _Outcome[R]:
     return _Outcome(value, None, None, time.perf_counter() - t0)
 
 
+def _worker_terminated(signum: int, frame: object) -> None:
+    """SIGTERM in a pool worker (the parent ending the pool, or a signal to the whole group):
+    remove this worker's temporary files and end at once, quietly (no traceback)."""
+    from .atomic import remove_temporaries
+
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second one while this runs changes nothing
+    remove_temporaries()
+    os._exit(128 + signal.SIGTERM)
+
+
 def _init_worker() -> None:
-    """A pool worker: one compute thread (the pool is the parallelism)."""
+    """A pool worker: one compute thread (the pool is the parallelism). Ctrl-C reaches the
+    whole process group: a worker ignores SIGINT and leaves the decision to the parent, which
+    ends the pool with SIGTERM (``_worker_terminated``); the temporary files a forked worker
+    inherited belong to the parent, not to it."""
+    from . import atomic
+
+    atomic.forget_temporaries()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _worker_terminated)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     torch = sys.modules.get("torch")  # only when already imported: importing it costs seconds
@@ -191,14 +211,42 @@ def _pool_results(fn: Callable[[T], R], tasks: Sequence[T], workers: int) -> Ite
     import multiprocessing as mp
 
     ctx = mp.get_context("fork") if sys.platform.startswith("linux") else mp.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
+    # the workers are forked with SIGINT and SIGTERM blocked, and unblock them once their own
+    # handlers are set (_init_worker): a signal can never find one with the parent's handlers
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker)
         futures: dict[Future[_Outcome[R]], int] = {pool.submit(_call, fn, t): i for i, t in enumerate(tasks)}
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+    try:
         for fut in as_completed(futures):
             i = futures[fut]
             try:
                 yield i, fut.result()
             except Exception as exc:  # the worker process died (BrokenProcessPool, a pickling error)
                 yield i, _Outcome(None, f"{type(exc).__name__}: {exc}", None, 0.0)
+    except BaseException:  # Ctrl-C, SIGTERM, or the caller stopped early: end the workers now
+        _stop_pool(pool)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _stop_pool(pool: ProcessPoolExecutor, grace_s: float = 5.0) -> None:
+    """End a pool at once: no new task starts, each worker gets SIGTERM (it removes its
+    temporary files and exits), and one that has not gone after ``grace_s`` is killed. The
+    tasks that finished have already been returned (their files are in place)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    deadline = time.monotonic() + grace_s
+    for p in procs:
+        p.join(max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            p.kill()
+            p.join(1.0)
 
 
 # --------------------------------------------------------------------------- the one entry point
@@ -250,6 +298,9 @@ def map_tasks(
                 bar.set_postfix(failed=failed)
     finally:
         bar.close()
+        close = getattr(results, "close", None)
+        if close is not None:  # interrupted: the pool's generator ends its workers (_stop_pool)
+            close()
     return [r for r in out if r is not None]
 
 

@@ -497,8 +497,28 @@ class Terminated(BaseException):
     unwinds: ``atomic.AtomicOutput`` removes its temporary file, nothing half-written stays."""
 
 
+#: Whether this process received SIGINT or SIGTERM (``main`` then keeps further ones ignored).
+_SIGNALLED: list[int] = []
+
+
+def _shutting_down(signum: int) -> None:
+    """The first SIGINT or SIGTERM: every further one is ignored while the command unwinds and
+    exits (a second Ctrl-C, or a SIGTERM 30 ms later, must not interrupt the clean-up)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    _SIGNALLED.append(signum)
+
+
 def _raise_terminated(signum: int, frame: object) -> None:
+    _shutting_down(signum)
     raise Terminated()
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    _shutting_down(signum)
+    raise KeyboardInterrupt()
 
 
 def _quiet_unraisable(unraisable: Any) -> None:
@@ -524,7 +544,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
+    if main_thread:
+        _SIGNALLED.clear()
+        previous = signal.signal(signal.SIGTERM, _raise_terminated), signal.signal(signal.SIGINT, _raise_interrupt)
     unraisable_hook = sys.unraisablehook
     try:
         if getattr(args, "uses_cache", False):  # a command that builds ray banks: its cache first
@@ -541,26 +563,23 @@ def main(argv: list[str] | None = None) -> int:
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"semtrack {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        sys.unraisablehook = _quiet_unraisable  # until the interrupted frames are freed
-        print("interrupted", file=sys.stderr)
-        return 130
-    except Terminated:
+    except (KeyboardInterrupt, Terminated) as exc:
         from ..atomic import remove_temporaries
 
-        sys.unraisablehook = _quiet_unraisable
-
+        sys.unraisablehook = _quiet_unraisable  # until the interrupted frames are freed
         remove_temporaries()
-        print(f"semtrack {args.command}: terminated (SIGTERM); partial outputs removed", file=sys.stderr)
-        return 128 + signal.SIGTERM
+        what = "interrupted (Ctrl-C)" if isinstance(exc, KeyboardInterrupt) else "terminated (SIGTERM)"
+        print(f"semtrack {args.command}: {what}; partial outputs removed", file=sys.stderr)
+        return 130 if isinstance(exc, KeyboardInterrupt) else 128 + signal.SIGTERM
     finally:
         if sys.unraisablehook is _quiet_unraisable:  # interrupted: the unwound frames' cycles too
             import gc
 
             gc.collect()
         sys.unraisablehook = unraisable_hook
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
+        if main_thread and not _SIGNALLED:  # after a signal, further ones stay ignored until exit
+            signal.signal(signal.SIGTERM, previous[0])
+            signal.signal(signal.SIGINT, previous[1])
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -138,6 +138,7 @@ def split_settings(args) -> tuple[dict, dict, list[str]]:
     root configuration (render.*, ...)."""
     import yaml
 
+    from ..config import parse_value
     from ..errors import ConfigError
 
     net: dict[str, object] = {}
@@ -152,7 +153,7 @@ def split_settings(args) -> tuple[dict, dict, list[str]]:
             if not name:
                 raise ConfigError(f"--set {item!r}: expected {section}.KEY=VALUE")
             try:
-                parsed = yaml.safe_load(value)
+                parsed = parse_value(value)
             except yaml.YAMLError as exc:
                 raise ConfigError(f"--set {key}: cannot parse {value!r} ({exc})") from None
             (net if section == "net" else train)[name] = parsed

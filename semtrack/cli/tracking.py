@@ -263,8 +263,14 @@ def _replay(args: argparse.Namespace) -> int:
     return 0
 
 
+#: What replay itself writes: a glob's matches among these are not inputs (``replay 'logs/*.mcap'``
+#: after ``replay logs/walk.mcap -o logs/walk.replay.mcap``).
+OWN_OUTPUTS = (".replay.mcap", ".ros2.mcap")
+
+
 def _expand_inputs(patterns: list[str]) -> list[str]:
-    """Inputs as given, a quoted glob expanded (sorted); a pattern matching nothing is an error."""
+    """Inputs as given, a quoted glob expanded (sorted) less replay's own outputs
+    (``OWN_OUTPUTS``); a pattern matching nothing else is an error."""
     import glob
 
     from ..errors import ReplayError
@@ -273,8 +279,13 @@ def _expand_inputs(patterns: list[str]) -> list[str]:
     for p in patterns:
         if glob.has_magic(p):
             hits = sorted(glob.glob(p, recursive=True))
+            own = [h for h in hits if h.endswith(OWN_OUTPUTS)]
+            hits = [h for h in hits if not h.endswith(OWN_OUTPUTS)]
             if not hits:
-                raise ReplayError(f"no input matches {p!r}")
+                more = f" (only replay outputs: {', '.join('*' + s for s in OWN_OUTPUTS)})" if own else ""
+                raise ReplayError(f"no input matches {p!r}{more}")
+            if own:
+                print(f"semtrack replay: {p!r}: skipped {len(own)} replay output(s) (*.replay.mcap)", file=sys.stderr)
             out += hits
         else:
             out.append(p)

@@ -26,6 +26,9 @@ Point = tuple[float, float]
 
 #: How far (metres) an opening's end may lie from its wall's centreline, beyond half the thickness.
 ON_WALL_TOLERANCE = 0.02
+#: How far (metres) a room polygon may reach beyond the walls' extent (their bounding box, padded by
+#: half the thickest wall): annotations draw rooms to wall faces, never metres outside.
+ROOM_OUTSIDE_TOLERANCE_M = 1.0
 #: Limit on a plan's extent (metres along x or y), documented in the README: every command reads
 #: and writes plans within it. ``Floorplan(max_extent_m=...)`` lets an importer build a larger plan
 #: in memory, which ``save_floorplan`` then refuses.
@@ -143,6 +146,27 @@ class Floorplan:
         return hashlib.sha256(blob).hexdigest()[:16]
 
     # --------------------------------------------------------------- validation
+    def _check_rooms_in_building(self) -> None:
+        """Rooms must lie within the walls' extent (``ROOM_OUTSIDE_TOLERANCE_M``) and no two may
+        have the same polygon. Rooms may overlap otherwise (open-plan annotations do): a point in
+        several rooms is in each, and the room-type mask of the localizer allows every such type."""
+        pts = np.asarray([p for w in self.walls for p in (w.a, w.b)], dtype=np.float64)
+        pad = max(w.thickness for w in self.walls) / 2 + ROOM_OUTSIDE_TOLERANCE_M
+        lo, hi = pts.min(axis=0) - pad, pts.max(axis=0) + pad
+        seen: dict[tuple, int] = {}
+        for i, r in enumerate(self.rooms):
+            poly = np.asarray(r.polygon, dtype=np.float64)
+            if (poly < lo).any() or (poly > hi).any():
+                far = poly[((poly < lo) | (poly > hi)).any(axis=1)][0]
+                raise FloorplanError(
+                    f"rooms[{i}].polygon: vertex {tuple(round(float(v), 3) for v in far)} lies outside the walls' "
+                    f"extent ({lo[0]:.2f}, {lo[1]:.2f}) - ({hi[0]:.2f}, {hi[1]:.2f}) m (a room must be inside the building)"
+                )
+            key = tuple(sorted({(round(float(x), 6), round(float(y), 6)) for x, y in poly}))
+            if key in seen:
+                raise FloorplanError(f"rooms[{i}].polygon: the same polygon as rooms[{seen[key]}] (a room twice)")
+            seen[key] = i
+
     def validate(self) -> None:
         """Raise FloorplanError naming the element and field of the first problem found."""
         if not self.walls:
@@ -192,6 +216,7 @@ class Floorplan:
                 raise FloorplanError(f"rooms[{i}].type: unknown room type {r.type!r}; known: {', '.join(ROOM_TYPES)}")
         if self.outline:
             _check_polygon(self.outline, "outline")
+        self._check_rooms_in_building()
         xmin, ymin, xmax, ymax = self.bounds
         extent = max(xmax - xmin, ymax - ymin)
         if extent > self.max_extent_m:

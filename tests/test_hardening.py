@@ -1,0 +1,404 @@
+"""Nothing breaks, nothing is lost, the user sees what happens (issue 24), class by class: the
+one output rule (``cli.check_output``), ``--set`` ranges declared by the owning dataclass,
+angles, plans that cannot be a building, training on too little data or to a NaN loss, batch
+replay skipping its own outputs, and signals (SIGINT / SIGTERM, once and twice) ending replay
+and ``dataset make`` with workers and ``train`` cleanly. The fuzz test over the same cases is
+tests/test_fuzz.py."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from semtrack.cli import main
+from semtrack.floorplan.generator import generate_house
+from semtrack.floorplan.io import floorplan_to_dict, save_floorplan
+
+
+def _run(argv, capsys):
+    try:
+        rc = main([str(a) for a in argv])
+    except SystemExit as exc:
+        rc = exc.code
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def _one_error(rc, err, code=1):
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert rc == code and len(lines) == 1 and "Traceback" not in err, err
+    return lines[0]
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory):
+    root = tmp_path_factory.mktemp("harden")
+    plan = root / "plan.json"
+    save_floorplan(generate_house(3), plan)
+    return root, plan
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    """A tiny dataset: 3 homes of 4 views (one home per split), 64x36."""
+    root = tmp_path_factory.mktemp("ds") / "ds"
+    assert main(["dataset", "make", "--homes", "3", "--views", "4", "--size", "64x36", "-o", str(root)]) == 0
+    return root
+
+
+# ------------------------------------------------------------------ 1. one rule for outputs
+
+
+def test_an_output_never_replaces_a_file_an_input_names_even_with_force(tmp_path, capsys):
+    """A ROS map's YAML names its image: ``-o depot.pgm --force`` must not replace it."""
+    from PIL import Image
+
+    Image.new("L", (20, 20), 254).save(tmp_path / "depot.pgm")
+    (tmp_path / "depot.yaml").write_text("image: depot.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
+    before = (tmp_path / "depot.pgm").read_bytes()
+    argv = ["import", "rosmap", tmp_path / "depot.yaml", "-o", tmp_path / "depot.pgm", "--force"]
+    line = _one_error(*_run(argv, capsys)[::2])
+    assert "part of the input" in line and "even with --force" in line
+    assert (tmp_path / "depot.pgm").read_bytes() == before
+
+
+def test_an_output_never_replaces_a_file_of_an_input_folder(dataset, capsys):
+    shard, manifest = sorted(dataset.glob("shard-*.npz"))[0], dataset / "manifest.json"
+    before = {p: p.read_bytes() for p in (shard, manifest)}
+    for argv in (
+        ["dataset", "stats", dataset, "--json", shard, "--force"],
+        ["eval-nets", "--data", dataset, "--json", manifest, "--force"],
+    ):
+        assert "part of the input" in _one_error(*_run(argv, capsys)[::2])
+    assert {p: p.read_bytes() for p in before} == before
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["show", "{plan}", "-o", "{old}"],
+        ["generate-house", "-o", "{old}"],
+        ["cast", "{plan}", "--pose", "1", "1", "0"],  # a command without outputs: runs (control)
+        ["demo", "-o", "{folder}"],
+        ["eval", "single", "--homes", "1", "--poses", "1", "--json", "{old}"],
+        ["replay", "{old}", "-o", "{folder}/r.mcap", "--json", "{old2}"],
+        ["dataset", "stats", "{folder}", "--json", "{old}"],
+        ["predict", "x.png", "--json", "{old}"],
+    ],
+)
+def test_an_existing_output_needs_force_in_every_command(world, tmp_path, argv, capsys):
+    root, plan = world
+    old, old2, folder = tmp_path / "old.png", tmp_path / "old2.json", tmp_path / "demo"
+    folder.mkdir()
+    (folder / "summary.json").write_text("{}")  # an earlier demo's
+    for p in (old, old2):
+        p.write_bytes(b"the user's")
+    argv = [a.format(plan=plan, old=old, old2=old2, folder=folder) for a in argv]
+    rc, out, err = _run(argv, capsys)
+    if argv[0] == "cast":
+        assert rc == 0
+        return
+    assert "exists; pass --force" in _one_error(rc, err)
+    assert old.read_bytes() == old2.read_bytes() == b"the user's" and (folder / "summary.json").read_text() == "{}"
+
+
+def test_show_with_force_replaces_its_output(world, tmp_path, capsys):
+    _, plan = world
+    out = tmp_path / "p.png"
+    out.write_bytes(b"old")
+    rc, _, err = _run(["show", plan, "-o", out, "--force"], capsys)
+    assert rc == 0, err
+    assert out.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["generate-house", "--seed", "2", "-o", "{bad}/g.json"],
+        ["show", "{plan}", "-o", "{bad}/p.png"],
+        ["record", "--seed", "1", "--frames", "3", "-o", "{bad}/w.mcap"],
+        ["import", "r2v", "{plan}", "-o", "{bad}/i.json"],
+        ["eval", "single", "--homes", "1", "--poses", "1", "--json", "{bad}/e.json"],
+        ["dataset", "make", "--homes", "1", "--views", "1", "-o", "{bad}/ds"],
+        ["train", "--data", "render", "-o", "{bad}/run"],
+        ["demo", "-o", "{bad}/demo"],
+    ],
+)
+@pytest.mark.parametrize("where", ["/proc", "file"])
+def test_an_unwritable_output_is_one_line_naming_it(world, tmp_path, argv, where, capsys):
+    root, plan = world
+    bad = "/proc" if where == "/proc" else str(tmp_path / "a_file")
+    Path(tmp_path / "a_file").write_text("x")
+    argv = [a.format(plan=plan, bad=bad) for a in argv]
+    line = _one_error(*_run(argv, capsys)[::2])
+    assert "cannot write output" in line and bad in line
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_a_cache_dir_that_is_not_a_folder_is_an_error_before_any_work(world, tmp_path, monkeypatch, capsys):
+    _, plan = world
+    before = plan.read_bytes()
+    rc, _, err = _run(["raybank", plan, "--cache-dir", plan], capsys)
+    assert "cache dir" in _one_error(rc, err) and "is not a folder" in err and plan.read_bytes() == before
+    monkeypatch.setenv("SEMTRACK_CACHE", str(plan))
+    for argv in (
+        ["eval", "single", "--homes", "1", "--poses", "1"],
+        ["replay", tmp_path / "none.mcap", "-o", tmp_path / "o.mcap"],
+        ["localize", plan, tmp_path / "none.png"],
+    ):
+        assert "cache dir" in _one_error(*_run(argv, capsys)[::2])  # not "no such recording"
+    monkeypatch.setenv("SEMTRACK_CACHE", "/proc/semtrack")
+    assert "cache dir" in _one_error(*_run(["raybank", plan], capsys)[::2])
+
+
+# ------------------------------------------------------------------ 2. --set ranges
+
+
+@pytest.mark.parametrize(
+    "key, value, message",
+    [
+        ("walk.speed_max", "0", "walk.speed_max: must be a positive number"),
+        ("walk.speed_min", "2", "walk.speed_max: must be at least speed_min"),
+        ("walk.frame_dt_s", "0", "walk.frame_dt_s: must be a positive number"),
+        ("walk.pause_s", "[2, 1]", "walk.pause_s: must not be reversed"),
+        ("sensor.num_rays", "-3", "sensor.num_rays: must be a positive integer"),
+        ("sensor.outlier_fraction", "2", "sensor.outlier_fraction: must be a probability in [0, 1]"),
+        ("sensor.fov_deg", "nan", "sensor.fov_deg: must be a finite number"),
+        ("sensor.fov_deg", "1e-9", None),  # YAML 1.1 reads it as text: a number all the same
+        ("drift.trans_noise", "-1", "drift.trans_noise: must be a non-negative number"),
+        ("output.belief_every", "-1", "output.belief_every: must be a non-negative integer, got -1"),
+        ("input.frame_interval_s", "-1", "input.frame_interval_s: must be an interval"),
+        ("localizer.resolution", "0", "localizer.resolution: must be a cell size"),
+    ],
+)
+def test_every_set_value_is_range_checked_by_its_dataclass(key, value, message):
+    from semtrack.config import load_config
+    from semtrack.errors import ConfigError
+
+    if message is None:
+        load_config(None, [f"{key}={value}"])
+        return
+    with pytest.raises(ConfigError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        load_config(None, [f"{key}={value}"])
+
+
+@pytest.mark.parametrize(
+    "argv, flag, key, value",
+    [
+        (["replay", "in.mcap", "-o", "o.mcap"], "--belief-every", "output.belief_every", "-1"),
+        (["show", "P", "-o", "o.png", "--pose", "1", "1", "0"], "--rays", "sensor.num_rays", "-3"),
+        (["cast", "P", "--pose", "1", "1", "0"], "--fov", "sensor.fov_deg", "0"),
+        (["raybank", "P"], "--resolution", "localizer.resolution", "0.001"),
+    ],
+)
+def test_a_flag_and_its_set_key_give_one_message(world, argv, flag, key, value, capsys):
+    """The flag is sugar for --set: the same range, the same words (exit 2 for the flag, as a
+    usage error; exit 1 for --set, as a configuration error)."""
+    _, plan = world
+    argv = [str(plan) if a == "P" else a for a in argv]
+    rc, _, err = _run(argv + [flag, value], capsys)
+    flag_line = _one_error(rc, err, 2)
+    rc, _, err = _run(argv + ["--set", f"{key}={value}"], capsys)
+    set_line = _one_error(rc, err, 1)
+    detail = flag_line.split(f"argument {flag}: ", 1)[1].split(" (see ")[0]
+    assert set_line.endswith(f"{key}: {detail}") or set_line.endswith(
+        f"{key}: {detail.replace(value, str(float(value)))}"
+    )
+
+
+# ------------------------------------------------------------------ 3. angles
+
+
+def test_headings_are_wrapped_on_input(world, capsys):
+    _, plan = world
+    rc, out, err = _run(["cast", plan, "--pose", "2", "2", "1e300", "--rays", "5", "--fov", "60", "--json"], capsys)
+    assert rc == 0, err
+    angles = [r["angle"] for r in json.loads(out)["rays"]]
+    assert all(-math.pi - math.radians(30) <= a <= math.pi + math.radians(30) for a in angles)
+    rc, out, _ = _run(["cast", plan, "--pose", "2", "2", str(3 * math.pi), "--json"], capsys)
+    assert math.isclose(json.loads(out)["rays"][0]["angle"], -math.pi)  # [-pi, pi): pi is -pi
+    from semtrack.cli import build_parser
+
+    ns = build_parser().parse_args(["localize", "p", "i", "--truth", "1", "2", "7", "--truth", "1", "2", "-7"])
+    assert [t[2] for t in ns.truth] == pytest.approx([7 - 2 * math.pi, -7 + 2 * math.pi])
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--pose", "-inf", "2", "0"], "--pose: must be a finite number, got -inf"),
+        (["--pose", "1", "-nan", "0"], "--pose: must be a finite number"),
+        (["--pose", "1", "2", "0", "--fov", "0"], "--fov: must be an angle in (0, 360] degrees, got 0"),
+        (["--pose", "1", "2", "0", "--fov", "-1e-9"], "--fov: must be an angle in (0, 360] degrees"),
+    ],
+)
+def test_angle_and_number_errors_say_what_they_expect(world, argv, message, capsys):
+    _, plan = world
+    line = _one_error(*_run(["cast", plan, *argv], capsys)[::2], code=2)
+    assert message in line
+
+
+def test_a_tiny_field_of_view_is_a_field_of_view(world, capsys):
+    _, plan = world
+    rc, out, err = _run(["cast", plan, "--pose", "2", "1.5", "0", "--fov", "1e-9", "--rays", "3"], capsys)
+    assert rc == 0 and "expected a number" not in err
+
+
+# ------------------------------------------------------------------ 4. plans that cannot be a building
+
+
+def _plan(tmp_path, edit):
+    d = floorplan_to_dict(generate_house(3))
+    edit(d)
+    path = tmp_path / "p.json"
+    path.write_text(json.dumps(d))
+    return path
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda d: d["rooms"][0].update(polygon=[[p[0] + 100, p[1]] for p in d["rooms"][0]["polygon"]]), "outside the walls"),
+        (lambda d: d["rooms"].append(dict(d["rooms"][0], name="again")), "the same polygon as rooms[0]"),
+        (lambda d: d["rooms"].append(dict(d["rooms"][0], polygon=d["rooms"][0]["polygon"][::-1])), "the same polygon"),
+    ],
+)  # fmt: skip
+def test_a_plan_that_cannot_be_a_building_is_refused_with_the_reason(tmp_path, edit, message, capsys):
+    line = _one_error(*_run(["cast", _plan(tmp_path, edit), "--pose", "1", "1", "0"], capsys)[::2])
+    assert message in line and "rooms[" in line
+
+
+def test_overlapping_rooms_are_allowed(tmp_path, capsys):
+    """The documented overlap rule: rooms may overlap (a point is in each); only a duplicate is refused."""
+
+    def overlap(d):
+        poly = d["rooms"][0]["polygon"]
+        d["rooms"].append(dict(d["rooms"][0], name="alcove", polygon=[[x + 0.3, y] for x, y in poly][:3]))
+
+    rc, _, err = _run(["cast", _plan(tmp_path, overlap), "--pose", "1", "1", "0"], capsys)
+    assert rc == 0, err
+
+
+# ------------------------------------------------------------------ 5. train on too little data, NaN loss
+
+
+@pytest.mark.slow
+def test_train_shrinks_a_batch_larger_than_the_data_and_says_so(dataset, tmp_path, capsys):
+    out = tmp_path / "run"
+    rc, _, err = _run(["train", "--data", dataset, "-o", out, "--epochs", "1", "--no-progress"], capsys)
+    assert rc == 0, err
+    assert "batch size 32 shrunk to 4: only 4 training views" in err and (out / "model.ckpt").exists()
+
+
+@pytest.mark.slow
+def test_a_nan_loss_stops_training_with_exit_1_and_no_model(dataset, tmp_path, capsys):
+    out = tmp_path / "run"
+    argv = ["train", "--data", dataset, "-o", out, "--epochs", "3", "--no-progress", "--set", "train.lr=1e30"]
+    rc, _, err = _run(argv, capsys)
+    lines = [ln for ln in err.splitlines() if "error" in ln]
+    assert rc == 1 and len(lines) == 1 and "loss is nan" in lines[0] and "Traceback" not in err
+    assert not (out / "model.ckpt").exists()
+
+
+# ------------------------------------------------------------------ 8. batch replay and its own outputs
+
+
+@pytest.mark.slow
+def test_batch_replay_skips_its_own_outputs(tmp_path, monkeypatch, capsys):
+    """The README's examples in order: one replay into logs/, then 'logs/*.mcap' into replays/."""
+    from semtrack.runs import record
+
+    monkeypatch.setenv("SEMTRACK_CACHE", str(tmp_path / "cache"))
+    logs = tmp_path / "logs"
+    for seed in (1, 2):
+        record(logs / f"w{seed}.mcap", plan=generate_house(3), seed=seed, num_frames=4)
+    rc, _, err = _run(["replay", logs / "w1.mcap", "-o", logs / "w1.replay.mcap", "--no-progress"], capsys)
+    assert rc == 0, err
+    rc, out, err = _run(["replay", f"{logs}/*.mcap", "-o", f"{tmp_path}/replays/", "--no-progress"], capsys)
+    assert rc == 0, err
+    assert "replayed 2 of 2 recordings" in out and "skipped 1 replay output" in err
+    assert sorted(p.name for p in (tmp_path / "replays").glob("*.mcap")) == ["w1.replay.mcap", "w2.replay.mcap"]
+
+
+# ------------------------------------------------------------------ 6. signals
+
+
+def _temporaries(root: Path) -> list[Path]:
+    return [p for p in root.rglob("*") if p.name.endswith(".tmp")]
+
+
+@pytest.fixture(scope="module")
+def signal_world(tmp_path_factory, dataset):
+    """Recordings for a batch replay that takes seconds with two workers."""
+    from semtrack.runs import record
+
+    root = tmp_path_factory.mktemp("signals")
+    for seed in range(1, 7):
+        record(root / "logs" / f"w{seed}.mcap", plan=generate_house(seed), seed=seed, num_frames=400)
+    return root, dataset
+
+
+def _command(kind: str, root: Path, data: Path, out: Path) -> tuple[list[str], Path]:
+    """(argv, the file whose appearance says the work has started)."""
+    if kind == "replay":
+        return ["replay", f"{root}/logs/*.mcap", "-o", f"{out}/", "--workers", "2"], out
+    if kind == "dataset":
+        argv = ["dataset", "make", "--homes", "40", "--views", "30", "--size", "64x36", "-o", str(out)]
+        return argv + ["--workers", "2"], out / "shard-00000.npz"
+    argv = ["train", "--data", str(data), "-o", str(out), "--epochs", "100000", "--no-progress"]
+    return argv, out / "run.json"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["replay", "dataset", "train"])
+@pytest.mark.parametrize(
+    "signum, times", [(signal.SIGINT, 1), (signal.SIGINT, 2), (signal.SIGTERM, 1), (signal.SIGTERM, 2)]
+)
+def test_a_signal_ends_the_command_and_its_workers_cleanly(signal_world, tmp_path, kind, signum, times):
+    """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) or SIGTERM (to the
+    command), once, or twice 30 ms apart: exit 130 / 143, no traceback, no temporary file,
+    finished outputs (shards) kept and whole, no worker left."""
+    root, data = signal_world
+    out = tmp_path / "out"
+    argv, started = _command(kind, root, data, out)
+    env = dict(os.environ, SEMTRACK_CACHE=str(tmp_path / "cache"))
+    code = "import sys; from semtrack.cli import main; sys.exit(main())"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, *argv], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 120
+    while not (started.exists() and (kind != "replay" or list(out.glob("*.replay.mcap")))):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the work never started"
+        time.sleep(0.05)
+    time.sleep(0.3)  # into the middle of the work
+    for k in range(times):
+        if signum == signal.SIGINT:
+            os.killpg(proc.pid, signum)  # the terminal's Ctrl-C reaches every process of the group
+        else:
+            proc.send_signal(signum)
+        time.sleep(0.03)
+    kept = sorted(out.glob("shard-*.npz")) if kind == "dataset" else []
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == (130 if signum == signal.SIGINT else 128 + signal.SIGTERM), err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert ("interrupted" if signum == signal.SIGINT else "terminated") in err
+    assert _temporaries(tmp_path) == []
+    with pytest.raises(ProcessLookupError):  # the workers went with the command
+        os.killpg(proc.pid, 0)
+    if kind == "dataset":
+        import numpy as np
+
+        assert kept and all(p.exists() for p in kept)
+        for p in kept:
+            with np.load(p) as z:
+                assert len(z.files) > 0
