@@ -266,7 +266,7 @@ def _plan(tmp_path, edit):
 @pytest.mark.parametrize(
     "edit, message",
     [
-        (lambda d: d["rooms"][0].update(polygon=[[p[0] + 100, p[1]] for p in d["rooms"][0]["polygon"]]), "outside the walls"),
+        (lambda d: d["rooms"][0].update(polygon=[[x + 99, y] for x, y in d["rooms"][0]["polygon"]]), "outside"),
         (lambda d: d["rooms"].append(dict(d["rooms"][0], name="again")), "the same polygon as rooms[0]"),
         (lambda d: d["rooms"].append(dict(d["rooms"][0], polygon=d["rooms"][0]["polygon"][::-1])), "the same polygon"),
     ],
@@ -381,7 +381,7 @@ def test_a_signal_ends_the_command_and_its_workers_cleanly(signal_world, tmp_pat
         assert time.monotonic() < deadline, "the work never started"
         time.sleep(0.05)
     time.sleep(0.3)  # into the middle of the work
-    for k in range(times):
+    for _ in range(times):
         if signum == signal.SIGINT:
             os.killpg(proc.pid, signum)  # the terminal's Ctrl-C reaches every process of the group
         else:

@@ -160,7 +160,8 @@ class Floorplan:
                 far = poly[((poly < lo) | (poly > hi)).any(axis=1)][0]
                 raise FloorplanError(
                     f"rooms[{i}].polygon: vertex {tuple(round(float(v), 3) for v in far)} lies outside the walls' "
-                    f"extent ({lo[0]:.2f}, {lo[1]:.2f}) - ({hi[0]:.2f}, {hi[1]:.2f}) m (a room must be inside the building)"
+                    f"extent ({lo[0]:.2f}, {lo[1]:.2f}) - ({hi[0]:.2f}, {hi[1]:.2f}) m "
+                    "(a room must be inside the building)"
                 )
             key = tuple(sorted({(round(float(x), 6), round(float(y), 6)) for x, y in poly}))
             if key in seen:
