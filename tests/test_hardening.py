@@ -388,7 +388,12 @@ def test_a_signal_ends_the_command_and_its_workers_cleanly(signal_world, tmp_pat
             proc.send_signal(signum)
         time.sleep(0.03)
     kept = sorted(out.glob("shard-*.npz")) if kind == "dataset" else []
-    _, err = proc.communicate(timeout=60)
+    try:
+        _, err = proc.communicate(timeout=60)
+    finally:  # a command that hangs fails the test and is not left running
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
     assert proc.returncode == (130 if signum == signal.SIGINT else 128 + signal.SIGTERM), err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     assert ("interrupted" if signum == signal.SIGINT else "terminated") in err

@@ -64,7 +64,8 @@ def register(sub) -> None:
         description="Run the ray networks on images: 40 depth rays (metres, ray 0 = leftmost column), their\n"
         "classes with calibrated probabilities (wall, window, door) and the room type.\n"
         "--model is a checkpoint of 'semtrack train' (default: the model shipped with semtrack)\n"
-        "or the paper's published weights as reference:DEPTH.ckpt,SEMANTIC.ckpt (640x360 images).\n\n"
+        "or the paper's published weights as reference:DEPTH.ckpt,SEMANTIC.ckpt (640x360 images).\n"
+        "The JSON's ms_per_image is timed after one warm-up call, reported apart as warmup_ms.\n\n"
         "examples:\n"
         "  semtrack predict photo.jpg --json\n"
         "  semtrack predict --model reference:depth_net.ckpt,semantic_net.ckpt view.png --json",
@@ -254,6 +255,9 @@ def _predict(args) -> int:
     pred = NetworkPredictor.load(args.model, threads=args.threads)
     images = [read_image(p) for p in args.images]
     t0 = time.perf_counter()
+    pred.run(images[:1])  # the first call sets up the backend (seconds): timed on its own
+    warmup_ms = (time.perf_counter() - t0) * 1e3
+    t0 = time.perf_counter()
     raw = pred.run(images)
     ms = (time.perf_counter() - t0) * 1e3 / len(images)
     obs = pred.observations(raw)
@@ -265,6 +269,7 @@ def _predict(args) -> int:
                 "version": 1,
                 "model": pred.describe(),
                 "ms_per_image": round(ms, 2),
+                "warmup_ms": round(warmup_ms, 2),
                 "images": items,
                 "provenance": provenance(None, seed=None, plan=None, command=command_line(getattr(args, "argv", None))),
             },

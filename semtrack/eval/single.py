@@ -615,6 +615,10 @@ def format_table(results: dict, sensor: str) -> str:
             f"{100 * m['recall_1m']:>8.2f}{100 * m['recall_1m_30deg']:>9.2f}"
             f"{m['median_err_m']:>8.3f}{m['median_err_deg']:>8.2f}"
         )
+    lines.append(
+        "  R@D: share of poses localised within D (R@1m30°: within 1 m and 30°); med m, med °: median "
+        "position and heading errors"
+    )
     return "\n".join(lines)
 
 

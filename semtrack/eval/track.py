@@ -493,23 +493,30 @@ def _observation(frame: Frame) -> Observation:
 
 
 # ----------------------------------------------------------------------------- output
+#: The table's columns: (metric key, header, format, what it is: the legend under the table).
 COLUMNS = (
-    ("success_1m", "S@1m", "{:.2f}"),
-    ("success_0.5m", "S@.5m", "{:.2f}"),
-    ("success_0.3m", "S@.3m", "{:.2f}"),
-    ("success_0.2m", "S@.2m", "{:.2f}"),
-    ("rmse_last10_succeeded_m", "RMSE(S)", "{:.3f}"),
-    ("rmse_last10_all_m", "RMSE(A)", "{:.3f}"),
-    ("ate_rmse_m", "ATE", "{:.3f}"),
-    ("converge_frames_median", "conv", "{:.1f}"),
-    ("frames_within_1m_30deg", "1m30", "{:.2f}"),
-    ("kidnap_reconverged_20", "kid<=20", "{:.2f}"),
-    ("kidnap_reconverge_frames_median", "kid.fr", "{:.1f}"),
+    ("success_1m", "S@1m", "{:.2f}", "share of walks whose last 10 frames are all within 1 m"),
+    ("success_0.5m", "S@.5m", "{:.2f}", "... within 0.5 m"),
+    ("success_0.3m", "S@.3m", "{:.2f}", "... within 0.3 m"),
+    ("success_0.2m", "S@.2m", "{:.2f}", "... within 0.2 m"),
+    (
+        "rmse_last10_succeeded_m",
+        "RMSE(S)",
+        "{:.3f}",
+        "position RMSE of the last 10 frames, m, walks that succeeded at 1 m",
+    ),
+    ("rmse_last10_all_m", "RMSE(A)", "{:.3f}", "the same over all walks, m"),
+    ("ate_rmse_m", "ATE", "{:.3f}", "position RMSE over the whole walk (unaligned), m"),
+    ("converge_frames_median", "conv", "{:.1f}", "median frame from which the error stays below 1 m"),
+    ("frames_within_1m_30deg", "1m30", "{:.2f}", "share of frames within 1 m and 30 deg"),
+    ("kidnap_reconverged_20", "kid<=20", "{:.2f}", "share of walks re-converged within 20 frames of the kidnap"),
+    ("kidnap_reconverge_frames_median", "kid.fr", "{:.1f}", "median frames to re-converge after the kidnap"),
 )
 
 
 def format_table(table: Mapping[str, Mapping[str, float | None]]) -> str:
-    cols = [c for c in COLUMNS if any(c[0] in row for row in table.values())]
+    """The tracking table (markdown), with a legend of its columns under it."""
+    cols = [c[:3] for c in COLUMNS if any(c[0] in row for row in table.values())]
     w0 = max([len("method")] + [len(m) for m in table])
     lines = [
         "| " + "method".ljust(w0) + " | " + " | ".join(c[1] for c in cols) + " |",
@@ -521,6 +528,8 @@ def format_table(table: Mapping[str, Mapping[str, float | None]]) -> str:
             v = row.get(key)
             cells.append(("-" if v is None else fmt.format(v)).rjust(len(head)))
         lines.append("| " + m.ljust(w0) + " | " + " | ".join(cells) + " |")
+    shown = {c[0] for c in cols}
+    lines += [f"  {head}: {what}" for key, head, _, what in COLUMNS if key in shown]
     return "\n".join(lines)
 
 
