@@ -266,13 +266,13 @@ class PlanMaps:
         heading_step_deg: float = DEFAULT_HEADING_STEP_DEG,
         max_range: float = DEFAULT_MAX_RANGE,
         door_min_dist: float = DEFAULT_DOOR_MIN_DIST,
-        progress: bool = False,
+        progress: bool | None = None,
     ) -> RayBank:
         """The ray bank on ``grid`` with this heading step (10 degrees: the coarse bank, 1: the
         fine bank of particle scoring), loaded from or saved to ``cache_dir`` like
         ``build_raybank``; built with the shared ``caster`` and ``inside`` mask, once per key.
 
-        :param progress: show a progress bar while building.
+        :param progress: a progress bar while building (None: once it has taken a second).
         """
         key = (float(heading_step_deg), float(max_range), float(door_min_dist))
         if key not in self._banks:

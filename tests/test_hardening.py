@@ -407,3 +407,44 @@ def test_a_signal_ends_the_command_and_its_workers_cleanly(signal_world, tmp_pat
         for p in kept:
             with np.load(p) as z:
                 assert len(z.files) > 0
+
+
+# ------------------------------------------------------------------ 7. long work: memory first, then progress
+
+
+def test_a_plan_too_large_for_the_memory_is_refused_before_any_work_with_the_estimate(world, monkeypatch, capsys):
+    _, plan = world
+    monkeypatch.setenv("SEMTRACK_MAX_MEMORY_GB", "0.001")
+    monkeypatch.setenv("SEMTRACK_CACHE", str(plan.parent / "cache_mem"))
+    t0 = time.perf_counter()
+    line = _one_error(*_run(["raybank", plan], capsys)[::2])
+    assert "its ray bank would need about" in line and "GB, over the 0.0 GB allowed" in line
+    assert time.perf_counter() - t0 < 2.0 and not (plan.parent / "cache_mem").exists()
+    from semtrack.errors import SemtrackError
+    from semtrack.localize.localizer import Localizer
+
+    with pytest.raises(SemtrackError, match="the localizer's ray bank and score volumes would need"):
+        Localizer(generate_house(3), cache_dir=False)
+    monkeypatch.setenv("SEMTRACK_MAX_MEMORY_GB", "lots")
+    assert "expected a number of GB" in _one_error(*_run(["raybank", plan], capsys)[::2])
+
+
+def test_a_long_bank_build_shows_progress_within_2_s(monkeypatch, capsys):
+    """A build that takes seconds (here slowed down) shows its bar after one second, unasked."""
+    from semtrack.rays import bank
+    from semtrack.rays.cast import RayCaster
+
+    real = RayCaster.cast_headings
+
+    def slow(self, *a, **k):
+        time.sleep(0.3)
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(RayCaster, "cast_headings", slow)
+    t0 = time.perf_counter()
+    bank.build_raybank(generate_house(3), 0.1, 10.0, cache_dir=False)
+    assert time.perf_counter() - t0 > 2.0
+    err = capsys.readouterr().err
+    assert "ray bank:" in err
+    bank.build_raybank(generate_house(3), 0.1, 10.0, cache_dir=False, progress=False)
+    assert "ray bank:" not in capsys.readouterr().err

@@ -387,6 +387,15 @@ class Localizer:
     ) -> None:
         conf = coerce(LocalizerConf, conf, "localizer")
         self.conf = conf
+        from ..rays.bank import BANK_BYTES_PER_CELL_HEADING, VOLUME_BYTES_PER_CELL_HEADING, check_memory
+
+        check_memory(
+            plan if isinstance(plan, Floorplan) else plan.plan,
+            conf.resolution,
+            round(360 / conf.heading_step_deg),
+            BANK_BYTES_PER_CELL_HEADING + VOLUME_BYTES_PER_CELL_HEADING,
+            "the localizer's ray bank and score volumes",
+        )  # before any work: a plan too large for this machine says so at once
         self.maps = PlanMaps.of(plan, conf.resolution, cache_dir)
         self.plan = self.maps.plan
         logger.info("Localizer conf: %s", dataclasses.asdict(conf))

@@ -38,6 +38,53 @@ DEFAULT_HEADING_STEP_DEG = 10.0
 CacheDir: TypeAlias = str | os.PathLike | Literal[False] | None
 
 
+#: Bytes a ray bank holds per cell and heading: float32 depth and int8 class.
+BANK_BYTES_PER_CELL_HEADING = 5
+#: Bytes the localizer and the histogram tracker hold per cell and heading on top of their bank:
+#: float32 score volumes and their scratch (``localize.volume``; measured: a 434 x 483 m plan at
+#: 0.1 m, 36 headings, needed more than 23 GB in ``eval single``).
+VOLUME_BYTES_PER_CELL_HEADING = 16
+#: The environment variable that sets the memory a plan's banks and volumes may take, in GB
+#: (default: half of this machine's memory).
+MEMORY_LIMIT_ENV = "SEMTRACK_MAX_MEMORY_GB"
+
+
+def memory_limit_bytes() -> int:
+    """What a plan's banks and volumes may take: ``$SEMTRACK_MAX_MEMORY_GB``, else half of the
+    machine's physical memory."""
+    given = os.environ.get(MEMORY_LIMIT_ENV)
+    if given:
+        try:
+            gb = float(given)
+        except ValueError:
+            raise SemtrackError(f"${MEMORY_LIMIT_ENV}={given!r}: expected a number of GB") from None
+        if not gb > 0:
+            raise SemtrackError(f"${MEMORY_LIMIT_ENV}={given!r}: expected a positive number of GB")
+        return int(gb * 1e9)
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") // 2)
+    except (ValueError, OSError, AttributeError):  # not POSIX: no limit known
+        return 1 << 62
+
+
+def check_memory(plan: Floorplan, resolution: float, num_headings: int, bytes_per_cell_heading: int, what: str) -> int:
+    """The bytes ``what`` (``a ray bank``, ``the localizer's bank and volumes``) will take on
+    ``plan`` at ``resolution`` and ``num_headings``, checked before any work against
+    ``memory_limit_bytes``: over it is a SemtrackError with the estimate and what to change."""
+    h, w = plan_grid(plan, resolution).shape
+    need = h * w * num_headings * bytes_per_cell_heading
+    limit = memory_limit_bytes()
+    if need > limit:
+        x0, y0, x1, y1 = plan.bounds
+        raise SemtrackError(
+            f"plan {plan.name or '(unnamed)'} ({x1 - x0:.0f} x {y1 - y0:.0f} m) at {resolution:g} m cells is "
+            f"{h} x {w} cells x {num_headings} headings: {what} would need about {need / 1e9:.1f} GB, over the "
+            f"{limit / 1e9:.1f} GB allowed (${MEMORY_LIMIT_ENV}, default half this machine's memory); use "
+            f"coarser cells or headings (--set localizer.resolution=..., localizer.heading_step_deg=...)"
+        )
+    return need
+
+
 def default_cache_dir() -> Path:
     """``$SEMTRACK_CACHE`` or ``~/.cache/semtrack``."""
     return Path(os.environ.get("SEMTRACK_CACHE", Path.home() / ".cache" / "semtrack"))
@@ -122,7 +169,7 @@ def build_raybank(
     door_min_dist: float = DEFAULT_DOOR_MIN_DIST,
     cache_dir: CacheDir = None,
     overwrite: bool = False,
-    progress: bool = False,
+    progress: bool | None = None,
     caster: RayCaster | None = None,
     inside: np.ndarray | None = None,
 ) -> RayBank:
@@ -131,6 +178,10 @@ def build_raybank(
 
     :param resolution: cell size, metres (0.1 for coarse volumes).
     :param heading_step_deg: degrees between heading bins; must divide 360 (10 coarse, 1 fine).
+    :param progress: a progress bar on stderr: True at once, None once the build has taken a
+        second (long work is never silent), False never.
+    :raises SemtrackError: the bank would need more memory than ``memory_limit_bytes`` (checked
+        before any work).
     :param caster: a ``RayCaster`` of ``plan`` with this ``max_range`` and ``door_min_dist``, to
         reuse (``PlanMaps.bank`` passes its shared one); None builds one.
     :param inside: the plan's ``inside_mask`` on ``plan_grid(plan, resolution)``, to reuse;
@@ -139,6 +190,7 @@ def build_raybank(
     num_headings = round(360.0 / heading_step_deg)
     if num_headings < 1 or abs(num_headings * heading_step_deg - 360.0) > 1e-6:
         raise SemtrackError(f"heading step {heading_step_deg} deg does not divide 360")
+    check_memory(plan, resolution, num_headings, BANK_BYTES_PER_CELL_HEADING, "its ray bank")
     path = None
     if cache_dir is not False:
         path = Path(cache_dir or default_cache_dir()) / bank_filename(
@@ -160,12 +212,16 @@ def build_raybank(
     depth = np.zeros((num_headings, *grid.shape), np.float32)
     cls = np.full((num_headings, *grid.shape), int(RayClass.UNKNOWN), np.int8)
     idx = np.flatnonzero(inside.ravel())
-    chunks = np.array_split(np.arange(len(centres)), max(1, min(50, len(centres) // 2000)))
+    # chunks of about 50k rays: a bar (shown at once with progress=True; with None, once the
+    # build has taken a second) moves every fraction of a second whatever the plan's size
+    n_chunks = max(1, min(5000, len(centres) * num_headings // 50_000))
+    chunks = np.array_split(np.arange(len(centres)), min(n_chunks, max(1, len(centres))))
     from tqdm import tqdm
 
     t0 = time.perf_counter()
     d_flat, c_flat = depth.reshape(num_headings, -1), cls.reshape(num_headings, -1)
-    for chunk in tqdm(chunks, desc="ray bank", unit="chunk", disable=not progress):
+    bar = tqdm(chunks, desc="ray bank", unit="chunk", disable=progress is False, delay=0 if progress else 1.0)
+    for chunk in bar:
         hits = caster.cast_headings(centres[chunk], heading_bins(num_headings))
         d_flat[:, idx[chunk]] = hits.depth
         c_flat[:, idx[chunk]] = hits.cls
