@@ -289,8 +289,8 @@ def test_conf_is_strict():
         from_dict(LocalizerConf, {"fusion": "average"})
     with pytest.raises(ConfigError):
         from_dict(LocalizerConf, {"w_depth": 1.5})
-    for bad in ({"min_sep_deg": -10.0}, {"min_sep_m": float("nan")}):
-        with pytest.raises(ConfigError, match=f"{next(iter(bad))}: must be >= 0"):
+    for bad, message in (({"min_sep_deg": -10.0}, "must be >= 0"), ({"min_sep_m": float("nan")}, "must be a finite")):
+        with pytest.raises(ConfigError, match=f"{next(iter(bad))}: {message}"):
             from_dict(LocalizerConf, bad)
     conf = from_dict(LocalizerConf, {"refine_xy_steps_m": [0.05], "semantic_score": "mismatch"})
     assert conf.refine_xy_steps_m == (0.05,) and conf.alpha == conf.w_depth

@@ -20,6 +20,7 @@ module's ``__main__``-less helpers for numbers) and fits the parameters.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 from collections.abc import Iterable, Sequence
@@ -70,7 +71,7 @@ class DriftConf:
 
     def scaled(self, factor: float) -> DriftConf:
         """Every noise parameter multiplied by ``factor`` (0 = perfect odometry)."""
-        return DriftConf(*(float(getattr(self, f)) * factor for f in self.__dataclass_fields__))
+        return DriftConf(*(float(getattr(self, f.name)) * factor for f in dataclasses.fields(self)))
 
 
 class DriftModel:
