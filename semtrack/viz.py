@@ -72,13 +72,50 @@ def new_figure(size_inches: tuple[float, float] = (8.0, 6.0)) -> tuple[Figure, A
     return fig, fig.add_subplot(1, 1, 1)
 
 
-def plot_floorplan(plan: Floorplan, ax: Axes | None = None, show_labels: bool = True) -> Axes:
+#: What a ray that ends on each class is called in a legend.
+RAY_NAMES = {
+    int(RayClass.WALL): "ray to a wall",
+    int(RayClass.WINDOW): "ray to a window",
+    int(RayClass.DOOR): "ray through a door",
+    int(RayClass.UNKNOWN): "ray, no hit",
+}
+
+
+def plan_legend_handles() -> list:
+    """The legend entries of a plan drawing: wall, window, open door, closed door."""
+    from matplotlib.lines import Line2D
+
+    return [
+        Line2D([], [], color=WALL_COLOUR, lw=3, label="wall"),
+        Line2D([], [], color=WINDOW_COLOUR, lw=3, label="window"),
+        Line2D([], [], color=OPEN_DOOR_COLOUR, lw=2, ls="--", label="open door"),
+        Line2D([], [], color=CLOSED_DOOR_COLOUR, lw=3, label="closed door"),
+    ]
+
+
+def ray_legend_handles(classes: ArrayLike | None = None) -> list:
+    """The legend entries of a ray fan (only the classes in ``classes``, when given)."""
+    from matplotlib.lines import Line2D
+
+    shown = set(RAY_COLOURS) if classes is None else {int(c) for c in np.asarray(classes).ravel()}
+    return [
+        Line2D([], [], color=RAY_COLOURS[c], lw=1, marker="o", ms=2.5, label=RAY_NAMES[c])
+        for c in RAY_COLOURS
+        if c in shown
+    ]
+
+
+def plot_floorplan(
+    plan: Floorplan, ax: Axes | None = None, show_labels: bool = True, legend: str | None = "outside"
+) -> Axes:
     """Draw rooms (filled per type, labelled), walls, windows and doors; returns the Axes.
 
     Without ``ax`` a new figure sized to the plan's aspect ratio is made (``ax.figure``).
+    :param legend: ``outside`` (right of the axes, for a figure of one plan), ``inside`` (in a
+        corner of the axes, for a panel among others), or None (the caller draws its own,
+        ``plan_legend_handles``).
     """
     from matplotlib.collections import LineCollection
-    from matplotlib.lines import Line2D
     from matplotlib.patches import Polygon as PolygonPatch
     from shapely.geometry import Polygon
 
@@ -102,8 +139,16 @@ def plot_floorplan(plan: Floorplan, ax: Axes | None = None, show_labels: bool = 
         )
         if show_labels:
             p = Polygon(room.polygon).representative_point()
-            ax.text(
-                p.x, p.y, room.type.replace("_", " "), ha="center", va="center", fontsize=8, color="#333333", zorder=5
+            ax.text(  # above a ray fan (lines 6, hits 7), below the camera (8), on a light box: readable
+                p.x,
+                p.y,
+                room.type.replace("_", " "),
+                ha="center",
+                va="center",
+                fontsize=8,
+                color="#333333",
+                zorder=7.5,
+                bbox=dict(boxstyle="round,pad=0.15", facecolor="white", edgecolor="none", alpha=0.75),
             )
     ax.add_collection(
         LineCollection(
@@ -136,13 +181,12 @@ def plot_floorplan(plan: Floorplan, ax: Axes | None = None, show_labels: bool = 
     ax.set_ylabel("y [m]")
     if plan.name:
         ax.set_title(plan.name, fontsize=10)
-    handles = [
-        Line2D([], [], color=WALL_COLOUR, lw=3, label="wall"),
-        Line2D([], [], color=WINDOW_COLOUR, lw=3, label="window"),
-        Line2D([], [], color=OPEN_DOOR_COLOUR, lw=2, ls="--", label="open door"),
-        Line2D([], [], color=CLOSED_DOOR_COLOUR, lw=3, label="closed door"),
-    ]
-    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
+    if legend == "outside":
+        ax.legend(
+            handles=plan_legend_handles(), loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False
+        )
+    elif legend == "inside":
+        ax.legend(handles=plan_legend_handles(), loc="best", fontsize=7, framealpha=0.85)
     return ax
 
 
@@ -218,6 +262,8 @@ def save_plan_figure(
         angles = np.asarray(angles_rad, dtype=np.float64)
         hits = RayCaster(plan).cast(np.asarray(pose, dtype=np.float64)[None, :2], angles[None])
         plot_rays(ax, pose, angles, hits.depth[0], hits.cls[0])
+        handles = plan_legend_handles() + ray_legend_handles(hits.cls[0])  # the fan's colours too
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
     if title:
         ax.set_title(title)
     fig = ax.get_figure(root=True)
@@ -251,25 +297,38 @@ def save_camera_walk_figure(
     estimate: np.ndarray,
     frames: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]],
     title: str | None = None,
+    rays: str = "predicted",
 ) -> Path:
     """A walk tracked from images: the plan with the true and estimated tracks (left), and a few
-    camera frames (right), each with its predicted depth rays drawn under it as bars coloured by
-    their most likely class. ``frames``: (image (H, W, 3) RGB, depth (R,), labels (R,))."""
+    camera frames (right), each with its depth rays drawn under it as bars coloured by their
+    class, titled ``rays`` (``predicted``: the networks' rays and most likely classes; ``true``:
+    the ground truth's), with one class legend. ``frames``: (image (H, W, 3) RGB, depth (R,),
+    labels (R,))."""
     from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
 
     n = max(1, len(frames))
-    fig = Figure(figsize=(14.0, 1.9 * n + 0.6))
-    grid = fig.add_gridspec(2 * n, 2, width_ratios=(1.15, 1.0), height_ratios=[3, 1] * n, hspace=0.25, wspace=0.08)
+    xmin, ymin, xmax, ymax = plan.bounds
+    aspect = (ymax - ymin) / max(xmax - xmin, 1e-9)
+    # the frames set the height; the plan's column is as wide as fills that height (no white
+    # bands above and below the plan), the frames' column 6 inches
+    height = 1.45 * n + 0.9
+    plan_width = float(np.clip((height - 1.1) / max(aspect, 1e-9), 4.0, 10.0))
+    fig = Figure(figsize=(plan_width + 6.0, height), layout="constrained")
+    grid = fig.add_gridspec(2 * n, 2, width_ratios=(plan_width, 6.0), height_ratios=[2.6, 1] * n)
     ax = fig.add_subplot(grid[:, 0])
-    plot_floorplan(plan, ax=ax, show_labels=False)
+    plot_floorplan(plan, ax=ax, show_labels=False, legend=None)
     ax.plot(truth[:, 0], truth[:, 1], "k-", lw=2, label="ground truth")
-    ax.plot(estimate[:, 0], estimate[:, 1], "-", color="#d62728", lw=1.4, label="tracked from images")
-    ax.plot(*truth[0, :2], "ko")
+    ax.plot(estimate[:, 0], estimate[:, 1], "--", color="#d62728", lw=1.4, label="tracked from images")
+    ax.plot(*truth[0, :2], "ko", label="start")
     ax.set_aspect("equal")
-    ax.legend(loc="best", fontsize=8)
+    ax.legend(
+        handles=ax.get_legend_handles_labels()[0] + plan_legend_handles(), loc="best", fontsize=7, framealpha=0.85
+    )
     if title:
         ax.set_title(title)
     colours = {0: "#8c8c8c", 1: "#3a7fd5", 2: "#d64a3a"}
+    names = {0: "wall", 1: "window", 2: "door"}
     for k, (image, depth, labels) in enumerate(frames):
         a = fig.add_subplot(grid[2 * k, 1])
         a.imshow(image, aspect="auto")
@@ -279,6 +338,9 @@ def save_camera_walk_figure(
         b.bar(np.arange(len(depth)), depth, color=[colours.get(int(c), "#000000") for c in labels], width=0.85)
         b.set_xlim(-0.5, len(depth) - 0.5)
         b.set_xticks([])
-        b.set_ylabel("m", fontsize=7)
+        b.set_ylabel("depth m", fontsize=7)
         b.tick_params(labelsize=6)
+        b.set_title(f"{rays} rays, left to right", fontsize=7, loc="left", pad=2)
+    patches = [Patch(color=colours[c], label=f"{rays} ray: {names[c]}") for c in names]
+    fig.legend(handles=patches, loc="outside upper right", ncol=3, fontsize=8, frameon=False)
     return save_figure(fig, path)

@@ -518,19 +518,29 @@ def format_table(table: Mapping[str, Mapping[str, float | None]]) -> str:
     """The tracking table (markdown), with a legend of its columns under it."""
     cols = [c[:3] for c in COLUMNS if any(c[0] in row for row in table.values())]
     w0 = max([len("method")] + [len(m) for m in table])
+    text = {
+        m: ["-" if row.get(key) is None else fmt.format(row.get(key)) for key, _, fmt in cols]
+        for m, row in table.items()
+    }
+    widths = [max([len(head)] + [len(t[i]) for t in text.values()]) for i, (_, head, _) in enumerate(cols)]
     lines = [
-        "| " + "method".ljust(w0) + " | " + " | ".join(c[1] for c in cols) + " |",
-        "|" + "-" * (w0 + 2) + "|" + "|".join("-" * (len(c[1]) + 2) for c in cols) + "|",
+        "| " + "method".ljust(w0) + " | " + " | ".join(c[1].rjust(w) for c, w in zip(cols, widths)) + " |",
+        "|" + "-" * (w0 + 2) + "|" + "|".join("-" * (w + 2) for w in widths) + "|",
     ]
-    for m, row in table.items():
-        cells = []
-        for key, head, fmt in cols:
-            v = row.get(key)
-            cells.append(("-" if v is None else fmt.format(v)).rjust(len(head)))
-        lines.append("| " + m.ljust(w0) + " | " + " | ".join(cells) + " |")
+    for m in table:
+        lines.append("| " + m.ljust(w0) + " | " + " | ".join(t.rjust(w) for t, w in zip(text[m], widths)) + " |")
     shown = {c[0] for c in cols}
     lines += [f"  {head}: {what}" for key, head, _, what in COLUMNS if key in shown]
     return "\n".join(lines)
+
+
+#: Colour, line style and width of each method in ``plot_walk``: told apart without colour too.
+METHOD_STYLES = {
+    "single": ("#777777", ":", 1.0),
+    "histogram": ("#1f77b4", "--", 1.4),
+    "particle": ("#2ca02c", "-.", 1.4),
+    "particle+smoothing": ("#d62728", "-", 1.6),
+}
 
 
 def plot_walk(run: WalkRun, path: str | Path, frame_belief: int | None = None) -> None:
@@ -546,33 +556,35 @@ def plot_walk(run: WalkRun, path: str | Path, frame_belief: int | None = None) -
         from ..viz import plot_floorplan
     except ImportError:  # pragma: no cover - viz is optional
         plot_floorplan = None
-    fig = Figure(figsize=(15, 5.5))
+    fig = Figure(figsize=(16, 5.2), layout="constrained")
     FigureCanvasAgg(fig)
     axes = [fig.add_subplot(1, 3, i + 1) for i in range(3)]
-    colours = {"single": "#999999", "histogram": "#1f77b4", "particle": "#2ca02c", "particle+smoothing": "#d62728"}
     ext = run.grid.extent_xy
     T = len(run.gt)
     fb = 0 if frame_belief is None else min(T - 1, frame_belief)
     for ax, title in zip(axes, ("trajectories", f"histogram belief, frame {fb}", f"histogram belief, frame {T - 1}")):
         if plot_floorplan is not None:
-            plot_floorplan(run.plan, ax=ax, show_labels=False)
+            plot_floorplan(run.plan, ax=ax, show_labels=False, legend=None)  # one legend, in the first panel
         ax.set_title(title)
         ax.set_aspect("equal")
     ax = axes[0]
-    ax.plot(run.gt[:, 0], run.gt[:, 1], "k-", lw=2, label="ground truth")
-    ax.plot(run.gt[0, 0], run.gt[0, 1], "ko")
+    ax.plot(run.gt[:, 0], run.gt[:, 1], "k-", lw=3, alpha=0.35, label="ground truth")
+    ax.plot(run.gt[0, 0], run.gt[0, 1], "ko", label="start")
     for m, est in run.estimates.items():
-        style = "." if m == "single" else "-"
-        ax.plot(est[:, 0], est[:, 1], style, color=colours.get(m, None), lw=1.2, ms=3, label=m)
+        colour, style, width = METHOD_STYLES.get(m, (None, "-", 1.2))
+        marker = "." if m == "single" else None
+        ls = "none" if m == "single" else style
+        ax.plot(est[:, 0], est[:, 1], ls=ls, marker=marker, color=colour, lw=width, ms=3, label=m)
     if run.kidnap_frame is not None:
         ax.plot(*run.gt[run.kidnap_frame, :2], "m*", ms=14, label="kidnap")
-    ax.legend(loc="best", fontsize=7)
+    ax.legend(loc="best", fontsize=7, framealpha=0.85)
+    image = None
     if run.beliefs:
         for ax, f in ((axes[1], fb), (axes[2], T - 1)):
             b = run.beliefs[f]
             if b is not None:
                 v = np.sqrt(b / max(float(b.max()), 1e-30))  # sqrt: secondary modes stay visible
-                ax.imshow(
+                image = ax.imshow(
                     np.ma.masked_less(v, 0.03),
                     origin="lower",
                     extent=(ext[0], ext[2], ext[1], ext[3]),
@@ -583,7 +595,15 @@ def plot_walk(run: WalkRun, path: str | Path, frame_belief: int | None = None) -
                     zorder=5,
                     interpolation="nearest",
                 )
-                ax.plot(*run.gt[f, :2], "c+", ms=14, mew=2, zorder=6)
+                ax.plot(*run.gt[f, :2], "c+", ms=14, mew=2, zorder=6, label="true position")
+                ax.legend(loc="upper right", fontsize=7, framealpha=0.85)
+    if plot_floorplan is not None:
+        from ..viz import plan_legend_handles
+
+        fig.legend(handles=plan_legend_handles(), loc="outside lower center", ncol=4, fontsize=8, frameon=False)
+    if image is not None:
+        bar = fig.colorbar(image, ax=axes[1:], shrink=0.8, pad=0.01)
+        bar.set_label("belief, max over heading (sqrt, peak = 1)", fontsize=8)
     import io
 
     buf = io.BytesIO()
