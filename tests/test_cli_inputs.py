@@ -57,7 +57,7 @@ def _run(argv, capsys):
         (["generate-house", "--seed", "-1", "-o", "x.json"], "--seed: must be a seed"),
         (["record", "-o", "x.mcap", "--fps", "0"], "--fps: must be a frame rate"),
         (["render", "P", "--pose", "1", "1", "0", "-o", "v.png", "--pitch", "120"], "--pitch: must be an angle"),
-        (["render", "P", "--pose", "1", "1", "0", "-o", "v.png", "--size", "0x10"], "--size: size: each side"),
+        (["render", "P", "--pose", "1", "1", "0", "-o", "v.png", "--size", "0x10"], "--size: size 0x10: width"),
         (["replay", "in.mcap", "-o", "o.mcap", "--belief-every", "-2"], "--belief-every: must be a non-negative"),
         (["import", "r2v", "a.txt", "-o", "b.json", "--scale", "nan"], "--scale: must be a finite number"),
         (["localize", "P", "i.png", "--top-k", "0"], "--top-k: must be a positive integer"),

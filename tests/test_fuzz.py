@@ -8,6 +8,13 @@ writes, never change an input file. Bounded: ``CASES`` argument lists and ``PLAN
 stopped early at ``TIME_LIMIT_S``. The counts are printed (``pytest -s``) and kept in
 ``FUZZ_COUNTS``.
 
+Issue 24's cases (``ISSUE_24_CASES``: outputs that cannot be written, outputs onto inputs and
+the files they name, existing outputs without ``--force``, ``--set`` ranges, angles, impossible
+plans, memory limits, batch replay over its own outputs) run one by one with their expected
+exit code and message; the counts the issue asks for are kept: cases, tracebacks, inputs
+changed, existing outputs replaced without ``--force``, temporary files left (the random
+argument lists count the last four too). Signals and training are in tests/test_hardening.py.
+
 Commands that are cheap whatever their arguments (``cast``, ``show``, ``generate-house``,
 ``replay`` of a file that is no recording) run for real; the others (whose valid arguments may
 ask for minutes of work) are parsed only, and their parsed numbers checked.
@@ -87,6 +94,11 @@ def _fingerprint(paths: list[Path]) -> dict[Path, bytes | None]:
     return {p: (p.read_bytes() if p.is_file() else None) for p in paths}
 
 
+def _temporaries(root: Path) -> list[Path]:
+    """Temporary files an atomic write left (``.NAME.XXXX.tmp``), anywhere under ``root``."""
+    return [p for p in root.rglob("*.tmp") if p.is_file()]
+
+
 def _reads(argv: list[str], inputs: list[Path]) -> list[Path]:
     """The files of ``inputs`` that ``argv`` names other than as an output."""
     named = {argv[i] for i in range(len(argv)) if i == 0 or argv[i - 1] not in OUTPUT_FLAGS}
@@ -116,16 +128,19 @@ def _bases(root: Path, plan: Path, rec: Path, conf: Path) -> list[tuple[bool, li
         (True, ["cast", P, "--pose", "2", "1.5", "0.3", "--rays", "9", "--fov", "80", "--json"]),
         (True, ["cast", P, "--pose", "2", "1.5", "0", "--max-range", "10", "--rays", "3"]),
         (True, ["cast", P, "--pose", "1", "1", "3", "--json", "--config", C]),
-        (True, ["show", P, "-o", o + ".png", "--pose", "2", "1.5", "0", "--rays", "5", "--fov", "60"]),
+        (True, ["show", P, "-o", o + ".png", "--pose", "2", "1.5", "0", "--rays", "5", "--fov", "60", "--force"]),
+        (True, ["show", P, "-o", o + ".png", "--pose", "2", "1.5", "1e300", "--set", "sensor.num_rays=5"]),
         (True, ["generate-house", "--seed", "3", "--rooms", "4", "-o", o + ".json", "--force"]),
         (True, ["replay", R, "-o", o + ".mcap", "--json", o + ".metrics.json", "--belief-every", "5", "--force"]),
         (True, ["replay", R, "-o", o + ".mcap", "--tum", "--ros2", "--max-particles", "10", "--force"]),
         (True, ["replay", str(root / "walk.mcap"), "-o", o + ".mcap", "--json", o + ".metrics.json", "--force",
                 "--no-progress", "--method", "particle", "--seed", "2", "--belief-every", "2"]),
         (False, ["raybank", P, "--resolution", "0.2", "--heading-step", "10", "--max-range", "15"]),
-        (False, ["eval", "single", "--homes", "2", "--poses", "3", "--seed", "1", "--json", o + ".j"]),
+        (False, ["eval", "single", "--homes", "2", "--poses", "3", "--seed", "1", "--json", o + ".j", "--force"]),
         (False, ["eval", "track", "--walks", "1", "--frames", "10", "--workers", "2"]),
         (False, ["record", "--plan", P, "--seed", "1", "--frames", "5", "-o", o + ".rec.mcap", "--fps", "2"]),
+        (False, ["record", "--plan", P, "--frames", "5", "-o", o + ".rec.mcap", "--set", "walk.speed_max=1.2",
+                 "--set", "walk.frame_dt_s=0.5", "--set", "sensor.outlier_fraction=0.1", "--force"]),
         (False, ["record", "--seed", "1", "-o", o + ".rec.mcap", "--live", "9000", "--live-wait", "1"]),
         (False, ["render", P, "--pose", "1", "1", "0", "--height", "1.5", "--pitch", "5", "--size", "32x18",
                  "--roll", "2", "--fov", "70", "-o", o + ".v.png"]),
@@ -254,6 +269,7 @@ def test_fuzz_cli_arguments(world, monkeypatch):
         world_files = [plan, rec, conf, walk]
         original = _fingerprint(world_files)
         reads = _reads(argv, world_files)
+        outputs_before = _fingerprint([p for p in root.glob("out*") if p.is_file()])
         _count(counts, "inputs")
         if run:
             rc, out, err = _runs(argv)
@@ -285,10 +301,21 @@ def test_fuzz_cli_arguments(world, monkeypatch):
         after = _fingerprint(world_files)
         if any(after[p] != original[p] for p in reads):
             failures.append(f"semtrack {' '.join(argv)}: changed an input file")
+            _count(counts, "inputs_changed")
+        if "--force" not in argv and _fingerprint(list(outputs_before)) != outputs_before:
+            failures.append(f"semtrack {' '.join(argv)}: replaced an existing output without --force")
+            _count(counts, "replaced_without_force")
+        left = _temporaries(root)
+        if left:
+            failures.append(f"semtrack {' '.join(argv)}: left {left}")
+            _count(counts, "temporaries_left")
+            for t in left:
+                t.unlink()
         for p, data in original.items():  # an output named onto a world file with --force: put it back
             if after[p] != data and data is not None:
                 p.write_bytes(data)
-    counts.setdefault("tracebacks", 0)
+    for key in ("tracebacks", "inputs_changed", "replaced_without_force", "temporaries_left"):
+        counts.setdefault(key, 0)
     counts["seconds"] = round(time.perf_counter() - t0)
     FUZZ_COUNTS["cli_arguments"] = counts
     print(f"\nfuzz cli arguments: {json.dumps(counts, sort_keys=True)}")
@@ -376,3 +403,150 @@ def test_fuzz_plan_schema(world):
     print(f"\nfuzz plan schema: {json.dumps(counts, sort_keys=True)}")
     assert not failures, "\n".join(failures[:10])
     assert counts["inputs"] >= 100 and counts.get("exit_0", 0) >= 5 and counts.get("exit_1", 0) > 20
+
+
+# =========================================================================== issue 24's cases
+
+#: Every case issue 24 lists, as (argv with {placeholders}, expected exit code, text the one
+#: error line holds, or for exit 0 a check of stdout), with ``_issue24_world``'s files.
+ISSUE_24_CASES: list[tuple[list[str], int, str]] = [
+    # tracebacks: outputs that cannot be written (13 commands), a read-only or file cache dir
+    (["generate-house", "--seed", "2", "-o", "/proc/g.json"], 1, "cannot write output /proc/g.json"),
+    (["show", "{P}", "-o", "/proc/p.png"], 1, "cannot write output"),
+    (["record", "--plan", "{P}", "--frames", "3", "-o", "/proc/w.mcap"], 1, "cannot write output"),
+    (["replay", "{W}", "-o", "/proc/r.mcap"], 1, "cannot write output"),
+    (["replay", "{W}", "-o", "{D}/r1.mcap", "--json", "/proc/r.json"], 1, "cannot write output"),
+    (["import", "r2v", "{P}", "-o", "/proc/i.json"], 1, "cannot write output"),
+    (["import", "rosmap", "{Y}", "-o", "/proc/i.json"], 1, "cannot write output"),
+    (["eval", "single", "--homes", "1", "--poses", "1", "--json", "/proc/e.json"], 1, "cannot write output"),
+    (["eval", "track", "--walks", "1", "--frames", "3", "--json", "/proc/e.json"], 1, "cannot write output"),
+    (["render", "{P}", "--pose", "1", "1", "0", "-o", "/proc/v.png"], 1, "cannot write output"),
+    (["dataset", "make", "--homes", "1", "--views", "1", "-o", "/proc/ds"], 1, "cannot write output"),
+    (["dataset", "stats", "{DS}", "--json", "/proc/s.json"], 1, "cannot write output"),
+    (["train", "--data", "render", "-o", "/proc/run"], 1, "cannot write output"),
+    (["demo", "-o", "/proc/demo"], 1, "cannot write output"),
+    (["predict", "{IMG}", "--json", "/proc/p.json"], 1, "cannot write output"),
+    (["localize", "{P}", "{IMG}", "--json", "/proc/l.json"], 1, "cannot write output"),
+    (["eval-nets", "--data", "{DS}", "--json", "/proc/n.json"], 1, "cannot write output"),
+    (["generate-house", "-o", "{F}/g.json"], 1, "is not a folder"),  # a folder that is a file
+    (["show", "{P}", "-o", "{F}/sub/p.png"], 1, "is not a folder"),
+    (["raybank", "{P}", "--cache-dir", "{P}"], 1, "cache dir"),
+    (["raybank", "{P}", "--cache-dir", "/proc/semtrack-cache"], 1, "cache dir"),
+    # tracebacks: --set values outside their range
+    (["record", "--plan", "{P}", "--frames", "3", "-o", "{D}/s.mcap", "--set", "walk.speed_max=0"], 1, "speed_max"),
+    (["cast", "{P}", "--pose", "1", "1", "0", "--set", "sensor.num_rays=-3"], 1, "sensor.num_rays: must be"),
+    (["show", "{P}", "-o", "{D}/n.png", "--set", "sensor.num_rays=-3"], 1, "sensor.num_rays: must be"),
+    # data lost
+    (["import", "rosmap", "{Y}", "-o", "{PGM}", "--force"], 1, "refusing to overwrite it (even with --force)"),
+    (["dataset", "stats", "{DS}", "--json", "{SHARD}"], 1, "part of the input"),
+    (["dataset", "stats", "{DS}", "--json", "{SHARD}", "--force"], 1, "part of the input"),
+    (["eval-nets", "--data", "{DS}", "--json", "{MANIFEST}", "--force"], 1, "part of the input"),
+    (["demo", "-o", "{DEMO}"], 1, "exists; pass --force"),
+    (["show", "{P}", "-o", "{OLD}"], 1, "exists; pass --force"),
+    # accepted but wrong
+    (["cast", "{P}", "--pose", "2", "2", "1e300", "--json"], 0, "angles in [-pi, pi)"),
+    (["record", "--plan", "{P}", "--frames", "3", "-o", "{D}/t.mcap", "--set", "walk.frame_dt_s=0"], 1, "frame_dt_s"),
+    (["cast", "{OUTSIDE}", "--pose", "1", "1", "0"], 1, "outside the walls"),
+    (["cast", "{TWICE}", "--pose", "1", "1", "0"], 1, "the same polygon"),
+    (["replay", "{W}", "-o", "{D}/b.mcap", "--set", "output.belief_every=-1"], 1, "output.belief_every: must be"),
+    (["record", "--plan", "{P}", "--frames", "3", "-o", "{D}/o.mcap", "--set", "sensor.outlier_fraction=2"], 1,
+     "sensor.outlier_fraction: must be a probability"),
+    # misleading or silent
+    (["cast", "{P}", "--pose", "2", "1.5", "0", "--fov", "1e-9", "--rays", "3"], 0, "a field of view"),
+    (["cast", "{P}", "--pose", "-inf", "2", "0"], 2, "--pose: must be a finite number, got -inf"),
+    (["cast", "{P}", "--pose", "1", "2", "0", "--fov", "0"], 2, "an angle in (0, 360] degrees"),
+    (["render", "{P}", "--pose", "1", "1", "0", "--size", "1x1", "-o", "{D}/v.png"], 2, "width must be in 8..8192"),
+    (["raybank", "{P}", "--set", "localizer.resolution=0.01"], 1, "would need about"),  # memory first (env below)
+    (["replay", "{D}/logs/*.mcap", "-o", "{D}/replays/", "--no-progress"], 0, "replayed 2 of 2"),
+]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def issue24_world(world, tmp_path_factory):
+    """The files issue 24's cases name: a ROS map (YAML + image), a small dataset, an earlier
+    demo's folder, an existing picture, two impossible plans, a folder of recordings with a
+    replay output in it, a photo."""
+    from PIL import Image
+
+    root, plan, _, _ = world
+    d = tmp_path_factory.mktemp("issue24")
+    Image.new("L", (20, 20), 254).save(d / "depot.pgm")
+    (d / "depot.yaml").write_text("image: depot.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
+    assert main(["dataset", "make", "--homes", "3", "--views", "2", "--size", "32x18", "-o", str(d / "ds")]) == 0
+    (d / "demo").mkdir()
+    for name in ("plan.json", "summary.json"):
+        (d / "demo" / name).write_text("{}")
+    (d / "old.png").write_bytes(b"the user's picture")
+    (d / "a_file").write_text("x")
+    base = floorplan_to_dict(generate_house(3))
+    outside = json.loads(json.dumps(base))
+    outside["rooms"][0]["polygon"] = [[x + 300, y] for x, y in outside["rooms"][0]["polygon"]]
+    twice = json.loads(json.dumps(base))
+    twice["rooms"].append(dict(twice["rooms"][0], name="again"))
+    (d / "outside.json").write_text(json.dumps(outside))
+    (d / "twice.json").write_text(json.dumps(twice))
+    from semtrack.runs import record
+
+    for seed in (1, 2):
+        record(d / "logs" / f"w{seed}.mcap", plan=generate_house(3), seed=seed, num_frames=3)
+    (d / "logs" / "w1.replay.mcap").write_bytes((d / "logs" / "w1.mcap").read_bytes())  # an earlier replay
+    Image.new("RGB", (64, 36), (120, 110, 100)).save(d / "photo.png")
+    names = {
+        "P": plan, "W": root / "walk.mcap", "D": d, "F": d / "a_file", "Y": d / "depot.yaml", "PGM": d / "depot.pgm",
+        "DS": d / "ds", "SHARD": sorted((d / "ds").glob("shard-*.npz"))[0], "MANIFEST": d / "ds" / "manifest.json",
+        "DEMO": d / "demo", "OLD": d / "old.png", "OUTSIDE": d / "outside.json", "TWICE": d / "twice.json",
+        "IMG": d / "photo.png",
+    }  # fmt: skip
+    return d, {k: str(v) for k, v in names.items()}
+
+
+def test_fuzz_issue_24_cases(world, issue24_world, monkeypatch):
+    """Issue 24's cases, each run for real: the expected exit code and message, and the
+    counts the issue asks for: cases, tracebacks, inputs changed, existing outputs replaced
+    without --force, temporary files left (all 0 but the first)."""
+    root, plan, rec, conf = world
+    d, names = issue24_world
+    monkeypatch.setenv("SEMTRACK_CACHE", str(root / "cache"))
+    watched = [p for p in [*d.rglob("*"), plan, rec, conf, root / "walk.mcap"] if p.is_file()]
+    counts = dict.fromkeys(("cases", "tracebacks", "inputs_changed", "replaced_without_force", "temporaries_left"), 0)
+    failures: list[str] = []
+    for argv, code, text in ISSUE_24_CASES:
+        argv = [a.format(**names) for a in argv]
+        where = f"semtrack {' '.join(argv)}"
+        counts["cases"] += 1
+        before = _fingerprint(watched)
+        with monkeypatch.context() as m:
+            if text == "would need about":
+                m.setenv("SEMTRACK_MAX_MEMORY_GB", "0.01")
+            rc, out, err = _runs(argv)
+        if rc == -1 or "Traceback" in err:
+            counts["tracebacks"] += 1
+            failures.append(f"{where}: traceback\n{err[-1500:]}")
+            continue
+        after = _fingerprint(watched)
+        changed = [p for p in watched if before[p] != after[p]]
+        if changed and "--force" in argv:
+            counts["inputs_changed"] += 1
+            failures.append(f"{where}: changed {changed}")
+        elif changed:
+            counts["replaced_without_force"] += 1
+            failures.append(f"{where}: replaced {changed} without --force")
+        left = [p for p in d.rglob("*.tmp")] + _temporaries(root)
+        if left:
+            counts["temporaries_left"] += 1
+            failures.append(f"{where}: left {left}")
+        lines = [ln for ln in err.replace("\r", "\n").splitlines() if ln.strip() and not _PROGRESS.search(ln)]
+        if rc != code:
+            failures.append(f"{where}: exit {rc}, expected {code}: {err[-400:]}")
+        elif code != 0 and (len(lines) != 1 or text not in lines[0]):
+            failures.append(f"{where}: expected one error line with {text!r}, got {lines}")
+        elif code == 0 and argv[0] == "cast" and "--json" in argv:
+            angles = [r["angle"] for r in json.loads(out)["rays"]]
+            if not all(-math.pi <= a < math.pi for a in angles):
+                failures.append(f"{where}: angles {angles} not wrapped")
+        elif code == 0 and text not in out + err and argv[0] == "replay":
+            failures.append(f"{where}: expected {text!r} in {out}")
+    FUZZ_COUNTS["issue_24"] = counts
+    print(f"\nfuzz issue 24 cases: {json.dumps(counts, sort_keys=True)}")
+    assert not failures, "\n".join(failures[:10])
+    assert counts["cases"] == len(ISSUE_24_CASES) >= 40

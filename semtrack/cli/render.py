@@ -9,17 +9,21 @@ from pathlib import Path
 
 from . import add_config_options, add_force_option, add_pose_option, add_setting, check_output, command_inputs
 
-#: Largest image side a command renders, pixels.
-MAX_IMAGE_SIDE = 4096
-
 
 def _size(text: str) -> tuple[int, int]:
-    m = re.fullmatch(r"(\d+)[xX](\d+)", text.strip())
+    """``WxH``, checked by the camera's own dataclass (``render.config.CameraConf``), the one
+    range of an image size whether it comes from ``--size`` or ``--set render.camera.width``."""
+    from ..config import ConfigFieldError
+    from ..render.config import CameraConf
+
+    m = re.fullmatch(r"(\d{1,9})[xX](\d{1,9})", text.strip())
     if not m:
         raise argparse.ArgumentTypeError(f"size must look like 320x180, got {text!r}")
     w, h = int(m.group(1)), int(m.group(2))
-    if not (1 <= w <= MAX_IMAGE_SIDE and 1 <= h <= MAX_IMAGE_SIDE):
-        raise argparse.ArgumentTypeError(f"size: each side must be 1 to {MAX_IMAGE_SIDE} pixels, got {text!r}")
+    try:
+        CameraConf(width=w, height=h)
+    except ConfigFieldError as exc:
+        raise argparse.ArgumentTypeError(f"size {text}: {exc.key} {exc.detail}") from None
     return w, h
 
 
