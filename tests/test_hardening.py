@@ -448,3 +448,94 @@ def test_a_long_bank_build_shows_progress_within_2_s(monkeypatch, capsys):
     assert "ray bank:" in err
     bank.build_raybank(generate_house(3), 0.1, 10.0, cache_dir=False, progress=False)
     assert "ray bank:" not in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ 9. pictures a user can read
+
+
+@pytest.fixture
+def figures(monkeypatch):
+    """The figures ``viz`` and ``eval.track`` save, kept (and drawn) instead of written."""
+    from matplotlib.figure import Figure
+
+    kept: list = []
+    real = Figure.savefig
+
+    def keep(self, fname, *args, **kwargs):
+        kept.append(self)
+        return real(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
+    return kept
+
+
+def _inside(inner, outer) -> bool:
+    return (
+        inner.x0 >= outer.x0 - 1 and inner.x1 <= outer.x1 + 1 and inner.y0 >= outer.y0 - 1 and inner.y1 <= outer.y1 + 1
+    )
+
+
+@pytest.mark.slow
+def test_track_png_legends_in_panels_colour_bar_and_distinct_styles(tmp_path, figures, monkeypatch):
+    from semtrack.eval.track import evaluate_tracking, plot_walk
+
+    monkeypatch.setenv("SEMTRACK_CACHE", str(tmp_path / "cache"))
+    _, runs = evaluate_tracking(1, 12, plans=[generate_house(3)], seed=1, progress=False, keep_runs=1)
+    plot_walk(runs[0], tmp_path / "track.png")
+    (fig,) = figures
+    renderer = fig.canvas.get_renderer()
+    panels = [a for a in fig.axes if a.get_title()]
+    assert [a.get_title().split(",")[0] for a in panels] == ["trajectories", "histogram belief", "histogram belief"]
+    for ax in panels:
+        legend = ax.get_legend()
+        assert legend is not None and _inside(legend.get_window_extent(renderer), ax.get_window_extent(renderer))
+    bars = [a for a in fig.axes if a not in panels]
+    assert len(bars) == 1 and "belief" in bars[0].get_ylabel()
+    styles = {ln.get_label(): (ln.get_linestyle(), ln.get_marker()) for ln in panels[0].get_lines()}
+    methods = ["single", "histogram", "particle", "particle+smoothing"]
+    assert len({styles[m] for m in methods}) == 4
+
+
+def test_camera_png_ray_charts_say_predicted_with_a_class_legend(tmp_path, figures):
+    import numpy as np
+
+    from semtrack.viz import save_camera_walk_figure
+
+    plan = generate_house(3)
+    track = np.array([[1.0, 1.0, 0.0], [2.0, 1.5, 0.3]])
+    frame = (np.zeros((18, 32, 3), np.uint8), np.linspace(1, 3, 40), np.arange(40) % 3)
+    save_camera_walk_figure(plan, tmp_path / "camera.png", track, track, [frame, frame], title="t")
+    (fig,) = figures
+    titles = [a.get_title(loc="left") for a in fig.axes]
+    assert titles.count("predicted rays, left to right") == 2
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == [f"predicted ray: {c}" for c in ("wall", "window", "door")]
+    save_camera_walk_figure(plan, tmp_path / "true.png", track, track, [frame], rays="true")
+    assert "true rays, left to right" in [a.get_title(loc="left") for a in figures[1].axes]
+
+
+def test_plan_png_ray_colours_in_the_legend_and_labels_above_the_fan(tmp_path, figures):
+    import numpy as np
+
+    from semtrack.viz import save_plan_figure
+
+    plan = generate_house(3)
+    save_plan_figure(plan, tmp_path / "plan.png", (2.0, 1.5, 0.0), np.linspace(-0.7, 0.7, 40))
+    (fig,) = figures
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels[:4] == ["wall", "window", "open door", "closed door"] and "ray to a wall" in labels
+    fan = max(c.get_zorder() for c in ax.collections)
+    rooms = [t for t in ax.texts if t.get_text() in {r.type.replace("_", " ") for r in plan.rooms}]
+    assert rooms and all(t.get_zorder() > fan for t in rooms)
+
+
+@pytest.mark.slow
+def test_predict_reports_the_warm_up_apart(tmp_path, capsys):
+    from PIL import Image
+
+    Image.new("RGB", (160, 90), (120, 110, 100)).save(tmp_path / "a.png")
+    rc, out, err = _run(["predict", tmp_path / "a.png", tmp_path / "a.png", "--json"], capsys)
+    assert rc == 0, err
+    doc = json.loads(out)
+    assert doc["warmup_ms"] > 0 and doc["ms_per_image"] > 0
