@@ -25,8 +25,12 @@ def test_demo_end_to_end(tmp_path, monkeypatch, capsys):
 
 @pytest.mark.slow
 def test_demo_again_into_the_same_folder(tmp_path, monkeypatch):
-    """Running the demo twice into one folder works (its own outputs are replaced)."""
+    """A second demo into one folder needs --force (issue 24: an earlier demo's plan.json and
+    summary.json are the user's); with it, its outputs are replaced."""
     monkeypatch.setenv("SEMTRACK_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "out"
     assert main(["demo", "-o", str(out), "--frames", "12"]) == 0
-    assert main(["demo", "-o", str(out), "--frames", "12"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert main(["demo", "-o", str(out), "--frames", "12"]) == 1
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert main(["demo", "-o", str(out), "--frames", "12", "--force"]) == 0

@@ -437,7 +437,7 @@ def test_a_long_bank_build_shows_progress_within_2_s(monkeypatch, capsys):
     real = RayCaster.cast_headings
 
     def slow(self, *a, **k):
-        time.sleep(0.3)
+        time.sleep(0.6)
         return real(self, *a, **k)
 
     monkeypatch.setattr(RayCaster, "cast_headings", slow)
@@ -446,6 +446,7 @@ def test_a_long_bank_build_shows_progress_within_2_s(monkeypatch, capsys):
     assert time.perf_counter() - t0 > 2.0
     err = capsys.readouterr().err
     assert "ray bank:" in err
+    monkeypatch.setattr(RayCaster, "cast_headings", real)
     bank.build_raybank(generate_house(3), 0.1, 10.0, cache_dir=False, progress=False)
     assert "ray bank:" not in capsys.readouterr().err
 
