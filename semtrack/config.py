@@ -186,12 +186,24 @@ def from_dict(cls: type[T], data: dict | None, where: str = "", base: T | None =
             kwargs[name] = from_dict(type(nested), value, f"{where}.{name}", base=nested)
         else:
             kwargs[name] = _check(value, hints.get(name), current, f"{where}.{name}")
+            _check_sign(cls, name, kwargs[name], _default(f), f"{where}.{name}")
     try:
         return cls(**kwargs)
     except ConfigFieldError as exc:
         raise ConfigError(f"{where}.{exc.key}: {exc.detail}") from None
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{where}: {exc}") from None
+
+
+def _check_sign(cls: type, name: str, value: object, default: object, where: str) -> None:
+    """The range of a numeric setting its dataclass declares none for (``RANGES``): one whose
+    default is positive (a count, a sigma, a temperature, a distance) is never negative, unless
+    the class lists it in ``SIGNED`` (a log-evidence threshold)."""
+    if name in getattr(cls, "RANGES", {}) or name in getattr(cls, "SIGNED", ()):
+        return
+    if _is_number(value) and _is_number(default) and default > 0 and value < 0:  # type: ignore[operator]
+        what = "integer" if isinstance(default, int) else "number"
+        raise ConfigError(f"{where}: must be a non-negative {what}, got {value}")
 
 
 def _default(f: dataclasses.Field):

@@ -190,6 +190,18 @@ def test_every_set_value_is_range_checked_by_its_dataclass(key, value, message):
         load_config(None, [f"{key}={value}"])
 
 
+def test_a_setting_without_a_declared_range_keeps_the_sign_of_its_default():
+    """Every numeric setting is checked: one without a ``RANGES`` entry whose default is
+    positive (a sigma, a count, a temperature) is never negative; a ``SIGNED`` one may be."""
+    from semtrack.config import load_config
+    from semtrack.errors import ConfigError
+
+    for key in ("tracker.particle.motion.alpha1", "tracker.smoother.max_iterations", "localizer.door_min_dist"):
+        with pytest.raises(ConfigError, match=f"{key}: must be a non-negative"):
+            load_config(None, [f"{key}=-1"])
+    load_config(None, ["tracker.particle.lost_log_evidence=-2", "tracker.histogram.lost_log_evidence=-3"])
+
+
 @pytest.mark.parametrize(
     "argv, flag, key, value",
     [

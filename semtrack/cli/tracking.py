@@ -328,6 +328,10 @@ def _replay_batch(args: argparse.Namespace, inputs: list[str]) -> int:
     for t in tasks:
         outs.append(check_output(t.output, args.force, reads, outputs=outs))
         outs.append(check_output(t.json, args.force, reads, outputs=outs))
+        if t.ros2_path:
+            outs.append(check_output(t.ros2_path, args.force, reads, outputs=outs))
+        for name in ("estimate", "groundtruth", "reference") if t.tum_prefix else ():
+            outs.append(check_output(f"{t.tum_prefix}{name}.tum", args.force, reads, outputs=outs))
     if args.json:
         check_output(args.json, args.force, reads, outputs=outs)
     results = map_tasks(

@@ -52,7 +52,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import TYPE_CHECKING, overload
+from typing import TYPE_CHECKING, ClassVar, overload
 
 import cv2
 import numba
@@ -133,6 +133,8 @@ class ParticleConf:
     max_injection: float = 0.25
     evidence_gate: bool = True
     lost_log_evidence: float = 1.0
+    #: Settings of either sign (``config``: the others, defaulting positive, are non-negative).
+    SIGNED: ClassVar[tuple[str, ...]] = ("lost_log_evidence",)
     evidence_smoothing: float = 0.3
     injection: Injection = Injection.VOLUME
     cluster_m: float = 0.5
