@@ -347,14 +347,14 @@ def train(
     per_process = len(train_ds) // world if hasattr(train_ds, "__getitem__") else len(train_ds)
     if per_process < 1:
         raise NetError(f"{len(train_ds)} training views are too few for one step on {world} process(es)")
-    if per_process < tc.batch_size:  # a short last batch is dropped: shrink it to fit the data
+    bs = min(tc.batch_size, per_process)  # a short last batch is dropped: shrink it to fit the data
+    if bs < tc.batch_size:  # (the settings keep the batch size asked for: --resume compares them)
         print(
-            f"semtrack train: batch size {tc.batch_size} shrunk to {per_process}: only {len(train_ds)} training views",
+            f"semtrack train: batch size {tc.batch_size} shrunk to {bs}: only {len(train_ds)} training views",
             file=sys.stderr,
         )
-        tc = replace(tc, batch_size=per_process)
-    loader, sampler = _loader(train_ds, tc, True, rank, world)
-    steps_per_epoch = len(loader) if hasattr(train_ds, "__getitem__") else max(1, len(train_ds) // tc.batch_size)
+    loader, sampler = _loader(train_ds, tc, True, rank, world, batch_size=bs)
+    steps_per_epoch = len(loader) if hasattr(train_ds, "__getitem__") else max(1, len(train_ds) // bs)
     if tc.max_steps_per_epoch:
         steps_per_epoch = min(steps_per_epoch, tc.max_steps_per_epoch)
     total = steps_per_epoch * tc.epochs
