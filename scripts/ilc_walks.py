@@ -106,13 +106,13 @@ def picture(rows: list[dict[str, object]], floor: Path, png: Path) -> None:
         dead = compose(np.array(wp["start_pose"]), between(odom[0], odom))
         est = _estimates(Path(str(r["tum_prefix"])))
         gt = np.array([f.ground_truth for f in rec.frames if f.ground_truth is not None])
-        for w in plan.walls:
-            ax.plot([w.a[0], w.b[0]], [w.a[1], w.b[1]], color="0.25", lw=0.7)
-        for d in plan.doors:
-            ax.plot([d.a[0], d.b[0]], [d.a[1], d.b[1]], color="#e6a", lw=1.5)
+        for k, w in enumerate(plan.walls):
+            ax.plot([w.a[0], w.b[0]], [w.a[1], w.b[1]], color="0.25", lw=0.7, label="wall" if k == 0 else None)
+        for k, d in enumerate(plan.doors):
+            ax.plot([d.a[0], d.b[0]], [d.a[1], d.b[1]], color="#e6a", lw=1.5, label="door" if k == 0 else None)
         ax.plot(gt[:, 0], gt[:, 1], "o-", color="green", ms=5, lw=1.2, label="waypoints (survey)")
-        ax.plot(dead[:, 0], dead[:, 1], "-", color="tab:blue", lw=1.4, label="PDR alone")
-        ax.plot(est[:, 0], est[:, 1], "-", color="tab:red", lw=1.4, label="filter (map only)")
+        ax.plot(dead[:, 0], dead[:, 1], "--", color="tab:blue", lw=1.4, label="PDR alone")
+        ax.plot(est[:, 0], est[:, 1], "-", color="tab:red", lw=1.6, label="filter (map only)")
         pts = np.vstack([gt[:, :2], dead[:, :2], est[:, :2]])
         lo, hi = pts.min(axis=0) - 6, pts.max(axis=0) + 6
         ax.set_xlim(lo[0], hi[0])
@@ -123,7 +123,7 @@ def picture(rows: list[dict[str, object]], floor: Path, png: Path) -> None:
         ax.set_title(f"{r['walk'][-8:]}: mean error PDR {p['mean']:.1f} m, filter {f['mean']:.1f} m", fontsize=10)
         ax.set_xlabel("x [m]")
     np.atleast_1d(axes)[0].set_ylabel("y [m]")
-    np.atleast_1d(axes)[0].legend(loc="best", fontsize=8)
+    np.atleast_1d(axes)[0].legend(loc="best", fontsize=8, framealpha=0.9)
     fig.suptitle("ILC 2.0 site1 F1: phone walks, pedestrian dead reckoning vs the map-constrained particle filter")
     fig.tight_layout()
     png.parent.mkdir(parents=True, exist_ok=True)
