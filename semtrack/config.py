@@ -186,13 +186,15 @@ def from_dict(cls: type[T], data: dict | None, where: str = "", base: T | None =
             kwargs[name] = from_dict(type(nested), value, f"{where}.{name}", base=nested)
         else:
             kwargs[name] = _check(value, hints.get(name), current, f"{where}.{name}")
-            _check_sign(cls, name, kwargs[name], _default(f), f"{where}.{name}")
     try:
-        return cls(**kwargs)
+        conf = cls(**kwargs)
     except ConfigFieldError as exc:
         raise ConfigError(f"{where}.{exc.key}: {exc.detail}") from None
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{where}: {exc}") from None
+    for name in data:  # after the class's own checks, whose messages come first
+        _check_sign(cls, name, kwargs[name], _default(names[name]), f"{where}.{name}")
+    return conf
 
 
 def _check_sign(cls: type, name: str, value: object, default: object, where: str) -> None:
