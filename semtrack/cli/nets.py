@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from . import add_config_options, check_output, command_inputs
+from . import PoseAction, add_config_options, add_force_option, check_output, command_inputs
 
 
 def register(sub) -> None:
@@ -77,7 +77,8 @@ def register(sub) -> None:
         description="Run the ray networks on images: 40 depth rays (metres, ray 0 = leftmost column), their\n"
         "classes with calibrated probabilities (wall, window, door) and the room type.\n"
         "--model is a checkpoint of 'semtrack train' (default: the model shipped with semtrack)\n"
-        "or the paper's published weights as reference:DEPTH.ckpt,SEMANTIC.ckpt (640x360 images).\n\n"
+        "or the paper's published weights as reference:DEPTH.ckpt,SEMANTIC.ckpt (640x360 images).\n"
+        "The JSON's ms_per_image is timed after one warm-up call, reported apart as warmup_ms.\n\n"
         "examples:\n"
         "  semtrack predict photo.jpg --json\n"
         "  semtrack predict --model reference:depth_net.ckpt,semantic_net.ckpt view.png --json",
@@ -104,6 +105,7 @@ def register(sub) -> None:
     )
     p.add_argument("--raw", action="store_true", help="also write the raw outputs (logits, depth-bin probabilities)")
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    add_force_option(p, "an existing --json file")
     p.set_defaults(func=_predict)
 
     p = sub.add_parser(
@@ -123,6 +125,7 @@ def register(sub) -> None:
         "--json", nargs="?", const="-", default=None, metavar="PATH", help="write JSON (to stdout without PATH)"
     )
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    add_force_option(p, "an existing --json file")
     p.set_defaults(func=_eval_nets)
 
     p = sub.add_parser(
@@ -162,6 +165,7 @@ def register(sub) -> None:
         metavar="PATH",
         help="write the report as JSON (stdout without PATH)",
     )
+    add_force_option(p, "an existing output checkpoint or --json file")
     p.set_defaults(func=_adapt)
 
     p = sub.add_parser(
@@ -183,17 +187,19 @@ def register(sub) -> None:
         "--truth",
         nargs=3,
         type=float,
-        action="append",
+        action=PoseAction,
+        const="append",
         default=None,
         metavar=("X", "Y", "THETA"),
-        help="true pose (repeat once per image, or give one for all)",
+        help="true pose, THETA wrapped to [-pi, pi) (repeat once per image, or give one for all)",
     )
     p.add_argument(
         "--json", nargs="?", const="-", default=None, metavar="PATH", help="write JSON (to stdout without PATH)"
     )
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    add_force_option(p, "an existing --json file")
     add_config_options(p)
-    p.set_defaults(func=_localize)
+    p.set_defaults(func=_localize, uses_cache=True)
 
 
 def split_settings(args) -> tuple[dict, dict, list[str]]:
@@ -201,6 +207,7 @@ def split_settings(args) -> tuple[dict, dict, list[str]]:
     root configuration (render.*, ...)."""
     import yaml
 
+    from ..config import parse_value
     from ..errors import ConfigError
 
     net: dict[str, object] = {}
@@ -215,7 +222,7 @@ def split_settings(args) -> tuple[dict, dict, list[str]]:
             if not name:
                 raise ConfigError(f"--set {item!r}: expected {section}.KEY=VALUE")
             try:
-                parsed = yaml.safe_load(value)
+                parsed = parse_value(value)
             except yaml.YAMLError as exc:
                 raise ConfigError(f"--set {key}: cannot parse {value!r} ({exc})") from None
             (net if section == "net" else train)[name] = parsed
@@ -317,7 +324,7 @@ def _predict(args) -> int:
     from ..provenance import command_line, provenance
 
     if args.json not in (None, "-"):
-        check_output(args.json, True, inputs=command_inputs(args, *args.images, args.model))
+        check_output(args.json, args.force, inputs=command_inputs(args, *args.images, args.model))
     pred = NetworkPredictor.load(args.model, threads=args.threads)
     images, notes = [], []
     for path in args.images:
@@ -332,6 +339,9 @@ def _predict(args) -> int:
         if done or photo.notes:
             print(f"{path}: " + "; ".join(notes[-1]), file=sys.stderr)
     t0 = time.perf_counter()
+    pred.run(images[:1])  # the first call sets up the backend (seconds): timed on its own
+    warmup_ms = (time.perf_counter() - t0) * 1e3
+    t0 = time.perf_counter()
     raw = pred.run(images)
     ms = (time.perf_counter() - t0) * 1e3 / len(images)
     obs = pred.observations(raw)
@@ -345,6 +355,7 @@ def _predict(args) -> int:
                 "version": 1,
                 "model": pred.describe(),
                 "ms_per_image": round(ms, 2),
+                "warmup_ms": round(warmup_ms, 2),
                 "images": items,
                 "provenance": provenance(None, seed=None, plan=None, command=command_line(getattr(args, "argv", None))),
             },
@@ -381,7 +392,7 @@ def _localize(args) -> int:
             f"--truth given {len(truths)} times for {len(args.images)} images (give it once or per image)"
         )
     if args.json not in (None, "-"):
-        check_output(args.json, True, inputs=command_inputs(args, args.plan, *args.images, args.model))
+        check_output(args.json, args.force, inputs=command_inputs(args, args.plan, *args.images, args.model))
     conf = command_config(args)
     loc_conf = conf.localizer
     if args.top_k > loc_conf.top_k:
@@ -456,7 +467,7 @@ def _eval_nets(args) -> int:
     from ..provenance import command_line, provenance
 
     if args.json not in (None, "-"):
-        check_output(args.json, True, inputs=command_inputs(args, args.data, args.model))
+        check_output(args.json, args.force, inputs=command_inputs(args, args.data, args.model))
     if args.threads:
         torch.set_num_threads(args.threads)
     pred = NetworkPredictor.load(args.model)
@@ -509,9 +520,9 @@ def _adapt(args) -> int:
     if args.entropy_steps < 0:
         raise NetError(f"--entropy-steps {args.entropy_steps}: must be >= 0")
     base = Path(args.model) if args.model else default_model_path()
-    check_output(args.output, getattr(args, "force", False), inputs=command_inputs(args, args.images, base))
+    check_output(args.output, args.force, inputs=command_inputs(args, args.images, base))
     if args.json not in (None, "-"):
-        check_output(args.json, getattr(args, "force", False), inputs=command_inputs(args, args.images, base))
+        check_output(args.json, args.force, inputs=command_inputs(args, args.images, base), outputs=[args.output])
     model, conf, doc = load_model(base)
     images, data = load_images(args.images, conf, args.limit, args.fov, args.split)
     adapted, report = adapt(model, images, args.entropy_steps, args.lr, args.seed)

@@ -7,19 +7,23 @@ import json
 import re
 from pathlib import Path
 
-from . import add_config_options, add_pose_option, add_setting, check_output, command_inputs
-
-#: Largest image side a command renders, pixels.
-MAX_IMAGE_SIDE = 4096
+from . import add_config_options, add_force_option, add_pose_option, add_setting, check_output, command_inputs
 
 
 def _size(text: str) -> tuple[int, int]:
-    m = re.fullmatch(r"(\d+)[xX](\d+)", text.strip())
+    """``WxH``, checked by the camera's own dataclass (``render.config.CameraConf``), the one
+    range of an image size whether it comes from ``--size`` or ``--set render.camera.width``."""
+    from ..config import ConfigFieldError
+    from ..render.config import CameraConf
+
+    m = re.fullmatch(r"(\d{1,9})[xX](\d{1,9})", text.strip())
     if not m:
         raise argparse.ArgumentTypeError(f"size must look like 320x180, got {text!r}")
     w, h = int(m.group(1)), int(m.group(2))
-    if not (1 <= w <= MAX_IMAGE_SIDE and 1 <= h <= MAX_IMAGE_SIDE):
-        raise argparse.ArgumentTypeError(f"size: each side must be 1 to {MAX_IMAGE_SIDE} pixels, got {text!r}")
+    try:
+        CameraConf(width=w, height=h)
+    except ConfigFieldError as exc:
+        raise argparse.ArgumentTypeError(f"size {text}: {exc.key} {exc.detail}") from None
     return w, h
 
 
@@ -54,7 +58,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("-o", "--output", required=True, help="output image (.png, or .jpg for the JPEG itself)")
     p.add_argument("--json", default=None, help="also write the ground truth as JSON here")
     p.add_argument("--depth", default=None, help="also write the per-pixel depth map (.npy, metres)")
-    p.add_argument("--force", action="store_true", help="overwrite existing output files")
+    add_force_option(p)
     add_config_options(p)
     p.set_defaults(func=_render)
 
@@ -101,6 +105,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="render only the homes of these splits (train, val, test), e.g. a test set alone",
     )
     add_config_options(m)  # its render: section, e.g. --config photo (the camera is --size / --fov)
+    add_force_option(m, "an existing --stats file (finished shards in OUT are always kept and resumed)")
     m.set_defaults(func=_dataset_make)
     s = dsub.add_parser(
         "stats",
@@ -112,6 +117,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     s.add_argument("root", help="dataset folder")
     s.add_argument("--split", default="train", choices=("train", "val", "test", "all"))
     s.add_argument("--json", default=None, help="write the statistics here")
+    add_force_option(s)
     s.set_defaults(func=_dataset_stats)
     dataset_parser = p
 
@@ -191,7 +197,7 @@ def _dataset_make(args: argparse.Namespace) -> int:
     inputs = command_inputs(args, *(args.plans or []))
     check_output(args.output, True, inputs=inputs, folder=True)
     if args.stats:
-        check_output(args.stats, True, inputs=inputs, outputs=[args.output])
+        check_output(args.stats, args.force, inputs=[*inputs, args.output], outputs=[args.output])
 
     summary = make_dataset(
         args.output,
@@ -222,7 +228,7 @@ def _dataset_stats(args: argparse.Namespace) -> int:
     from ..render.dataset import dataset_stats
 
     if args.json:
-        check_output(args.json, True, inputs=[args.root, Path(args.root) / "manifest.json"])
+        check_output(args.json, args.force, inputs=[args.root])
     stats = dataset_stats(args.root, args.split)
     text = json.dumps(stats, indent=1)
     if args.json:

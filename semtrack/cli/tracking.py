@@ -153,7 +153,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     add_parallel_options(p.add_argument_group("batch replay (several inputs: one task each)"))
     add_config_options(p)
-    p.set_defaults(func=_replay)
+    p.set_defaults(func=_replay, uses_cache=True)
 
 
 def add_live_options(p: argparse.ArgumentParser) -> None:
@@ -229,15 +229,15 @@ def _replay(args: argparse.Namespace) -> int:
     reads = command_inputs(args, args.input, args.plan, args.model)
     check_output(out, args.force, reads, outputs=[args.json])
     outs: list[str | Path] = [out]
-    if args.json:  # written whether or not it exists (as before); never over an input or -o
-        outs.append(check_output(args.json, True, reads, outputs=outs))
+    if args.json:
+        outs.append(check_output(args.json, args.force, reads, outputs=outs))
     ros2 = None if args.ros2 is None else (args.ros2 or str(out.with_suffix("")) + ".ros2.mcap")
     if ros2 is not None:
         outs.append(check_output(ros2, args.force, reads, outputs=outs))
     tum = None if args.tum is None else (args.tum or str(out.with_suffix("")) + ".")
     if tum is not None:
         for name in ("estimate", "groundtruth", "reference"):
-            outs.append(check_output(f"{tum}{name}.tum", True, reads, outputs=outs))
+            outs.append(check_output(f"{tum}{name}.tum", args.force, reads, outputs=outs))
     conf = command_settings(args)  # --config, --set, and the flags: sugar for input.* and output.*
     plan = load_floorplan(args.plan) if args.plan else None
     metrics = replay(
@@ -263,8 +263,14 @@ def _replay(args: argparse.Namespace) -> int:
     return 0
 
 
+#: What replay itself writes: a glob's matches among these are not inputs (``replay 'logs/*.mcap'``
+#: after ``replay logs/walk.mcap -o logs/walk.replay.mcap``).
+OWN_OUTPUTS = (".replay.mcap", ".ros2.mcap")
+
+
 def _expand_inputs(patterns: list[str]) -> list[str]:
-    """Inputs as given, a quoted glob expanded (sorted); a pattern matching nothing is an error."""
+    """Inputs as given, a quoted glob expanded (sorted) less replay's own outputs
+    (``OWN_OUTPUTS``); a pattern matching nothing else is an error."""
     import glob
 
     from ..errors import ReplayError
@@ -273,8 +279,13 @@ def _expand_inputs(patterns: list[str]) -> list[str]:
     for p in patterns:
         if glob.has_magic(p):
             hits = sorted(glob.glob(p, recursive=True))
+            own = [h for h in hits if h.endswith(OWN_OUTPUTS)]
+            hits = [h for h in hits if not h.endswith(OWN_OUTPUTS)]
             if not hits:
-                raise ReplayError(f"no input matches {p!r}")
+                more = f" (only replay outputs: {', '.join('*' + s for s in OWN_OUTPUTS)})" if own else ""
+                raise ReplayError(f"no input matches {p!r}{more}")
+            if own:
+                print(f"semtrack replay: {p!r}: skipped {len(own)} replay output(s) (*.replay.mcap)", file=sys.stderr)
             out += hits
         else:
             out.append(p)
@@ -316,9 +327,13 @@ def _replay_batch(args: argparse.Namespace, inputs: list[str]) -> int:
     outs: list[str | Path] = []
     for t in tasks:
         outs.append(check_output(t.output, args.force, reads, outputs=outs))
-        outs.append(check_output(t.json, True, reads, outputs=outs))
+        outs.append(check_output(t.json, args.force, reads, outputs=outs))
+        if t.ros2_path:
+            outs.append(check_output(t.ros2_path, args.force, reads, outputs=outs))
+        for name in ("estimate", "groundtruth", "reference") if t.tum_prefix else ():
+            outs.append(check_output(f"{t.tum_prefix}{name}.tum", args.force, reads, outputs=outs))
     if args.json:
-        check_output(args.json, True, reads, outputs=outs)
+        check_output(args.json, args.force, reads, outputs=outs)
     results = map_tasks(
         replay_one,
         tasks,

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import torch
 import torch.nn.functional as F
+from torch.utils.data import IterableDataset
 
 from .config import NetConf, NetError, TrainConf
 from .encoders import ENCODERS, load_pretrained, pretrained_path
@@ -451,8 +452,17 @@ def train(
     model.to(device)
     ddp = wrap_ddp(model, device)
     opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=tc.lr, weight_decay=tc.weight_decay)
-    loader, sampler = _loader(train_ds, tc, True, rank, world)
-    steps_per_epoch = len(loader) if hasattr(train_ds, "__getitem__") else max(1, len(train_ds) // tc.batch_size)
+    per_process = len(train_ds) // world if not isinstance(train_ds, IterableDataset) else len(train_ds)
+    if per_process < 1:
+        raise NetError(f"{len(train_ds)} training views are too few for one step on {world} process(es)")
+    bs = min(tc.batch_size, per_process)  # a short last batch is dropped: shrink it to fit the data
+    if bs < tc.batch_size:  # (the settings keep the batch size asked for: --resume compares them)
+        print(
+            f"semtrack train: batch size {tc.batch_size} shrunk to {bs}: only {len(train_ds)} training views",
+            file=sys.stderr,
+        )
+    loader, sampler = _loader(train_ds, tc, True, rank, world, batch_size=bs)
+    steps_per_epoch = len(loader) if not isinstance(train_ds, IterableDataset) else max(1, len(train_ds) // bs)
     if tc.max_steps_per_epoch:
         steps_per_epoch = min(steps_per_epoch, tc.max_steps_per_epoch)
     total = steps_per_epoch * tc.epochs
@@ -511,6 +521,11 @@ def train(
                 break
             b = prepare(batch, device, tc, gen)
             parts = compute_losses(ddp(b["image"]), b, tc)
+            if not torch.isfinite(parts["loss"].detach()):
+                raise NetError(
+                    f"loss is {float(parts['loss'].detach())} at step {step + 1} (epoch {epoch + 1}); training "
+                    f"stopped, no model.ckpt written (lower --set train.lr=..., or check the data)"
+                )
             opt.zero_grad(set_to_none=True)
             parts["loss"].backward()
             opt.step()
@@ -597,6 +612,8 @@ def train(
         if world > 1:
             torch.distributed.barrier()
     summary = {"out": str(out), "epochs": tc.epochs, "steps": step, "history": history}
+    if step == 0:
+        raise NetError("no training step was done; no model.ckpt written")
     if rank == 0:
         src = out / "best.ckpt" if (out / "best.ckpt").exists() else last
         bm, _, doc = load_model(src)
