@@ -288,7 +288,7 @@ def test_every_command_that_reads_settings_takes_config_and_set():
     assert {"raybank", "cast", "show", "eval single", "eval track", "record", "replay", "demo", "render"} <= names
     # commands that read no settings: plans in and out, and the networks (their settings live in
     # the checkpoint)
-    no_settings = {"generate-house", "import", "predict", "eval-nets"} | DATASET_COMMANDS
+    no_settings = {"generate-house", "import", "predict", "eval-nets", "adapt"} | DATASET_COMMANDS
     for name, p in _actions(build_parser()):
         dests = {a.dest for a in p._actions}
         if name in no_settings:
