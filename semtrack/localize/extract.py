@@ -199,11 +199,19 @@ _READ_AS[int(RayClass.UNKNOWN)] = int(RayClass.WALL)
 
 
 def ray_scores(
-    depth_pred: ArrayLike, labels_pred: ArrayLike, depth_cast: np.ndarray, cls_cast: np.ndarray, alpha: float
+    depth_pred: ArrayLike,
+    labels_pred: ArrayLike,
+    depth_cast: np.ndarray,
+    cls_cast: np.ndarray,
+    alpha: float,
+    weights: np.ndarray | None = None,
 ) -> np.ndarray:
     """``alpha * mean|depth error| + (1 - alpha) * mean label mismatch`` over the last axis; a
-    cast UNKNOWN (no hit within range) is read as WALL, as the sensors and networks read it."""
-    d = np.abs(depth_cast - depth_pred).mean(axis=-1)
+    cast UNKNOWN (no hit within range) is read as WALL, as the sensors and networks read it.
+    ``weights`` (R,): each ray's depth error weighted (the mean stays over all R rays, so
+    weights of 1 give the unweighted score; ``volume.spread_weights``), None: unweighted."""
+    err = np.abs(depth_cast - depth_pred)
+    d = (err if weights is None else err * weights).mean(axis=-1)
     s = (_READ_AS[cls_cast] != labels_pred).mean(axis=-1)
     return alpha * d + (1.0 - alpha) * s
 
@@ -217,6 +225,7 @@ def sweep_headings(
     alpha: float,
     num_headings: int,
     exclude_rad: float,
+    weights: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """For each pose (N, 3), the heading among ``num_headings`` evenly spaced ones (offsets from
     its own) that scores best with all rays at its position, excluding those within
@@ -224,7 +233,8 @@ def sweep_headings(
 
     The coarse volume picks a cell's heading from a few rays cast at the cell's centre; in a
     doorway, a few cm from the camera, those rays can miss a jamb that the camera sees and
-    favour the opposite view. Scored with every ray, the camera's own heading stands out."""
+    favour the opposite view. Scored with every ray, the camera's own heading stands out.
+    ``weights``: the rays' depth weights (``ray_scores``)."""
     p = np.asarray(poses, dtype=np.float64)
     yaws = np.arange(num_headings) * (2 * np.pi / num_headings)
     keep = np.abs(wrap_angle(yaws)) >= exclude_rad
@@ -234,7 +244,7 @@ def sweep_headings(
     cand = np.repeat(p, yaws.size, axis=0)
     cand[:, 2] += np.tile(yaws, p.shape[0])
     hits = caster.cast(cand[:, :2], cand[:, 2:3] + angles_rad[None, :])
-    score = ray_scores(depth_pred, labels_pred, hits.depth, hits.cls, alpha).reshape(p.shape[0], yaws.size)
+    score = ray_scores(depth_pred, labels_pred, hits.depth, hits.cls, alpha, weights).reshape(p.shape[0], yaws.size)
     m = np.argmin(score, axis=1)  # the first on ties
     rows = np.arange(p.shape[0])
     out = cand.reshape(p.shape[0], yaws.size, 3)[rows, m]
@@ -260,6 +270,7 @@ def refine_candidates(
     alpha: float,
     keep: tuple[int, ...] = (),
     polish: int = 0,
+    weights: np.ndarray | None = None,
 ) -> Refined:
     """Refine candidate poses (K, 3) against the predicted rays (R,) at ray angles (R,).
 
@@ -267,6 +278,7 @@ def refine_candidates(
         best ones after the previous stage. Dropped candidates keep their pose and score.
     :param polish: at most this many repeats of the last stage around the best candidate, while
         it still moves (a local search that is not bounded by the stages' reach).
+    :param weights: the rays' depth weights (``ray_scores``), or None.
     :returns: ``Refined``: poses (K, 3), scores (K,) (lower = better match), and which
         candidates went through every stage (the others were dropped by ``keep``).
     """
@@ -284,7 +296,7 @@ def refine_candidates(
         cand = base[active, None, :] + off[None, :, :]  # A, M, 3
         flat = cand.reshape(-1, 3)
         hits = caster.cast(flat[:, :2], flat[:, 2:3] + angles_rad[None, :])  # A*M, R
-        score = ray_scores(depth_pred, lab, hits.depth, hits.cls, alpha).reshape(cand.shape[:2])  # A, M
+        score = ray_scores(depth_pred, lab, hits.depth, hits.cls, alpha, weights).reshape(cand.shape[:2])  # A, M
         m = np.argmin(score, axis=1)  # the first on ties
         rows = np.arange(active.size)
         moved = score[rows, m] < best[active]  # never moves without a gain (stage 0: best is inf)
@@ -297,7 +309,7 @@ def refine_candidates(
         for _ in range(polish if off.shape[0] else 0):
             cand = base[top] + off
             hits = caster.cast(cand[:, :2], cand[:, 2:3] + angles_rad[None, :])
-            score = ray_scores(depth_pred, lab, hits.depth, hits.cls, alpha)
+            score = ray_scores(depth_pred, lab, hits.depth, hits.cls, alpha, weights)
             m = int(np.argmin(score))
             if score[m] >= best[top]:
                 break
@@ -321,6 +333,7 @@ def converge_candidates(
     min_xy_step_m: float,
     repeats: int = 12,
     rtol: float = 0.0,
+    weights: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """A pattern search of every candidate down to ``min_xy_step_m``: the pose and its 26
     neighbours at 0 / +-``xy_step_m`` in x and y and 0 / +-``yaw_step_rad`` in heading (the
@@ -337,7 +350,7 @@ def converge_candidates(
     differ by how close each ended to its own optimum: between the truth and a near-twin of it
     in another room (look-alike rooms, or a camera by a wall, where rays graze the wall), that
     leftover decides. Converged, they differ by how well each pose explains the rays. Moves
-    only where the score drops; returns (poses, scores)."""
+    only where the score drops; returns (poses, scores). ``weights``: as ``ray_scores``'."""
     base = np.asarray(poses, dtype=np.float64).copy()
     best = np.asarray(scores, dtype=np.float64).copy()
     lab = np.asarray(labels_pred)
@@ -353,7 +366,7 @@ def converge_candidates(
             cand = base[active, None, :] + off[None, :, :]
             flat = cand.reshape(-1, 3)
             hits = caster.cast(flat[:, :2], flat[:, 2:3] + angles_rad[None, :])
-            score = ray_scores(depth_pred, lab, hits.depth, hits.cls, alpha).reshape(cand.shape[:2])
+            score = ray_scores(depth_pred, lab, hits.depth, hits.cls, alpha, weights).reshape(cand.shape[:2])
             rows = np.arange(active.size)
             m = np.argmin(score, axis=1)
             better = score[rows, m] < best[active] * (1.0 - rtol)  # no move without a gain

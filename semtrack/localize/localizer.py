@@ -40,6 +40,7 @@ from .volume import (
     VolumeResult,
     coarse_angles,
     semantic_cost_table,
+    spread_weights,
 )
 
 logger = logging.getLogger(__name__)
@@ -168,6 +169,14 @@ class LocalizerConf:
 
     Particle scoring:
     :param fine_heading_step_deg: heading step of the ``score_poses`` bank (1 degree).
+
+    Per-ray depth spreads (``Observation.depth_b``, the Laplace scale of each ray's log depth;
+    observations without them score exactly as before):
+    :param use_depth_spread: weight each depth ray by its spread where the observation has one.
+    :param spread_b_ref: the spread at and below which a ray counts fully; a ray of spread b
+        weighs ``clip(spread_b_ref / b, spread_w_min, 1)`` (``volume.spread_weights``, eighths)
+        in the volume, the histogram filter's fused update, the refinement and ``score_poses``.
+    :param spread_w_min: the smallest weight (0: a hopeless ray drops out).
     """
 
     resolution: float = DEFAULT_RESOLUTION
@@ -205,6 +214,9 @@ class LocalizerConf:
     refine_converge_all_below: float = 0.05
     refine_alpha: float | None = None
     fine_heading_step_deg: float = 1.0
+    use_depth_spread: bool = True
+    spread_b_ref: float = 0.08
+    spread_w_min: float = 0.0
 
     def __post_init__(self) -> None:
         for name, kind in (("semantic_score", SemanticScore), ("fusion", Fusion)):
@@ -222,6 +234,7 @@ class LocalizerConf:
             "temp_loglinear",
             "fine_heading_step_deg",
             "max_range",
+            "spread_b_ref",
         ):
             if not getattr(self, name) > 0:
                 raise invalid(self, name, f"must be > 0, got {getattr(self, name)}")
@@ -230,6 +243,8 @@ class LocalizerConf:
         for name in ("min_sep_m", "min_sep_deg"):
             if not (getattr(self, name) >= 0 and np.isfinite(getattr(self, name))):
                 raise invalid(self, name, f"must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.spread_w_min <= 1.0:
+            raise invalid(self, "spread_w_min", f"must be in [0, 1], got {self.spread_w_min}")
         if self.top_k < 1:
             raise invalid(self, "top_k", f"must be >= 1, got {self.top_k}")
         object.__setattr__(self, "refine_xy_steps_m", tuple(float(v) for v in self.refine_xy_steps_m))
@@ -303,6 +318,7 @@ def _score_poses_kernel(
     poses: np.ndarray,
     angles: np.ndarray,
     d_obs: np.ndarray,
+    w_obs: np.ndarray,
     lab: np.ndarray,
     cost: np.ndarray,
     out_d: np.ndarray,
@@ -310,9 +326,11 @@ def _score_poses_kernel(
     ok: np.ndarray,
 ) -> None:
     """Summed |depth error| and semantic cost of the rays of each pose, on a cell-major bank
-    (H, W, O): nearest cell, depth linear between the two heading bins, class of the nearer bin."""
+    (H, W, O): nearest cell, depth linear between the two heading bins, class of the nearer bin.
+    ``w_obs`` (R,) float32: each ray's depth weight, or empty (unweighted)."""
     h, w, n_o = depth_hwo.shape
     n_r = angles.shape[0]
+    use_w = w_obs.shape[0] > 0
     inv_step = 1.0 / step
     ray_bins = np.empty(n_r)
     for r in range(n_r):
@@ -351,7 +369,10 @@ def _score_poses_kernel(
                 k1 = 0
             d = dcell[k0] + t * (dcell[k1] - dcell[k0])
             kn = k1 if t >= 0.5 else k0
-            sd += abs(np.float32(d_obs[r]) - d)
+            if use_w:
+                sd += w_obs[r] * abs(np.float32(d_obs[r]) - d)
+            else:
+                sd += abs(np.float32(d_obs[r]) - d)
             ss += cost_r[r, ccell[kn]]
         out_d[p] = sd
         out_s[p] = ss
@@ -423,7 +444,21 @@ class Localizer:
                 self.bank.heading_step_rad,
             )
             self._samplers[key] = sampler
-        return sampler(obs.depth, obs.sem_labels)
+        rays = sampler(obs.depth, obs.sem_labels)
+        if obs.depth_b is not None and conf.use_depth_spread:
+            w = spread_weights(sampler.spread(obs.depth_b), conf.spread_b_ref, conf.spread_w_min)
+            if np.any(w < 1.0):  # all 1: the unweighted energies, bit for bit, on the faster loops
+                rays = dataclasses.replace(rays, weights=w)
+        return rays
+
+    def ray_weights(self, obs: Observation, conf: LocalizerConf | None = None) -> np.ndarray | None:
+        """The weight of each of the observation's rays (R,) in the refinement and
+        ``score_poses`` (``spread_weights`` of ``depth_b``), or None where every ray weighs 1."""
+        conf = conf or self.conf
+        if obs.depth_b is None or not conf.use_depth_spread:
+            return None
+        w = spread_weights(obs.depth_b, conf.spread_b_ref, conf.spread_w_min)
+        return w if np.any(w < 1.0) else None
 
     def room_of(self, obs: Observation, conf: LocalizerConf | None = None) -> int | None:
         """The room type to mask with: the room head's argmax if its probability reaches
@@ -476,6 +511,7 @@ class Localizer:
             raise ObservationError("localize: the volume has no finite cell (empty home mask?)")
         xy = self.grid.ij_to_xy(ij)
         coarse = np.column_stack([xy, self.headings()[kbin]])
+        weights = self.ray_weights(obs, conf) if conf.refine else None
         t2 = time.perf_counter()
         if conf.refine and conf.refine_heading_sweep > 0:  # the best cells' other headings
             n = min(conf.refine_heading_sweep, ij.shape[0])
@@ -488,6 +524,7 @@ class Localizer:
                 conf.alpha,
                 self.num_headings,
                 np.deg2rad(SWEEP_EXCLUDE_DEG),
+                weights,
             )
             k_sw = np.round(swept[:, 2] / self.bank.heading_step_rad).astype(np.int64) % self.num_headings
             coarse = np.concatenate([coarse, np.column_stack([coarse[:n, :2], self.headings()[k_sw]])])
@@ -506,6 +543,7 @@ class Localizer:
                 conf.alpha,
                 conf.refine_keep,
                 conf.refine_polish,
+                weights,
             )
             order = np.argsort(scores, kind="stable")
             poses, scores, complete = poses[order], scores[order], complete[order]
@@ -530,6 +568,7 @@ class Localizer:
                     conf.refine_converge_m,
                     conf.refine_converge_repeats,
                     conf.refine_converge_rtol,
+                    weights,
                 )
                 order = np.argsort(scores, kind="stable")
                 poses, scores = poses[order], scores[order]
@@ -634,7 +673,8 @@ class Localizer:
         nearest cell, depth interpolated between heading bins): the particle filter's weights.
 
         Same form and calibration as the volume: the per-ray temperatures are the volume's times
-        R / V (R = 40 rays, V = 9 coarse rays), so the summed energies have the same scale, and
+        R / V (R = 40 rays, V = 9 coarse rays), so the summed energies have the same scale (each
+        ray's depth term weighted by its spread, ``ray_weights``, as the volume's are), and
         with ``normalize`` the volume's log-normalisers are subtracted (computed once per
         observation; pass ``normalize=False`` for relative weights only, which for log-linear
         fusion differ by a constant). Poses outside the home get -inf.
@@ -648,6 +688,7 @@ class Localizer:
         depth_hwo, cls_hwo, bank = self._fine_bank()
         conf = self.conf
         n = p.shape[0]
+        weights = self.ray_weights(obs, conf)
         out_d, out_s, ok = np.empty(n), np.empty(n), np.empty(n, np.bool_)
         g = bank.grid
         _score_poses_kernel(
@@ -661,6 +702,7 @@ class Localizer:
             p,
             obs.angles,
             obs.depth,
+            np.empty(0, np.float32) if weights is None else weights.astype(np.float32),
             obs.sem_labels.astype(np.int64),
             semantic_cost_table(conf.semantic_score).astype(np.float64),
             out_d,

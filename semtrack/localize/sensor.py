@@ -32,6 +32,13 @@ The ``noisy`` preset, per ray unless said otherwise (see ``SensorConf`` for ever
   A wrong label is another type present in the plan with probability 0.7 (the confusing kind),
   any other type otherwise.
 
+With ``SensorConf(emit_depth_b=True)`` the sensor also reports the spread it knows each depth ray
+has (``Observation.depth_b``, the Laplace scale of the log depth, as a network's spread head
+would): ``sqrt(depth_scale_std^2 + depth_rel_std^2) / sqrt(2)`` (the Laplace of that standard
+deviation) for a ray it only perturbed, and E|log f| over the occluder factor range (0.56 for
+0.3-0.9) for a ray it put in an occluder segment. It draws the same random numbers either way:
+the observations differ only in ``depth_b``, so on and off compare on the same rays.
+
 The ``oracle`` preset returns exact depth, exact labels (UNKNOWN as WALL) with probability 1 and
 the true room type with probability 1.
 """
@@ -121,6 +128,8 @@ class SensorConf:
     room_wrong_in_plan: float = 0.7
     #: exact rays and labels, confident true room (the oracle preset)
     exact: bool = False
+    #: report each depth ray's spread (``Observation.depth_b``; see the module doc); off: None
+    emit_depth_b: bool = False
 
 
 PRESETS = {
@@ -137,6 +146,10 @@ def sensor_conf(preset: str | SensorConf | dict[str, object] | None) -> SensorCo
     if preset not in PRESETS:
         raise ConfigError(f"unknown sensor preset {preset!r}; known: {', '.join(PRESETS)}")
     return PRESETS[preset]
+
+
+#: The spread reported for an exact ray (the oracle preset with ``emit_depth_b``).
+_EXACT_B = 1e-3
 
 
 class SimulatedSensor:
@@ -181,10 +194,24 @@ class SimulatedSensor:
             probs = np.eye(NUM_SEMANTIC_CLASSES)[labels]
             room = np.zeros(len(ROOM_TYPES))
             room[room_true] = 1.0
-            return Observation(depth, probs, room, c.fov_deg)
-        depth = self._corrupt_depth(depth)
+            exact_b = np.full(depth.shape, _EXACT_B) if c.emit_depth_b else None
+            return Observation(depth, probs, room, c.fov_deg, exact_b)
+        depth, occluded = self._corrupt_depth(depth)
         labels = self._corrupt_labels(labels)
-        return Observation(depth, self._soft_probs(labels), self._room_probs(room_true), c.fov_deg)
+        depth_b = self.depth_spread(occluded) if c.emit_depth_b else None
+        return Observation(depth, self._soft_probs(labels), self._room_probs(room_true), c.fov_deg, depth_b)
+
+    def depth_spread(self, occluded: np.ndarray) -> np.ndarray:
+        """The honest spread (Laplace scale of the log depth) of each ray, (R,): the nominal one
+        of the log-normal error, or that of an occluder's factor where ``occluded`` (R,) bool."""
+        c = self.conf
+        nominal = max(float(np.hypot(c.depth_scale_std, c.depth_rel_std)) / np.sqrt(2.0), _EXACT_B)
+        lo, hi = c.outlier_factor_min, c.outlier_factor_max
+        if hi > lo:  # E|log f|, f ~ U(lo, hi), f <= 1
+            occ = -((hi * np.log(hi) - hi) - (lo * np.log(lo) - lo)) / (hi - lo)
+        else:
+            occ = -np.log(hi)
+        return np.where(occluded, max(float(occ), nominal), nominal)
 
     def room_type_at(self, xy: ArrayLike) -> int:
         """Index in ROOM_TYPES of the room polygon containing xy (``other`` if none)."""
@@ -203,8 +230,10 @@ class SimulatedSensor:
         return ROOM_INDEX["other"]
 
     # ------------------------------------------------------------------ corruption
-    def _corrupt_depth(self, depth: np.ndarray) -> np.ndarray:
+    def _corrupt_depth(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The corrupted depths, and which rays an occluder segment replaced (R,) bool."""
         c, rng, n = self.conf, self.rng, int(depth.shape[0])
+        occluded = np.zeros(n, bool)
         e = rng.standard_normal(n)
         if c.depth_corr_rays > 0:
             r = int(np.ceil(3 * c.depth_corr_rays))
@@ -220,7 +249,8 @@ class SimulatedSensor:
                 out[start : start + length] = depth[start : start + length] * rng.uniform(
                     c.outlier_factor_min, c.outlier_factor_max
                 )
-        return np.clip(out, 0.05, c.max_range)
+                occluded[start : start + length] = True
+        return np.clip(out, 0.05, c.max_range), occluded
 
     def _corrupt_labels(self, labels: np.ndarray) -> np.ndarray:
         c, rng = self.conf, self.rng

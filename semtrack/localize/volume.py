@@ -190,12 +190,16 @@ class CoarseRays:
     :param angles_rad: (V,) relative to the heading, left positive.
     :param depth: (V,) metres (interpolated). :param labels: (V,) int (majority vote).
     :param bin_offsets: (V,) heading-bin offset of each ray in the bank.
+    :param weights: (V,) trust in each ray's depth, multiples of 1 / ``SPREAD_WEIGHT_ONE`` in
+        [0, 1] (``spread_weights``), or None: every ray weighs 1 (bit for bit the unweighted
+        energies).
     """
 
     angles_rad: np.ndarray
     depth: np.ndarray
     labels: np.ndarray
     bin_offsets: np.ndarray
+    weights: np.ndarray | None = None
 
     @property
     def num_rays(self) -> int:
@@ -243,6 +247,12 @@ class CoarseSampler:
         voted = np.where(tied[np.arange(c_lab.shape[0]), c_lab], c_lab, np.argmax(tied, axis=1))
         return CoarseRays(self.target, dv, voted.astype(np.int64), self.offsets)
 
+    def spread(self, depth_b: ArrayLike) -> np.ndarray:
+        """The spread of each coarse ray's depth, (V,): the larger of the two rays its depth is
+        interpolated from (an error on either one moves the interpolated depth)."""
+        b = np.asarray(depth_b, dtype=np.float64)
+        return np.maximum(b[self._i0], b[self._i1])
+
 
 def coarse_rays(
     obs: Observation,
@@ -260,6 +270,31 @@ def coarse_rays(
         majority_vote(obs.sem_labels, angles, target, window),
         heading_offsets(target, heading_step_rad),
     )
+
+
+#: Per-ray depth weights are multiples of 1 / SPREAD_WEIGHT_ONE (the integer kernels multiply by
+#: the numerator and shift by SPREAD_WEIGHT_SHIFT, rounding).
+SPREAD_WEIGHT_SHIFT = 3
+SPREAD_WEIGHT_ONE = 1 << SPREAD_WEIGHT_SHIFT
+
+
+def spread_weights(depth_b: ArrayLike, b_ref: float, w_min: float = 0.0) -> np.ndarray:
+    """Trust in each depth ray from its spread b (the Laplace scale of its log depth):
+    ``w = clip(b_ref / b, w_min, 1)`` rounded to a multiple of 1 / ``SPREAD_WEIGHT_ONE``.
+
+    A Laplace error of scale b in log depth is, to first order, one of scale b d in metres, so a
+    ray's negative log-likelihood is |d - d_bank| / (b d). The global depth temperature already
+    carries the typical scale of |d - d_bank| for the spread it was fitted at (``b_ref``); the
+    weight rescales a ray by how much less sure than that it is. It never exceeds 1: a ray at or
+    below ``b_ref`` counts as today's rays do, so a confident frame is as sharp as the calibrated
+    volume and an unsure ray only flattens it (the temperatures stay calibrated; weights > 1
+    would also need a coarser integer quantum). ``w_min`` 0 lets a hopeless ray drop out.
+
+    :returns: (R,) float64 multiples of 1 / SPREAD_WEIGHT_ONE in [w_min rounded, 1].
+    """
+    b = np.asarray(depth_b, dtype=np.float64)
+    w = np.clip(float(b_ref) / b, float(w_min), 1.0)
+    return np.rint(w * SPREAD_WEIGHT_ONE) / SPREAD_WEIGHT_ONE
 
 
 # ----------------------------------------------------------------------------- spans
@@ -357,6 +392,7 @@ def row_energies(
     planes_flat: np.ndarray,
     labels: np.ndarray,
     d_q: np.ndarray,
+    w_q: np.ndarray,
     bins: np.ndarray,
     sem_q: np.uint16,
     slice_size: int,
@@ -370,6 +406,12 @@ def row_energies(
     sum_v |d_q[v] - bank_q[bins[k, v], i, j]| + sem_q * planes[labels[v], bins[k, v], i, j],
     where ``bins[k, v]`` = (k + ray v's bin offset) mod O (``ray_bins``: a table, since an
     integer modulo per ray and row cost about as much as a 200-cell row's arithmetic).
+
+    ``w_q`` (V,) uint16, unless empty: ray v's depth term is weighted, (w_q[v] |..| + 4) >> 3,
+    w_q[v] in 0..8 (``SPREAD_WEIGHT_ONE``; eighths, rounded to the nearest quantum; w_q 8 gives
+    the unweighted term exactly). The product fits a uint16 lane because the quantiser keeps
+    the bank's depths below 8191 quanta when weighted (``VolumeBuilder.quantiser``); an empty
+    ``w_q`` runs the unweighted loops.
 
     The inner loop of every volume pass (``_costs_pass``) and of the histogram filter's fused
     observation update. ``bank_flat`` and ``planes_flat`` are the bank's (O, H, W) depths and
@@ -386,8 +428,11 @@ def row_energies(
     n3 = n_v - n_v % 3
     use_d = bank_flat.shape[0] > 0
     use_s = sem_q > 0
+    use_w = w_q.shape[0] > 0
     sq = sem_q
     un = np.uint64(n)
+    half = np.uint16(SPREAD_WEIGHT_ONE // 2)
+    sh = np.uint16(SPREAD_WEIGHT_SHIFT)
     for j in range(un):
         acc[j] = 0
     for v in range(0, n3, 3):  # three rays at a time
@@ -399,7 +444,17 @@ def row_energies(
         c0 = np.uint64(labels[v] * plane_size + k0 * slice_size + cell)
         c1 = np.uint64(labels[v + 1] * plane_size + k1 * slice_size + cell)
         c2 = np.uint64(labels[v + 2] * plane_size + k2 * slice_size + cell)
-        if use_d and use_s:  # one loop: one load/store of the accumulator
+        if use_d and use_w:  # weighted depth (and semantics, sq 0 when there are none)
+            w0, w1, w2 = w_q[v], w_q[v + 1], w_q[v + 2]
+            for j in range(un):
+                x0, x1, x2 = bank_flat[b0 + j], bank_flat[b1 + j], bank_flat[b2 + j]
+                acc[j] += np.uint16(
+                    (np.uint16(w0 * np.uint16(max(d0, x0) - min(d0, x0)) + half) >> sh)
+                    + (np.uint16(w1 * np.uint16(max(d1, x1) - min(d1, x1)) + half) >> sh)
+                    + (np.uint16(w2 * np.uint16(max(d2, x2) - min(d2, x2)) + half) >> sh)
+                    + sq * np.uint16(planes_flat[c0 + j] + planes_flat[c1 + j] + planes_flat[c2 + j])
+                )
+        elif use_d and use_s:  # one loop: one load/store of the accumulator
             for j in range(un):
                 x0, x1, x2 = bank_flat[b0 + j], bank_flat[b1 + j], bank_flat[b2 + j]
                 acc[j] += np.uint16(
@@ -425,9 +480,15 @@ def row_energies(
         if use_d:
             dv = d_q[v]
             b0 = np.uint64(k0 * slice_size + cell)
-            for j in range(un):
-                x = bank_flat[b0 + j]
-                acc[j] += np.uint16(max(dv, x) - min(dv, x))
+            if use_w:
+                wv = w_q[v]
+                for j in range(un):
+                    x = bank_flat[b0 + j]
+                    acc[j] += np.uint16(np.uint16(wv * np.uint16(max(dv, x) - min(dv, x)) + half) >> sh)
+            else:
+                for j in range(un):
+                    x = bank_flat[b0 + j]
+                    acc[j] += np.uint16(max(dv, x) - min(dv, x))
 
 
 #: ``_costs_pass`` modes: write E and return log Z; write -E (no normaliser); only log Z.
@@ -484,7 +545,9 @@ def _costs_pass(
             for j in range(n):
                 emin_q[j] = 65535
         for k in range(n_o):
-            row_energies(acc, bank_flat, planes_flat, e.labels, e.d_q, e.bins, e.sem_q, hw, ohw, k, i * w + j0, n)
+            row_energies(
+                acc, bank_flat, planes_flat, e.labels, e.d_q, e.w_q, e.bins, e.sem_q, hw, ohw, k, i * w + j0, n
+            )
             if track:
                 for j in range(n):
                     emin_q[j] = min(emin_q[j], acc[j])
@@ -668,8 +731,9 @@ class EnergyRows(NamedTuple):
     """What ``row_energies`` needs for one observation's one-component volume, without the
     volume (``VolumeBuilder.energy_rows``): the log-likelihood of a cell is -quantum * its
     integer energy (up to the observation's constant), -inf off ``spans``. ``row_start[i]`` is
-    the first span of grid row i (spans are row-major), ``row_start[H]`` their number. A named
-    tuple, so a numba kernel takes it as one argument."""
+    the first span of grid row i (spans are row-major), ``row_start[H]`` their number.
+    ``w_q``: each ray's depth weight in eighths (uint16, ``row_energies``), empty when the rays
+    are unweighted. A named tuple, so a numba kernel takes it as one argument."""
 
     bank_q: np.ndarray
     planes: np.ndarray
@@ -680,6 +744,22 @@ class EnergyRows(NamedTuple):
     quantum: float
     spans: np.ndarray
     row_start: np.ndarray
+    w_q: np.ndarray
+
+
+#: The bank's largest depth in quanta when the rays are weighted: weight (<= 8) x depth error
+#: (+ 4 to round) must fit a uint16 lane.
+_MAX_WEIGHTED_DEPTH_Q = (_MAX_QUANTA - SPREAD_WEIGHT_ONE // 2) // SPREAD_WEIGHT_ONE
+
+
+def _weights_q(rays: CoarseRays) -> np.ndarray:
+    """The rays' weights in eighths (uint16, ``row_energies``' ``w_q``); empty when unweighted."""
+    if rays.weights is None:
+        return np.empty(0, np.uint16)
+    w = np.rint(np.asarray(rays.weights, np.float64) * SPREAD_WEIGHT_ONE)
+    if w.shape != (rays.num_rays,) or np.any(~np.isfinite(w)) or w.min() < 0 or w.max() > SPREAD_WEIGHT_ONE:
+        raise ConfigError(f"coarse ray weights must be {rays.num_rays} values in [0, 1], got {rays.weights}")
+    return w.astype(np.uint16)
 
 
 class VolumeBuilder:
@@ -692,7 +772,7 @@ class VolumeBuilder:
         self._bank_d = np.ascontiguousarray(bank.depth, dtype=np.float32)
         self._bank_c = np.ascontiguousarray(bank.cls, dtype=np.int8)
         self._planes: dict[bytes, np.ndarray] = {}
-        self._quantised: dict[tuple[float, float, int, int], Quantiser] = {}
+        self._quantised: dict[tuple[float, float, int, int, bool], Quantiser] = {}
         self.inside = np.asarray(bank.inside, bool)
         self.spans, self.gaps = mask_spans(self.inside)
         self.room_masks = room_masks  # (T, H, W) bool or None
@@ -734,18 +814,27 @@ class VolumeBuilder:
             self._run_costs(rays, cost_table, self.spans, c, out, _ENERGY)
         return d, s
 
-    def quantiser(self, coef: np.ndarray, num_rays: int, cost_max: int) -> Quantiser:
+    def quantiser(self, coef: np.ndarray, num_rays: int, cost_max: int, weighted: bool = False) -> Quantiser:
         """The integer form of energy ``coef . (D, S)`` for ``num_rays`` rays (built once per
         component): the largest possible energy, num_rays * (coef_d * max_range + coef_s *
         cost_max), fits 65535 quanta, with the semantic cost an exact number of quanta where
         the semantic weight is at least one quantum (below, the semantics weigh less than the
         depth's rounding and are dropped). The bank's depths (clipped to its range) are
-        rounded to quanta once."""
+        rounded to quanta once.
+
+        ``weighted`` (per-ray depth weights <= 1, which never raise the largest energy): also
+        max_range within ``_MAX_WEIGHTED_DEPTH_Q`` quanta (8 x a depth error fits a uint16). With
+        9 or more rays the energy bound already ensures it, and the quantiser is the unweighted
+        one (the same object: no second quantised bank)."""
         cd, cs = float(coef[0]), float(coef[1])
-        key = (cd, cs, int(num_rays), int(cost_max))
+        r = float(self.bank.max_range)
+        q0 = num_rays * (cd * r + cs * cost_max) / (_MAX_QUANTA - num_rays)  # margin: rounding
+        capped = bool(weighted) and cd > 0 and cd * r / q0 > _MAX_WEIGHTED_DEPTH_Q - 1
+        key = (cd, cs, int(num_rays), int(cost_max), capped)
         if key not in self._quantised:
-            r = float(self.bank.max_range)
-            q = num_rays * (cd * r + cs * cost_max) / (_MAX_QUANTA - num_rays)  # margin: rounding
+            q = q0
+            if capped:
+                q = cd * r / (_MAX_WEIGHTED_DEPTH_Q - 1)
             if cd == 0.0:
                 q, sem = cs, 1
             else:
@@ -764,14 +853,16 @@ class VolumeBuilder:
     ) -> tuple[RayBank, CoarseRays]:
         """The bank and rays with their depths rounded as the volume's integer energies round them
         (the quantiser of the one component with a depth term), in metres: a float reference on
-        these (``log_volume_reference``) computes the volume exactly, for tests and benchmarks."""
+        these (``log_volume_reference``) computes the volume exactly, for tests and benchmarks
+        (with weighted rays, up to the kernel's rounding of each weighted depth term to a
+        quantum: at most half a quantum per ray)."""
         from dataclasses import replace
 
         coef, _, ncomp = self._components(params)
         depth = [c for c in coef[:ncomp] if c[0] > 0]
         if not depth:
             return self.bank, rays
-        qz = self.quantiser(depth[0], rays.num_rays, int(np.max(cost_table)))
+        qz = self.quantiser(depth[0], rays.num_rays, int(np.max(cost_table)), rays.weights is not None)
         bank = replace(self.bank, depth=qz.depth / qz.per_metre)
         return bank, replace(rays, depth=qz.quantise(rays.depth) / qz.per_metre)
 
@@ -783,7 +874,7 @@ class VolumeBuilder:
         cmax = int(np.max(cost_table))
         if rays.num_rays * cmax > 255:
             raise ConfigError(f"{rays.num_rays} coarse rays overflow the uint8 semantic cost")
-        qz = self.quantiser(coef, rays.num_rays, cmax)
+        qz = self.quantiser(coef, rays.num_rays, cmax, rays.weights is not None)
         return EnergyRows(
             qz.depth,
             self.semantic_planes(cost_table),
@@ -794,6 +885,7 @@ class VolumeBuilder:
             qz.quantum,
             spans,
             self._row_starts(spans),
+            _weights_q(rays),
         )
 
     def _row_starts(self, spans: np.ndarray) -> np.ndarray:
@@ -967,13 +1059,15 @@ class VolumeBuilder:
 
 # ----------------------------------------------------------------------------- references
 def cost_volumes_reference(bank: RayBank, rays: CoarseRays, cost_table: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Brute-force numpy D and S (O, H, W) float64 over all cells (tests and benchmark baseline)."""
+    """Brute-force numpy D and S (O, H, W) float64 over all cells (tests and benchmark baseline);
+    D = sum_v w_v |d_v - d_bank| with the rays' weights (1 when they have none)."""
     n_o = bank.num_headings
     d = np.zeros(bank.depth.shape, np.float64)
     s = np.zeros(bank.depth.shape, np.float64)
     for v in range(rays.num_rays):
         idx = (np.arange(n_o) + int(rays.bin_offsets[v])) % n_o
-        d += np.abs(float(rays.depth[v]) - bank.depth[idx].astype(np.float64))
+        w = 1.0 if rays.weights is None else float(rays.weights[v])
+        d += w * np.abs(float(rays.depth[v]) - bank.depth[idx].astype(np.float64))
         s += cost_table[int(rays.labels[v])][bank.cls[idx].astype(np.int64)]
     return d, s
 

@@ -490,6 +490,7 @@ def _mix_observe(
                     planes_flat,
                     e.labels,
                     e.d_q,
+                    e.w_q,
                     e.bins,
                     e.sem_q,
                     H * W,
