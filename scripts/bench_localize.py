@@ -238,18 +238,26 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=60, help="timed localisations (>= 50)")
     ap.add_argument("--baseline-runs", type=int, default=5, help="observations run through the baseline too")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--spreads",
+        action="store_true",
+        help="observations with per-ray depth spreads (SensorConf.emit_depth_b): the weighted kernels; "
+        "no baseline (it has no weights)",
+    )
     args = ap.parse_args()
+    if args.spreads:
+        args.baseline_runs = 0
     numba.set_num_threads(1)
     cv2.setNumThreads(1)
 
     from semtrack.eval.single import sample_poses
     from semtrack.localize.localizer import Localizer
-    from semtrack.localize.sensor import SimulatedSensor
+    from semtrack.localize.sensor import SensorConf, SimulatedSensor
 
     plan = benchmark_plan()
     with tempfile.TemporaryDirectory() as cache:
         loc = Localizer(plan, cache_dir=cache)
-    sensor = SimulatedSensor(loc.maps, "noisy", seed=args.seed)
+    sensor = SimulatedSensor(loc.maps, SensorConf(emit_depth_b=True) if args.spreads else "noisy", seed=args.seed)
     poses = sample_poses(plan, max(args.runs, args.baseline_runs), np.random.default_rng(args.seed))
     observations = [sensor.observe(p) for p in poses]
     for obs in observations[:3]:  # warm-up (numba kernels are cached on disk, first calls page in)
@@ -291,7 +299,7 @@ def main() -> None:
             or res.candidate_scores[1] - res.candidate_scores[0] < 1e-9
         )
     agree &= max_vol_err < 1e-4
-    base_median = {k: float(np.median(v)) for k, v in base_t.items()}
+    base_median = {k: float(np.median(v)) if v else float("nan") for k, v in base_t.items()}
 
     n_cells = int(loc.bank.inside.sum())
     o = loc.num_headings
@@ -311,11 +319,12 @@ def main() -> None:
         "room_mask": False,
         "threads": 1,
         "runs": args.runs,
+        "spreads": args.spreads,
         "median_ms": {k: round(v, 3) for k, v in median.items()},
         "p90_total_ms": round(float(np.percentile(timings["total"], 90)), 3),
         "baseline_runs": args.baseline_runs,
-        "baseline_median_ms": {k: round(v, 2) for k, v in base_median.items()},
-        "speedup": {k: round(base_median[k] / median[k], 1) for k in stages},
+        "baseline_median_ms": {k: round(v, 2) for k, v in base_median.items()} if args.baseline_runs else None,
+        "speedup": {k: round(base_median[k] / median[k], 1) for k in stages} if args.baseline_runs else None,
         "results_agree": agree,
         "max_volume_abs_err": max_vol_err,
         "coarse_bytes_moved_mb": round(bytes_moved / 1e6, 2),

@@ -60,13 +60,14 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 
-def walk_inputs(loc, n_frames):
-    """(odometry, observation, true pose) of every frame of a simulated walk, observations new."""
-    from semtrack.localize.sensor import SimulatedSensor
+def walk_inputs(loc, n_frames, spreads=False):
+    """(odometry, observation, true pose) of every frame of a simulated walk, observations new
+    (``spreads``: with per-ray depth spreads, ``SensorConf.emit_depth_b``)."""
+    from semtrack.localize.sensor import SensorConf, SimulatedSensor
     from semtrack.sim.source import walk_frames
 
     walk = walk_frames(loc.maps, seed=0, num_frames=n_frames)
-    sensor = SimulatedSensor(loc.maps, "noisy", seed=0)
+    sensor = SimulatedSensor(loc.maps, SensorConf(emit_depth_b=True) if spreads else "noisy", seed=0)
     return [(f.odometry, sensor.observe(f.ground_truth), f.ground_truth) for f in walk.frames]
 
 
@@ -297,6 +298,7 @@ def main() -> int:
     ap.add_argument("--ref-frames", type=int, default=3, help="frames of the plain references")
     ap.add_argument("--repeats", type=int, default=30, help="smoother repeats (/ 10)")
     ap.add_argument("--cache-dir", default=None, help="ray-bank cache folder")
+    ap.add_argument("--spreads", action="store_true", help="observations with per-ray depth spreads (weighted kernels)")
     args = ap.parse_args()
 
     import cv2
@@ -311,12 +313,13 @@ def main() -> int:
 
     loc = Localizer(benchmark_plan(), cache_dir=args.cache_dir)
     loc.score_poses(walk_inputs(loc, 2)[0][1], np.zeros((1, 3)))  # fine bank built outside timing
-    frames = walk_inputs(loc, args.warmup + args.frames)
+    frames = walk_inputs(loc, args.warmup + args.frames, args.spreads)
     out = {
         "cpus": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
         "load_avg_1min": round(os.getloadavg()[0], 2),  # other processes share the machine
         "new_observation_every_frame": True,
         "frames": args.frames,
+        "spreads": args.spreads,
     }
     out.update(bench_histogram(loc, frames, args.warmup, args.ref_frames))
     out.update(bench_particle(loc, frames, args.warmup, args.ref_frames))

@@ -280,3 +280,17 @@ def test_sensor_reports_honest_spreads_on_the_same_rays(plan, loc):
     assert n_occ > 0
     assert SimulatedSensor(plan, "noisy").observe(pose).depth_b is None
     assert np.all(SimulatedSensor(plan, SensorConf(exact=True, emit_depth_b=True)).observe(pose).depth_b < 0.01)
+
+
+def test_metric_spreads_weigh_far_rays_less(loc):
+    """``spread_d_ref``: the weights read b d / d_ref, so of two rays of one b the farther one
+    weighs less; 0 (default): b alone."""
+    d = np.linspace(0.5, 8.0, 40)
+    o = Observation(d, np.full((40, 3), 1 / 3), depth_b=np.full(40, 0.1))
+    np.testing.assert_array_equal(loc.ray_weights(o), spread_weights(np.full(40, 0.1), loc.conf.spread_b_ref))
+    conf = dataclasses.replace(loc.conf, spread_d_ref=2.0)
+    w = loc.ray_weights(o, conf)
+    np.testing.assert_array_equal(w, spread_weights(0.1 * d / 2.0, conf.spread_b_ref))
+    assert w[0] == 1.0 and w[-1] < w[20] < 1.0
+    with pytest.raises(Exception, match="spread_d_ref"):
+        dataclasses.replace(loc.conf, spread_d_ref=-1.0)

@@ -177,6 +177,9 @@ class LocalizerConf:
         weighs ``clip(spread_b_ref / b, spread_w_min, 1)`` (``volume.spread_weights``, eighths)
         in the volume, the histogram filter's fused update, the refinement and ``score_poses``.
     :param spread_w_min: the smallest weight (0: a hopeless ray drops out).
+    :param spread_d_ref: > 0: a ray's spread in metres counts, b d / spread_d_ref in place of b
+        (a Laplace of scale b in log depth is one of scale b d in metres, so a far ray of the
+        same b is less sure in metres); 0: b alone.
     """
 
     resolution: float = DEFAULT_RESOLUTION
@@ -217,6 +220,7 @@ class LocalizerConf:
     use_depth_spread: bool = True
     spread_b_ref: float = 0.08
     spread_w_min: float = 0.0
+    spread_d_ref: float = 0.0
 
     def __post_init__(self) -> None:
         for name, kind in (("semantic_score", SemanticScore), ("fusion", Fusion)):
@@ -243,6 +247,8 @@ class LocalizerConf:
         for name in ("min_sep_m", "min_sep_deg"):
             if not (getattr(self, name) >= 0 and np.isfinite(getattr(self, name))):
                 raise invalid(self, name, f"must be >= 0, got {getattr(self, name)}")
+        if not (self.spread_d_ref >= 0 and np.isfinite(self.spread_d_ref)):
+            raise invalid(self, "spread_d_ref", f"must be >= 0 (0: off), got {self.spread_d_ref}")
         if not 0.0 <= self.spread_w_min <= 1.0:
             raise invalid(self, "spread_w_min", f"must be in [0, 1], got {self.spread_w_min}")
         if self.top_k < 1:
@@ -446,7 +452,9 @@ class Localizer:
             self._samplers[key] = sampler
         rays = sampler(obs.depth, obs.sem_labels)
         if obs.depth_b is not None and conf.use_depth_spread:
-            w = spread_weights(sampler.spread(obs.depth_b), conf.spread_b_ref, conf.spread_w_min)
+            w = spread_weights(
+                _metric(sampler.spread(obs.depth_b), rays.depth, conf), conf.spread_b_ref, conf.spread_w_min
+            )
             if np.any(w < 1.0):  # all 1: the unweighted energies, bit for bit, on the faster loops
                 rays = dataclasses.replace(rays, weights=w)
         return rays
@@ -457,7 +465,7 @@ class Localizer:
         conf = conf or self.conf
         if obs.depth_b is None or not conf.use_depth_spread:
             return None
-        w = spread_weights(obs.depth_b, conf.spread_b_ref, conf.spread_w_min)
+        w = spread_weights(_metric(obs.depth_b, obs.depth, conf), conf.spread_b_ref, conf.spread_w_min)
         return w if np.any(w < 1.0) else None
 
     def room_of(self, obs: Observation, conf: LocalizerConf | None = None) -> int | None:
@@ -722,6 +730,14 @@ class Localizer:
         else:
             ll = -e[0] - lz[0]
         return np.where(ok, ll, -np.inf)
+
+
+def _metric(b: np.ndarray, depth: np.ndarray, conf: LocalizerConf) -> np.ndarray:
+    """The spreads the weights read: b, or b d / d_ref with ``spread_d_ref`` (a floor of 1e-9
+    keeps a zero depth finite)."""
+    if conf.spread_d_ref <= 0:
+        return b
+    return np.maximum(b * np.asarray(depth, np.float64) / conf.spread_d_ref, 1e-9)
 
 
 def _dummy_observation(num_rays: int) -> Observation:

@@ -12,7 +12,13 @@ Steps (paper, "Floorplan Localization via a Structural-Semantic Probability Volu
 2. For every inside cell (i, j) and heading bin k, coarse ray v reads the ray bank at heading bin
    ``(k + o_v) mod O`` with ``o_v = theta_v / heading_step`` (theta_v > 0 is left of the heading,
    counter-clockwise, so a positive offset is a larger bin). Depth cost ``D = sum_v |d_v - d_bank|``
-   (metres), semantic cost ``S = sum_v cost[label_v, cls_bank]``.
+   (metres), semantic cost ``S = sum_v cost[label_v, cls_bank]``. With per-ray depth spreads
+   (``Observation.depth_b``) ``D = sum_v w_v |d_v - d_bank|``, ``w_v = clip(b_ref / b_v, w_min,
+   1)`` in eighths (``spread_weights``; a coarse ray's b the larger of its two source rays'):
+   a ray as sure as the spread the temperatures were fitted at counts fully, an unsure one
+   less, so one mechanism serves the volume, the filters' updates, the refinement and
+   ``score_poses``. Without spreads (or with every weight 1) the energies are today's, bit for
+   bit, on the unweighted loops.
 3. Calibrated distributions, each a log-softmax over the inside cells x headings:
    ``log P_d = -D / temp_depth - log Z_d``, ``log P_s = -S / temp_semantic - log Z_s``.
    Fusion ``P_c = w_s P_s + w_d P_d`` in probability space (computed as a log-add-exp, never
