@@ -177,9 +177,14 @@ class LocalizerConf:
         weighs ``clip(spread_b_ref / b, spread_w_min, 1)`` (``volume.spread_weights``, eighths)
         in the volume, the histogram filter's fused update, the refinement and ``score_poses``.
     :param spread_w_min: the smallest weight (0: a hopeless ray drops out).
+        ``spread_b_ref`` 0.08 is the noisy sensor's nominal spread (the temperatures were fitted
+        on its rays); on ``--seed 3000`` (50 x 25, ``sensor.emit_depth_b``, full method R@1 m
+        30 deg, 67.5 % without spreads): 0.04 / 0.08 / 0.15 / 0.3 -> 68.2 / 68.6 / 67.8 /
+        67.7 %. For a network, the median of its calibrated spreads on validation images.
     :param spread_d_ref: > 0: a ray's spread in metres counts, b d / spread_d_ref in place of b
         (a Laplace of scale b in log depth is one of scale b d in metres, so a far ray of the
-        same b is less sure in metres); 0: b alone.
+        same b is less sure in metres); 0: b alone. Seed 3000 as above: 2 / 4 m -> 68.8 / 68.6 %,
+        within two poses of b alone: off.
     """
 
     resolution: float = DEFAULT_RESOLUTION
