@@ -614,3 +614,15 @@ def zind_two_floor_home() -> dict:
             }
         },
     }
+
+
+def run_cli(argv, capsys) -> tuple[int, str, str]:
+    """``semtrack ARGV`` in this process: (exit code, stdout, stderr); argparse's exit counts."""
+    from semtrack.cli import main
+
+    try:
+        rc = main([str(a) for a in argv])
+    except SystemExit as exc:
+        rc = exc.code
+    out, err = capsys.readouterr()
+    return rc, out, err

@@ -15,6 +15,7 @@ import time
 
 import pytest
 
+from builders import run_cli
 from semtrack.cli import RANGES, build_parser, main
 from semtrack.floorplan.generator import generate_house
 from semtrack.floorplan.io import MAX_JSON_DEPTH, floorplan_to_dict, save_floorplan
@@ -26,15 +27,6 @@ def plan_file(tmp_path_factory):
     path = tmp_path_factory.mktemp("plan") / "plan.json"
     save_floorplan(generate_house(3), path)
     return path
-
-
-def _run(argv, capsys):
-    try:
-        rc = main([str(a) for a in argv])
-    except SystemExit as exc:
-        rc = exc.code
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 # ------------------------------------------------------------------ numeric arguments, one place
@@ -64,7 +56,7 @@ def _run(argv, capsys):
     ],
 )
 def test_bad_numbers_are_one_line_and_exit_2(argv, message, capsys):
-    rc, out, err = _run(argv, capsys)
+    rc, out, err = run_cli(argv, capsys)
     assert rc == 2 and message in err, err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
@@ -88,7 +80,7 @@ def test_every_numeric_option_is_range_checked():
 
 def test_show_never_overwrites_its_plan(plan_file, capsys):
     before = plan_file.read_bytes()
-    rc, _, err = _run(["show", plan_file, "-o", plan_file], capsys)
+    rc, _, err = run_cli(["show", plan_file, "-o", plan_file], capsys)
     assert rc == 1 and "is the input file" in err and plan_file.read_bytes() == before
 
 
@@ -96,19 +88,19 @@ def test_replay_outputs_must_differ(tmp_path, capsys):
     rec = tmp_path / "in.mcap"
     rec.write_bytes(b"not an mcap")
     out = tmp_path / "out.mcap"
-    rc, _, err = _run(["replay", rec, "-o", out, "--json", out], capsys)
+    rc, _, err = run_cli(["replay", rec, "-o", out, "--json", out], capsys)
     assert rc == 1 and "another output" in err and not out.exists()
-    rc, _, err = _run(["replay", rec, "-o", tmp_path / "o2.mcap", "--json", rec], capsys)
+    rc, _, err = run_cli(["replay", rec, "-o", tmp_path / "o2.mcap", "--json", rec], capsys)
     assert rc == 1 and "is the input file" in err and rec.read_bytes() == b"not an mcap"
 
 
 def test_render_outputs_and_config_file_are_protected(plan_file, tmp_path, capsys):
     png = tmp_path / "v.png"
-    rc, _, err = _run(["render", plan_file, "--pose", "1", "1", "0", "-o", png, "--json", png], capsys)
+    rc, _, err = run_cli(["render", plan_file, "--pose", "1", "1", "0", "-o", png, "--json", png], capsys)
     assert rc == 1 and "another output" in err
     conf = tmp_path / "mine.yaml"
     conf.write_text("localizer: {}\n")
-    rc, _, err = _run(["show", plan_file, "-o", conf, "--config", conf], capsys)
+    rc, _, err = run_cli(["show", plan_file, "-o", conf, "--config", conf], capsys)
     assert rc == 1 and "is the input file" in err and conf.read_text() == "localizer: {}\n"
 
 
@@ -139,7 +131,7 @@ def _plan_variant(tmp_path, edit, name="bad.json"):
 )
 def test_plan_limits_are_errors_naming_the_field(tmp_path, edit, message, capsys):
     path = _plan_variant(tmp_path, edit)
-    rc, _, err = _run(["cast", path, "--pose", "1", "1", "0"], capsys)
+    rc, _, err = run_cli(["cast", path, "--pose", "1", "1", "0"], capsys)
     assert rc == 1 and message in err, err
     assert len(err.strip().splitlines()) == 1
 
@@ -158,9 +150,9 @@ def test_the_500m_extent_limit_is_enforced_by_every_command(tmp_path, capsys):
     big = _plan_variant(tmp_path, lambda d: stretch(d, 600 / size), "big.json")
     ok = _plan_variant(tmp_path, lambda d: stretch(d, 400 / size), "ok.json")
     for cmd in (["cast", big, "--pose", "1", "1", "0"], ["show", big, "-o", tmp_path / "b.png"]):
-        rc, _, err = _run(cmd, capsys)
+        rc, _, err = run_cli(cmd, capsys)
         assert rc == 1 and f"exceeds the limit of {DEFAULT_MAX_EXTENT_M:.1f} m" in err
-    rc, _, err = _run(["cast", ok, "--pose", "1", "1", "0"], capsys)
+    rc, _, err = run_cli(["cast", ok, "--pose", "1", "1", "0"], capsys)
     assert rc == 0, err
 
     from semtrack.errors import FloorplanError
@@ -182,7 +174,7 @@ def test_an_interrupt_inside_a_constructor_prints_no_traceback(tmp_path, monkeyp
     The command ends with its one-line message and code; Python's "Exception ignored"
     traceback is not printed, and the caller's hook is back afterwards."""
     import semtrack.cli.demo as demo
-    from semtrack.cli import Terminated, main
+    from semtrack.cli import Terminated
 
     class HalfBuilt:
         def __init__(self) -> None:

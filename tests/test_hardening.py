@@ -18,18 +18,10 @@ from pathlib import Path
 
 import pytest
 
+from builders import run_cli
 from semtrack.cli import main
 from semtrack.floorplan.generator import generate_house
 from semtrack.floorplan.io import floorplan_to_dict, save_floorplan
-
-
-def _run(argv, capsys):
-    try:
-        rc = main([str(a) for a in argv])
-    except SystemExit as exc:
-        rc = exc.code
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 def _one_error(rc, err, code=1):
@@ -65,7 +57,7 @@ def test_an_output_never_replaces_a_file_an_input_names_even_with_force(tmp_path
     (tmp_path / "depot.yaml").write_text("image: depot.pgm\nresolution: 0.05\norigin: [0, 0, 0]\n")
     before = (tmp_path / "depot.pgm").read_bytes()
     argv = ["import", "rosmap", tmp_path / "depot.yaml", "-o", tmp_path / "depot.pgm", "--force"]
-    line = _one_error(*_run(argv, capsys)[::2])
+    line = _one_error(*run_cli(argv, capsys)[::2])
     assert "part of the input" in line and "even with --force" in line
     assert (tmp_path / "depot.pgm").read_bytes() == before
 
@@ -77,7 +69,7 @@ def test_an_output_never_replaces_a_file_of_an_input_folder(dataset, capsys):
         ["dataset", "stats", dataset, "--json", shard, "--force"],
         ["eval-nets", "--data", dataset, "--json", manifest, "--force"],
     ):
-        assert "part of the input" in _one_error(*_run(argv, capsys)[::2])
+        assert "part of the input" in _one_error(*run_cli(argv, capsys)[::2])
     assert {p: p.read_bytes() for p in before} == before
 
 
@@ -102,7 +94,7 @@ def test_an_existing_output_needs_force_in_every_command(world, tmp_path, argv, 
     for p in (old, old2):
         p.write_bytes(b"the user's")
     argv = [a.format(plan=plan, old=old, old2=old2, folder=folder) for a in argv]
-    rc, out, err = _run(argv, capsys)
+    rc, out, err = run_cli(argv, capsys)
     if argv[0] == "cast":
         assert rc == 0
         return
@@ -114,7 +106,7 @@ def test_show_with_force_replaces_its_output(world, tmp_path, capsys):
     _, plan = world
     out = tmp_path / "p.png"
     out.write_bytes(b"old")
-    rc, _, err = _run(["show", plan, "-o", out, "--force"], capsys)
+    rc, _, err = run_cli(["show", plan, "-o", out, "--force"], capsys)
     assert rc == 0, err
     assert out.read_bytes()[:4] == b"\x89PNG"
 
@@ -138,7 +130,7 @@ def test_an_unwritable_output_is_one_line_naming_it(world, tmp_path, argv, where
     bad = "/proc" if where == "/proc" else str(tmp_path / "a_file")
     Path(tmp_path / "a_file").write_text("x")
     argv = [a.format(plan=plan, bad=bad) for a in argv]
-    line = _one_error(*_run(argv, capsys)[::2])
+    line = _one_error(*run_cli(argv, capsys)[::2])
     assert "cannot write output" in line and bad in line
     assert not list(tmp_path.glob(".*.tmp"))
 
@@ -146,7 +138,7 @@ def test_an_unwritable_output_is_one_line_naming_it(world, tmp_path, argv, where
 def test_a_cache_dir_that_is_not_a_folder_is_an_error_before_any_work(world, tmp_path, monkeypatch, capsys):
     _, plan = world
     before = plan.read_bytes()
-    rc, _, err = _run(["raybank", plan, "--cache-dir", plan], capsys)
+    rc, _, err = run_cli(["raybank", plan, "--cache-dir", plan], capsys)
     assert "cache dir" in _one_error(rc, err) and "is not a folder" in err and plan.read_bytes() == before
     monkeypatch.setenv("SEMTRACK_CACHE", str(plan))
     for argv in (
@@ -154,9 +146,9 @@ def test_a_cache_dir_that_is_not_a_folder_is_an_error_before_any_work(world, tmp
         ["replay", tmp_path / "none.mcap", "-o", tmp_path / "o.mcap"],
         ["localize", plan, tmp_path / "none.png"],
     ):
-        assert "cache dir" in _one_error(*_run(argv, capsys)[::2])  # not "no such recording"
+        assert "cache dir" in _one_error(*run_cli(argv, capsys)[::2])  # not "no such recording"
     monkeypatch.setenv("SEMTRACK_CACHE", "/proc/semtrack")
-    assert "cache dir" in _one_error(*_run(["raybank", plan], capsys)[::2])
+    assert "cache dir" in _one_error(*run_cli(["raybank", plan], capsys)[::2])
 
 
 # ------------------------------------------------------------------ 2. --set ranges
@@ -216,9 +208,9 @@ def test_a_flag_and_its_set_key_give_one_message(world, argv, flag, key, value, 
     usage error; exit 1 for --set, as a configuration error)."""
     _, plan = world
     argv = [str(plan) if a == "P" else a for a in argv]
-    rc, _, err = _run(argv + [flag, value], capsys)
+    rc, _, err = run_cli(argv + [flag, value], capsys)
     flag_line = _one_error(rc, err, 2)
-    rc, _, err = _run(argv + ["--set", f"{key}={value}"], capsys)
+    rc, _, err = run_cli(argv + ["--set", f"{key}={value}"], capsys)
     set_line = _one_error(rc, err, 1)
     detail = flag_line.split(f"argument {flag}: ", 1)[1].split(" (see ")[0]
     assert set_line.endswith(f"{key}: {detail}") or set_line.endswith(
@@ -231,11 +223,11 @@ def test_a_flag_and_its_set_key_give_one_message(world, argv, flag, key, value, 
 
 def test_headings_are_wrapped_on_input(world, capsys):
     _, plan = world
-    rc, out, err = _run(["cast", plan, "--pose", "2", "2", "1e300", "--rays", "5", "--fov", "60", "--json"], capsys)
+    rc, out, err = run_cli(["cast", plan, "--pose", "2", "2", "1e300", "--rays", "5", "--fov", "60", "--json"], capsys)
     assert rc == 0, err
     angles = [r["angle"] for r in json.loads(out)["rays"]]
     assert all(-math.pi - math.radians(30) <= a <= math.pi + math.radians(30) for a in angles)
-    rc, out, _ = _run(["cast", plan, "--pose", "2", "2", str(3 * math.pi), "--json"], capsys)
+    rc, out, _ = run_cli(["cast", plan, "--pose", "2", "2", str(3 * math.pi), "--json"], capsys)
     assert math.isclose(json.loads(out)["rays"][0]["angle"], -math.pi)  # [-pi, pi): pi is -pi
     from semtrack.cli import build_parser
 
@@ -254,13 +246,13 @@ def test_headings_are_wrapped_on_input(world, capsys):
 )
 def test_angle_and_number_errors_say_what_they_expect(world, argv, message, capsys):
     _, plan = world
-    line = _one_error(*_run(["cast", plan, *argv], capsys)[::2], code=2)
+    line = _one_error(*run_cli(["cast", plan, *argv], capsys)[::2], code=2)
     assert message in line
 
 
 def test_a_tiny_field_of_view_is_a_field_of_view(world, capsys):
     _, plan = world
-    rc, out, err = _run(["cast", plan, "--pose", "2", "1.5", "0", "--fov", "1e-9", "--rays", "3"], capsys)
+    rc, out, err = run_cli(["cast", plan, "--pose", "2", "1.5", "0", "--fov", "1e-9", "--rays", "3"], capsys)
     assert rc == 0 and "expected a number" not in err
 
 
@@ -284,7 +276,7 @@ def _plan(tmp_path, edit):
     ],
 )  # fmt: skip
 def test_a_plan_that_cannot_be_a_building_is_refused_with_the_reason(tmp_path, edit, message, capsys):
-    line = _one_error(*_run(["cast", _plan(tmp_path, edit), "--pose", "1", "1", "0"], capsys)[::2])
+    line = _one_error(*run_cli(["cast", _plan(tmp_path, edit), "--pose", "1", "1", "0"], capsys)[::2])
     assert message in line and "rooms[" in line
 
 
@@ -295,7 +287,7 @@ def test_overlapping_rooms_are_allowed(tmp_path, capsys):
         poly = d["rooms"][0]["polygon"]
         d["rooms"].append(dict(d["rooms"][0], name="alcove", polygon=[[x + 0.3, y] for x, y in poly][:3]))
 
-    rc, _, err = _run(["cast", _plan(tmp_path, overlap), "--pose", "1", "1", "0"], capsys)
+    rc, _, err = run_cli(["cast", _plan(tmp_path, overlap), "--pose", "1", "1", "0"], capsys)
     assert rc == 0, err
 
 
@@ -305,7 +297,7 @@ def test_overlapping_rooms_are_allowed(tmp_path, capsys):
 @pytest.mark.slow
 def test_train_shrinks_a_batch_larger_than_the_data_and_says_so(dataset, tmp_path, capsys):
     out = tmp_path / "run"
-    rc, _, err = _run(["train", "--data", dataset, "-o", out, "--epochs", "1", "--no-progress"], capsys)
+    rc, _, err = run_cli(["train", "--data", dataset, "-o", out, "--epochs", "1", "--no-progress"], capsys)
     assert rc == 0, err
     assert "batch size 32 shrunk to 4: only 4 training views" in err and (out / "model.ckpt").exists()
 
@@ -314,7 +306,7 @@ def test_train_shrinks_a_batch_larger_than_the_data_and_says_so(dataset, tmp_pat
 def test_a_nan_loss_stops_training_with_exit_1_and_no_model(dataset, tmp_path, capsys):
     out = tmp_path / "run"
     argv = ["train", "--data", dataset, "-o", out, "--epochs", "3", "--no-progress", "--set", "train.lr=1e30"]
-    rc, _, err = _run(argv, capsys)
+    rc, _, err = run_cli(argv, capsys)
     lines = [ln for ln in err.splitlines() if "error" in ln]
     assert rc == 1 and len(lines) == 1 and "loss is nan" in lines[0] and "Traceback" not in err
     assert not (out / "model.ckpt").exists()
@@ -332,9 +324,9 @@ def test_batch_replay_skips_its_own_outputs(tmp_path, monkeypatch, capsys):
     logs = tmp_path / "logs"
     for seed in (1, 2):
         record(logs / f"w{seed}.mcap", plan=generate_house(3), seed=seed, num_frames=4)
-    rc, _, err = _run(["replay", logs / "w1.mcap", "-o", logs / "w1.replay.mcap", "--no-progress"], capsys)
+    rc, _, err = run_cli(["replay", logs / "w1.mcap", "-o", logs / "w1.replay.mcap", "--no-progress"], capsys)
     assert rc == 0, err
-    rc, out, err = _run(["replay", f"{logs}/*.mcap", "-o", f"{tmp_path}/replays/", "--no-progress"], capsys)
+    rc, out, err = run_cli(["replay", f"{logs}/*.mcap", "-o", f"{tmp_path}/replays/", "--no-progress"], capsys)
     assert rc == 0, err
     assert "replayed 2 of 2 recordings" in out and "skipped 1 replay output" in err
     assert sorted(p.name for p in (tmp_path / "replays").glob("*.mcap")) == ["w1.replay.mcap", "w2.replay.mcap"]
@@ -429,7 +421,7 @@ def test_a_plan_too_large_for_the_memory_is_refused_before_any_work_with_the_est
     monkeypatch.setenv("SEMTRACK_MAX_MEMORY_GB", "0.001")
     monkeypatch.setenv("SEMTRACK_CACHE", str(plan.parent / "cache_mem"))
     t0 = time.perf_counter()
-    line = _one_error(*_run(["raybank", plan], capsys)[::2])
+    line = _one_error(*run_cli(["raybank", plan], capsys)[::2])
     assert "its ray bank would need about" in line and "GB, over the 0.0 GB allowed" in line
     assert time.perf_counter() - t0 < 2.0 and not (plan.parent / "cache_mem").exists()
     from semtrack.errors import SemtrackError
@@ -438,7 +430,7 @@ def test_a_plan_too_large_for_the_memory_is_refused_before_any_work_with_the_est
     with pytest.raises(SemtrackError, match="the localizer's ray bank and score volumes would need"):
         Localizer(generate_house(3), cache_dir=False)
     monkeypatch.setenv("SEMTRACK_MAX_MEMORY_GB", "lots")
-    assert "expected a number of GB" in _one_error(*_run(["raybank", plan], capsys)[::2])
+    assert "expected a number of GB" in _one_error(*run_cli(["raybank", plan], capsys)[::2])
 
 
 def test_a_long_bank_build_shows_progress_within_2_s(monkeypatch, capsys):
@@ -548,7 +540,7 @@ def test_predict_reports_the_warm_up_apart(tmp_path, capsys):
     from PIL import Image
 
     Image.new("RGB", (160, 90), (120, 110, 100)).save(tmp_path / "a.png")
-    rc, out, err = _run(["predict", tmp_path / "a.png", tmp_path / "a.png", "--json"], capsys)
+    rc, out, err = run_cli(["predict", tmp_path / "a.png", tmp_path / "a.png", "--json"], capsys)
     assert rc == 0, err
     doc = json.loads(out)
     assert doc["warmup_ms"] > 0 and doc["ms_per_image"] > 0

@@ -14,6 +14,7 @@ material index and the room index.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -278,15 +279,8 @@ def place_furniture(
     windows_all = unary_union(window_zones) if window_zones else Polygon()
     footprints: list[Polygon] = list(leaves)
     taken = unary_union(leaves) if leaves else Polygon()
-    for ri, room in enumerate(plan.rooms):
-        poly = orient(Polygon(room.polygon), 1.0)
-        half = _room_wall_half(poly, wall_lines)
-        inner = poly.buffer(-half - 0.005, join_style=2)
-        if inner.is_empty:
-            continue
+    for ri, room, _poly, half, inner, edges in _room_interiors(plan, wall_lines):
         wall_items, centre = _catalogue(rng, room.type, ceiling)
-        coords = np.asarray(poly.exterior.coords)[:-1]
-        edges = [(coords[k], coords[(k + 1) % len(coords)]) for k in range(len(coords))]
         placed_front: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, _Item]] = {}
         for idx, item in enumerate(wall_items):
             if rng.random() > density:
@@ -357,6 +351,20 @@ def place_furniture(
                     taken = taken.union(fp)
     arr = np.asarray(boxes, dtype=np.float64).reshape(-1, len(BOX_FIELDS))
     return arr, footprints
+
+
+def _room_interiors(plan: Floorplan, wall_lines: np.ndarray) -> Iterator[tuple]:
+    """Each room with room left inside its walls: (index, room, counter-clockwise polygon, the
+    walls' half thickness, the interior polygon, the polygon's edges as point pairs)."""
+    for ri, room in enumerate(plan.rooms):
+        poly = orient(Polygon(room.polygon), 1.0)
+        half = _room_wall_half(poly, wall_lines)
+        inner = poly.buffer(-half - 0.005, join_style=2)
+        if inner.is_empty:
+            continue
+        coords = np.asarray(poly.exterior.coords)[:-1]
+        edges = [(coords[k], coords[(k + 1) % len(coords)]) for k in range(len(coords))]
+        yield ri, room, poly, half, inner, edges
 
 
 def _room_wall_half(poly: Polygon, wall_lines: np.ndarray) -> float:
@@ -739,14 +747,7 @@ def place_clutter(
     fps: list[Polygon] = []
     taken = unary_union(footprints) if footprints else Polygon()
     photo = clutter_set == "photo"
-    for ri, room in enumerate(plan.rooms):
-        poly = orient(Polygon(room.polygon), 1.0)
-        half = _room_wall_half(poly, wall_lines)
-        inner = poly.buffer(-half - 0.005, join_style=2)
-        if inner.is_empty:
-            continue
-        coords = np.asarray(poly.exterior.coords)[:-1]
-        edges = [(coords[k], coords[(k + 1) % len(coords)]) for k in range(len(coords))]
+    for ri, room, poly, half, inner, edges in _room_interiors(plan, wall_lines):
         spots = _Spots(rng, inner, edges, half, doors, windows, taken)
         if photo:
             _photo_walls(b, spots, ri, ceiling, density)
