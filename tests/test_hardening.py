@@ -544,3 +544,19 @@ def test_predict_reports_the_warm_up_apart(tmp_path, capsys):
     assert rc == 0, err
     doc = json.loads(out)
     assert doc["warmup_ms"] > 0 and doc["ms_per_image"] > 0
+
+
+def test_a_long_volume_is_announced_before_the_first_frame(monkeypatch, caplog, tmp_path):
+    import logging
+
+    from builders import box_floorplan
+    from semtrack.localize import localizer as L
+
+    plan = box_floorplan(6.0, 5.0)
+    with caplog.at_level(logging.WARNING, logger="semtrack.localize.localizer"):
+        L.Localizer(plan, cache_dir=tmp_path)
+    assert "a frame's volume" not in caplog.text  # a room: no notice
+    monkeypatch.setattr(L, "VOLUME_ENTRIES_PER_S", 1e3)  # as if this machine scored 1,000 entries a second
+    with caplog.at_level(logging.WARNING, logger="semtrack.localize.localizer"):
+        L.Localizer(plan, cache_dir=tmp_path)
+    assert "a frame's volume is" in caplog.text and "s a frame on one core" in caplog.text

@@ -49,6 +49,13 @@ logger = logging.getLogger(__name__)
 SWEEP_EXCLUDE_DEG = 30.0
 
 
+#: Volume entries (inside cells x headings) scored per second on one core when the bank does
+#: not fit in cache (the ILC mall floor: 150 M entries in 6.4 s), and the wait past which a
+#: frame's volume is announced (a user sees output within 2 s).
+VOLUME_ENTRIES_PER_S = 25e6
+LONG_VOLUME_SECONDS = 2.0
+
+
 @dataclass(frozen=True)
 class LocalizerConf:
     """Settings of the single-frame localizer.
@@ -437,6 +444,17 @@ class Localizer:
         # between room polygons (type ``other``), keeps its true cell under the mask.
         self.room_masks = self.maps.room_type_masks_open
         self.builder = VolumeBuilder(self.bank, self.room_masks)
+        entries = int(self.bank.inside.sum()) * self.bank.num_headings
+        if entries > LONG_VOLUME_SECONDS * VOLUME_ENTRIES_PER_S:  # say so before a long wait with no output
+            logger.warning(
+                "plan %s: a frame's volume is %d inside cells x %d headings: about %.0f s a frame on one "
+                "core (coarser cells or headings are faster: --set localizer.resolution=..., "
+                "localizer.heading_step_deg=...)",
+                self.plan.name or "(unnamed)",
+                int(self.bank.inside.sum()),
+                self.bank.num_headings,
+                entries / VOLUME_ENTRIES_PER_S,
+            )
         self._fine: tuple[np.ndarray, np.ndarray, RayBank] | None = None
         self._norm_cache: tuple[Observation, tuple[float, float]] | None = None
         self._conf_flipped: tuple[LocalizerConf, LocalizerConf] | None = None  # (conf, its room-mask flip)
