@@ -452,17 +452,18 @@ def train(
     model.to(device)
     ddp = wrap_ddp(model, device)
     opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=tc.lr, weight_decay=tc.weight_decay)
-    per_process = len(train_ds) // world if not isinstance(train_ds, IterableDataset) else len(train_ds)
+    n_views = len(train_ds)  # (an on-the-fly dataset's length is already this process's share)
+    per_process = n_views if isinstance(train_ds, IterableDataset) else n_views // world
     if per_process < 1:
-        raise NetError(f"{len(train_ds)} training views are too few for one step on {world} process(es)")
+        raise NetError(f"{n_views} training views are too few for one step on {world} process(es)")
     bs = min(tc.batch_size, per_process)  # a short last batch is dropped: shrink it to fit the data
     if bs < tc.batch_size:  # (the settings keep the batch size asked for: --resume compares them)
         print(
-            f"semtrack train: batch size {tc.batch_size} shrunk to {bs}: only {len(train_ds)} training views",
+            f"semtrack train: batch size {tc.batch_size} shrunk to {bs}: only {n_views} training views",
             file=sys.stderr,
         )
     loader, sampler = _loader(train_ds, tc, True, rank, world, batch_size=bs)
-    steps_per_epoch = len(loader) if not isinstance(train_ds, IterableDataset) else max(1, len(train_ds) // bs)
+    steps_per_epoch = max(1, n_views // bs) if isinstance(train_ds, IterableDataset) else len(loader)
     if tc.max_steps_per_epoch:
         steps_per_epoch = min(steps_per_epoch, tc.max_steps_per_epoch)
     total = steps_per_epoch * tc.epochs

@@ -187,9 +187,9 @@ def make_dataset(
     root.mkdir(parents=True, exist_ok=True)
     home_list = _homes(homes, plans, seed)
     if splits:
-        bad = sorted(set(splits) - set(SPLITS))
-        if bad:
-            raise DatasetError(f"--splits: unknown split(s) {', '.join(bad)}; expected {', '.join(SPLITS)}")
+        unknown = sorted(set(splits) - set(SPLITS))
+        if unknown:
+            raise DatasetError(f"--splits: unknown split(s) {', '.join(unknown)}; expected {', '.join(SPLITS)}")
         home_list = [h for h in home_list if h["split"] in splits]
         if not home_list:
             raise DatasetError(f"none of the homes falls in split(s) {', '.join(splits)}; use more homes")
