@@ -560,3 +560,66 @@ def test_a_long_volume_is_announced_before_the_first_frame(monkeypatch, caplog, 
     with caplog.at_level(logging.WARNING, logger="semtrack.localize.localizer"):
         L.Localizer(plan, cache_dir=tmp_path)
     assert "a frame's volume is" in caplog.text and "s a frame on one core" in caplog.text
+
+
+@pytest.mark.slow
+def test_a_swallowed_interrupt_still_ends_the_command(tmp_path):
+    """A library that catches the interrupt (here: everything, in a loop) cannot keep the
+    command alive: the watchdog ends it FORCED_EXIT_S after the signal, exit 143, no traceback."""
+    code = (
+        "import sys, time\n"
+        "import semtrack.cli as cli\n"
+        "import semtrack.floorplan.generator as g\n"
+        "cli.FORCED_EXIT_S = 1.0\n"
+        "def stubborn(*a, **k):\n"
+        "    open(sys.argv[1] + '.started', 'w').close()\n"
+        "    while True:\n"
+        "        try:\n"
+        "            time.sleep(0.01)\n"
+        "        except BaseException:\n"
+        "            pass\n"
+        "g.generate_house = stubborn\n"
+        "sys.exit(cli.main(['generate-house', '--seed', '1', '-o', sys.argv[1]]))\n"
+    )
+    out = tmp_path / "plan.json"
+    proc = subprocess.Popen([sys.executable, "-c", code, str(out)], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not Path(str(out) + ".started").exists():
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    time.sleep(0.03)
+    proc.send_signal(signal.SIGTERM)
+    try:
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "terminated (SIGTERM)" in err and "ended 1 s after the signal" in err and "Traceback" not in err
+    assert not out.exists() and _temporaries(tmp_path) == []
+
+
+def test_an_in_process_run_cancels_its_watchdog(tmp_path, monkeypatch):
+    """main() returns after a signal: its watchdog must not end the caller's process later."""
+    import threading
+
+    import semtrack.floorplan.generator as g
+    from semtrack import cli
+
+    def signalled(*a, **k):
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)  # the handler raises here
+
+    monkeypatch.setattr(g, "generate_house", signalled)
+    previous = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    try:
+        assert cli.main(["generate-house", "--seed", "1", "-o", str(tmp_path / "p.json")]) == 128 + signal.SIGTERM
+    finally:
+        signal.signal(signal.SIGTERM, previous[0])
+        signal.signal(signal.SIGINT, previous[1])
+    assert cli._WATCHDOG == []
+    time.sleep(0.2)
+    timers = [t for t in threading.enumerate() if isinstance(t, threading.Timer) and t.is_alive()]
+    assert timers == []

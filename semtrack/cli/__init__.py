@@ -499,16 +499,47 @@ class Terminated(BaseException):
 
 #: Whether this process received SIGINT or SIGTERM (``main`` then keeps further ones ignored).
 _SIGNALLED: list[int] = []
+#: A signalled command still running this long after the signal ends anyway (``_force_exit``):
+#: a library can swallow the interrupt (raised inside a finaliser, or a callback that catches
+#: everything), and the further signals that would end the run are ignored by design.
+FORCED_EXIT_S = 15.0
+_WATCHDOG: list[Any] = []
 
 
 def _shutting_down(signum: int) -> None:
     """The first SIGINT or SIGTERM: every further one is ignored while the command unwinds and
-    exits (a second Ctrl-C, or a SIGTERM 30 ms later, must not interrupt the clean-up)."""
+    exits (a second Ctrl-C, or a SIGTERM 30 ms later, must not interrupt the clean-up); a
+    watchdog ends the process if it has not exited ``FORCED_EXIT_S`` later."""
     import signal
+    import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     _SIGNALLED.append(signum)
+    timer = threading.Timer(FORCED_EXIT_S, _force_exit, args=(signum,))
+    timer.daemon = True
+    timer.start()
+    _WATCHDOG.append(timer)
+
+
+def _force_exit(signum: int) -> None:
+    """The watchdog: end the child processes, remove the temporaries, exit 130 / 143."""
+    import multiprocessing
+    import os
+    import signal
+
+    from ..atomic import remove_temporaries
+
+    children = multiprocessing.active_children()
+    for child in children:
+        child.terminate()
+    for child in children:
+        child.join(2.0)
+    remove_temporaries()
+    what = "interrupted (Ctrl-C)" if signum == signal.SIGINT else "terminated (SIGTERM)"
+    print(f"semtrack: {what}; partial outputs removed (ended {FORCED_EXIT_S:g} s after the signal)", file=sys.stderr)
+    sys.stderr.flush()
+    os._exit(130 if signum == signal.SIGINT else 128 + signal.SIGTERM)
 
 
 def _raise_terminated(signum: int, frame: object) -> None:
@@ -580,6 +611,8 @@ def main(argv: list[str] | None = None) -> int:
         if main_thread and not _SIGNALLED:  # after a signal, further ones stay ignored until exit
             signal.signal(signal.SIGTERM, previous[0])
             signal.signal(signal.SIGINT, previous[1])
+        while _WATCHDOG:  # main returns: the run has ended (a caller in this process goes on)
+            _WATCHDOG.pop().cancel()
 
 
 if __name__ == "__main__":  # pragma: no cover
