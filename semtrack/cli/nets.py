@@ -511,11 +511,11 @@ def _eval_nets(args) -> int:
 
 def _adapt(args) -> int:
     from ..config import coerce
-    from ..nets.adapt import adapt, file_sha256, load_images
+    from ..nets.adapt import adapt, load_images
     from ..nets.checkpoint import load_model, save_checkpoint
     from ..nets.config import NetError, TrainConf
     from ..nets.predictor import default_model_path
-    from ..provenance import command_line, provenance
+    from ..provenance import command_line, file_sha256, provenance
 
     if args.entropy_steps < 0:
         raise NetError(f"--entropy-steps {args.entropy_steps}: must be >= 0")

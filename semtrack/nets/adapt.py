@@ -18,7 +18,6 @@ network's level view as ``predict`` does.
 from __future__ import annotations
 
 import copy
-import hashlib
 import logging
 from collections.abc import Sequence
 from pathlib import Path
@@ -220,11 +219,3 @@ def adapt(
         "after": after,
     }
     return new, report
-
-
-def file_sha256(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
