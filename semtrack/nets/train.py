@@ -81,7 +81,7 @@ def compute_losses(out: dict, batch: dict, tc: TrainConf) -> dict[str, torch.Ten
     d, t = out["depth"], batch["depth"]
     l1 = F.l1_loss(d, t)
     shape = 1 - F.cosine_similarity(d, t, dim=-1).mean()
-    logl1 = (torch.log(d.clamp_min(1e-3)) - torch.log(t.clamp_min(1e-3))).abs().mean()
+    logl1 = log_depth_error(d, t).mean()
     c = out["ray_logits"].shape[-1]
     w = torch.tensor(tc.ray_class_weights[:c], dtype=d.dtype, device=d.device) if tc.ray_class_weights else None
     ray_ce = F.cross_entropy(out["ray_logits"].reshape(-1, c), batch["classes"].reshape(-1), weight=w)
@@ -95,7 +95,7 @@ def compute_losses(out: dict, batch: dict, tc: TrainConf) -> dict[str, torch.Ten
         h, ceiling = batch["heights"][:, :1], batch["heights"][:, 1:]
         for name, true in (("floor", t / h), ("ceil", t / (ceiling - h).clamp_min(0.05))):
             r = out[f"{name}_ratio"]
-            parts[f"{name}_l1"] = (torch.log(r.clamp_min(1e-3)) - torch.log(true.clamp_min(1e-3))).abs().mean()
+            parts[f"{name}_l1"] = log_depth_error(r, true).mean()
             loss = loss + tc.boundary_loss_weight * parts[f"{name}_l1"]
             if f"{name}_b" in out:
                 parts[f"{name}_nll"] = laplace_nll(out[f"{name}_b"], r.detach(), true)
@@ -106,8 +106,13 @@ def compute_losses(out: dict, batch: dict, tc: TrainConf) -> dict[str, torch.Ten
 def laplace_nll(b: torch.Tensor, depth: torch.Tensor, true: torch.Tensor) -> torch.Tensor:
     """Mean negative log-likelihood of the true log depths under Laplace(log depth, b) (the
     constant log 2 left out)."""
-    err = (torch.log(true.clamp_min(1e-3)) - torch.log(depth.clamp_min(1e-3))).abs()
-    return (err / b + torch.log(b)).mean()
+    return (log_depth_error(depth, true) / b + torch.log(b)).mean()
+
+
+def log_depth_error(depth: torch.Tensor, true: torch.Tensor) -> torch.Tensor:
+    """|log depth - log true depth| per ray (both clamped at 1 mm): the relative error every
+    depth loss, spread and calibration here reads."""
+    return (torch.log(depth.clamp_min(1e-3)) - torch.log(true.clamp_min(1e-3))).abs()
 
 
 def prepare(batch: dict, device, tc: TrainConf | None = None, generator: torch.Generator | None = None) -> dict:
@@ -656,8 +661,7 @@ def calibrate(model, val_ds, tc: TrainConf | None = None, max_views: int = 2000)
     extra: dict[str, object] = {}
     for name, stacked in res["_spread"].items():  # depth, and the floor head's ratio
         b, d, t = stacked.double()
-        err = (torch.log(t.clamp_min(1e-3)) - torch.log(d.clamp_min(1e-3))).abs()
-        scale = float((err / b).mean())  # the maximum-likelihood factor of a Laplace scale
+        scale = float((log_depth_error(d, t) / b).mean())  # the maximum-likelihood factor of a Laplace scale
         extra[f"{name}_spread_scale"] = scale
         extra[f"{name}_nll"] = [float(laplace_nll(b, d, t)), float(laplace_nll(b * scale, d, t))]
     return {
