@@ -245,5 +245,10 @@ class RayNet(nn.Module):
                     out[f"{name}_b"] = head.spread_of(blog)
         return out
 
+    @property
+    def trunks(self) -> list[Trunk]:
+        """The one shared trunk, or the depth and semantic trunks."""
+        return [self.trunk] if self.conf.shared_trunk else [self.depth_trunk, self.sem_trunk]
+
     def num_parameters(self) -> int:
         return sum(p.numel() for p in self.parameters())

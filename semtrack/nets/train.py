@@ -336,9 +336,8 @@ def freeze_encoder(model, levels: int) -> list[torch.nn.Module]:
     net = model.module if hasattr(model, "module") else model
     if net.conf.backbone not in ENCODERS:
         raise NetError(f"train.freeze_encoder_levels: the {net.conf.backbone} backbone is not a pretrained encoder")
-    trunks = [net.trunk] if net.conf.shared_trunk else [net.depth_trunk, net.sem_trunk]
     frozen: list[torch.nn.Module] = []
-    for tr in trunks:
+    for tr in net.trunks:
         enc = tr.backbone.encoder
         frozen += [enc.stem, *enc.blocks[: enc.taps[levels - 1] + 1]]
     for m in frozen:
@@ -428,7 +427,7 @@ def train(
         )
     torch.manual_seed(tc.seed)  # the same initial weights in every process
     model = RayNet(net)
-    trunks = [model.trunk] if net.shared_trunk else [model.depth_trunk, model.sem_trunk]
+    trunks = model.trunks
     imagenet = None
     if net.backbone in ENCODERS and start is None and state is None and pretrained != "none":
         imagenet = str(pretrained or pretrained_path(net.backbone))  # the wheel's weights unless a file is given
@@ -444,7 +443,7 @@ def train(
     if start is not None:
         weights = {k: v.float() if v.is_floating_point() else v for k, v in start["state_dict"].items()}
         missing, unexpected = model.load_state_dict(weights, strict=False)
-        new_heads = ("floor_head.", "ceil_head.", "depth_head.spread.", "floor_head.spread.", "ceil_head.spread.")
+        new_heads = ("floor_head.", "ceil_head.", "depth_head.spread.")
         if unexpected or any(not k.startswith(new_heads) for k in missing):
             raise NetError(
                 f"--init: {init} does not fit the network (missing {missing[:3]}, unexpected {unexpected[:3]})"
