@@ -318,8 +318,7 @@ def _prediction_json(obs, raw: dict | None, index: int, image: str) -> dict:
 def _predict(args) -> int:
     import time
 
-    from ..nets.camera import level_view, read_photo
-    from ..nets.config import NetError
+    from ..nets.camera import photo_view
     from ..nets.predictor import NetworkPredictor
     from ..provenance import command_line, provenance
 
@@ -328,16 +327,11 @@ def _predict(args) -> int:
     pred = NetworkPredictor.load(args.model, threads=args.threads)
     images, notes = [], []
     for path in args.images:
-        photo = read_photo(path)
-        fov = photo.hfov_deg if photo.hfov_deg is not None else args.fov
-        try:
-            view, done = level_view(photo.image, pred.conf, fov, args.pitch, args.roll)
-        except NetError as exc:
-            raise NetError(f"image {path}: {exc}") from None
+        view, done = photo_view(path, pred.conf, args.fov, args.pitch, args.roll)
         images.append(view)
-        notes.append([*photo.notes, *done])
-        if done or photo.notes:
-            print(f"{path}: " + "; ".join(notes[-1]), file=sys.stderr)
+        notes.append(done)
+        if done:
+            print(f"{path}: " + "; ".join(done), file=sys.stderr)
     t0 = time.perf_counter()
     pred.run(images[:1])  # the first call sets up the backend (seconds): timed on its own
     warmup_ms = (time.perf_counter() - t0) * 1e3

@@ -42,7 +42,7 @@ def load_images(
     """(N, H, W, 3) uint8 images at the network's input size from a folder of photos, an MCAP
     recording's camera frames, or a dataset folder's ``split``, and a description of the data
     (path, kind, count, notes)."""
-    from .camera import level_view, read_photo
+    from .camera import level_view, photo_view
 
     src = Path(source)
     out: list[np.ndarray] = []
@@ -65,11 +65,7 @@ def load_images(
         if limit:
             files = files[:limit]
         for path in files:
-            photo = read_photo(path)
-            try:
-                view, done = level_view(photo.image, conf, photo.hfov_deg if photo.hfov_deg is not None else fov_deg)
-            except NetError as exc:
-                raise NetError(f"image {path}: {exc}") from None
+            view, done = photo_view(path, conf, fov_deg)
             out.append(view)
             notes.update(done)
         kind = "photos"

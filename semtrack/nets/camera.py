@@ -155,3 +155,17 @@ def level_view(
         np.ascontiguousarray(src), M, (W, H), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderValue=(0, 0, 0)
     )
     return out, notes
+
+
+def photo_view(
+    path: str | Path, conf: NetConf, fov_deg: float | None = None, pitch_deg: float = 0.0, roll_deg: float = 0.0
+) -> tuple[np.ndarray, list[str]]:
+    """A photo file as the network's level view (``read_photo`` then ``level_view``): its EXIF
+    field of view before ``fov_deg``; what was done; errors name the file."""
+    photo = read_photo(path)
+    fov = photo.hfov_deg if photo.hfov_deg is not None else fov_deg
+    try:
+        view, done = level_view(photo.image, conf, fov, pitch_deg, roll_deg)
+    except NetError as exc:
+        raise NetError(f"image {path}: {exc}") from None
+    return view, [*photo.notes, *done]
