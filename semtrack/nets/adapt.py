@@ -73,11 +73,10 @@ def load_images(
         from ..io.mcap_reader import read_recording
 
         rec = read_recording(src, require=("image",), max_frames=limit or None)
-        fov = fov_deg
         for frame in rec.frames:
             if frame.image is None:
                 continue
-            view, done = level_view(frame.image, conf, fov)
+            view, done = level_view(frame.image, conf, fov_deg)
             out.append(view)
             notes.update(done)
         kind = "recording"
@@ -90,6 +89,11 @@ def load_images(
     return np.stack(out), {"path": str(src.resolve()), "kind": kind, "images": len(out), "notes": sorted(notes)}
 
 
+def _tensor(images: np.ndarray) -> torch.Tensor:
+    """(N, H, W, 3) uint8 images as the network's (N, 3, H, W) float input in [0, 1]."""
+    return torch.from_numpy(images).permute(0, 3, 1, 2).float().div(255.0)
+
+
 @torch.no_grad()
 def ray_statistics(model: nn.Module, images: np.ndarray, batch: int = 32) -> dict:
     """What the network predicts on ``images`` (N, H, W, 3 uint8): depth histogram (shares),
@@ -98,8 +102,7 @@ def ray_statistics(model: nn.Module, images: np.ndarray, batch: int = 32) -> dic
     model.eval()
     depth, cls, conf, spread = [], [], [], []
     for i in range(0, len(images), batch):
-        x = torch.from_numpy(images[i : i + batch]).permute(0, 3, 1, 2).float().div(255.0)
-        out = model(x)
+        out = model(_tensor(images[i : i + batch]))
         p = F.softmax(out["ray_logits"], -1)
         depth.append(out["depth"].flatten())
         cls.append(p.argmax(-1).flatten())
@@ -149,7 +152,7 @@ def reestimate_batch_norm(model: nn.Module, images: np.ndarray, batch: int = 32)
             chunk = images[i : i + batch]
             if len(chunk) < 2:  # a batch of one has no variance
                 continue
-            model(torch.from_numpy(chunk).permute(0, 3, 1, 2).float().div(255.0))
+            model(_tensor(chunk))
     finally:
         for m, mom in saved:
             m.momentum = mom
@@ -176,8 +179,7 @@ def minimise_entropy(
     losses = []
     for _ in range(steps):
         idx = rng.choice(len(images), size=min(batch, len(images)), replace=False)
-        x = torch.from_numpy(images[idx]).permute(0, 3, 1, 2).float().div(255.0)
-        out = model(x)
+        out = model(_tensor(images[idx]))
         ent = -(F.softmax(out["ray_logits"], -1) * F.log_softmax(out["ray_logits"], -1)).sum(-1).mean()
         p = out["depth_prob"].clamp_min(1e-8)
         ent = ent + -(p * p.log()).sum(-1).mean() / np.log(p.shape[-1])
