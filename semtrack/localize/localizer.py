@@ -444,14 +444,15 @@ class Localizer:
         # between room polygons (type ``other``), keeps its true cell under the mask.
         self.room_masks = self.maps.room_type_masks_open
         self.builder = VolumeBuilder(self.bank, self.room_masks)
-        entries = int(self.bank.inside.sum()) * self.bank.num_headings
+        cells = int(self.bank.inside.sum())
+        entries = cells * self.bank.num_headings
         if entries > LONG_VOLUME_SECONDS * VOLUME_ENTRIES_PER_S:  # say so before a long wait with no output
             logger.warning(
                 "plan %s: a frame's volume is %d inside cells x %d headings: about %.0f s a frame on one "
                 "core (coarser cells or headings are faster: --set localizer.resolution=..., "
                 "localizer.heading_step_deg=...)",
                 self.plan.name or "(unnamed)",
-                int(self.bank.inside.sum()),
+                cells,
                 self.bank.num_headings,
                 entries / VOLUME_ENTRIES_PER_S,
             )

@@ -99,6 +99,7 @@ def level_view(
     import cv2
 
     from ..render.renderer import rotation
+    from .data import pinhole_matrix, to_input
 
     a = np.asarray(image)
     if a.ndim != 3 or a.shape[2] != 3 or a.shape[0] < 2 or a.shape[1] < 2:
@@ -114,10 +115,8 @@ def level_view(
     if hfov_deg is None:
         notes.append(f"field of view unknown: assumed the network's {conf.hfov_deg:g} deg")
     W, H = conf.input_width, conf.input_height
-    f_src = (w / 2) / math.tan(math.radians(fov) / 2)
-    f_net = (W / 2) / math.tan(math.radians(conf.hfov_deg) / 2)
-    K_src = np.array([[f_src, 0, (w - 1) / 2], [0, f_src, (h - 1) / 2], [0, 0, 1.0]])
-    K_net = np.array([[f_net, 0, (W - 1) / 2], [0, f_net, (H - 1) / 2], [0, 0, 1.0]])
+    K_src, K_net = pinhole_matrix(w, h, fov), pinhole_matrix(W, H, conf.hfov_deg)
+    f_src, f_net = float(K_src[0, 0]), float(K_net[0, 0])
     tilted = abs(pitch_deg) > 1e-9 or abs(roll_deg) > 1e-9
     # a network pixel looks along K_net^-1 p in the level frame; the photo sees that direction
     # at K_src R^T d (R: the photo camera's rotation from the level frame)
@@ -125,8 +124,6 @@ def level_view(
     M = K_src @ R.T @ np.linalg.inv(K_net)
     same_shape = (w, h) == (W, H) or abs(w / h - W / H) <= 0.02 * W / H
     if same_shape and not tilted and abs(fov - conf.hfov_deg) < 1e-6:
-        from .data import to_input
-
         if (w, h) != (W, H):
             notes.append(f"resized {w}x{h} to {W}x{H}")
         return to_input(a, conf), notes

@@ -55,13 +55,19 @@ def to_input(image: np.ndarray, conf: NetConf) -> np.ndarray:
     return cv2.resize(image, (conf.input_width, conf.input_height), interpolation=interp)
 
 
+def pinhole_matrix(width: int, height: int, hfov_deg: float) -> np.ndarray:
+    """K of a pinhole camera with square pixels and the principal point at the image centre
+    (OpenCV convention: pixel centres at integers, cx = (W - 1) / 2)."""
+    f = (width / 2) / math.tan(math.radians(hfov_deg) / 2)
+    return np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1.0]])
+
+
 def tilt_homography(width: int, height: int, hfov_deg: float, pitch_deg: float, roll_deg: float) -> np.ndarray:
     """Pixel homography ``K R K^-1`` of a camera rotated by pitch (positive looks up) and roll
     (positive: right side down), as ``render.rotation`` defines them."""
     from ..render.renderer import rotation
 
-    f = (width / 2) / math.tan(math.radians(hfov_deg) / 2)
-    K = np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1.0]])
+    K = pinhole_matrix(width, height, hfov_deg)
     # a pixel of the new camera looks along R @ K^-1 p in the old camera's frame
     return K @ rotation(pitch_deg, roll_deg) @ np.linalg.inv(K)
 
