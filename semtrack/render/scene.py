@@ -371,6 +371,42 @@ def _style(
             textures[i] = textures[i] * g
 
 
+#: Surface families -> (texture maker, tile size range in metres, factor): a family's texture
+#: tiles every ``factor * uniform(low, high)`` metres (the factor: elements per texture tile).
+#: The last entry of a table is the family of any other name.
+_TexTable = dict[str, tuple[Callable[[np.random.Generator], np.ndarray], float, float, float]]
+_PHOTO_WALL_TEX: _TexTable = {
+    "paint": (mat.paint, 2.0, 3.0, 1),
+    "plaster": (mat.plaster, 1.5, 3.0, 1),
+    "wallpaper": (mat.wallpaper, 0.8, 2.0, 1),
+    "patterned_wallpaper": (mat.patterned_wallpaper, 0.8, 1.6, 1),
+}
+_PHOTO_FLOOR_TEX: _TexTable = {
+    "wood": (mat.wood_planks, 2.0, 3.2, 1),
+    "laminate": (mat.laminate, 2.5, 4.0, 1),
+    "carpet": (mat.carpet, 0.8, 1.5, 1),
+}
+_HELDOUT_WALL_TEX: _TexTable = {
+    "brick": (mat.brick, 0.065, 0.085, 16),
+    "concrete": (mat.concrete, 2.0, 4.0, 1),
+    "limewash": (mat.limewash, 1.5, 3.0, 1),
+    "panelling": (mat.panelling, 1.2, 2.4, 1),
+}
+_HELDOUT_FLOOR_TEX: _TexTable = {
+    "herringbone": (mat.herringbone, 0.7, 1.1, 1),
+    "hex_tiles": (mat.hex_tiles, 0.12, 0.25, 6),
+    "terrazzo": (mat.terrazzo, 0.8, 1.5, 1),
+    "checker": (mat.checker, 0.25, 0.4, 8),
+    "concrete": (mat.concrete, 2.0, 4.0, 1),
+}
+
+
+def _texture(add: Callable[[np.ndarray, float], int], rng: np.random.Generator, table: _TexTable, family: str) -> int:
+    """Make the texture of ``family`` (``table``'s last family for a name it lacks) and add it."""
+    make, low, high, factor = table.get(family, table[next(reversed(table))])
+    return add(make(rng), factor * rng.uniform(low, high))
+
+
 def _photo_materials(scene: Scene, rng: np.random.Generator, add: Callable[[np.ndarray, float], int]) -> None:
     """Material set "photo": per room a wall family of ``materials.PHOTO_WALLS`` and a floor of
     ``PHOTO_FLOORS`` by room type, in the default palette; plaster ceilings."""
@@ -382,14 +418,7 @@ def _photo_materials(scene: Scene, rng: np.random.Generator, add: Callable[[np.n
     for ri in range(params.shape[0]):
         rtype = plan.rooms[ri].type if ri < len(plan.rooms) else "other"
         wf = str(rng.choice(mat.PHOTO_WALLS, p=mat.PHOTO_WALL_P))
-        if wf == "paint":
-            wt = add(mat.paint(rng), u(2.0, 3.0))
-        elif wf == "plaster":
-            wt = add(mat.plaster(rng), u(1.5, 3.0))
-        elif wf == "wallpaper":
-            wt = add(mat.wallpaper(rng), u(0.8, 2.0))
-        else:
-            wt = add(mat.patterned_wallpaper(rng), u(0.8, 1.6))
+        wt = _texture(add, rng, _PHOTO_WALL_TEX, wf)
         paint = mat.WALL_PAINTS[rng.choice(len(mat.WALL_PAINTS), p=mat.WALL_PAINT_P)]
         params[ri, RP["wall_tex"]] = wt
         params[ri, RP["wall_r"] : RP["wall_b"] + 1] = mat.srgb_to_linear(np.clip(paint * u(0.9, 1.03), 0, 1))
@@ -399,15 +428,11 @@ def _photo_materials(scene: Scene, rng: np.random.Generator, add: Callable[[np.n
             ff = str(rng.choice(["wood", "carpet", "laminate"], p=[0.45, 0.3, 0.25]))
         else:
             ff = str(rng.choice(["wood", "laminate", "tiles"], p=[0.55, 0.3, 0.15]))
-        if ff == "wood":
-            ft = add(mat.wood_planks(rng), u(2.0, 3.2))
-        elif ff == "laminate":
-            ft = add(mat.laminate(rng), u(2.5, 4.0))
-        elif ff == "carpet":
-            ft = add(mat.carpet(rng), u(0.8, 1.5))
-        else:
+        if ff == "tiles":
             nt = int(rng.choice([2, 3, 4, 6, 8]))
             ft = add(mat.tiles(rng, n=nt), nt * u(0.2, 0.6))
+        else:
+            ft = _texture(add, rng, _PHOTO_FLOOR_TEX, ff)
         params[ri, RP["floor_tex"]] = ft
         families[ri] = (wf, ff)
     scene.surface_families = tuple(families)
@@ -426,32 +451,17 @@ def _heldout_materials(scene: Scene, rng: np.random.Generator, add: Callable[[np
     for ri in range(params.shape[0]):
         rtype = plan.rooms[ri].type if ri < len(plan.rooms) else "other"
         wf = str(rng.choice(mat.HELDOUT_WALLS, p=mat.HELDOUT_WALL_P))
+        wt = _texture(add, rng, _HELDOUT_WALL_TEX, wf)
         tint = np.ones(3)
-        if wf == "brick":
-            wt = add(mat.brick(rng), 8 * u(0.065, 0.085) * 2)
-        elif wf == "concrete":
-            wt = add(mat.concrete(rng), u(2.0, 4.0))
-        elif wf == "limewash":
-            wt = add(mat.limewash(rng), u(1.5, 3.0))
+        if wf == "limewash":
             tint = mat.srgb_to_linear(mat.HELDOUT_PAINTS[int(rng.integers(len(mat.HELDOUT_PAINTS)))])
-        else:
-            wt = add(mat.panelling(rng), u(1.2, 2.4))
         params[ri, RP["wall_tex"]] = wt
         params[ri, RP["wall_r"] : RP["wall_b"] + 1] = tint * u(0.9, 1.05)
         if rtype in ("kitchen", "bathroom", "toilet", "laundry"):
             ff = str(rng.choice(["hex_tiles", "checker", "terrazzo"]))
         else:
             ff = str(rng.choice(mat.HELDOUT_FLOORS, p=[0.4, 0.1, 0.2, 0.1, 0.2]))
-        if ff == "herringbone":
-            ft = add(mat.herringbone(rng), u(0.7, 1.1))
-        elif ff == "hex_tiles":
-            ft = add(mat.hex_tiles(rng), 6 * u(0.12, 0.25))
-        elif ff == "terrazzo":
-            ft = add(mat.terrazzo(rng), u(0.8, 1.5))
-        elif ff == "checker":
-            ft = add(mat.checker(rng), 8 * u(0.25, 0.4))
-        else:
-            ft = add(mat.concrete(rng), u(2.0, 4.0))
+        ft = _texture(add, rng, _HELDOUT_FLOOR_TEX, ff)
         params[ri, RP["floor_tex"]] = ft
         params[ri, RP["floor_r"] : RP["floor_b"] + 1] = u(0.9, 1.1)
         families[ri] = (wf, ff)
