@@ -124,3 +124,11 @@ def test_adapt_reads_a_dataset_folders_split(tmp_path):
     if not any(split_of(str(k)) == "test" for k in range(n)):
         with pytest.raises(NetError, match="no views in its test split"):
             load_images(tmp_path / "ds", TINY, split="test")
+
+
+def test_cli_adapt_ranges_come_from_the_shared_option_checks(tmp_path, capsys):
+    from builders import run_cli
+
+    for flag, value, message in (("--entropy-steps", "-1", "non-negative integer"), ("--lr", "0", "learning rate")):
+        rc, _, err = run_cli(["adapt", "--images", tmp_path, "-o", tmp_path / "m.ckpt", flag, value], capsys)
+        assert rc == 2 and message in err and not (tmp_path / "m.ckpt").exists()

@@ -137,6 +137,8 @@ RANGES: dict[str, Any] = {
     "top_k": int_range(1, 10_000, "a positive integer (at most 10000)"),
     "rooms": int_range(2, 8, "a number of rooms in [2, 8]"),
     "limit": nonneg_int,
+    "entropy_steps": nonneg_int,
+    "lr": float_range(0.0, 10.0, "a learning rate in (0, 10]", low_open=True),
     "max_views": nonneg_int,
     "belief_every": nonneg_int,
     "max_particles": nonneg_int,

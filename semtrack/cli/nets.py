@@ -507,12 +507,10 @@ def _adapt(args) -> int:
     from ..config import coerce
     from ..nets.adapt import adapt, load_images
     from ..nets.checkpoint import load_model, save_checkpoint
-    from ..nets.config import NetError, TrainConf
+    from ..nets.config import TrainConf
     from ..nets.predictor import default_model_path
     from ..provenance import command_line, file_sha256, provenance
 
-    if args.entropy_steps < 0:
-        raise NetError(f"--entropy-steps {args.entropy_steps}: must be >= 0")
     base = Path(args.model) if args.model else default_model_path()
     check_output(args.output, args.force, inputs=command_inputs(args, args.images, base))
     if args.json not in (None, "-"):
